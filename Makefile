@@ -1,0 +1,48 @@
+# blade_cam — two commands on a fresh Debian/Python 3.11 machine:
+#   make demo   run the whole flow on the built-in default case, results in out/
+#   make test   install everything the tests need, run the whole test suite
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY      = $(VENV)/bin/python
+STAMP   = $(VENV)/.installed
+SYSTEM_STAMP = .cache/system-deps.ok
+APT_PACKAGES = freecad-python3 linuxcnc-uspace xvfb xauth imagemagick
+
+.PHONY: demo test venv system-deps bench lint clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+# Debian packages for the FreeCAD and LinuxCNC checks (FreeCAD 0.20 headless, rs274).
+system-deps:
+	@if command -v freecadcmd >/dev/null && command -v rs274 >/dev/null \
+	    && command -v Xvfb >/dev/null && command -v import >/dev/null; then \
+	  echo "system packages present"; \
+	elif [ "$$(id -u)" = 0 ]; then \
+	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+	    apt-get install -y -qq --no-install-recommends $(APT_PACKAGES) >/dev/null; \
+	else \
+	  echo "run as root (or: sudo apt-get install $(APT_PACKAGES)) for the FreeCAD/LinuxCNC tests"; \
+	fi
+
+demo: $(STAMP)
+	$(VENV)/bin/blade-cam demo out
+
+test: system-deps $(STAMP)
+	$(PY) -m pytest -q
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_reconstruction.py
+	$(PY) benchmarks/bench_cam.py
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check blade_cam tests benchmarks
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,83 @@
+"""Validation of arrays at the public boundary."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blade_cam.errors import BladeCamInputError
+
+
+def as_points(points, *, name: str = "points", min_count: int = 1) -> np.ndarray:
+    """Return ``points`` as a finite ``(k, 3)`` float64 array or raise.
+
+    Parameters
+    ----------
+    points : array_like, (k, 3)
+        Coordinates.
+    name : str
+        Name used in error messages (a file name or parameter name).
+    min_count : int
+        Fewest points accepted.
+
+    Returns
+    -------
+    (k, 3) float64 ndarray
+
+    Raises
+    ------
+    BladeCamInputError
+        Wrong shape, non-finite values or too few points.
+    """
+    try:
+        arr = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise BladeCamInputError(f"{name}: expected (n, 3) numeric points ({exc})") from None
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise BladeCamInputError(f"{name}: expected (n, 3) points, got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        bad = int(np.flatnonzero(~np.isfinite(arr).all(axis=1))[0])
+        raise BladeCamInputError(f"{name}: non-finite coordinate (NaN or inf) at point {bad}")
+    if arr.shape[0] < min_count:
+        raise BladeCamInputError(
+            f"{name}: expected at least {min_count} points, got {arr.shape[0]}"
+        )
+    return np.ascontiguousarray(arr)
+
+
+def as_mesh(vertices, faces, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(vertices, faces)`` as validated float64 / int64 arrays or raise.
+
+    Parameters
+    ----------
+    vertices : array_like, (n, 3)
+        Vertex coordinates.
+    faces : array_like, (m, 3)
+        Triangle vertex indices.
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    vertices : (n, 3) float64 ndarray
+    faces : (m, 3) int64 ndarray
+
+    Raises
+    ------
+    BladeCamInputError
+        Wrong shapes, non-finite vertices, no faces, or indices out of range.
+    """
+    v = as_points(vertices, name=f"{name} vertices", min_count=3)
+    f = np.asarray(faces)
+    if f.size == 0:
+        raise BladeCamInputError(f"{name}: the mesh has no faces (expected a triangle surface)")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise BladeCamInputError(f"{name}: expected (m, 3) triangle faces, got shape {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        if not np.all(np.equal(np.mod(f, 1), 0)):
+            raise BladeCamInputError(f"{name}: face indices must be integers")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise BladeCamInputError(
+            f"{name}: face index out of range [0, {len(v) - 1}] (found {f.min()}..{f.max()})"
+        )
+    return v, np.ascontiguousarray(f)
