@@ -34,9 +34,101 @@ IO = IoTolerances()
 
 # ---- synth (owned by the synth module) ----
 
+
+@dataclass(frozen=True)
+class SynthTolerances:
+    """Bands and limits of the synthetic repair cases."""
+
+    #: Chordwise distance from the leading edge within which a vertex is labelled LE (mm).
+    le_band_mm: float = 1.5
+    #: Chordwise distance from the trailing edge within which a vertex is labelled TE (mm).
+    te_band_mm: float = 1.5
+    #: Width of the platform-top mesh collar marched normal to the blade root (mm).
+    platform_collar_mm: float = 3.0
+
+
+SYNTH = SynthTolerances()
+
 # ---- inspection ----
 
+
+@dataclass(frozen=True)
+class InspectionTolerances:
+    """Thresholds of the deviation report."""
+
+    #: Surface deviations below this are round-off of an exact zero (mm).
+    zero_deviation_mm: float = 1e-9
+
+
+INSPECTION = InspectionTolerances()
+
 # ---- segmentation ----
+
+
+@dataclass(frozen=True)
+class SegmentationTolerances:
+    """Defaults of the segmentation layer (Su et al., Section 3.2)."""
+
+    #: Paper's curvature threshold of Algorithm 1 (1/mm), valid at ``paper_blade_size_mm``.
+    paper_curvature_threshold_per_mm: float = 0.015
+    #: Paper's smoothness threshold of Algorithm 1 (1/mm²), valid at ``paper_blade_size_mm``.
+    paper_smoothness_threshold_per_mm2: float = 1.2e-4
+    #: Blade size (largest extent of the scan, mm) at which the paper's values apply;
+    #: curvature thresholds scale as 1/size, smoothness thresholds as 1/size².
+    paper_blade_size_mm: float = 60.0
+    #: Noise floor of the curvature threshold, in robust standard deviations of the
+    #: scan's curvature (median + n · 1.4826 · MAD).
+    curvature_noise_sigmas: float = 4.0
+    #: Noise floor of the smoothness threshold, as a multiple of the median smoothness.
+    smoothness_noise_factor: float = 6.0
+    #: Neighbours of the PCA normal estimate.
+    normal_neighbours: int = 16
+    #: Radius of the scan's quadric mean-curvature fit (mm); field notes: under 0.02 mm
+    #: noise a fit needs 100-300 points, i.e. about 1 mm at 50 points/mm².
+    curvature_radius_mm: float = 1.2
+    #: Bounds of the quadric fit's neighbour count derived from the radius.
+    min_curvature_neighbours: int = 20
+    max_curvature_neighbours: int = 300
+    #: Neighbours of Eq. 1 and of the region-growing graph.
+    smoothness_neighbours: int = 16
+    #: Neighbours of the statistical outlier test (mean neighbour distance).
+    outlier_neighbours: int = 16
+    #: Outlier if the mean neighbour distance exceeds median + n · 1.4826 · MAD.
+    outlier_sigmas: float = 4.0
+    #: Outlier if the offset along the normal from the neighbours' centroid exceeds
+    #: median + n · 1.4826 · MAD of that offset.
+    residual_sigmas: float = 5.0
+    #: Scan points kept are at least this far from a point that failed the curvature test
+    #: (mm): with the curvature neighbourhood this rejects about the 1.5 mm LE/TE band.
+    edge_margin_mm: float = 0.8
+    #: Regions smaller than this fraction of the scan points are discarded.
+    min_region_fraction: float = 0.01
+    #: A scan flank region reaches along at least this fraction of the scan's span extent
+    #: (a platform side face does not).
+    min_span_fraction: float = 0.4
+    #: A scan flank region's mean |normal · span| is below this (the platform top and the
+    #: tip face along the span).
+    max_span_normal_cos: float = 0.7
+    #: Nominal mesh: a vertex is LE/TE where |H| exceeds this multiple of the section's
+    #: flank |H| level (median over the section) ...
+    nominal_edge_curvature_ratio: float = 8.0
+    #: ... and at least ``nominal_edge_min_curvature_chord`` / chord (1/mm), so a flat-flank
+    #: section does not turn into one edge.
+    nominal_edge_min_curvature_chord: float = 2.0
+    #: Margin added to each LE/TE band beyond its last high-curvature vertex, as a fraction
+    #: of the local chord (a band too narrow leaves noisy edge points in the fit).
+    nominal_edge_margin_chord: float = 0.01
+    #: Narrowest LE/TE band, as a fraction of the local chord (5 % ≈ 1.5 mm on a 30 mm
+    #: chord): the scan noise and outliers gather on the edges over about that width.
+    nominal_edge_min_band_chord: float = 0.05
+    #: Vertices whose normal makes less than this angle (degrees) with the span axis, at
+    #: either end of the airfoil, belong to the platform / tip cap.
+    nominal_cap_angle_deg: float = 30.0
+    #: Number of span sections used to find the LE/TE of each section on the nominal.
+    nominal_sections: int = 40
+
+
+SEGMENTATION = SegmentationTolerances()
 
 # ---- registration ----
 
@@ -56,11 +148,25 @@ class RegistrationTolerances:
     #: Distance (fraction of the nominal diagonal) that counts as an inlier when scoring.
     coarse_inlier_fraction_of_diag: float = 0.02
     #: Scan points used to try the coarse candidates.
-    coarse_sample_points: int = 1500
+    coarse_sample_points: int = 1000
     #: Trimmed ICP iterations spent on each coarse candidate.
     coarse_refine_iterations: int = 8
+    #: Scan points used to screen each coarse candidate against the k-d tree.
+    coarse_screen_points: int = 300
+    #: Surface samples in the k-d tree that screens the coarse candidates.
+    coarse_tree_points: int = 8000
+    #: Best orientations retried from starts shifted along the nominal's principal axes.
+    coarse_shift_orientations: int = 2
+    #: Shifts tried, as fractions of the nominal's extent along each principal axis.
+    coarse_shift_fractions: tuple[float, ...] = (0.1, 0.2)
+    #: Best screened candidates refined and scored on the exact triangles.
+    coarse_exact_candidates: int = 3
     #: Rigid ICP: stop when the update moves no point of the bounding box by more (mm).
-    rigid_update_tolerance_mm: float = 1e-9
+    rigid_update_tolerance_mm: float = 1e-6
+    #: Rigid ICP: weight of the point-to-point term blended into the point-to-plane step.
+    rigid_point_weight: float = 0.0
+    #: Rigid ICP: below this update (mm) the kept correspondence set is frozen.
+    rigid_freeze_tolerance_mm: float = 1e-3
     #: Rigid ICP: fraction of the worst correspondences rejected each iteration.
     rigid_trim_fraction: float = 0.1
     #: Rigid ICP: reject correspondences farther than this multiple of the median distance.
@@ -139,3 +245,48 @@ class PostTolerances:
 
 
 POST = PostTolerances()
+
+
+@dataclass(frozen=True)
+class ToolpathTolerances:
+    """Defaults of toolpath generation, transfer, clipping, gouge checks and simulation."""
+
+    #: Target scallop height of finishing passes (mm).
+    finishing_scallop_mm: float = 0.01
+    #: Points per mm along a finishing pass (chordal step 1 / this).
+    points_per_mm: float = 4.0
+    #: Tilt of the tool axis from the surface normal towards the blade tip (degrees).
+    tilt_deg: float = 10.0
+    #: Roughing: radial depth between offset layers (mm).
+    roughing_depth_of_cut_mm: float = 0.5
+    #: Roughing: stock left on the surface for finishing (mm).
+    roughing_allowance_mm: float = 0.1
+    #: Roughing: deposit height removed, the outermost layer's offset at least this (mm).
+    roughing_stock_mm: float = 1.5
+    #: Roughing: scallop target of the roughing loops (mm).
+    roughing_scallop_mm: float = 0.05
+    #: A scan point standing this far above the model counts as deposit (mm).
+    excess_tolerance_mm: float = 0.05
+    #: The deposit region grows by this distance along the mesh into sound surface (mm).
+    blend_margin_mm: float = 2.0
+    #: Scan points farther than this from the model are not deposit (fixtures, outliers) (mm).
+    deposit_search_mm: float = 10.0
+    #: Retract distance along the tool axis between clipped pieces (mm).
+    clearance_mm: float = 5.0
+    #: Length of the lead-in / lead-out lines along the surface normal (mm).
+    lead_mm: float = 1.0
+    #: A point is inside the machining region where the interpolated vertex mask reaches this.
+    mask_threshold: float = 0.5
+    #: Allowed penetration of the ball below the target surface (mm).
+    gouge_tolerance_mm: float = 0.005
+    #: Moves are checked at samples this fraction of the tool radius apart.
+    gouge_sample_fraction: float = 0.25
+    #: A rapid move must keep the ball this far from the part (mm).
+    rapid_clearance_mm: float = 0.5
+    #: Simulation: ball centres are sampled this fraction of the tool radius apart.
+    simulation_step_fraction: float = 0.02
+    #: Barycentric tolerance of a bound cutter-contact point (sum of coordinates = 1).
+    barycentric_tolerance: float = 1e-6
+
+
+TOOLPATH = ToolpathTolerances()

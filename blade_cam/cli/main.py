@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "toolpaths",
     "transfer",
     "repair",
+    "demo",
 )
 
 

@@ -1,0 +1,167 @@
+"""Benchmark of the CAM back end: transfer + clip + post of 100k cutter locations.
+
+Run once (not part of the test suite)::
+
+    .venv/bin/python benchmarks/bench_cam.py [--size small] [--points 100000] [--json out.json]
+
+1. Builds a synthetic repair case, reconstructs the deformed blade (``--truth-model`` uses
+   the true deformed blade instead, to time the CAM alone).
+2. Programs finishing + tip toolpaths on the nominal and repeats them up to ``--points``
+   cutter contacts.
+3. Times ``transfer`` (onto the deformed model), ``deposit_mask`` + ``clip_to_region``,
+   the 5-axis G-code post (kinematics, limits, formatting) of the clipped program and of
+   the full transferred program, and the CLDATA writer. Target: < 5 s in all.
+4. Compares, on the same deposit region, the morphed program (transferred onto the
+   reconstruction) with what a shop gets without morphing: the nominal toolpaths moved
+   rigidly onto the part (best-fit transform only). Both are simulated against the true
+   deformed blade: gouge below it, RMS of the machined surface, material left.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+
+def _timed(fn, *args, **kwargs):
+    t = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - t
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", default="small", choices=("default", "small", "tiny"))
+    ap.add_argument("--preset", default="paper")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--points", type=int, default=100_000)
+    ap.add_argument("--truth-model", action="store_true", help="skip the reconstruction")
+    ap.add_argument("--json", help="also write the results here")
+    args = ap.parse_args(argv)
+
+    from blade_cam.cam.clipping import clip_to_region, deposit_mask
+    from blade_cam.cam.gouge import check_gouge
+    from blade_cam.cam.machines import default_setup, get_machine
+    from blade_cam.cam.posts.cldata import write_cldata
+    from blade_cam.cam.posts.gcode import post_gcode_detailed
+    from blade_cam.cam.program import ClProgram
+    from blade_cam.cam.repair import deposit_excess, join_paths, nominal_toolpaths
+    from blade_cam.cam.simulation import simulate
+    from blade_cam.cam.toolpath import PathGeometry, evaluate
+    from blade_cam.cam.tools import default_tool
+    from blade_cam.cam.transfer import transfer
+    from blade_cam.errors import BladeCamError
+    from blade_cam.geometry.closest_point import MeshQuery
+    from blade_cam.geometry.mesh_ops import vertex_normals
+    from blade_cam.geometry.rigid import invert_transform
+    from blade_cam.synth.case import make_case
+    from blade_cam.tolerances import TOOLPATH
+
+    res: dict = {"size": args.size, "preset": args.preset, "seed": args.seed}
+    case, res["make_case_s"] = _timed(make_case, args.preset, seed=args.seed, size=args.size)
+    F = case.nominal_faces
+    V_nom = case.nominal_vertices
+    truth = case.reference_vertices
+    P = case.scan_points
+    if args.truth_model:
+        V = truth
+        nominal_to_scan = invert_transform(case.scan_to_blade)
+        res["model"] = "true deformed blade"
+    else:
+        from blade_cam.reconstruction.pipeline import reconstruct
+
+        rec, res["reconstruct_s"] = _timed(reconstruct, (V_nom, F), P)
+        V = rec.vertices
+        nominal_to_scan = rec.nominal_to_scan
+        res["model"] = "reconstruction"
+        res["reconstruction_vertex_error_mm"] = {
+            "max": float(np.linalg.norm(V - truth, axis=1).max()),
+            "mean": float(np.linalg.norm(V - truth, axis=1).mean()),
+        }
+    tool = default_tool()
+    base, res["strategies_s"] = _timed(
+        nominal_toolpaths, V_nom, F, tool, labels=case.labels, scallop_mm=0.002
+    )
+    reps = int(np.ceil(args.points / len(base)))
+    path = join_paths([base] * reps) if reps > 1 else base
+    res["nominal_points_programmed"] = len(base)
+    res["points"] = len(path)
+
+    t = {}
+    geo, t["transfer_s"] = _timed(transfer, path, V, F)
+    query = MeshQuery(V, F)
+    mask, t["deposit_mask_s"] = _timed(deposit_mask, P, V, F, query=query)
+    excess = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
+    deposited_V = V + excess[:, None] * vertex_normals(V, F)
+    program, t["clip_s"] = _timed(
+        clip_to_region, geo, path, mask, V, F, tool, deposited_V=deposited_V, query=query
+    )
+    machine = get_machine("generic-5axis-ac-trt")
+    setup = default_setup(machine, V, F)
+    posted, t["post_clipped_s"] = _timed(post_gcode_detailed, program, machine, setup=setup)
+    full = ClProgram(geo.tip, geo.axis, path.motion, path.feed_mm_per_min, tool)
+    try:
+        posted_full, t["post_full_s"] = _timed(post_gcode_detailed, full, machine, setup=setup)
+        res["full_program_gcode_lines"] = posted_full.text.count("\n")
+    except BladeCamError as exc:
+        res["post_full_error"] = str(exc)
+    _, t["cldata_full_s"] = _timed(write_cldata, full)
+    t["transfer_clip_post_s"] = (
+        t["transfer_s"]
+        + t["deposit_mask_s"]
+        + t["clip_s"]
+        + (t.get("post_full_s", t["post_clipped_s"]))
+    )
+    res["timing"] = t
+    res["clipped_moves"] = len(program)
+    res["deposit_vertices"] = int(mask.sum())
+
+    # ---- morphed vs unmorphed (rigid best fit only) -------------------------------------
+    geo_nom = evaluate(base, V_nom, F)
+    R, tr = nominal_to_scan[:3, :3], nominal_to_scan[:3, 3]
+    rigid = PathGeometry(
+        contact=geo_nom.contact @ R.T + tr,
+        normal=geo_nom.normal @ R.T,
+        axis=geo_nom.axis @ R.T,
+        centre=geo_nom.centre @ R.T + tr,
+        tip=geo_nom.tip @ R.T + tr,
+    )
+    V_rigid = V_nom @ R.T + tr
+    morphed_geo = transfer(base, V, F)
+    compare = {}
+    for label, g, Vm in (("morphed", morphed_geo, V), ("unmorphed", rigid, V_rigid)):
+        prog = clip_to_region(g, base, mask, Vm, F, tool, deposited_V=deposited_V)
+        entry: dict = {"moves": len(prog)}
+        if len(prog):
+            sim, entry["simulate_s"] = _timed(
+                simulate,
+                prog,
+                V,
+                F,
+                tool,
+                deposited_V=deposited_V,
+                truth_V=truth,
+                region_mask=mask,
+            )
+            entry.update(sim.to_dict())
+            try:
+                check_gouge(prog, truth, F, tool)
+                entry["gouge_check_vs_truth"] = "clean"
+            except BladeCamError as exc:
+                entry["gouge_check_vs_truth"] = str(exc)[:200]
+        compare[label] = entry
+    res["morphed_vs_unmorphed"] = compare
+    text = json.dumps(res, indent=2, default=float)
+    print(text)
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,495 @@
+"""Clipping transferred toolpaths to the deposit, with leads, retracts and safe rapids.
+
+Su et al. (Section 4.3): "the deposited region was determined and extracted for tool path
+generation". :func:`deposit_mask` finds the vertices of the reconstructed model where the
+scan stands above it (the weld deposit) and grows that region by a blend margin into the
+sound surface; :func:`clip_to_region` keeps the cutting points of a transferred path inside
+the region and links the pieces into a :class:`~blade_cam.cam.program.ClProgram`:
+
+* lead-in / lead-out: a short line along the surface normal at the plunge feed;
+* retract / approach: a rapid along the tool axis to ``clearance_mm`` above the lead point;
+* link: a direct rapid between two retract points when the swept ball and tool body keep
+  ``rapid_clearance_mm`` from the part (and the deposit); otherwise the rapid goes out
+  along the axis to a clearance sphere around the part, turns the axis radial, follows a
+  great circle on the sphere and comes back in the same way;
+* two pieces whose ends are closer than ``max_link_mm`` are joined by a direct feed move
+  when that move stays in the region and does not gouge.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.tools import BallEndMill
+from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
+from blade_cam.cam.toolpath import BoundToolpath, PathGeometry
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery, interpolate
+from blade_cam.geometry.mesh_ops import edges
+from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.tolerances import TOOLPATH
+
+__all__ = ["deposit_mask", "clip_to_region", "region_value", "clearance_sphere"]
+
+
+def deposit_mask(
+    scan_points: np.ndarray,
+    V: np.ndarray,
+    F: np.ndarray,
+    *,
+    excess_tolerance_mm: float = TOOLPATH.excess_tolerance_mm,
+    blend_margin_mm: float = TOOLPATH.blend_margin_mm,
+    max_distance_mm: float = TOOLPATH.deposit_search_mm,
+    query: MeshQuery | None = None,
+) -> np.ndarray:
+    """Vertices of the model covered by deposit, grown by a blend margin.
+
+    Each scan point is projected onto the model (signed distance, positive outside); a
+    vertex's excess is the barycentric-weighted mean height of the scan points whose closest
+    point lies on one of its faces. Vertices whose excess exceeds ``excess_tolerance_mm``
+    seed the region, which then grows by ``blend_margin_mm`` of geodesic distance along the
+    mesh edges (Dijkstra).
+
+    Parameters
+    ----------
+    scan_points : (k, 3) float
+        Scan of the deposited blade, in the model's frame.
+    V : (n, 3) float
+        Reconstructed (deformed) model.
+    F : (m, 3) int
+        Its faces.
+    excess_tolerance_mm : float
+        Height above the model that counts as deposit (above the scan noise).
+    blend_margin_mm : float
+        Growth of the region into the undamaged surface, >= 0.
+    max_distance_mm : float
+        Scan points farther than this from the model (fixtures, outliers) are ignored.
+    query : MeshQuery, optional
+        Precomputed query of ``(V, F)``.
+
+    Returns
+    -------
+    (n,) bool
+        True where the model is to be machined.
+    """
+    V, F = as_mesh(V, F, name="model")
+    P = as_points(scan_points, name="scan_points")
+    for name, value in (
+        ("excess_tolerance_mm", excess_tolerance_mm),
+        ("max_distance_mm", max_distance_mm),
+    ):
+        if not (np.isfinite(value) and value > 0):
+            raise BladeCamInputError(f"{name}: expected a positive length, got {value}")
+    if not (np.isfinite(blend_margin_mm) and blend_margin_mm >= 0):
+        raise BladeCamInputError(f"blend_margin_mm: expected a length >= 0, got {blend_margin_mm}")
+    q = MeshQuery(V, F) if query is None else query
+    cp = q.closest(P, signed=True)
+    keep = np.abs(cp.distance) <= max_distance_mm
+    n = len(V)
+    corners = F[cp.face[keep]].ravel()
+    w = cp.barycentric[keep].ravel()
+    h = np.repeat(cp.distance[keep], 3)
+    sum_w = np.bincount(corners, weights=w, minlength=n)
+    sum_h = np.bincount(corners, weights=w * h, minlength=n)
+    excess = np.where(sum_w > 0, sum_h / np.where(sum_w > 0, sum_w, 1.0), 0.0)
+    seeds = np.flatnonzero(excess > excess_tolerance_mm)
+    mask = np.zeros(n, dtype=bool)
+    if seeds.size == 0:
+        return mask
+    mask[seeds] = True
+    if blend_margin_mm > 0:
+        dist = geodesic_distance(V, F, seeds, limit_mm=blend_margin_mm)
+        mask |= dist <= blend_margin_mm
+    return mask
+
+
+def geodesic_distance(
+    V: np.ndarray, F: np.ndarray, sources: np.ndarray, *, limit_mm: float = np.inf
+) -> np.ndarray:
+    """Shortest distance along the mesh edges from a set of source vertices.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    sources : (s,) int
+        Source vertices.
+    limit_mm : float
+        Stop growing beyond this distance (``inf`` beyond).
+
+    Returns
+    -------
+    (n,) float
+    """
+    E = edges(F)
+    length = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    n = len(V)
+    # Dijkstra needs positive weights; coincident vertices get a tiny one.
+    length = np.maximum(length, 1e-12)
+    G = csr_matrix(
+        (np.concatenate([length, length]), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
+        shape=(n, n),
+    )
+    return dijkstra(G, directed=False, indices=np.asarray(sources), min_only=True, limit=limit_mm)
+
+
+def region_value(path: BoundToolpath, vertex_mask: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Vertex mask interpolated at the path's contact points.
+
+    Parameters
+    ----------
+    path : BoundToolpath
+    vertex_mask : (n,) bool or float
+    F : (m, 3) int
+
+    Returns
+    -------
+    (k,) float
+        In [0, 1]; a point is inside the region where it reaches ``mask_threshold``.
+    """
+    m = np.asarray(vertex_mask, dtype=np.float64)
+    return interpolate(m, F, path.face, path.barycentric)
+
+
+def clearance_sphere(points: np.ndarray, *, margin_mm: float) -> tuple[np.ndarray, float]:
+    """Sphere around a point set, ``margin_mm`` larger than its bounding sphere.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    margin_mm : float
+
+    Returns
+    -------
+    centre : (3,) float
+        Centre of the bounding box.
+    radius : float
+        Largest distance of a point from the centre plus ``margin_mm``.
+    """
+    P = np.asarray(points, dtype=np.float64)
+    c = 0.5 * (P.min(axis=0) + P.max(axis=0))
+    return c, float(np.linalg.norm(P - c, axis=1).max() + margin_mm)
+
+
+def _pieces(path: BoundToolpath, inside: np.ndarray, contact: np.ndarray) -> list[np.ndarray]:
+    """Index runs of inside points, per pass; closed passes wrap around their seam."""
+    k = len(path)
+    if k == 0:
+        return []
+    brk = np.ones(k, dtype=bool)
+    brk[1:] = (path.pass_id[1:] != path.pass_id[:-1]) | (path.motion[1:] == Motion.RAPID)
+    starts = np.flatnonzero(brk)
+    ends = np.r_[starts[1:], k]
+    out: list[np.ndarray] = []
+    for a, b in zip(starts, ends, strict=True):
+        ins = inside[a:b]
+        if not ins.any():
+            continue
+        if ins.all():
+            out.append(np.arange(a, b))
+            continue
+        d = np.diff(np.r_[0, ins.astype(np.int8), 0])
+        rs = np.flatnonzero(d == 1)
+        re = np.flatnonzero(d == -1)
+        runs = [np.arange(a + s, a + e) for s, e in zip(rs, re, strict=True)]
+        closed = b - a > 2 and np.linalg.norm(contact[a] - contact[b - 1]) < 1e-6
+        if closed and ins[0] and ins[-1] and len(runs) > 1:
+            # The last run continues into the first across the seam (point b-1 == point a).
+            runs = [np.r_[runs[-1][:-1], runs[0]]] + runs[1:-1]
+        out.extend(runs)
+    return out
+
+
+def _tool_clear(
+    tips: np.ndarray,
+    axes: np.ndarray,
+    tool: BallEndMill,
+    clearances: list[SurfaceClearance],
+    margin: float,
+) -> np.ndarray:
+    """Whether the ball and the tool body at each pose keep ``margin`` from every mesh."""
+    r = tool.radius_mm
+    h, rad = body_heights(tool)
+    ok = np.ones(len(tips), dtype=bool)
+    if not len(tips):
+        return ok
+    body = (tips[:, None, :] + h[None, :, None] * axes[:, None, :]).reshape(-1, 3)
+    for sc in clearances:
+        ok &= sc.clearance(tips + r * axes, r + margin) >= 0
+        cb = sc.clearance(body, np.tile(rad + margin, len(tips))).reshape(len(tips), -1)
+        ok &= np.all(cb >= 0, axis=1)
+    return ok
+
+
+def _great_circle(p0, p1, centre, radius, max_angle):
+    """Points on the sphere from p0 to p1 (both on it), excluding p0, including p1."""
+    u0 = (p0 - centre) / radius
+    u1 = (p1 - centre) / radius
+    cosang = float(np.clip(u0 @ u1, -1.0, 1.0))
+    ang = float(np.arccos(cosang))
+    if ang < 1e-12:
+        return p1[None, :], u1[None, :]
+    w = u1 - cosang * u0
+    nw = np.linalg.norm(w)
+    if nw < 1e-9:  # antipodal: go over any perpendicular direction
+        w = np.cross(u0, [1.0, 0.0, 0.0])
+        if np.linalg.norm(w) < 1e-6:
+            w = np.cross(u0, [0.0, 1.0, 0.0])
+        nw = np.linalg.norm(w)
+    w = w / nw
+    n = max(1, int(np.ceil(ang / max_angle)))
+    t = ang * np.arange(1, n + 1) / n
+    dirs = np.cos(t)[:, None] * u0 + np.sin(t)[:, None] * w
+    dirs[-1] = u1
+    return centre + radius * dirs, dirs
+
+
+def _exit_sphere(p, a, centre, radius):
+    """Point where the ray p + t a (t >= 0) leaves the sphere (p itself if outside)."""
+    d = p - centre
+    b = d @ a
+    c = d @ d - radius**2
+    if c >= 0:
+        return p.copy()
+    t = -b + np.sqrt(b * b - c)
+    return p + t * a
+
+
+def clip_to_region(
+    geometry: PathGeometry,
+    path: BoundToolpath,
+    vertex_mask: np.ndarray,
+    V: np.ndarray,
+    F: np.ndarray,
+    tool: BallEndMill,
+    *,
+    clearance_mm: float = TOOLPATH.clearance_mm,
+    lead_mm: float = TOOLPATH.lead_mm,
+    deposited_V: np.ndarray | None = None,
+    mask_threshold: float = TOOLPATH.mask_threshold,
+    max_link_mm: float | None = None,
+    rapid_clearance_mm: float = TOOLPATH.rapid_clearance_mm,
+    gouge_tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
+    name: str | None = None,
+    query: MeshQuery | None = None,
+) -> ClProgram:
+    """Keep the cutting points of a transferred path inside a region and link the pieces.
+
+    Parameters
+    ----------
+    geometry : PathGeometry
+        The path evaluated on the target (deformed) model, e.g. from
+        :func:`blade_cam.cam.transfer.transfer`.
+    path : BoundToolpath
+        The bound path (faces, barycentrics, passes, feeds) ``geometry`` came from.
+    vertex_mask : (n,) bool
+        Region to machine (e.g. :func:`deposit_mask`); a point is inside where the mask
+        interpolated at its contact reaches ``mask_threshold``.
+    V : (n, 3) float
+        Target model (the surface the ball must not cut below).
+    F : (m, 3) int
+        Its faces (the path's topology).
+    tool : BallEndMill
+    clearance_mm : float
+        Retract distance along the tool axis above the lead points; also the margin of the
+        clearance sphere around the part.
+    lead_mm : float
+        Length of the lead-in / lead-out lines along the surface normal.
+    deposited_V : (n, 3) float, optional
+        The deposited surface (same faces, e.g. a reconstruction of the scan): rapids keep
+        clear of it too.
+    mask_threshold : float
+        Inside threshold of the interpolated mask, in (0, 1].
+    max_link_mm : float, optional
+        Pieces whose ends are closer than this are joined by a feed move when it stays in
+        the region without gouging; default the tool radius; 0 disables.
+    rapid_clearance_mm : float
+        Distance the ball and body keep from the part on a direct rapid link.
+    gouge_tolerance_mm : float
+        Penetration allowed on a direct feed link.
+    name : str, optional
+        Program name; default the path's name.
+    query : MeshQuery, optional
+        Accepted for symmetry with :func:`deposit_mask`; the ball and rapid checks use
+        their own bounded-distance search (:class:`blade_cam.cam.gouge.BoundedDistance`).
+
+    Returns
+    -------
+    ClProgram
+        Empty (no moves) when no point lies inside the region.
+    """
+    V, F = as_mesh(V, F, name="model")
+    if not isinstance(path, BoundToolpath):
+        raise BladeCamInputError(f"path: expected a BoundToolpath, got {type(path).__name__}")
+    if not isinstance(geometry, PathGeometry) or len(geometry) != len(path):
+        raise BladeCamInputError(
+            f"geometry: expected the PathGeometry of the path ({len(path)} points)"
+        )
+    if not isinstance(tool, BallEndMill):
+        raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
+    mask = np.asarray(vertex_mask)
+    if mask.shape != (len(V),):
+        raise BladeCamInputError(
+            f"vertex_mask: expected ({len(V)},) one value per vertex, got {mask.shape}"
+        )
+    if len(path) and int(path.face.max()) >= len(F):
+        raise BladeCamInputError("path: face index beyond the model's faces")
+    for pname, value in (
+        ("clearance_mm", clearance_mm),
+        ("lead_mm", lead_mm),
+        ("rapid_clearance_mm", rapid_clearance_mm),
+    ):
+        if not (np.isfinite(value) and value > 0):
+            raise BladeCamInputError(f"{pname}: expected a positive length, got {value}")
+    if not (0 < mask_threshold <= 1):
+        raise BladeCamInputError(f"mask_threshold: expected a value in (0, 1], got {mask_threshold}")
+    if max_link_mm is None:
+        max_link_mm = tool.radius_mm
+    if not (np.isfinite(max_link_mm) and max_link_mm >= 0):
+        raise BladeCamInputError(f"max_link_mm: expected a length >= 0, got {max_link_mm}")
+    dep = None
+    if deposited_V is not None:
+        dep = as_points(deposited_V, name="deposited_V")
+        if dep.shape != V.shape:
+            raise BladeCamInputError(
+                f"deposited_V: expected {V.shape} (the model's topology), got {dep.shape}"
+            )
+    prog_name = path.name if name is None else name
+
+    value = region_value(path, mask, F)
+    inside = value >= mask_threshold - 1e-12
+    pieces = _pieces(path, inside, geometry.contact)
+    empty = ClProgram(
+        tip=np.zeros((0, 3)),
+        axis=np.zeros((0, 3)),
+        motion=np.zeros(0, np.int8),
+        feed_mm_per_min=np.zeros(0),
+        tool=tool,
+        name=prog_name,
+    )
+    if not pieces:
+        return empty
+
+    r = tool.radius_mm
+    tip, axis, normal = geometry.tip, geometry.axis, geometry.normal
+    del query  # bounded-distance searches are built here (see gouge.BoundedDistance)
+    clearances = [SurfaceClearance(V, F)]
+    if dep is not None:
+        clearances.append(SurfaceClearance(dep, F))
+
+    first = np.array([p[0] for p in pieces])
+    last = np.array([p[-1] for p in pieces])
+
+    # ---- direct feed links between close pieces --------------------------------------
+    feed_link = np.zeros(len(pieces) - 1, dtype=bool)
+    if len(pieces) > 1 and max_link_mm > 0:
+        e, s = last[:-1], first[1:]
+        close = np.linalg.norm(tip[s] - tip[e], axis=1) <= max_link_mm
+        cand = np.flatnonzero(close)
+        if cand.size:
+            seg, pts, ax = sample_segments(
+                tip[e[cand]], tip[s[cand]], axis[e[cand]], axis[s[cand]], 0.25 * r
+            )
+            cp = clearances[0].distance.nearest(pts + r * ax, r + 1.0)
+            ok_gouge = cp.distance >= r - gouge_tolerance_mm
+            touching = cp.distance <= r + gouge_tolerance_mm
+            val = np.zeros(len(pts))
+            found = cp.face >= 0
+            val[found] = interpolate(
+                mask.astype(np.float64), F, cp.face[found], cp.barycentric[found]
+            )
+            ok_region = ~touching | (val >= mask_threshold - 1e-12)
+            good = np.ones(cand.size, dtype=bool)
+            np.logical_and.at(good, seg, ok_gouge & ok_region)
+            feed_link[cand[good]] = True
+
+    # ---- lead and clearance points ---------------------------------------------------
+    lead_in = tip[first] + lead_mm * normal[first]
+    lead_out = tip[last] + lead_mm * normal[last]
+    clear_in = lead_in + clearance_mm * axis[first]
+    clear_out = lead_out + clearance_mm * axis[last]
+
+    # ---- direct rapid links, checked in one batch ------------------------------------
+    rapid_idx = np.flatnonzero(~feed_link)
+    direct_ok = np.zeros(len(pieces) - 1, dtype=bool)
+    if rapid_idx.size:
+        seg, pts, ax = sample_segments(
+            clear_out[rapid_idx],
+            clear_in[rapid_idx + 1],
+            axis[last[rapid_idx]],
+            axis[first[rapid_idx + 1]],
+            max(0.5 * r, 0.5),
+        )
+        ok = _tool_clear(pts, ax, tool, clearances, rapid_clearance_mm)
+        good = np.ones(rapid_idx.size, dtype=bool)
+        np.logical_and.at(good, seg, ok)
+        direct_ok[rapid_idx[good]] = True
+
+    all_pts = V if dep is None else np.vstack([V, dep])
+    sph_c, sph_r = clearance_sphere(all_pts, margin_mm=clearance_mm + r)
+    max_angle = 2.0 * np.arccos(max(0.0, 1.0 - 0.5 * clearance_mm / sph_r))
+
+    plunge = tool.plunge_feed_mm_per_min
+    T: list[np.ndarray] = []
+    A: list[np.ndarray] = []
+    M: list[np.ndarray] = []
+    Fd: list[np.ndarray] = []
+
+    def emit(t, a, motion, feed):
+        t = np.atleast_2d(t)
+        a = np.atleast_2d(a)
+        T.append(t)
+        A.append(np.broadcast_to(a, t.shape))
+        M.append(np.full(len(t), int(motion), np.int8))
+        Fd.append(np.broadcast_to(np.asarray(feed, dtype=np.float64), (len(t),)))
+
+    for j, idx in enumerate(pieces):
+        f0 = idx[0]
+        if j == 0 or not feed_link[j - 1]:
+            if j == 0:
+                emit(clear_in[0], axis[f0], Motion.RAPID, 0.0)
+            emit(lead_in[j], axis[f0], Motion.RAPID, 0.0)
+            emit(tip[f0], axis[f0], Motion.FEED, plunge)
+            body = idx[1:]
+        else:
+            body = idx
+        if body.size:
+            emit(tip[body], axis[body], Motion.FEED, path.feed_mm_per_min[body])
+        if j + 1 < len(pieces) and feed_link[j]:
+            continue
+        fl = idx[-1]
+        emit(lead_out[j], axis[fl], Motion.FEED, plunge)
+        emit(clear_out[j], axis[fl], Motion.RAPID, 0.0)
+        if j + 1 == len(pieces):
+            break
+        nf = pieces[j + 1][0]
+        if not direct_ok[j]:
+            p1 = _exit_sphere(clear_out[j], axis[fl], sph_c, sph_r)
+            p2 = _exit_sphere(clear_in[j + 1], axis[nf], sph_c, sph_r)
+            u1 = (p1 - sph_c) / np.linalg.norm(p1 - sph_c)
+            u2 = (p2 - sph_c) / np.linalg.norm(p2 - sph_c)
+            big = max(np.linalg.norm(p1 - sph_c), np.linalg.norm(p2 - sph_c))
+            q1, q2 = sph_c + big * u1, sph_c + big * u2
+            if not np.allclose(p1, clear_out[j]):
+                emit(p1, axis[fl], Motion.RAPID, 0.0)
+            emit(p1, u1, Motion.RAPID, 0.0)
+            if not np.allclose(q1, p1):
+                emit(q1, u1, Motion.RAPID, 0.0)
+            arc, dirs = _great_circle(q1, q2, sph_c, big, max_angle)
+            emit(arc, dirs, Motion.RAPID, 0.0)
+            if not np.allclose(q2, p2):
+                emit(p2, u2, Motion.RAPID, 0.0)
+            emit(p2, axis[nf], Motion.RAPID, 0.0)
+        emit(clear_in[j + 1], axis[nf], Motion.RAPID, 0.0)
+
+    return ClProgram(
+        tip=np.concatenate(T),
+        axis=np.concatenate(A),
+        motion=np.concatenate(M),
+        feed_mm_per_min=np.concatenate(Fd),
+        tool=tool,
+        name=prog_name,
+    )

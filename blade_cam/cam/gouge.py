@@ -1,0 +1,536 @@
+"""Gouge and collision check of a cutter-location program against the target surface.
+
+Every move is sampled along its segment (tip moving linearly, axis blended) at a fraction
+of the tool radius. At each sample the ball centre ``tip + r · axis`` must keep a signed
+distance of at least ``r − tolerance`` from the target (a negative signed distance means the
+centre is inside the part, so deep penetrations are caught too); a rapid move must not
+touch the part at all; the tool body (flutes up to ``flute_length_mm``, then the shank up to
+``overall_length_mm``) must not touch the model; and, when a protected mask is given (the
+undamaged surface), no cutting sample may touch the target where it is protected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import chain
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.spatial import cKDTree
+
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.toolpath import BoundToolpath, evaluate, face_frames
+from blade_cam.cam.tools import BallEndMill
+from blade_cam.errors import BladeCamInputError, ToolpathGougeError
+from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles, interpolate
+from blade_cam.io.validation import as_mesh
+from blade_cam.tolerances import TOOLPATH
+
+#: Points searched at once (bounds the memory of the candidate pairs).
+_POINT_CHUNK = 20_000
+
+__all__ = ["BoundedDistance", "GougeReport", "SurfaceClearance", "body_heights", "check_gouge", "sample_segments", "settle"]
+
+
+@dataclass(frozen=True)
+class GougeReport:
+    """Result of a clean :func:`check_gouge`.
+
+    Attributes
+    ----------
+    moves_checked : int
+        Number of moves of the program.
+    samples_checked : int
+        Ball positions tested.
+    min_clearance_mm : float
+        Smallest (signed distance of the ball centre − r) over cutting samples; negative is
+        a penetration within the tolerance. ``inf`` without cutting moves.
+    max_penetration_mm : float
+        ``max(0, −min_clearance_mm)``.
+    min_rapid_clearance_mm : float
+        Smallest ball clearance over rapid samples (``inf`` without rapids).
+    min_body_clearance_mm : float
+        Smallest clearance of the tool body (flutes and shank) over the checked poses
+        (``inf`` when not checked).
+    region_checked : bool
+        Whether the cutting moves were checked against a protected mask.
+    """
+
+    moves_checked: int
+    samples_checked: int
+    min_clearance_mm: float
+    max_penetration_mm: float
+    min_rapid_clearance_mm: float
+    min_body_clearance_mm: float
+    region_checked: bool
+
+    def to_dict(self) -> dict:
+        """Plain-dict form."""
+        return dict(self.__dict__)
+
+
+def sample_segments(
+    p0: np.ndarray, p1: np.ndarray, a0: np.ndarray, a1: np.ndarray, step: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample straight moves with blended tool axes.
+
+    Parameters
+    ----------
+    p0, p1 : (s, 3) float
+        Start and end tips of each move.
+    a0, a1 : (s, 3) float
+        Unit axes at the start and end.
+    step : float
+        Largest spacing of the samples (mm); both ends are always sampled.
+
+    Returns
+    -------
+    segment : (q,) int
+        Move of each sample.
+    tips : (q, 3) float
+    axes : (q, 3) float
+        Normalised linear blend of ``a0`` and ``a1``.
+    """
+    p0 = np.asarray(p0, dtype=np.float64)
+    p1 = np.asarray(p1, dtype=np.float64)
+    length = np.linalg.norm(p1 - p0, axis=1)
+    turn = np.linalg.norm(np.asarray(a1) - np.asarray(a0), axis=1)
+    count = np.maximum(2, np.ceil(np.maximum(length, 3.0 * turn) / step).astype(np.int64) + 1)
+    seg = np.repeat(np.arange(len(p0)), count)
+    first = np.r_[0, np.cumsum(count)[:-1]]
+    u = (np.arange(int(count.sum())) - np.repeat(first, count)) / np.repeat(count - 1, count)
+    tips = p0[seg] + u[:, None] * (p1[seg] - p0[seg])
+    ax = (1 - u)[:, None] * np.asarray(a0)[seg] + u[:, None] * np.asarray(a1)[seg]
+    n = np.linalg.norm(ax, axis=1)
+    degenerate = n < 1e-9
+    if np.any(degenerate):
+        ax[degenerate] = np.asarray(a0)[seg[degenerate]]
+        n[degenerate] = 1.0
+    return seg, tips, ax / n[:, None]
+
+
+def body_heights(tool: BallEndMill) -> tuple[np.ndarray, np.ndarray]:
+    """Heights above the tip (mm) and radii of the tool-body check spheres.
+
+    Spheres of the body radius centred on the axis, spaced half the smaller body radius
+    apart from the ball centre up to the holder: a cylinder is covered to within 3 % of its
+    radius.
+    """
+    r = tool.radius_mm
+    step = max(0.5 * min(r, tool.shank_radius_mm), 0.25)
+    h = np.arange(r + step, tool.overall_length_mm + 1e-9, step)
+    rad = np.where(h <= tool.flute_length_mm, r, tool.shank_radius_mm)
+    return h, rad
+
+
+@dataclass(frozen=True)
+class NearestOnMesh:
+    """Signed nearest points of a batch (``inf`` distance beyond the bound)."""
+
+    distance: np.ndarray
+    face: np.ndarray
+    barycentric: np.ndarray
+    points: np.ndarray
+
+
+class BoundedDistance:
+    """Exact signed distance to a mesh for points closer than a given bound.
+
+    A ball touching a surface is at a known distance (about its radius) from it, so a
+    fixed-radius search finds every triangle that can be closer than ``bound``: the faces
+    are grouped by size (bounding-sphere radius classes a factor 2 apart), each class has a
+    KD-tree over its centroids, searched with radius ``bound`` + the class's largest radius;
+    exact point-triangle distances then decide. Points with no triangle within ``bound``
+    get ``+inf``: a point deep inside a thick part is not told apart from one far outside,
+    so sample paths (moves, tool axes) densely enough that any crossing of the surface puts
+    a sample near it. The sign is that of the sum of ``(p − q) · n`` over the triangles tied
+    at the minimum (the face, edge or vertex pseudo-normal with equal weights).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray) -> None:
+        V, F = as_mesh(V, F, name="mesh")
+        tri = V[F]
+        self._a = np.ascontiguousarray(tri[:, 0])
+        self._b = np.ascontiguousarray(tri[:, 1])
+        self._c = np.ascontiguousarray(tri[:, 2])
+        self._m = len(F)
+        centroid = tri.mean(axis=1)
+        radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
+        base = max(float(np.median(radius)), 1e-9)
+        cls = np.maximum(0, np.ceil(np.log2(np.maximum(radius, 1e-300) / base))).astype(int)
+        self._classes = []
+        for c in np.unique(cls):
+            idx = np.flatnonzero(cls == c)
+            self._classes.append((cKDTree(centroid[idx]), idx, float(radius[idx].max())))
+        n = np.cross(self._b - self._a, self._c - self._a)
+        self._normal = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+
+    def _pairs(self, P: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pis, fis = [], []
+        for tree, idx, reach in self._classes:
+            lists = tree.query_ball_point(P, bound + reach)
+            counts = np.fromiter((len(v) for v in lists), dtype=np.int64, count=len(lists))
+            total = int(counts.sum())
+            if total == 0:
+                continue
+            pis.append(np.repeat(np.arange(len(P)), counts))
+            fis.append(idx[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=total)])
+        if not pis:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.concatenate(pis), np.concatenate(fis)
+
+    def nearest(self, points: np.ndarray, bound: np.ndarray | float) -> NearestOnMesh:
+        """Signed nearest point for every point within ``bound`` of the mesh.
+
+        Parameters
+        ----------
+        points : (k, 3) float
+        bound : float or (k,) float
+            Search distance of each point (mm).
+
+        Returns
+        -------
+        NearestOnMesh
+            ``distance`` negative behind the outward normals, ``inf`` beyond the bound
+            (``face`` -1 there).
+        """
+        P = np.asarray(points, dtype=np.float64)
+        k = len(P)
+        bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), (k,))
+        dist = np.full(k, np.inf)
+        face = np.full(k, -1, dtype=np.int64)
+        bary = np.zeros((k, 3))
+        near = np.full((k, 3), np.nan)
+        step = max(1, _POINT_CHUNK)
+        for lo in range(0, k, step):
+            hi = min(k, lo + step)
+            pi, fi = self._pairs(P[lo:hi], bound[lo:hi])
+            if pi.size == 0:
+                continue
+            pg = pi + lo
+            q, b = closest_point_on_triangles(P[pg], self._a[fi], self._b[fi], self._c[fi])
+            diff = P[pg] - q
+            d2 = np.einsum("ij,ij->i", diff, diff)
+            best = np.full(hi - lo, np.inf)
+            np.minimum.at(best, pi, d2)
+            tie = d2 <= best[pi] * (1 + 1e-9) + 1e-18
+            t_idx = np.flatnonzero(tie)
+            side = np.bincount(
+                pi[t_idx],
+                weights=np.einsum("ij,ij->i", diff[t_idx], self._normal[fi[t_idx]]),
+                minlength=hi - lo,
+            )
+            rows, rep = np.unique(pi[t_idx], return_index=True)
+            rp = t_idx[rep]
+            d = np.sqrt(best[rows])
+            ok = d <= bound[lo:hi][rows]
+            rows, rp, d = rows[ok], rp[ok], d[ok]
+            g = rows + lo
+            dist[g] = np.where(side[rows] < 0, -1.0, 1.0) * d
+            face[g] = fi[rp]
+            bary[g] = b[rp]
+            near[g] = q[rp]
+        return NearestOnMesh(dist, face, bary, near)
+
+
+class SurfaceClearance:
+    """Signed clearance of points from a mesh, exact within a margin.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    exact_within_mm : float
+        Margin above the required distance within which the answer is exact; beyond it the
+        clearance is reported as ``exact_within_mm`` (a lower bound).
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, *, exact_within_mm: float = 1.0) -> None:
+        self.distance = BoundedDistance(V, F)
+        self.exact_within_mm = float(exact_within_mm)
+
+    def clearance(self, points: np.ndarray, need: np.ndarray | float) -> np.ndarray:
+        """``signed distance − need`` per point, capped at ``exact_within_mm``.
+
+        Parameters
+        ----------
+        points : (k, 3) float
+        need : (k,) float or float
+            Required distance of each point.
+
+        Returns
+        -------
+        (k,) float
+        """
+        points = np.asarray(points, dtype=np.float64)
+        need = np.broadcast_to(np.asarray(need, dtype=np.float64), (len(points),))
+        d = self.distance.nearest(points, need + self.exact_within_mm).distance
+        return np.minimum(d - need, self.exact_within_mm)
+
+
+def _body_clearance(
+    tips: np.ndarray, axes: np.ndarray, tool: BallEndMill, sc: SurfaceClearance
+) -> tuple[np.ndarray, np.ndarray]:
+    """Smallest body clearance per pose and the height where it occurs."""
+    h, rad = body_heights(tool)
+    pts = (tips[:, None, :] + h[None, :, None] * axes[:, None, :]).reshape(-1, 3)
+    per = sc.clearance(pts, np.tile(rad, len(tips))).reshape(len(tips), -1)
+    j = np.argmin(per, axis=1)
+    return per[np.arange(len(tips)), j], h[j]
+
+
+def _face_rings(F: np.ndarray, n: int) -> csr_matrix:
+    """Faces sharing a vertex with each face (CSR rows, the face itself included)."""
+    m = len(F)
+    FV = csr_matrix((np.ones(3 * m), (np.repeat(np.arange(m), 3), F.ravel())), shape=(m, n))
+    return (FV @ FV.T).tocsr()
+
+
+def _nearest_in_ring(c: np.ndarray, face: np.ndarray, ring: csr_matrix, tri: np.ndarray):
+    """Nearest point of each ``c`` on the faces around ``face`` (unsigned)."""
+    start, stop = ring.indptr[face], ring.indptr[face + 1]
+    counts = stop - start
+    pi = np.repeat(np.arange(len(c)), counts)
+    offs = np.arange(int(counts.sum())) - np.repeat(np.cumsum(counts) - counts, counts)
+    fi = ring.indices[np.repeat(start, counts) + offs]
+    q, b = closest_point_on_triangles(c[pi], tri[fi, 0], tri[fi, 1], tri[fi, 2])
+    d2 = np.sum((c[pi] - q) ** 2, axis=1)
+    order = np.lexsort((d2, pi))
+    first = order[np.r_[0, np.flatnonzero(np.diff(pi[order])) + 1]]
+    return np.sqrt(d2[first]), q[first], fi[first], b[first]
+
+
+def settle(
+    path: BoundToolpath,
+    V: np.ndarray,
+    F: np.ndarray,
+    *,
+    iterations: int = 4,
+    tolerance_mm: float = 1e-5,
+) -> BoundToolpath:
+    """Move the balls of a bound path out of the facets they cut into.
+
+    The ball centre ``contact + r · interpolated normal`` of a smooth-normal path cuts into
+    the flat facets of a curved mesh by ``r (1 − cos α)`` (α the angle between the
+    interpolated and the face normal; about 0.02 mm at a coarse trailing edge). Each centre
+    closer than ``r + offset`` to the faces around its contact (those sharing a vertex with
+    the contact face) is pushed out from its nearest point there to that distance, a few
+    times over (concave corners). The search is local, so use :func:`check_gouge` to
+    verify a whole program. The result is re-bound: contact = the
+    nearest mesh point, ``centre_local`` = the unit direction to the centre in that face's
+    frame (the face normal on a face interior), the tool axis re-expressed in that frame.
+    Evaluated on a deformed mesh of the same topology the ball then sits on the deformed
+    facets the same way.
+
+    Parameters
+    ----------
+    path : BoundToolpath
+    V : (n, 3) float
+        Mesh the path is bound on.
+    F : (m, 3) int
+    iterations : int
+        Push-out passes, >= 1.
+    tolerance_mm : float
+        Penetration left untouched.
+
+    Returns
+    -------
+    BoundToolpath
+    """
+    if not isinstance(path, BoundToolpath):
+        raise BladeCamInputError(f"path: expected a BoundToolpath, got {type(path).__name__}")
+    if not (isinstance(iterations, int) and iterations >= 1):
+        raise BladeCamInputError(f"iterations: expected an integer >= 1, got {iterations!r}")
+    V, F = as_mesh(V, F, name="mesh")
+    g = evaluate(path, V, F)
+    if len(path) == 0:
+        return path
+    r = path.tool.radius_mm
+    need = r + path.offset_mm
+    ring = _face_rings(F, len(V))
+    tri = V[F]
+    c = g.centre.copy()
+    cur_face = path.face.copy()
+    for _ in range(iterations):
+        d, q_pt, q_face, _ = _nearest_in_ring(c, cur_face, ring, tri)
+        cur_face = q_face
+        bad = d < need - tolerance_mm
+        if not np.any(bad):
+            break
+        v = c[bad] - q_pt[bad]
+        lv = np.linalg.norm(v, axis=1)
+        direction = np.where((lv > 1e-9)[:, None], v / np.maximum(lv, 1e-300)[:, None], g.normal[bad])
+        c[bad] = q_pt[bad] + need[bad][:, None] * direction
+    d, q_pt, q_face, q_bary = _nearest_in_ring(c, cur_face, ring, tri)
+    moved = np.linalg.norm(c - g.centre, axis=1) > 0
+    face = path.face.copy()
+    bary = path.barycentric.copy()
+    u = g.normal.copy()
+    if np.any(moved):
+        face[moved] = q_face[moved]
+        bary[moved] = q_bary[moved]
+        v = c[moved] - q_pt[moved]
+        u[moved] = v / np.linalg.norm(v, axis=1)[:, None]
+    frames = face_frames(V, F, face)
+    centre_local = np.einsum("kjd,kd->kj", frames, u)
+    centre_local /= np.linalg.norm(centre_local, axis=1)[:, None]
+    axis_local = np.einsum("kjd,kd->kj", frames, g.axis)
+    axis_local /= np.linalg.norm(axis_local, axis=1)[:, None]
+    return BoundToolpath(
+        face=face,
+        barycentric=bary,
+        axis_local=axis_local,
+        motion=path.motion,
+        feed_mm_per_min=path.feed_mm_per_min,
+        pass_id=path.pass_id,
+        tool=path.tool,
+        name=path.name,
+        offset_mm=path.offset_mm,
+        topology=path.topology,
+        centre_local=centre_local,
+    )
+
+
+def check_gouge(
+    program: ClProgram,
+    V: np.ndarray,
+    F: np.ndarray,
+    tool: BallEndMill | None = None,
+    *,
+    tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
+    protected_mask: np.ndarray | None = None,
+    sample_fraction: float = TOOLPATH.gouge_sample_fraction,
+    check_body: bool = True,
+    query: MeshQuery | None = None,
+) -> GougeReport:
+    """Refuse a program whose ball gouges the target or whose tool touches the part.
+
+    Parameters
+    ----------
+    program : ClProgram
+        Moves in the frame of ``V``.
+    V : (n, 3) float
+        Target surface (the deformed blade the cut must not go below), closed and
+        outward-oriented so that signed distances are meaningful.
+    F : (m, 3) int
+    tool : BallEndMill, optional
+        Default the program's tool.
+    tolerance_mm : float
+        Allowed penetration of a cutting ball.
+    protected_mask : (n,) bool, optional
+        Vertices that must not be cut (the undamaged surface outside the machining region):
+        a cutting sample touching the target (within ``tolerance_mm``) where the
+        interpolated mask exceeds 0.5 is refused.
+    sample_fraction : float
+        Sample spacing along the moves as a fraction of the tool radius.
+    check_body : bool
+        Also check the flutes and shank at every move end.
+    query : MeshQuery, optional
+        Accepted for symmetry with the other cam functions; the check builds its own
+        bounded-distance search (:class:`BoundedDistance`), much faster for balls.
+
+    Returns
+    -------
+    GougeReport
+
+    Raises
+    ------
+    ToolpathGougeError
+        Naming the first offending move index, what touches (ball, rapid, body, protected
+        surface), the depth and the tip position.
+    BladeCamInputError
+        Bad arguments.
+    """
+    if not isinstance(program, ClProgram):
+        raise BladeCamInputError(f"program: expected a ClProgram, got {type(program).__name__}")
+    tool = program.tool if tool is None else tool
+    if not isinstance(tool, BallEndMill):
+        raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
+    V, F = as_mesh(V, F, name="target")
+    if not (np.isfinite(tolerance_mm) and tolerance_mm >= 0):
+        raise BladeCamInputError(f"tolerance_mm: expected a length >= 0, got {tolerance_mm}")
+    if not (np.isfinite(sample_fraction) and 0 < sample_fraction <= 1):
+        raise BladeCamInputError(
+            f"sample_fraction: expected a value in (0, 1], got {sample_fraction}"
+        )
+    prot = None
+    if protected_mask is not None:
+        prot = np.asarray(protected_mask, dtype=np.float64)
+        if prot.shape != (len(V),):
+            raise BladeCamInputError(
+                f"protected_mask: expected ({len(V)},) one value per vertex, got {prot.shape}"
+            )
+    k = len(program)
+    inf = float("inf")
+    if k == 0:
+        return GougeReport(0, 0, inf, 0.0, inf, inf, prot is not None)
+    r = tool.radius_mm
+    del query  # a bounded search is built here (see BoundedDistance)
+    tip, axis, motion = program.tip, program.axis, program.motion
+
+    # Move i goes from point i-1 to point i (move 0 is the start pose alone).
+    p0 = np.vstack([tip[:1], tip[:-1]])
+    a0 = np.vstack([axis[:1], axis[:-1]])
+    seg, st, sa = sample_segments(p0, tip, a0, axis, sample_fraction * r)
+    centre = st + r * sa
+    sc = SurfaceClearance(V, F)
+    clearance = sc.clearance(centre, r)
+    feed = motion[seg] == Motion.FEED
+
+    def fail(i: int, what: str, depth: float) -> None:
+        x, y, z = tip[i]
+        raise ToolpathGougeError(
+            f"move {i} ({'feed' if motion[i] == Motion.FEED else 'rapid'}): {what} by "
+            f"{depth:.4f} mm (tolerance {tolerance_mm:g} mm), tip at ({x:.4f}, {y:.4f}, {z:.4f})"
+        )
+
+    bad = feed & (clearance < -tolerance_mm)
+    if np.any(bad):
+        s = int(np.flatnonzero(bad)[np.argmin(seg[bad])])
+        worst = float(-clearance[seg == seg[s]].min())
+        fail(int(seg[s]), "the ball gouges the target surface", worst)
+    bad = ~feed & (clearance < -tolerance_mm)
+    if np.any(bad):
+        s = int(np.flatnonzero(bad)[0])
+        worst = float(-clearance[seg == seg[s]].min())
+        fail(int(seg[s]), "a rapid move runs the ball into the part", worst)
+    if prot is not None:
+        touching = feed & (clearance <= tolerance_mm)
+        if np.any(touching):
+            cp = sc.distance.nearest(centre[touching], r + 2 * tolerance_mm + 1e-9)
+            val = interpolate(prot, F, cp.face, cp.barycentric)
+            bad_t = val > 0.5 + 1e-9
+            if np.any(bad_t):
+                j = int(np.flatnonzero(bad_t)[0])
+                s = int(np.flatnonzero(touching)[j])
+                x, y, z = tip[seg[s]]
+                raise ToolpathGougeError(
+                    f"move {int(seg[s])} (feed): cuts protected (undamaged) surface outside "
+                    f"the machining region, contact at ({cp.points[j][0]:.4f}, "
+                    f"{cp.points[j][1]:.4f}, {cp.points[j][2]:.4f}), tip at "
+                    f"({x:.4f}, {y:.4f}, {z:.4f})"
+                )
+    min_body = inf
+    if check_body:
+        body, height = _body_clearance(tip, axis, tool, sc)
+        bad = body < -tolerance_mm
+        if np.any(bad):
+            i = int(np.flatnonzero(bad)[0])
+            fail(i, f"the tool body {height[i]:.2f} mm above the tip touches the part", -body[i])
+        min_body = float(body.min())
+    min_clear = float(clearance[feed].min()) if np.any(feed) else inf
+    min_rapid = float(clearance[~feed].min()) if np.any(~feed) else inf
+    return GougeReport(
+        moves_checked=k,
+        samples_checked=int(len(seg)),
+        min_clearance_mm=min_clear,
+        max_penetration_mm=max(0.0, -min_clear) if np.isfinite(min_clear) else 0.0,
+        min_rapid_clearance_mm=min_rapid,
+        min_body_clearance_mm=min_body,
+        region_checked=prot is not None,
+    )

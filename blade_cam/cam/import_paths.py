@@ -1,0 +1,524 @@
+"""Import nominal toolpaths written by another CAM system: APT CLDATA and 3-axis G-code.
+
+The readers return a :class:`~blade_cam.cam.program.ClProgram` (ball tip and tool axis
+per move) and remember the file line of every move, so that :func:`bind_to_mesh` can name
+the line of a cutter location that is too far from the nominal surface.
+
+CLDATA statements understood: ``GOTO/x,y,z[,i,j,k]``, ``FEDRAT/f[,MMPM|IPM]`` (or
+``FEDRAT/MMPM,f``), ``RAPID``, ``CUTTER/d[,r,...]``, ``TLAXIS/i,j,k``, ``UNITS/MM|INCHES``,
+``LOADTL/n``, ``$`` continuation lines and ``$$`` comments; other well-formed statements
+(``PARTNO``, ``SPINDL``, ``COOLNT``, ``MULTAX``, ``PPRINT``, ``FINI``, ...) are skipped.
+
+G-code understood (3-axis only): ``G0``/``G1`` (also ``G00``/``G01``) with modal ``X Y Z F``,
+``G20``/``G21`` (inches converted to mm), ``G90``/``G91``, ``N`` numbers, ``( )`` and ``;``
+comments, ``%`` and ``O`` lines; words that do not move the tool (M, S, T, H, D, P, other
+G codes of the set-up) are skipped. Arcs, canned cycles, rotary and inverse-time words are
+refused. Positions are the programmed (tool-tip) point with the tool along +Z.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.toolpath import BoundToolpath, bind_tips
+from blade_cam.cam.tools import BallEndMill, default_tool
+from blade_cam.errors import BladeCamInputError, ToolpathFormatError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.io.validation import as_mesh
+
+__all__ = [
+    "bind_program_to_mesh",
+    "bind_to_mesh",
+    "import_toolpath",
+    "read_cldata",
+    "read_gcode_3axis",
+]
+
+_INCH = 25.4
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_NUMBER_RE = re.compile(rf"^{_NUMBER}$")
+_FEED_UNITS = ("MMPM", "IPM", "PERMIN", "MMPR", "IPR")
+_STATEMENT = re.compile(r"^([A-Z][A-Z0-9_]*)\s*(?:/(.*))?$")
+
+
+def _read_text(path) -> tuple[Path, list[str]]:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise BladeCamInputError(f"{path}: cannot read toolpath file ({exc})") from None
+    return path, text.splitlines()
+
+
+def _float(token: str, *, path: Path, line: int, what: str) -> float:
+    token = token.strip()
+    if not _NUMBER_RE.match(token):
+        raise ToolpathFormatError(f"{path}:{line}: {what}: expected a number, got {token!r}")
+    value = float(token)
+    if not np.isfinite(value):
+        raise ToolpathFormatError(f"{path}:{line}: {what}: not a finite number ({token!r})")
+    return value
+
+
+def _cldata_statements(path: Path, raw: list[str]):
+    """Yield (line number, statement) joining ``$`` continuations, dropping ``$$`` comments."""
+    pending = ""
+    start = 0
+    for number, line in enumerate(raw, start=1):
+        text = line.split("$$", 1)[0].strip()
+        if not text and not pending:
+            continue
+        if not pending:
+            start = number
+        if text.endswith("$"):
+            pending += text[:-1]
+            continue
+        yield start, (pending + text).strip()
+        pending = ""
+    if pending:
+        raise ToolpathFormatError(f"{path}:{start}: continuation '$' at the end of the file")
+
+
+def _read_cldata(path, tool):
+    """Parse the file; returns the program and the 1-based line of each move."""
+    path, raw = _read_text(path)
+    scale = 1.0
+    axis_default = np.array([0.0, 0.0, 1.0])
+    feed = None
+    rapid_next = False
+    cutter = None
+    tool_number = None
+    tips, axes, motions, feeds, lines = [], [], [], [], []
+    for number, stmt in _cldata_statements(path, raw):
+        upper = stmt.upper()
+        if upper in ("RAPID", "RAPID/ON"):
+            rapid_next = True
+            continue
+        m = _STATEMENT.match(upper)
+        if not m:
+            raise ToolpathFormatError(f"{path}:{number}: not a CLDATA statement: {stmt!r}")
+        word, args = m.group(1), m.group(2)
+        fields = [] if args is None else [a.strip() for a in args.split(",")]
+        if word == "GOTO":
+            if len(fields) not in (3, 6):
+                raise ToolpathFormatError(
+                    f"{path}:{number}: GOTO: expected x,y,z or x,y,z,i,j,k, got {len(fields)} "
+                    "values"
+                )
+            vals = [_float(f, path=path, line=number, what="GOTO") for f in fields]
+            if len(vals) == 6:
+                ax = np.asarray(vals[3:])
+                norm = float(np.linalg.norm(ax))
+                if not norm > 1e-9:
+                    raise ToolpathFormatError(f"{path}:{number}: GOTO: zero tool-axis vector")
+                if abs(norm - 1.0) > 1e-9:
+                    ax = ax / norm
+            else:
+                ax = axis_default
+            tips.append(np.asarray(vals[:3]) * scale)
+            axes.append(ax)
+            motions.append(Motion.RAPID if rapid_next else Motion.FEED)
+            feeds.append(np.nan if feed is None else feed)
+            lines.append(number)
+            rapid_next = False
+        elif word == "FEDRAT":
+            nums = [f for f in fields if _NUMBER_RE.match(f)]
+            units = [f for f in fields if not _NUMBER_RE.match(f)]
+            if len(nums) != 1 or any(u not in _FEED_UNITS for u in units):
+                raise ToolpathFormatError(
+                    f"{path}:{number}: FEDRAT: expected FEDRAT/f[,MMPM|IPM], got {stmt!r}"
+                )
+            if any(u in ("MMPR", "IPR") for u in units):
+                raise ToolpathFormatError(
+                    f"{path}:{number}: FEDRAT: feed per revolution is not supported"
+                )
+            value = _float(nums[0], path=path, line=number, what="FEDRAT")
+            if value <= 0:
+                raise ToolpathFormatError(f"{path}:{number}: FEDRAT: expected a feed > 0")
+            inch = "IPM" in units or (not units and scale == _INCH)
+            feed = value * (_INCH if inch else 1.0)
+        elif word == "CUTTER":
+            if not fields:
+                raise ToolpathFormatError(f"{path}:{number}: CUTTER: expected a diameter")
+            vals = [_float(f, path=path, line=number, what="CUTTER") for f in fields]
+            d = vals[0] * scale
+            r = vals[1] * scale if len(vals) > 1 else d / 2.0
+            if d <= 0:
+                raise ToolpathFormatError(f"{path}:{number}: CUTTER: expected a diameter > 0")
+            if abs(r - d / 2.0) > 1e-6 * max(1.0, d):
+                raise ToolpathFormatError(
+                    f"{path}:{number}: CUTTER: corner radius {r:g} is not diameter/2 "
+                    f"({d / 2:g}); only ball-end mills are supported"
+                )
+            cutter = d
+        elif word == "TLAXIS":
+            vals = [_float(f, path=path, line=number, what="TLAXIS") for f in fields[:3]]
+            if len(vals) != 3 or not np.linalg.norm(vals) > 1e-9:
+                raise ToolpathFormatError(f"{path}:{number}: TLAXIS: expected i,j,k")
+            axis_default = np.asarray(vals) / np.linalg.norm(vals)
+        elif word == "UNITS":
+            if fields[:1] in (["MM"],):
+                scale = 1.0
+            elif fields[:1] in (["INCHES"], ["INCH"], ["IN"]):
+                scale = _INCH
+            else:
+                raise ToolpathFormatError(f"{path}:{number}: UNITS: expected MM or INCHES")
+        elif word == "LOADTL":
+            if fields:
+                tool_number = int(_float(fields[0], path=path, line=number, what="LOADTL"))
+        elif word in ("FINI", "END"):
+            break
+        # other statements (PARTNO, SPINDL, COOLNT, MULTAX, PPRINT, ...) carry no geometry
+    if not tips:
+        raise ToolpathFormatError(f"{path}: no GOTO statement found")
+    if tool is None:
+        base = default_tool()
+        if cutter is not None:
+            d = cutter
+            base = BallEndMill(
+                diameter_mm=d,
+                flute_length_mm=max(base.flute_length_mm, 2.0 * d),
+                shank_diameter_mm=d,
+                overall_length_mm=max(base.overall_length_mm, 10.0 * d),
+                spindle_rpm=base.spindle_rpm,
+                feed_mm_per_min=base.feed_mm_per_min,
+                plunge_feed_mm_per_min=base.plunge_feed_mm_per_min,
+                tool_number=tool_number or base.tool_number,
+            )
+        tool = base
+    feeds_arr = np.asarray(feeds, dtype=np.float64)
+    motion_arr = np.asarray(motions, dtype=np.int8)
+    feeds_arr[np.isnan(feeds_arr)] = float(tool.feed_mm_per_min)
+    program = ClProgram(
+        tip=np.asarray(tips),
+        axis=np.asarray(axes),
+        motion=motion_arr,
+        feed_mm_per_min=feeds_arr,
+        tool=tool,
+        name=_partno_of(raw) or path.stem,
+    )
+    return program, lines
+
+
+def _partno_of(raw: list[str]) -> str:
+    for line in raw:
+        s = line.strip()
+        if s.upper().startswith("PARTNO"):
+            return s.split("/", 1)[1].strip() if "/" in s else s[6:].strip()
+    return ""
+
+
+_GWORD = re.compile(r"([A-Za-z])\s*([^A-Za-z\s]*)")
+_SKIP_LETTERS = set("MSTHDPNOLQR")
+
+
+def _read_gcode_3axis(path, tool):
+    """Parse the file; returns the program and the 1-based line of each move."""
+    path, raw = _read_text(path)
+    if tool is None:
+        tool = default_tool()
+    scale = 1.0
+    absolute = True
+    mode = None
+    pos = [None, None, None]
+    feed = None
+    tips, motions, feeds, lines = [], [], [], []
+    for number, line in enumerate(raw, start=1):
+        code = re.sub(r"\([^)]*\)", " ", line)
+        if "(" in code or ")" in code:
+            raise ToolpathFormatError(f"{path}:{number}: unbalanced comment parentheses")
+        code = code.split(";", 1)[0].strip()
+        if not code or code == "%" or code.startswith("/"):
+            continue
+        rest = _GWORD.sub("", code).strip()
+        if rest:
+            raise ToolpathFormatError(f"{path}:{number}: cannot read {rest!r} in {line.strip()!r}")
+        words = _GWORD.findall(code)
+        move_words = {}
+        home = False
+        for letter, value in words:
+            letter = letter.upper()
+            if letter in _SKIP_LETTERS:
+                if value and not _NUMBER_RE.match(value):
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: word {letter}{value}: expected a number"
+                    )
+                continue
+            if not _NUMBER_RE.match(value or ""):
+                raise ToolpathFormatError(
+                    f"{path}:{number}: word {letter}{value}: expected a number after {letter}"
+                )
+            v = float(value)
+            if letter == "G":
+                g = round(v, 1)
+                if g in (0, 1):
+                    mode = int(g)
+                elif g == 20:
+                    scale = _INCH
+                elif g == 21:
+                    scale = 1.0
+                elif g == 90:
+                    absolute = True
+                elif g == 91:
+                    absolute = False
+                elif g in (2, 3):
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: arc G{value} is not supported (G0/G1 only)"
+                    )
+                elif 73 <= g <= 89 and g != 80:
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: canned cycle G{value} is not supported"
+                    )
+                elif g in (28, 30):
+                    home = True
+                elif g == 53:
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: machine-coordinate move G53 is not supported"
+                    )
+                elif g == 93:
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: inverse-time feed G93 is not a 3-axis program"
+                    )
+                # other G codes (plane, offsets, compensation cancel, feed mode) are set-up
+            elif letter in "XYZ":
+                move_words[letter] = v
+            elif letter == "F":
+                if v <= 0:
+                    raise ToolpathFormatError(f"{path}:{number}: feed F{value}: expected > 0")
+                feed = v
+            elif letter in "ABCUVW":
+                raise ToolpathFormatError(
+                    f"{path}:{number}: rotary/extra axis word {letter}{value}: only 3-axis "
+                    "G-code is supported"
+                )
+            elif letter in "IJK":
+                raise ToolpathFormatError(
+                    f"{path}:{number}: word {letter}{value}: arcs are not supported"
+                )
+            else:
+                raise ToolpathFormatError(f"{path}:{number}: unknown word {letter}{value}")
+        if home:
+            pos = [None, None, None]  # G28/G30: a move home through a point; air move
+            continue
+        if not move_words:
+            continue
+        if mode is None:
+            raise ToolpathFormatError(
+                f"{path}:{number}: axis words without a motion mode (G0 or G1)"
+            )
+        for j, letter in enumerate("XYZ"):
+            if letter in move_words:
+                v = move_words[letter] * scale
+                if absolute:
+                    pos[j] = v
+                elif pos[j] is None:
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: incremental {letter} move from an unknown position"
+                    )
+                else:
+                    pos[j] = pos[j] + v
+        if any(p is None for p in pos):
+            continue  # position not fully known yet (e.g. an initial G0 Z)
+        if mode == 1 and feed is None:
+            raise ToolpathFormatError(f"{path}:{number}: feed move G1 without a feed F")
+        tips.append(list(pos))
+        motions.append(Motion.RAPID if mode == 0 else Motion.FEED)
+        feeds.append(0.0 if mode == 0 else feed * scale)
+        lines.append(number)
+    if not tips:
+        raise ToolpathFormatError(f"{path}: no G0/G1 move with a known X, Y and Z found")
+    k = len(tips)
+    program = ClProgram(
+        tip=np.asarray(tips, dtype=np.float64),
+        axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
+        motion=np.asarray(motions, dtype=np.int8),
+        feed_mm_per_min=np.asarray(feeds, dtype=np.float64),
+        tool=tool,
+        name=path.stem,
+    )
+    return program, lines
+
+
+def read_cldata(path, *, tool: BallEndMill | None = None) -> ClProgram:
+    """Read an APT CLDATA file.
+
+    Parameters
+    ----------
+    path : str or Path
+    tool : BallEndMill, optional
+        Cutter; default one built from the file's ``CUTTER`` statement (which must
+        describe a ball end: corner radius = diameter / 2), else :func:`default_tool`.
+
+    Returns
+    -------
+    ClProgram
+        Tips and axes as in the file (mm), feeds from ``FEDRAT`` (the tool's feed before
+        the first ``FEDRAT``).
+
+    Raises
+    ------
+    ToolpathFormatError
+        A malformed statement, naming the file and line.
+    """
+    program, _ = _read_cldata(path, tool)
+    return program
+
+
+def read_gcode_3axis(path, *, tool: BallEndMill | None = None) -> ClProgram:
+    """Read a 3-axis G-code file (G0/G1 moves) as cutter locations with the axis +Z.
+
+    Parameters
+    ----------
+    path : str or Path
+    tool : BallEndMill, optional
+        Cutter (G-code does not describe it); default :func:`default_tool`.
+
+    Returns
+    -------
+    ClProgram
+        One move per ``G0``/``G1`` line once X, Y and Z are all known (mm).
+
+    Raises
+    ------
+    ToolpathFormatError
+        A malformed line, an arc, a canned cycle, a rotary axis word, inverse-time feed or
+        a feed move without a feed, naming the file and line.
+    """
+    program, _ = _read_gcode_3axis(path, tool)
+    return program
+
+
+def bind_program_to_mesh(
+    program: ClProgram,
+    V,
+    F,
+    *,
+    max_distance_mm: float,
+    line_numbers=None,
+    source: str | None = None,
+    name: str | None = None,
+) -> BoundToolpath:
+    """Bind an imported program to the nominal mesh as a :class:`BoundToolpath`.
+
+    Rapid moves are air moves and are not bound: each run of feed moves becomes a pass
+    whose first point is marked RAPID ("approach here"), the links being rebuilt later by
+    :func:`blade_cam.cam.clipping.clip_to_region`. Every feed move's ball centre
+    (``tip + r · axis``) must lie within ``r ± max_distance_mm`` of the surface.
+
+    Parameters
+    ----------
+    program : ClProgram
+        Cutter locations in the mesh's frame.
+    V : (n, 3) float
+    F : (m, 3) int
+        Nominal mesh.
+    max_distance_mm : float
+        Largest allowed gap between the ball and the surface (mm).
+    line_numbers : (k,) int, optional
+        File line of each move, for the error message.
+    source : str, optional
+        File name for the error message.
+    name : str, optional
+        Name of the bound path (default the program's name).
+
+    Returns
+    -------
+    BoundToolpath
+
+    Raises
+    ------
+    ToolpathFormatError
+        A feed move too far from (or inside) the surface, naming the line; or no feed move.
+    """
+    if not isinstance(program, ClProgram):
+        raise BladeCamInputError(f"program: expected ClProgram, got {type(program).__name__}")
+    if not (np.isfinite(max_distance_mm) and max_distance_mm > 0):
+        raise BladeCamInputError(f"max_distance_mm: expected > 0, got {max_distance_mm}")
+    V, F = as_mesh(V, F, name="mesh")
+    feed_idx = np.flatnonzero(program.motion == Motion.FEED)
+    where = source or program.name or "program"
+    if feed_idx.size == 0:
+        raise ToolpathFormatError(f"{where}: no feed move to bind to the mesh")
+    lines = None if line_numbers is None else np.asarray(line_numbers, dtype=np.int64)
+    if lines is not None and lines.shape != (len(program),):
+        raise BladeCamInputError(
+            f"line_numbers: expected {len(program)} entries (one per move), got {lines.shape}"
+        )
+    tool = program.tool
+    r = tool.radius_mm
+    tips = program.tip[feed_idx]
+    axes = program.axis[feed_idx]
+    query = MeshQuery(V, F)
+    cp = query.closest(tips + r * axes, signed=True)
+    gap = np.asarray(cp.distance) - r
+    bad = np.abs(gap) > max_distance_mm
+    if np.any(bad):
+        j = int(np.flatnonzero(bad)[0])
+        i = int(feed_idx[j])
+        at = f"line {int(lines[i])}" if lines is not None else f"move {i}"
+        raise ToolpathFormatError(
+            f"{where}: {at}: the cutter location {np.round(program.tip[i], 4).tolist()} is "
+            f"{gap[j]:+.4f} mm from the surface of the mesh (ball gap), more than "
+            f"max_distance_mm={max_distance_mm}"
+        )
+    # A new pass starts at the first move and after every rapid.
+    is_rapid = (program.motion == Motion.RAPID).astype(np.int64)
+    pass_all = np.cumsum(is_rapid)
+    pass_id = pass_all[feed_idx]
+    _, pass_id = np.unique(pass_id, return_inverse=True)
+    motion = np.full(feed_idx.size, int(Motion.FEED), np.int8)
+    first = np.ones(feed_idx.size, bool)
+    first[1:] = pass_id[1:] != pass_id[:-1]
+    motion[first] = Motion.RAPID
+    return bind_tips(
+        tips,
+        axes,
+        V,
+        F,
+        tool=tool,
+        motion=motion,
+        feed_mm_per_min=program.feed_mm_per_min[feed_idx],
+        pass_id=pass_id.astype(np.int64),
+        name=program.name if name is None else name,
+        query=query,
+    )
+
+
+#: Name used in the architecture document.
+bind_to_mesh = bind_program_to_mesh
+
+
+def import_toolpath(
+    path, V, F, *, max_distance_mm: float, tool: BallEndMill | None = None
+) -> BoundToolpath:
+    """Read a CLDATA (``.cl``, ``.cls``, ``.apt``) or 3-axis G-code file and bind it to a mesh.
+
+    Parameters
+    ----------
+    path : str or Path
+        Toolpath file; G-code for ``.ngc``, ``.nc``, ``.gcode``, ``.tap``, ``.cnc``,
+        CLDATA otherwise.
+    V : (n, 3) float
+    F : (m, 3) int
+        Nominal mesh, in the toolpath's frame.
+    max_distance_mm : float
+        See :func:`bind_program_to_mesh`.
+    tool : BallEndMill, optional
+        Cutter; for CLDATA default from ``CUTTER``, for G-code :func:`default_tool`.
+
+    Returns
+    -------
+    BoundToolpath
+    """
+    p = Path(path)
+    if p.suffix.lower() in (".ngc", ".nc", ".gcode", ".tap", ".cnc", ".g"):
+        program, lines = _read_gcode_3axis(p, tool)
+    else:
+        program, lines = _read_cldata(p, tool)
+    return bind_program_to_mesh(
+        program, V, F, max_distance_mm=max_distance_mm, line_numbers=lines, source=str(p)
+    )

@@ -1,0 +1,368 @@
+"""Inverse and forward kinematics of the machine kinds, done by blade_cam itself.
+
+LinuxCNC has no tool-centre-point mode for a plain (trivkins) machine, so the post computes
+the joint values. Conventions (see :mod:`blade_cam.cam.machines`): positions are in the
+machine frame at zero rotary angles (a :class:`~blade_cam.cam.machines.Setup` maps the
+workpiece there), the spindle axis is +Z, and positive A / C turn the table (and the part)
+by the right-hand rule about +X / +Z.
+
+- ``"xyz"``: joints ``(x, y, z)`` = the tip; the tool axis must be +Z.
+- ``"xyza"``: a part point ``q`` goes to ``p + Rx(a) (q - p)`` (``p`` the pivot); the tool
+  axis must be normal to X, and A turns it to +Z.
+- ``"xyzac-trt"``: ``q`` goes to ``p + Rx(a) (d + Rz(c) (q - p - d))`` (``d`` the C offset);
+  the axis ``u = (sin a sin c, sin a cos c, cos a)``, with two solutions ``(a, c)`` and
+  ``(-a, c + 180°)``; the branch nearest the previous move (within the limits) is taken,
+  C is unwrapped, and at the A = 0 singularity C keeps its previous value.
+
+Joint arrays are ``(k, 3|4|5)``: X, Y, Z in mm, then A, C in **degrees** (what the G-code
+prints).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from blade_cam.cam.machines import Machine
+from blade_cam.errors import BladeCamInputError, MachineLimitError
+from blade_cam.tolerances import POST
+
+__all__ = ["check_joint_limits", "fit_axes_to_machine", "forward", "inverse"]
+
+
+def _rx(a: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations about +X by angles ``a`` (rad)."""
+    c, s = np.cos(a), np.sin(a)
+    R = np.zeros((a.shape[0], 3, 3))
+    R[:, 0, 0] = 1.0
+    R[:, 1, 1] = c
+    R[:, 1, 2] = -s
+    R[:, 2, 1] = s
+    R[:, 2, 2] = c
+    return R
+
+
+def _rz(c_ang: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations about +Z by angles ``c_ang`` (rad)."""
+    c, s = np.cos(c_ang), np.sin(c_ang)
+    R = np.zeros((c_ang.shape[0], 3, 3))
+    R[:, 0, 0] = c
+    R[:, 0, 1] = -s
+    R[:, 1, 0] = s
+    R[:, 1, 1] = c
+    R[:, 2, 2] = 1.0
+    return R
+
+
+def _mv(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("kij,kj->ki", R, v)
+
+
+def _check_points(arr, *, name: str) -> np.ndarray:
+    arr = np.asarray(arr, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise BladeCamInputError(f"{name}: expected (k, 3) array, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise BladeCamInputError(f"{name}: contains NaN or infinite values")
+    return arr
+
+
+def _nearest_turn(angle: float, reference: float) -> float:
+    """``angle + 2πn`` nearest to ``reference``."""
+    return angle + 2.0 * math.pi * round((reference - angle) / (2.0 * math.pi))
+
+
+def _shift_into(angle: float, lo: float, hi: float) -> float | None:
+    """``angle + 2πn`` inside ``[lo, hi]`` nearest to ``angle``, or None."""
+    if lo <= angle <= hi:
+        return angle
+    two_pi = 2.0 * math.pi
+    if angle < lo:
+        cand = angle + two_pi * math.ceil((lo - angle) / two_pi)
+    else:
+        cand = angle - two_pi * math.ceil((angle - hi) / two_pi)
+    return cand if lo <= cand <= hi else None
+
+
+def _limits_rad(limits_deg: tuple[float, float], slack: float = 1e-12) -> tuple[float, float]:
+    return (math.radians(limits_deg[0]) - slack, math.radians(limits_deg[1]) + slack)
+
+
+def _inverse_xyza(machine: Machine, axis: np.ndarray, start_deg: float) -> np.ndarray:
+    tol = math.sin(math.radians(POST.axis_alignment_deg))
+    off = np.abs(axis[:, 0]) > tol
+    if np.any(off):
+        i = int(np.flatnonzero(off)[0])
+        ang = math.degrees(math.asin(min(1.0, abs(float(axis[i, 0])))))
+        raise MachineLimitError(
+            f"move {i}: tool axis {np.round(axis[i], 6).tolist()} leans {ang:.4g} deg out of "
+            f"the plane normal to the A axis; machine {machine.name!r} (xyza) cannot tilt it"
+        )
+    a = np.arctan2(axis[:, 1], axis[:, 2])
+    if a.size:
+        # Hold A where the axis is undefined would never happen (|axis| = 1, axis_x = 0).
+        a = np.unwrap(a)
+        a += 2.0 * math.pi * round((math.radians(start_deg) - a[0]) / (2.0 * math.pi))
+        lo, hi = _limits_rad(machine.a_limits_deg)
+        if a[0] < lo or a[0] > hi:
+            shifted = _shift_into(float(a[0]), lo, hi)
+            if shifted is not None:
+                a += shifted - a[0]
+    return a
+
+
+def _inverse_trt(
+    machine: Machine, axis: np.ndarray, start_deg: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    k = axis.shape[0]
+    a1 = np.arccos(np.clip(axis[:, 2], -1.0, 1.0))
+    c1 = np.arctan2(axis[:, 0], axis[:, 1])
+    tilt_tol = math.radians(POST.singular_tilt_deg)
+    a_lo, a_hi = _limits_rad(machine.a_limits_deg)
+    c_lo, c_hi = _limits_rad(machine.c_limits_deg)
+    a_out = np.empty(k)
+    c_out = np.empty(k)
+    a_prev, c_prev = math.radians(start_deg[0]), math.radians(start_deg[1])
+    a1l = a1.tolist()
+    c1l = c1.tolist()
+    for i in range(k):
+        ai = a1l[i]
+        if ai < tilt_tol:
+            cands = [(0.0, c_prev)]
+        else:
+            cands = [(ai, c1l[i]), (-ai, c1l[i] + math.pi)]
+        best = None
+        best_cost = math.inf
+        reason = ""
+        for a_c, c_c in cands:
+            if not a_lo <= a_c <= a_hi:
+                reason = f"A = {math.degrees(a_c):.4f} deg outside {machine.a_limits_deg}"
+                continue
+            c_c = _nearest_turn(c_c, c_prev)
+            if not c_lo <= c_c <= c_hi:
+                shifted = _shift_into(c_c, c_lo, c_hi)
+                if shifted is None:
+                    reason = f"C = {math.degrees(c_c):.4f} deg outside {machine.c_limits_deg}"
+                    continue
+                c_c = shifted
+            cost = abs(a_c - a_prev) + abs(c_c - c_prev)
+            if cost < best_cost - 1e-12:
+                best, best_cost = (a_c, c_c), cost
+        if best is None:
+            axis_letter = "A" if reason.startswith("A") else "C"
+            raise MachineLimitError(
+                f"move {i}: axis {axis_letter}: no rotary solution for tool axis "
+                f"{np.round(axis[i], 6).tolist()} within the limits of machine "
+                f"{machine.name!r} ({reason})"
+            )
+        a_out[i], c_out[i] = best
+        a_prev, c_prev = best
+    return a_out, c_out
+
+
+def inverse(machine: Machine, tip, axis, *, start_deg=None) -> np.ndarray:
+    """Joint values that put the tool tip at ``tip`` with the tool along ``axis``.
+
+    Parameters
+    ----------
+    machine : Machine
+    tip : (k, 3) float
+        Tool tip in the machine frame at zero rotary angles (mm).
+    axis : (k, 3) float
+        Unit tool axis (tip towards spindle) in the same frame.
+    start_deg : sequence of float, optional
+        Rotary angles (A[, C], degrees) the machine stands at before the first move; the
+        branch and the 360° turn nearest to them are chosen. Default zeros.
+
+    Returns
+    -------
+    (k, 3|4|5) float
+        X, Y, Z (mm) and A, C (degrees) per move.
+
+    Raises
+    ------
+    MachineLimitError
+        A 3-axis move whose tool axis is not +Z, a 4-axis move whose axis is not normal
+        to X, or no rotary solution within the limits (names the move and the axis).
+    """
+    tip = _check_points(tip, name="tip")
+    axis = _check_points(axis, name="axis")
+    if axis.shape != tip.shape:
+        raise BladeCamInputError(f"axis: expected the shape of tip {tip.shape}, got {axis.shape}")
+    norms = np.linalg.norm(axis, axis=1)
+    if np.any(np.abs(norms - 1.0) > 1e-6):
+        i = int(np.flatnonzero(np.abs(norms - 1.0) > 1e-6)[0])
+        raise BladeCamInputError(f"axis: move {i} is not a unit vector (|axis| = {norms[i]})")
+    axis = axis / norms[:, None] if axis.size else axis
+    k = tip.shape[0]
+    pivot = np.asarray(machine.pivot_mm)
+    if machine.kind == "xyz":
+        cos_tol = math.cos(math.radians(POST.axis_alignment_deg))
+        off = axis[:, 2] < cos_tol
+        if np.any(off):
+            i = int(np.flatnonzero(off)[0])
+            ang = math.degrees(math.acos(max(-1.0, min(1.0, float(axis[i, 2])))))
+            raise MachineLimitError(
+                f"move {i}: tool axis {np.round(axis[i], 6).tolist()} is tilted {ang:.4g} deg "
+                f"from +Z; machine {machine.name!r} is 3-axis (use a 3-axis strategy or a "
+                "fixed tilt set-up)"
+            )
+        return tip.copy()
+    if machine.kind == "xyza":
+        start = 0.0 if start_deg is None else float(np.ravel(start_deg)[0])
+        a = _inverse_xyza(machine, axis, start)
+        xyz = pivot + _mv(_rx(a), tip - pivot)
+        return np.column_stack([xyz, np.degrees(a)])
+    start = (0.0, 0.0) if start_deg is None else tuple(float(v) for v in np.ravel(start_deg)[:2])
+    if len(start) != 2:
+        raise BladeCamInputError(f"start_deg: expected (A, C) in degrees, got {start_deg!r}")
+    a, c = _inverse_trt(machine, axis, start)
+    d = np.asarray(machine.c_offset_mm)
+    xyz = pivot + _mv(_rx(a), d + _mv(_rz(c), tip - pivot - d))
+    if k == 0:
+        return np.zeros((0, 5))
+    return np.column_stack([xyz, np.degrees(a), np.degrees(c)])
+
+
+def forward(machine: Machine, joints) -> tuple[np.ndarray, np.ndarray]:
+    """Tool tip and tool axis, in the machine frame at zero rotary angles, from joints.
+
+    Parameters
+    ----------
+    machine : Machine
+    joints : (k, 3|4|5) float
+        X, Y, Z (mm) and A, C (degrees); extra columns are ignored.
+
+    Returns
+    -------
+    tip : (k, 3) float
+    axis : (k, 3) float
+        Unit tool axis, tip towards spindle.
+    """
+    J = np.asarray(joints, dtype=np.float64)
+    n = machine.n_joints
+    if J.ndim != 2 or J.shape[1] < n:
+        raise BladeCamInputError(
+            f"joints: expected (k, {n}) array for a {machine.kind} machine, got {J.shape}"
+        )
+    if not np.all(np.isfinite(J[:, :n])):
+        raise BladeCamInputError("joints: contains NaN or infinite values")
+    k = J.shape[0]
+    xyz = J[:, :3]
+    z = np.tile([0.0, 0.0, 1.0], (k, 1))
+    pivot = np.asarray(machine.pivot_mm)
+    if machine.kind == "xyz":
+        return xyz.copy(), z
+    a = np.radians(J[:, 3])
+    RxT = np.transpose(_rx(a), (0, 2, 1))
+    if machine.kind == "xyza":
+        return pivot + _mv(RxT, xyz - pivot), _mv(RxT, z)
+    c = np.radians(J[:, 4])
+    RzT = np.transpose(_rz(c), (0, 2, 1))
+    d = np.asarray(machine.c_offset_mm)
+    tip = pivot + d + _mv(RzT, _mv(RxT, xyz - pivot) - d)
+    return tip, _mv(RzT, _mv(RxT, z))
+
+
+def check_joint_limits(machine: Machine, joints, *, move_index=None) -> None:
+    """Raise :class:`MachineLimitError` naming the first move and axis outside the limits.
+
+    Parameters
+    ----------
+    machine : Machine
+    joints : (k, n_joints) float
+    move_index : (k,) int, optional
+        Program move number reported for each row (default the row number).
+    """
+    J = np.asarray(joints, dtype=np.float64)
+    lim = machine.joint_limits
+    n = lim.shape[0]
+    if J.ndim != 2 or J.shape[1] < n:
+        raise BladeCamInputError(f"joints: expected (k, {n}) array, got {J.shape}")
+    eps = 10.0 ** (-POST.gcode_decimals) / 2.0
+    bad = (J[:, :n] < lim[:, 0] - eps) | (J[:, :n] > lim[:, 1] + eps)
+    if np.any(bad):
+        row, col = np.argwhere(bad)[0]
+        idx = int(row) if move_index is None else int(np.asarray(move_index)[row])
+        unit = "mm" if col < 3 else "deg"
+        name = machine.axis_names[col]
+        raise MachineLimitError(
+            f"move {idx}: axis {name} = {J[row, col]:.4f} {unit} is outside the travel "
+            f"[{lim[col, 0]}, {lim[col, 1]}] {unit} of machine {machine.name!r}"
+        )
+
+
+#: Tool axes closer than this to the A axis have no stable projection (degrees).
+_NEAR_A_AXIS_DEG = 10.0
+
+
+def fit_axes_to_machine(program, machine: Machine, setup=None):
+    """Turn each tool axis into one the machine can hold, keeping every ball centre.
+
+    A ball-end mill cuts with a sphere: tilting the tool about the ball centre leaves the
+    cut surface unchanged, only the tip moves (``tip = centre − r · axis``). This makes a
+    5-axis program usable on fewer axes:
+
+    - ``"xyz"``: every axis becomes the machine's +Z;
+    - ``"xyza"``: every axis loses its component along the A axis (machine X);
+    - ``"xyzac-trt"``: the program is returned unchanged.
+
+    The tool body (flutes, shank) sits elsewhere afterwards: run
+    :func:`blade_cam.cam.gouge.check_gouge` on the result.
+
+    Parameters
+    ----------
+    program : ClProgram
+        Workpiece frame.
+    machine : Machine
+    setup : Setup, optional
+        Workpiece to machine placement (default identity).
+
+    Returns
+    -------
+    ClProgram
+
+    Notes
+    -----
+    On a 4-axis machine a tool axis within 10° of the A axis (e.g. a tip-finishing pass on a
+    blade whose span lies along A) has no stable projection: it takes the previous move's
+    axis (or +Z), so that the ball cuts with its side.
+    """
+    from blade_cam.cam.machines import Setup
+    from blade_cam.cam.program import ClProgram
+
+    if machine.kind == "xyzac-trt":
+        return program
+    if setup is None:
+        setup = Setup.identity()
+    R = setup.workpiece_to_machine[:3, :3]
+    r = program.tool.radius_mm
+    centre = program.tip + r * program.axis
+    axis_m = program.axis @ R.T
+    if machine.kind == "xyz":
+        new_m = np.tile([0.0, 0.0, 1.0], (len(program), 1))
+    else:
+        new_m = axis_m.copy()
+        new_m[:, 0] = 0.0
+        norm = np.linalg.norm(new_m, axis=1)
+        bad = norm < math.sin(math.radians(_NEAR_A_AXIS_DEG))
+        new_m[~bad] /= norm[~bad, None]
+        if np.any(bad):
+            # Axes (nearly) along A: the ball cuts with its side; keep the previous usable
+            # axis (continuity), or +Z before the first one.
+            good_idx = np.flatnonzero(~bad)
+            prev = np.searchsorted(good_idx, np.flatnonzero(bad)) - 1
+            fill = np.tile([0.0, 0.0, 1.0], (int(bad.sum()), 1))
+            has = prev >= 0
+            fill[has] = new_m[good_idx[prev[has]]]
+            new_m[bad] = fill
+    new_axis = new_m @ R  # back to the workpiece frame
+    return ClProgram(
+        tip=centre - r * new_axis,
+        axis=new_axis,
+        motion=program.motion,
+        feed_mm_per_min=program.feed_mm_per_min,
+        tool=program.tool,
+        name=program.name,
+    )

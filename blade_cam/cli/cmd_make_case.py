@@ -1,0 +1,73 @@
+"""``blade-cam make-case``: write a synthetic repair case folder with its truth."""
+
+from __future__ import annotations
+
+import argparse
+
+from blade_cam.synth.case import PRESETS, SIZES
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``make-case`` subcommand.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    p = subparsers.add_parser(
+        "make-case",
+        help="write a synthetic repair case (nominal CAD, deformed, deposited, scan, truth)",
+        description="Build a synthetic blade-repair case and write nominal.step, nominal.ply, "
+        "reference.ply, deposited.ply, scan.ply and case.json to OUTDIR.",
+    )
+    p.add_argument("outdir", metavar="OUTDIR", help="case folder (created if missing)")
+    p.add_argument("--preset", choices=PRESETS, default="paper", help="noise/deformation preset")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--size", choices=SIZES, default="default", help="mesh and scan size")
+    p.add_argument(
+        "--rotor37",
+        metavar="FOLDER",
+        default=None,
+        help="use the NASA Rotor 37 sections in FOLDER instead of the parametric blade",
+    )
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Build and write the case; print a short summary.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``outdir``, ``preset``, ``seed``, ``size``, ``rotor37``.
+
+    Returns
+    -------
+    int
+        0 on success.
+    """
+    import numpy as np
+
+    from blade_cam.geometry.rigid import apply_transform
+    from blade_cam.synth.case import make_case, write_case
+
+    case = make_case(args.preset, seed=args.seed, size=args.size, rotor37=args.rotor37)
+    out = write_case(case, args.outdir)
+    ref = apply_transform(case.scan_to_blade, case.reference_vertices)
+    dist = np.linalg.norm(ref - case.nominal_vertices, axis=1)
+    print(f"wrote case to {out}")
+    print(
+        f"  nominal: {len(case.nominal_vertices)} vertices, {len(case.nominal_faces)} faces; "
+        f"scan: {len(case.scan_points)} points"
+    )
+    print(
+        f"  nominal vs deformed: max {dist.max():.3f} mm, mean {dist.mean():.3f} mm; "
+        f"damaged vertices: {int(case.damaged.sum())}; "
+        f"deposit excess max {case.deposit_excess_mm.max():.2f} mm"
+    )
+    return 0

@@ -1,0 +1,132 @@
+"""``blade-cam reconstruct``: the deformed blade from its nominal model and a scan."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``reconstruct`` subcommand.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    p = subparsers.add_parser(
+        "reconstruct",
+        help="build the deformed blade (nominal topology) from the nominal and a scan",
+        description="Deform the NOMINAL mesh onto the SCAN of the deposited blade (Su et al. "
+        "2020): segmentation, rigid and non-rigid matching, separation, ARAP stitching and "
+        "(default) a noise-averaging refinement. The output has exactly the nominal's "
+        "triangles (for PLY/OBJ nominals, output vertex i is nominal file vertex i) and is "
+        "in the scan frame.",
+    )
+    p.add_argument("nominal", metavar="NOMINAL", help="nominal blade: STEP/STP, PLY, OBJ or STL")
+    p.add_argument("scan", metavar="SCAN", help="scan points: PLY, XYZ/TXT/CSV or NPY (mm)")
+    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output mesh PLY/OBJ/STL")
+    p.add_argument("--report", metavar="REPORT.json", default=None, help="write the step report")
+    p.add_argument(
+        "--method",
+        choices=("refined", "paper"),
+        default="refined",
+        help="'refined' (default: noise-averaging least-squares fit after the paper's steps) "
+        "or 'paper' (Su et al. as published)",
+    )
+    p.add_argument(
+        "--span-axis",
+        choices=("x", "y", "z"),
+        default=None,
+        help="span axis of the nominal (checked against the estimated one)",
+    )
+    p.add_argument(
+        "--step-tolerance",
+        type=float,
+        default=0.05,
+        metavar="MM",
+        help="chordal tolerance of the STEP tessellation (mm, default 0.05)",
+    )
+    p.add_argument(
+        "--match-points",
+        type=int,
+        default=None,
+        metavar="N",
+        help="segmented scan points used by the non-rigid matching",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the random subsamples")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Read the inputs, reconstruct, write the mesh (and the report).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        ``nominal``, ``scan``, ``output``, ``report``, ``method``, ``span_axis``,
+        ``step_tolerance``, ``match_points``, ``seed``, ``quiet``.
+
+    Returns
+    -------
+    int
+        0 on success.
+    """
+    import dataclasses
+    from pathlib import Path
+
+    from blade_cam.errors import BladeCamInputError
+    from blade_cam.io import read_mesh, read_points, write_json, write_mesh
+    from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
+
+    out = Path(args.output)
+    if out.suffix.lower() not in (".ply", ".obj", ".stl"):
+        raise BladeCamInputError(
+            f"{out}: unknown output format {out.suffix!r} (expected .ply, .obj or .stl)"
+        )
+    if args.report is not None and Path(args.report).suffix.lower() != ".json":
+        raise BladeCamInputError(f"{args.report}: the report must be a .json file")
+    if not args.step_tolerance > 0:
+        raise BladeCamInputError(
+            f"--step-tolerance: expected a positive length in mm, got {args.step_tolerance}"
+        )
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            print(text, file=sys.stderr, flush=True)
+
+    say(f"reading {args.nominal}")
+    V, F = read_mesh(args.nominal, step_tolerance_mm=args.step_tolerance)
+    say(f"reading {args.scan}")
+    P = read_points(args.scan)
+    cfg = ReconstructionConfig(method=args.method, span_axis=args.span_axis, seed=args.seed)
+    if args.match_points is not None:
+        cfg = dataclasses.replace(cfg, match_points=args.match_points)
+
+    def progress(step: str, fraction: float) -> None:
+        say(f"[{100 * fraction:5.1f}%] {step.replace('_', ' ')}")
+
+    rec = reconstruct((V, F), P, cfg, progress=progress)
+    write_mesh(out, rec.vertices, rec.faces)
+    say(f"wrote {out} ({len(rec.vertices)} vertices, {len(rec.faces)} faces)")
+    if args.report is not None:
+        counts = {lab.name.lower(): int((rec.labels == int(lab)).sum()) for lab in ReconstructionLabel}
+        write_json(
+            args.report,
+            {
+                "nominal": str(args.nominal),
+                "scan": str(args.scan),
+                "output": str(out),
+                "nominal_to_scan": rec.nominal_to_scan,
+                "labels": counts,
+                "mean_confidence": float(rec.confidence.mean()),
+                "steps": rec.report,
+            },
+        )
+        say(f"wrote {args.report}")
+    return 0

@@ -1,0 +1,127 @@
+"""``blade-cam repair``: nominal model + scan of the welded blade in, verified G-code out."""
+
+from __future__ import annotations
+
+import argparse
+
+from blade_cam.cli.cmd_toolpaths import add_tool_arguments, tool_from_args
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``repair`` subcommand.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    from blade_cam.cam.repair import STRATEGIES
+
+    p = subparsers.add_parser(
+        "repair",
+        help="one shot: reconstruct, transfer, clip, check, simulate and post G-code",
+        description="Reconstruct the deformed blade from NOMINAL and SCAN, transfer the "
+        "nominal toolpaths onto it, clip them to the weld deposit, check for gouges, "
+        "simulate the cut and post the program. Writes deformed.ply, repair.cl, "
+        "repair.ngc, simulation.json and simulation.png to OUTDIR.",
+    )
+    p.add_argument("nominal", metavar="NOMINAL", help="nominal model (PLY, OBJ, STL, STEP)")
+    p.add_argument("scan", metavar="SCAN", help="scan points of the welded blade")
+    p.add_argument("-o", "--outdir", required=True, metavar="OUTDIR", help="output folder")
+    p.add_argument(
+        "--machine",
+        default="generic-5axis-ac-trt",
+        metavar="NAME|FILE.json",
+        help="built-in machine (generic-3axis, generic-4axis-a, generic-5axis-ac-trt) or a "
+        "machine JSON file (default generic-5axis-ac-trt)",
+    )
+    p.add_argument("--dialect", choices=("linuxcnc", "fanuc"), help="G-code dialect")
+    p.add_argument(
+        "--strategy",
+        action="append",
+        choices=STRATEGIES,
+        help="nominal strategy, repeatable (default: finishing and tip)",
+    )
+    p.add_argument("--scallop", type=float, metavar="MM", help="finishing scallop height")
+    p.add_argument(
+        "--toolpaths",
+        metavar="FILE",
+        help="nominal toolpaths to use instead of programming them (.npz from 'blade-cam "
+        "toolpaths', APT CLDATA, or 3-axis G-code, in the nominal frame)",
+    )
+    p.add_argument("--method", choices=("refined", "paper"), help="reconstruction method")
+    p.add_argument(
+        "--deformed",
+        metavar="DEFORMED",
+        help="use this deformed model (scan frame, nominal topology, e.g. deformed.ply of "
+        "'blade-cam reconstruct') instead of reconstructing it",
+    )
+    p.add_argument("--no-gouge-check", action="store_true", help="skip the gouge check")
+    p.add_argument("--no-rs274", action="store_true", help="skip the LinuxCNC rs274 check")
+    p.add_argument("--coolant", action="store_true", help="flood coolant on (M8)")
+    add_tool_arguments(p)
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the repair flow and print where the outputs are.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+        0 on success.
+    """
+    from blade_cam.cam.repair import DEFAULT_STRATEGIES, run_repair
+
+    config = None
+    if args.method:
+        from blade_cam.reconstruction.config import ReconstructionConfig
+
+        config = ReconstructionConfig(method=args.method)
+
+    def progress(step: str, fraction: float) -> None:
+        print(f"  [{fraction * 100:3.0f}%] {step}", flush=True)
+
+    result = run_repair(
+        args.nominal,
+        args.scan,
+        args.outdir,
+        machine=args.machine,
+        dialect=args.dialect,
+        tool=tool_from_args(args),
+        strategies=tuple(args.strategy) if args.strategy else DEFAULT_STRATEGIES,
+        scallop_mm=args.scallop,
+        toolpaths=args.toolpaths,
+        reconstruction_config=config,
+        deformed=args.deformed,
+        gouge_check=not args.no_gouge_check,
+        verify_rs274=not args.no_rs274,
+        coolant=args.coolant,
+        progress=progress,
+    )
+    rep = result.report
+    sim = rep["simulation"]
+    print(
+        f"repair program: {rep['program']['n_moves']} moves over {rep['deposit']['n_vertices']} "
+        f"deposit vertices (max deposit {rep['deposit']['max_excess_mm']:.2f} mm)"
+    )
+    print(
+        f"simulation: material left max {sim['max_remaining_mm']:.3f} mm, scallop "
+        f"{sim['scallop_mm']:.3f} mm, gouge {sim['gouge_mm']:.4f} mm"
+    )
+    r = rep["rs274"]
+    if r.get("checked"):
+        print(f"rs274: ok, {r['n_moves']} moves, largest tip error {r['max_tip_error_mm']:.2e} mm")
+    else:
+        print(f"rs274: not checked ({r.get('reason', 'disabled')})")
+    for key, path in result.files.items():
+        print(f"  {key}: {path}")
+    return 0

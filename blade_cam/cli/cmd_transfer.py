@@ -1,0 +1,97 @@
+"""``blade-cam transfer``: move saved nominal toolpaths onto a deformed model."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+_GCODE_SUFFIXES = (".ngc", ".nc", ".gcode", ".tap")
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add the ``transfer`` subcommand.
+
+    Parameters
+    ----------
+    subparsers : argparse._SubParsersAction
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
+    p = subparsers.add_parser(
+        "transfer",
+        help="transfer saved toolpaths onto a deformed model (CLDATA or G-code out)",
+        description="Evaluate toolpaths saved by 'blade-cam toolpaths' on a deformed model of "
+        "the same topology (e.g. deformed.ply from 'blade-cam reconstruct'). With --clip "
+        "and --scan, keep only the moves over the deposit and link them with leads and "
+        "retracts. The output is APT CLDATA (.cl) or, for .ngc, G-code for --machine.",
+    )
+    p.add_argument("paths", metavar="PATHS.npz", help="bound toolpaths (blade-cam toolpaths)")
+    p.add_argument("deformed", metavar="DEFORMED", help="deformed model, same topology")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.cl", help=".cl or .ngc")
+    p.add_argument("--scan", metavar="SCAN", help="scan points (deformed model's frame)")
+    p.add_argument("--clip", action="store_true", help="clip to the deposit seen in --scan")
+    p.add_argument(
+        "--machine",
+        default="generic-5axis-ac-trt",
+        metavar="NAME|FILE.json",
+        help="machine for G-code output (default generic-5axis-ac-trt)",
+    )
+    p.add_argument("--dialect", choices=("linuxcnc", "fanuc"), help="G-code dialect")
+    p.set_defaults(run=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Transfer, optionally clip, and write the program.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Returns
+    -------
+    int
+        0 on success.
+    """
+    from blade_cam.cam.program import ClProgram
+    from blade_cam.cam.toolpath import load_toolpath
+    from blade_cam.cam.transfer import transfer
+    from blade_cam.errors import BladeCamInputError
+    from blade_cam.io import read_mesh, read_points, write_text_atomic
+
+    if args.clip and not args.scan:
+        raise BladeCamInputError("--clip: needs --scan SCAN (the deposit is found in the scan)")
+    path = load_toolpath(args.paths)
+    V, F = read_mesh(args.deformed)
+    geo = transfer(path, V, F)
+    if args.clip:
+        from blade_cam.cam.clipping import clip_to_region, deposit_mask
+
+        P = read_points(args.scan)
+        mask = deposit_mask(P, V, F)
+        program = clip_to_region(geo, path, mask, V, F, path.tool)
+        if len(program) == 0:
+            raise BladeCamInputError(
+                f"{args.scan}: no toolpath point over the deposit ({int(mask.sum())} deposit "
+                "vertices): nothing to write"
+            )
+    else:
+        program = ClProgram(
+            geo.tip, geo.axis, path.motion, path.feed_mm_per_min, path.tool, name=path.name
+        )
+    out = Path(args.output)
+    if out.suffix.lower() in _GCODE_SUFFIXES:
+        from blade_cam.cam.machines import default_setup, get_machine
+        from blade_cam.cam.posts.gcode import post_gcode
+
+        machine = get_machine(args.machine, dialect=args.dialect)
+        setup = default_setup(machine, V, F)
+        write_text_atomic(out, post_gcode(program, machine, setup=setup))
+    else:
+        from blade_cam.cam.posts.cldata import write_cldata
+
+        write_text_atomic(out, write_cldata(program))
+    print(f"wrote {len(program)} moves to {out}")
+    return 0

@@ -1,0 +1,252 @@
+"""Elementary quantities of a triangle mesh: normals, areas, edges, adjacency, orientation.
+
+All functions are pure and vectorised; a mesh is a pair ``(V, F)`` of ``(n, 3) float64``
+vertices and ``(m, 3) int64`` faces.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.tolerances import GEOMETRY
+
+
+def _faces(F: np.ndarray, *, name: str = "faces") -> np.ndarray:
+    F = np.asarray(F)
+    if F.ndim != 2 or F.shape[1] != 3:
+        raise BladeCamInputError(f"{name}: expected (m, 3) triangle indices, got {F.shape}")
+    if F.size and not np.issubdtype(F.dtype, np.integer):
+        raise BladeCamInputError(f"{name}: expected integer indices, got {F.dtype}")
+    return F.astype(np.int64, copy=False)
+
+
+def _mesh(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    V = np.asarray(V, dtype=np.float64)
+    if V.ndim != 2 or V.shape[1] != 3:
+        raise BladeCamInputError(f"vertices: expected (n, 3) coordinates, got {V.shape}")
+    F = _faces(F)
+    if F.size and (F.min() < 0 or F.max() >= len(V)):
+        raise BladeCamInputError(
+            f"faces: indices must lie in [0, {len(V)}), got [{F.min()}, {F.max()}]"
+        )
+    return V, F
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    """Rows of ``v`` scaled to unit length; zero rows stay zero."""
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    out = np.zeros_like(v)
+    np.divide(v, norm, out=out, where=norm > GEOMETRY.degenerate_length_mm**2)
+    return out
+
+
+def face_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Unit normal of every triangle, by the right-hand rule on its vertex order.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices.
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (m, 3) float
+        Unit normals; a degenerate triangle gets the zero vector.
+    """
+    V, F = _mesh(V, F)
+    tri = V[F]
+    return _unit(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]))
+
+
+def face_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area of every triangle.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices.
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (m,) float
+        Areas in mm².
+    """
+    V, F = _mesh(V, F)
+    tri = V[F]
+    return 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+
+
+def vertex_normals(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Area-weighted unit vertex normals.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices.
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (n, 3) float
+        Unit normals; a vertex in no (non-degenerate) triangle gets the zero vector.
+    """
+    V, F = _mesh(V, F)
+    tri = V[F]
+    # The un-normalised cross product is the normal times twice the area.
+    weighted = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    acc = np.zeros_like(V)
+    for corner in range(3):
+        np.add.at(acc, F[:, corner], weighted)
+    return _unit(acc)
+
+
+def edges(F: np.ndarray) -> np.ndarray:
+    """Unique undirected edges.
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (e, 2) int64
+        Edges ``(i, j)`` with ``i < j``, sorted lexicographically.
+    """
+    F = _faces(F)
+    directed = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    return np.unique(np.sort(directed, axis=1), axis=0)
+
+
+def vertex_adjacency(F: np.ndarray, n: int) -> sp.csr_matrix:
+    """Symmetric 0/1 vertex adjacency matrix.
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles.
+    n : int
+        Number of vertices.
+
+    Returns
+    -------
+    (n, n) scipy.sparse.csr_matrix of float64
+        ``A[i, j] = 1`` when ``i`` and ``j`` share an edge.
+    """
+    E = edges(F)
+    if E.size and E.max() >= n:
+        raise BladeCamInputError(f"n: faces refer to vertex {E.max()} but n is {n}")
+    ones = np.ones(2 * len(E))
+    rows = np.concatenate([E[:, 0], E[:, 1]])
+    cols = np.concatenate([E[:, 1], E[:, 0]])
+    return sp.csr_matrix((ones, (rows, cols)), shape=(n, n))
+
+
+def _edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unique undirected edges and how many triangles use each."""
+    F = _faces(F)
+    directed = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    unique, counts = np.unique(directed, axis=0, return_counts=True)
+    return unique, counts
+
+
+def boundary_edges(F: np.ndarray) -> np.ndarray:
+    """Edges used by exactly one triangle.
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (b, 2) int64
+        Boundary edges ``(i, j)`` with ``i < j``.
+    """
+    unique, counts = _edge_face_counts(F)
+    return unique[counts == 1]
+
+
+def is_closed(F: np.ndarray) -> bool:
+    """Whether every edge is shared by exactly two triangles (a closed 2-manifold).
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    bool
+    """
+    _, counts = _edge_face_counts(F)
+    return bool(len(counts) > 0 and np.all(counts == 2))
+
+
+def is_consistently_oriented(F: np.ndarray) -> bool:
+    """Whether neighbouring triangles traverse their shared edges in opposite directions.
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    bool
+        False when a directed edge occurs twice (two neighbours disagree, or the edge is
+        non-manifold).
+    """
+    F = _faces(F)
+    directed = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    _, counts = np.unique(directed, axis=0, return_counts=True)
+    return bool(np.all(counts == 1))
+
+
+def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
+    """Signed enclosed volume; positive for a closed mesh with outward normals.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices.
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    float
+        Volume in mm³ (divergence theorem, centred on the vertex mean for accuracy).
+    """
+    V, F = _mesh(V, F)
+    if len(V) == 0:
+        return 0.0
+    tri = V[F] - V.mean(axis=0)
+    return float(np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) / 6.0)
+
+
+def mesh_components(F: np.ndarray, n: int) -> np.ndarray:
+    """Connected component of every vertex (through shared edges).
+
+    Parameters
+    ----------
+    F : (m, 3) int
+        Triangles.
+    n : int
+        Number of vertices; a vertex in no triangle is its own component.
+
+    Returns
+    -------
+    (n,) int64
+        Component index per vertex, numbered from 0 in order of first vertex.
+    """
+    _, labels = connected_components(vertex_adjacency(F, n), directed=False)
+    return labels.astype(np.int64)

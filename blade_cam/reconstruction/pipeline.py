@@ -1,0 +1,532 @@
+"""The deformed-blade reconstruction pipeline (Su et al. 2020, Fig. 2), end to end.
+
+``reconstruct((V, F), P)`` returns the nominal mesh deformed onto the scan of the deposited
+blade, with exactly the nominal's faces, in the scan frame:
+
+1. validate the inputs;
+2. segment the nominal (SF, PF, LE, TE, tip, platform; Sec. 3.2);
+3. coarse alignment and rigid ICP seeded at the root (Sec. 3.3.1);
+4. segment the scan (undamaged SF/PF points; Sec. 3.2, Algorithm 1);
+5. subsample and match the segmented scan onto the nominal with local rigidity (3.3.2-3);
+6. separation (Eq. 8-9) and stitching (Eq. 10);
+7. ``method="refined"`` only: the noise-averaging least-squares refinement;
+8. a final residual check, and the transform back to the scan frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.mesh_ops import face_areas, vertex_adjacency
+from blade_cam.geometry.rigid import apply_transform, invert_transform
+from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.reconstruction.config import METHODS, ReconstructionConfig, ReconstructionLabel
+from blade_cam.reconstruction.refinement import refine
+from blade_cam.reconstruction.separation import separate, triangulate_flanks
+from blade_cam.reconstruction.stitching import extrapolate_field, stitch
+from blade_cam.regions import Region
+from blade_cam.registration.arap import MatchConfig, match_with_rigidity
+from blade_cam.registration.coarse import coarse_align
+from blade_cam.registration.nonrigid_icp import knn_edges, subsample_points
+from blade_cam.registration.rigid_icp import rigid_icp
+from blade_cam.segmentation.nominal_regions import segment_nominal
+from blade_cam.segmentation.scan_segmentation import segment_scan
+from blade_cam.tolerances import RECONSTRUCTION
+
+Progress = Callable[[str, float], None]
+
+#: Pipeline steps in order (names used in ``report`` and passed to ``progress``).
+STEPS = (
+    "validate",
+    "segment_nominal",
+    "rigid_alignment",
+    "segment_scan",
+    "matching",
+    "separation",
+    "stitching",
+    "refinement",
+    "residual_check",
+)
+
+
+@dataclass(frozen=True)
+class Reconstruction:
+    """Result of :func:`reconstruct`.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float
+        Reconstructed (deformed) blade vertices in the **scan** frame; vertex ``i`` is
+        nominal vertex ``i``.
+    faces : (m, 3) int
+        Exactly the nominal's faces.
+    labels : (n,) int8
+        :class:`~blade_cam.reconstruction.config.ReconstructionLabel` per vertex.
+    confidence : (n,) float
+        In [0, 1]: 1 where scan points support the vertex, decaying with the distance to the
+        nearest used scan point (rebuilt tip, edges).
+    nominal_to_scan : (4, 4) float
+        Rigid transform from the nominal frame to the scan frame.
+    report : dict
+        Per step: ``seconds`` and step details (iterations, energies, residuals).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    labels: np.ndarray
+    confidence: np.ndarray
+    nominal_to_scan: np.ndarray
+    report: dict
+
+
+class _Steps:
+    """Times each step, fills the report and calls ``progress``."""
+
+    def __init__(self, progress: Progress | None, report: dict, steps: tuple[str, ...]):
+        self.progress = progress
+        self.report = report
+        self.steps = steps
+        self.t0 = time.perf_counter()
+
+    def run(self, name: str, fn, *args, **kwargs):
+        i = self.steps.index(name)
+        if self.progress is not None:
+            self.progress(name, i / len(self.steps))
+        t = time.perf_counter()
+        out, details = fn(*args, **kwargs)
+        entry = {"seconds": round(time.perf_counter() - t, 4)}
+        entry.update(details)
+        self.report[name] = entry
+        if self.progress is not None and i == len(self.steps) - 1:
+            self.progress("done", 1.0)
+        return out
+
+
+def _check_config(cfg: ReconstructionConfig) -> None:
+    if not isinstance(cfg, ReconstructionConfig):
+        raise BladeCamInputError(
+            f"config: expected a ReconstructionConfig, got {type(cfg).__name__}"
+        )
+    if cfg.method not in METHODS:
+        raise BladeCamInputError(
+            f"config.method: expected one of {', '.join(METHODS)}, got {cfg.method!r}"
+        )
+    if cfg.span_axis not in (None, "x", "y", "z"):
+        raise BladeCamInputError(
+            f"config.span_axis: expected 'x', 'y', 'z' or None, got {cfg.span_axis!r}"
+        )
+    for name in ("match_points", "refine_points"):
+        if getattr(cfg, name) < 100:
+            raise BladeCamInputError(f"config.{name}: expected >= 100, got {getattr(cfg, name)}")
+    if cfg.stitch_iterations < 0:
+        raise BladeCamInputError(
+            f"config.stitch_iterations: expected >= 0, got {cfg.stitch_iterations}"
+        )
+    if not 0.0 < cfg.root_fraction <= 1.0:
+        raise BladeCamInputError(
+            f"config.root_fraction: expected in (0, 1], got {cfg.root_fraction}"
+        )
+
+
+def _validate(nominal, scan) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], dict]:
+    try:
+        Vin, Fin = nominal
+    except (TypeError, ValueError):
+        raise BladeCamInputError("nominal: expected a (vertices, faces) pair") from None
+    V, F = as_mesh(Vin, Fin, name="nominal")
+    area = face_areas(V, F)
+    diag = float(np.linalg.norm(np.ptp(V, axis=0)))
+    if diag <= 0 or float(area.sum()) <= 1e-12 * diag**2:
+        raise BladeCamInputError("nominal: degenerate mesh (zero surface area), not a surface")
+    P = as_points(scan, name="scan", min_count=RECONSTRUCTION.min_scan_points)
+    c = P - P.mean(axis=0)
+    s = np.linalg.svd(c[:: max(1, len(c) // 20000)], compute_uv=False)
+    if s[0] <= 0 or s[1] <= 1e-6 * s[0]:
+        raise BladeCamInputError("scan: all points lie on a line (or one point); not a surface")
+    return (V, F, P), {"vertices": len(V), "faces": len(F), "scan_points": len(P)}
+
+
+def _segment_nominal(V, F, span_axis):
+    frame = None
+    if span_axis is not None:
+        frame = _frame_with_span_axis(V, F, span_axis)
+    seg = segment_nominal(V, F, frame=frame)
+    labels = np.asarray(seg.labels, dtype=np.int8)
+    counts = {r.name: int(np.sum(labels == int(r))) for r in Region}
+    flank = np.isin(labels, [int(Region.SUCTION), int(Region.PRESSURE)])
+    if flank.sum() < 10:
+        raise BladeCamInputError("nominal: no suction/pressure face found by segmentation")
+    return (labels, seg.frame), {"regions": counts}
+
+
+def _frame_with_span_axis(V, F, span_axis: str):
+    """Blade frame estimated from the mesh, checked against a given span axis."""
+    from blade_cam.geometry.blade_frame import estimate_blade_frame
+
+    frame = estimate_blade_frame(V, F)
+    want = np.eye(3)["xyz".index(span_axis)]
+    got = np.asarray(frame.span_axis, dtype=np.float64)
+    if abs(float(got @ want)) < 0.9:
+        raise BladeCamInputError(
+            f"span_axis: the nominal's span axis is estimated along "
+            f"({got[0]:.2f}, {got[1]:.2f}, {got[2]:.2f}), not {span_axis}; check the nominal"
+        )
+    return frame
+
+
+def _span_coordinate(V, labels, frame) -> tuple[np.ndarray, float, float]:
+    """Unit span axis pointing root → tip, root coordinate and span length."""
+    axis = np.asarray(frame.span_axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    s = V @ axis
+    airfoil = np.isin(
+        labels,
+        [int(Region.SUCTION), int(Region.PRESSURE), int(Region.LEADING_EDGE),
+         int(Region.TRAILING_EDGE)],
+    )
+    plat = labels == int(Region.PLATFORM)
+    tip = labels == int(Region.TIP)
+    sa = s[airfoil] if airfoil.any() else s
+    if plat.any():
+        sign = 1.0 if np.median(sa) >= np.median(s[plat]) else -1.0
+    elif tip.any():
+        sign = 1.0 if np.median(s[tip]) >= np.median(sa) else -1.0
+    else:
+        sign = 1.0
+    axis = sign * axis
+    s = sign * s
+    sa = s[airfoil] if airfoil.any() else s
+    return axis, float(sa.min()), float(np.ptp(sa))
+
+
+def _rigid(V, F, P, labels, frame, cfg: ReconstructionConfig, query: MeshQuery):
+    coarse = coarse_align(P, V, F, query=query, seed=cfg.seed)
+    axis, s_root, span = _span_coordinate(V, labels, frame)
+    limit = s_root + cfg.root_fraction * span
+
+    def root_mask(points_nominal: np.ndarray) -> np.ndarray:
+        return points_nominal @ axis <= limit
+
+    rig = rigid_icp(P, query, init=coarse.transform, root_mask=root_mask)
+    T = rig.transform
+    Pn = apply_transform(T, P)
+    sample = Pn[subsample_points(Pn, min(len(Pn), 20000), seed=cfg.seed)]
+    d = query.closest(sample).distance
+    frac = float(np.mean(d <= RECONSTRUCTION.overlap_distance_mm))
+    if frac < RECONSTRUCTION.min_overlap_fraction:
+        raise RegistrationError(
+            f"scan and nominal do not overlap: only {100 * frac:.0f}% of the scan points lie "
+            f"within {RECONSTRUCTION.overlap_distance_mm} mm of the aligned nominal (expected "
+            f">= {100 * RECONSTRUCTION.min_overlap_fraction:.0f}%); is it a scan of this blade?"
+        )
+    details = {
+        "coarse_score_mm": coarse.score_mm,
+        "coarse_scale_ratio": coarse.scale_ratio,
+        "icp_rmse_mm": rig.rmse_mm,
+        "icp_iterations": rig.iterations,
+        "icp_converged": rig.converged,
+        "overlap_fraction": frac,
+        "median_distance_mm": float(np.median(d)),
+    }
+    return (T, Pn), details
+
+
+def _segment_scan(Pn, V, F, labels):
+    seg = segment_scan(Pn, nominal=(V, F, labels))
+    keep = np.asarray(seg.keep, dtype=bool)
+    if keep.sum() < RECONSTRUCTION.min_scan_points:
+        raise RegistrationError(
+            f"scan segmentation kept only {int(keep.sum())} suction/pressure-face points "
+            f"(expected >= {RECONSTRUCTION.min_scan_points})"
+        )
+    details = {
+        "kept_points": int(keep.sum()),
+        "kept_fraction": float(keep.mean()),
+        "curvature_threshold_per_mm": float(seg.curvature_threshold_per_mm),
+        "smoothness_threshold_per_mm2": float(seg.smoothness_threshold_per_mm2),
+    }
+    return (keep, seg.normals, np.asarray(seg.inlier, dtype=bool)), details
+
+
+def _match(Pn, keep, normals, query, cfg: ReconstructionConfig):
+    kept = np.flatnonzero(keep)
+    idx = kept[subsample_points(Pn[kept], cfg.match_points, seed=cfg.seed)]
+    template = Pn[idx]
+    edges = knn_edges(template, k=8)
+    nrm = np.asarray(normals)[idx]
+    nrm = None if not np.isfinite(nrm).all() else nrm
+    mcfg = MatchConfig() if cfg.arap_matching else MatchConfig(max_iterations=1)
+    if cfg.arap_matching:
+        res = match_with_rigidity(template, edges, query, normals=nrm, config=mcfg)
+        matched = res.points
+        details = {
+            "points": len(idx),
+            "rounds": res.iterations,
+            "converged": res.converged,
+            "distance_history_mm": list(res.distance_history_mm),
+            "rigidity_history": list(res.rigidity_history),
+            "nonrigid_iterations": res.first_projection.iterations,
+        }
+    else:
+        from blade_cam.registration.nonrigid_icp import nonrigid_icp
+
+        res = nonrigid_icp(template, edges, query, normals=nrm)
+        matched = res.points
+        details = {
+            "points": len(idx),
+            "nonrigid_iterations": res.iterations,
+            "residual_mm": res.residual_mm,
+        }
+    return (idx, matched), details
+
+
+def _separate_and_stitch_inputs(V, F, labels, frame, matched, original, query, cfg):
+    q = query.closest(matched)
+    corner = np.argmax(q.barycentric, axis=1)
+    flank = labels[F[q.face, corner]]
+    axis = np.asarray(frame.span_axis, dtype=np.float64)
+    tri = triangulate_flanks(
+        matched,
+        flank,
+        origin=np.asarray(frame.origin, dtype=np.float64),
+        span_axis=axis / np.linalg.norm(axis),
+        chord_axis=np.asarray(frame.chord_axis, dtype=np.float64),
+        thickness_axis=np.asarray(frame.thickness_axis, dtype=np.float64),
+    )
+    sep = separate(V, F, labels, matched, original, tri, config=cfg.separation)
+    if sep.undamaged.sum() < 3:
+        raise RegistrationError(
+            "separation found no undamaged nominal vertex under the matched scan; the "
+            "matching failed"
+        )
+    details = {
+        "triangles": len(tri),
+        "undamaged_vertices": int(sep.undamaged.sum()),
+        "boundary_vertices": int(sep.boundary.sum()),
+    }
+    return sep, details
+
+
+def _stitch(V, F, sep, cfg):
+    idx = np.flatnonzero(sep.undamaged)
+    res = stitch(V, F, idx, sep.targets[idx], iterations=cfg.stitch_iterations)
+    details = {
+        "iterations": len(res.energy_history) - 1,
+        "energy_history": [float(e) for e in res.energy_history],
+    }
+    return res, details
+
+
+def deposit_mask(points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: float) -> np.ndarray:
+    """Scan points on or next to the weld deposit (material outside the model).
+
+    Points more than ``max(0.1 mm, 5 noise)`` outside the model that have many such
+    neighbours (a deposit is a large connected excess, outliers are isolated) are the
+    deposit core; every point within 1.5 mm of the core is excluded, which also removes
+    the blend zone where the deposit thins out to nothing.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    signed_distance : (k,) float
+        Signed distance to the current model (positive outside).
+    noise_mm : float
+        Scan noise estimate.
+
+    Returns
+    -------
+    (k,) bool
+    """
+    out = np.zeros(len(points), dtype=bool)
+    outward = np.flatnonzero(signed_distance > max(0.1, 5.0 * noise_mm))
+    if len(outward) < 10:
+        return out
+    tree = cKDTree(points[outward])
+    counts = np.asarray(tree.query_ball_point(points[outward], r=1.0, return_length=True))
+    core = outward[counts >= 10]
+    if len(core) == 0:
+        return out
+    d, _ = cKDTree(points[core]).query(points, distance_upper_bound=1.5)
+    return np.isfinite(d)
+
+
+def _refine(V, F, X, Pn, keep, inlier, frame, cfg):
+    # All inlier points (edges and platform too), except the deposit and its blend zone.
+    noise = local_noise_mm(Pn[keep], seed=cfg.seed)
+    cand = np.flatnonzero(inlier)
+    cand = cand[subsample_points(Pn[cand], cfg.refine_points, seed=cfg.seed + 1)]
+    sd = MeshQuery(X, F).closest(Pn[cand], signed=True).distance
+    dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
+    idx = cand[~dep]
+    start = V if cfg.refine_from == "nominal" else X
+    axis = np.asarray(frame.span_axis, dtype=np.float64)
+    res = refine(V, F, start, Pn[idx], span_axis=axis, config=cfg.refinement)
+    # Vertices with scan support (eroded: the rim next to the deposit is unreliable); the
+    # others (damaged tip) continue the fitted deformation field smoothly.
+    used_pts = Pn[idx][res.used_points]
+    tree = cKDTree(used_pts)
+    spacing = float(np.median(tree.query(used_pts[:: max(1, len(used_pts) // 5000)], k=2)[0][:, 1]))
+    supported = tree.query(res.vertices, distance_upper_bound=3.0 * spacing)[0] < np.inf
+    adj = vertex_adjacency(F, len(V))
+    for _ in range(cfg.support_erosion):
+        supported &= np.asarray(adj @ (~supported).astype(np.float64)).ravel() == 0
+    Xr = res.vertices
+    if (~supported).any() and supported.sum() >= 3:
+        Xr = extrapolate_field(
+            V, F, supported, res.vertices[supported], band_mm=cfg.band_mm
+        )
+    details = {
+        "points": len(idx),
+        "deposit_points_excluded": int(dep.sum()),
+        "iterations": cfg.refinement.iterations,
+        "residual_history_mm": [float(r) for r in res.residual_history],
+        "used_points": int(res.used_points.sum()),
+        "scanner_offset_mm": res.offset_mm,
+        "supported_vertices": int(supported.sum()),
+        "extrapolated_vertices": int((~supported).sum()),
+    }
+    return (Xr, used_pts, supported), details
+
+
+def local_noise_mm(points: np.ndarray, *, samples: int = 2000, k: int = 24, seed: int = 0) -> float:
+    """Scan noise estimated from local plane fits (median RMS off-plane distance).
+
+    Parameters
+    ----------
+    points : (p, 3) float
+        Scan points of smooth surfaces.
+    samples : int
+        Points at which a plane is fitted to the ``k`` nearest neighbours.
+    k : int
+        Neighbours per fit.
+    seed : int
+
+    Returns
+    -------
+    float
+        Noise standard deviation along the normal (mm).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    if len(P) <= k:
+        return 0.0
+    rng = np.random.default_rng(seed)
+    at = P[rng.choice(len(P), size=min(samples, len(P)), replace=False)]
+    _, nb = cKDTree(P).query(at, k=k)
+    X = P[nb] - P[nb].mean(axis=1, keepdims=True)
+    lam = np.linalg.eigvalsh(np.einsum("kni,knj->kij", X, X) / k)[:, 0]
+    return float(np.sqrt(np.median(np.maximum(lam, 0.0)) * k / (k - 3)))
+
+
+def _residual_check(X, F, support, cfg):
+    noise = local_noise_mm(support, seed=cfg.seed)
+    sample = support[subsample_points(support, min(len(support), 30000), seed=cfg.seed)]
+    d = MeshQuery(X, F).closest(sample).distance
+    median = float(np.median(d))
+    limit = cfg.residual_noise_factor * noise + RECONSTRUCTION.residual_floor_mm
+    details = {
+        "noise_estimate_mm": noise,
+        "median_distance_mm": median,
+        "p95_distance_mm": float(np.percentile(d, 95)),
+        "limit_mm": limit,
+    }
+    if cfg.residual_check and median > limit:
+        raise RegistrationError(
+            f"the reconstruction does not fit the scan: median distance of the kept scan "
+            f"points {median:.3f} mm exceeds {limit:.3f} mm ({cfg.residual_noise_factor}x the "
+            f"estimated noise {noise:.3f} mm + {RECONSTRUCTION.residual_floor_mm} mm)"
+        )
+    return None, details
+
+
+def _labels_and_confidence(X, labels, undamaged, support):
+    out = np.full(len(X), int(ReconstructionLabel.REBUILT), dtype=np.int8)
+    edge = np.isin(labels, [int(Region.LEADING_EDGE), int(Region.TRAILING_EDGE)])
+    flank = np.isin(labels, [int(Region.SUCTION), int(Region.PRESSURE)])
+    out[edge & undamaged] = int(ReconstructionLabel.EDGE)
+    out[flank & undamaged] = int(ReconstructionLabel.UNDAMAGED)
+    out[labels == int(Region.PLATFORM)] = int(ReconstructionLabel.PLATFORM)
+    tree = cKDTree(support)
+    d, _ = tree.query(X)
+    spacing = float(np.median(tree.query(support[: min(len(support), 5000)], k=2)[0][:, 1]))
+    scale = max(20.0 * spacing, 1e-6)
+    conf = np.exp(-np.maximum(d - 2.0 * spacing, 0.0) / scale)
+    conf[undamaged] = 1.0
+    return out, np.clip(conf, 0.0, 1.0)
+
+
+def reconstruct(
+    nominal: tuple[np.ndarray, np.ndarray],
+    scan: np.ndarray,
+    config: ReconstructionConfig | None = None,
+    *,
+    progress: Progress | None = None,
+) -> Reconstruction:
+    """Reconstruct the deformed blade from its nominal mesh and a scan (Su et al. 2020).
+
+    Parameters
+    ----------
+    nominal : tuple of ((n, 3) float, (m, 3) int)
+        Nominal (CAD) mesh in its own frame, mm.
+    scan : (k, 3) float
+        Scan points of the deposited blade (any rigid pose), mm.
+    config : ReconstructionConfig, optional
+        Options (``method="refined"`` by default; ``"paper"`` is Su et al. as published).
+    progress : callable, optional
+        ``progress(step_name, fraction)`` called before each step and with ``"done"``.
+
+    Returns
+    -------
+    Reconstruction
+        Vertices in the scan frame, the nominal's faces, labels, confidence and a report.
+
+    Raises
+    ------
+    BladeCamInputError
+        Bad nominal (no faces, degenerate) or scan (too few points, NaN, on a line), bad
+        config.
+    RegistrationError
+        Scan in other units (e.g. inches), scan and nominal that do not overlap, failed
+        matching, or a result that does not fit the scan.
+    """
+    cfg = ReconstructionConfig() if config is None else config
+    _check_config(cfg)
+    report: dict = {"method": cfg.method}
+    steps = STEPS if cfg.method == "refined" else tuple(s for s in STEPS if s != "refinement")
+    run = _Steps(progress, report, steps)
+    t_start = time.perf_counter()
+    V, F, P = run.run("validate", _validate, nominal, scan)
+    labels, frame = run.run("segment_nominal", _segment_nominal, V, F, cfg.span_axis)
+    query = MeshQuery(V, F)
+    T, Pn = run.run("rigid_alignment", _rigid, V, F, P, labels, frame, cfg, query)
+    keep, normals, inlier = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
+    idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
+    sep = run.run(
+        "separation", _separate_and_stitch_inputs, V, F, labels, frame, matched, Pn[idx],
+        query, cfg,
+    )
+    st = run.run("stitching", _stitch, V, F, sep, cfg)
+    X = st.vertices
+    support = Pn[idx]
+    undamaged = sep.undamaged
+    if cfg.method == "refined":
+        X, support, undamaged = run.run("refinement", _refine, V, F, X, Pn, keep, inlier, frame, cfg)
+    run.run("residual_check", _residual_check, X, F, support, cfg)
+    out_labels, confidence = _labels_and_confidence(X, labels, undamaged, support)
+    nominal_to_scan = invert_transform(T)
+    report["total_seconds"] = round(time.perf_counter() - t_start, 4)
+    vertices = apply_transform(nominal_to_scan, X)
+    return Reconstruction(
+        vertices=vertices,
+        faces=F.copy(),
+        labels=out_labels,
+        confidence=confidence,
+        nominal_to_scan=nominal_to_scan,
+        report=report,
+    )

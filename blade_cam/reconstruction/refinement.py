@@ -1,0 +1,315 @@
+"""Refinement: a least-squares fit of the whole nominal mesh to the scan (noise averaging).
+
+The paper's Eq. 9 pins each undamaged vertex to a blend of three raw scan points, so the
+reconstruction error can never fall below the scan noise. This step instead solves, for the
+deformed vertices ``X`` of the nominal mesh (``V`` the nominal),
+
+    min_{X, delta}  sum_j w_j (n_j . (B_j X - p_j) + delta)^2          point-to-plane data
+                  + lam * sum_ij w_ij ||(x_i - x_j) - R_ij (v_i - v_j)||^2   ARAP to nominal
+                  + mu * sum_i (s . (x_i - v_i))^2                   no span-wise sliding
+
+where ``B_j`` holds the barycentric weights of scan point ``p_j`` in its closest triangle of
+the current ``X``, ``n_j`` that triangle's normal, ``w_j`` a trimmed robust weight and
+``delta`` one global scanner offset along the normal (a biased noise mean pushes both flanks
+outwards; fitted as an offset it is not taken for extra thickness). Every vertex averages the
+many scan points around it, so zero-mean noise averages out, and the unsupported (damaged)
+tip follows the ARAP continuation of the fitted surface. Closest points are refreshed a few
+times (one factorisation of the ``3n x 3n`` SPD matrix each, registration's ``factor_spd``);
+the ARAP local/global iterations in between reuse the factorisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles
+from blade_cam.geometry.mesh_ops import face_normals
+from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.registration.arap import ArapSolver
+from blade_cam.registration.nonrigid_icp import factor_spd
+
+
+@dataclass(frozen=True)
+class RefinementConfig:
+    """Options of :func:`refine`.
+
+    Attributes
+    ----------
+    iterations : int
+        Outer iterations: closest points, trimming, one factorisation each.
+    inner_iterations : int
+        ARAP local/global iterations per outer iteration (same factorisation).
+    smoothness : float
+        ARAP weight relative to the mean number of scan points per vertex.
+    span_weight : float
+        Weight (relative to the mean number of points per vertex) of the prior against
+        span-wise displacement. The flanks are nearly developable along the span, so the
+        scan hardly fixes span-wise sliding; blade sections deform in their own plane
+        (untwist, bending, camber), so sliding is held near zero. 0 disables it.
+    trim_sigma : float
+        Points whose residual exceeds this many robust standard deviations get weight 0.
+    min_trim_mm : float
+        Floor of the trimming distance (mm).
+    max_distance_mm : float
+        Points farther than this from the current surface are ignored (mm).
+    estimate_offset : bool
+        Fit one global scanner offset along the surface normal (a biased noise mean, e.g.
+        Su et al.'s 0.02 mm) together with the vertices, so that it is not taken for a
+        change of thickness.
+    """
+
+    iterations: int = 4
+    inner_iterations: int = 8
+    smoothness: float = 0.2
+    span_weight: float = 0.5
+    trim_sigma: float = 3.0
+    min_trim_mm: float = 0.02
+    max_distance_mm: float = 0.5
+    estimate_offset: bool = True
+
+
+@dataclass(frozen=True)
+class RefinementResult:
+    """Result of :func:`refine`.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float
+        Refined vertices (same topology as the input).
+    residual_history : (k,) float
+        Median absolute point-to-plane residual of the used points before each iteration
+        and at the end (mm).
+    used_points : (p,) bool
+        Scan points used in the last iteration.
+    residuals : (p,) float
+        Signed point-to-plane residual of every scan point to the final surface (mm).
+    offset_mm : float
+        Estimated scanner offset along the outward normal (0 if not estimated).
+    support : (n,) int
+        Used scan points whose closest triangle touches each vertex.
+    """
+
+    vertices: np.ndarray
+    residual_history: np.ndarray
+    used_points: np.ndarray
+    residuals: np.ndarray
+    offset_mm: float = 0.0
+    support: np.ndarray | None = None
+
+
+def face_neighbourhoods(F: np.ndarray, n: int, *, width: int = 24) -> np.ndarray:
+    """Faces sharing a vertex with each face (padded with the face itself).
+
+    Parameters
+    ----------
+    F : (m, 3) int
+    n : int
+        Number of vertices.
+    width : int
+        Columns kept per face.
+
+    Returns
+    -------
+    (m, w) int64
+        Candidate faces for a local closest-point update; column 0 is the face itself.
+    """
+    m = len(F)
+    inc = sp.csr_matrix(
+        (np.ones(3 * m), (F.ravel(), np.repeat(np.arange(m), 3))), shape=(n, m)
+    )
+    A = (inc.T @ inc).tocsr()
+    A.setdiag(0)
+    A.eliminate_zeros()
+    counts = np.diff(A.indptr)
+    w = int(min(width, counts.max() + 1 if m else 1))
+    out = np.repeat(np.arange(m, dtype=np.int64)[:, None], w, axis=1)
+    row = np.repeat(np.arange(m), counts)
+    pos = np.arange(len(A.indices)) - np.repeat(A.indptr[:-1], counts) + 1
+    keep = pos < w
+    out[row[keep], pos[keep]] = A.indices[keep]
+    return out
+
+
+def _local_closest(
+    X: np.ndarray, F: np.ndarray, P: np.ndarray, face: np.ndarray, nbhd: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Closest point among the faces around each point's previous face."""
+    k, w = len(P), nbhd.shape[1]
+    out_face = np.empty(k, dtype=np.int64)
+    out_bary = np.empty((k, 3))
+    out_pts = np.empty((k, 3))
+    chunk = max(1, 1_000_000 // w)
+    for s in range(0, k, chunk):
+        sl = slice(s, min(k, s + chunk))
+        cand = nbhd[face[sl]].ravel()
+        pp = np.repeat(P[sl], w, axis=0)
+        tri = X[F[cand]]
+        pts, bary = closest_point_on_triangles(pp, tri[:, 0], tri[:, 1], tri[:, 2])
+        d2 = np.sum((pp - pts) ** 2, axis=1).reshape(-1, w)
+        j = np.argmin(d2, axis=1)
+        rows = np.arange(d2.shape[0])
+        out_face[sl] = cand.reshape(-1, w)[rows, j]
+        out_bary[sl] = bary.reshape(-1, w, 3)[rows, j]
+        out_pts[sl] = pts.reshape(-1, w, 3)[rows, j]
+    dist = np.linalg.norm(P - out_pts, axis=1)
+    return out_pts, dist, out_face, out_bary
+
+
+def refine(
+    rest_V: np.ndarray,
+    F: np.ndarray,
+    initial_V: np.ndarray,
+    points: np.ndarray,
+    *,
+    span_axis: np.ndarray | None = None,
+    config: RefinementConfig | None = None,
+    point_weights: np.ndarray | None = None,
+) -> RefinementResult:
+    """Fit the nominal mesh to scan points by point-to-plane least squares with ARAP.
+
+    Parameters
+    ----------
+    rest_V : (n, 3) float
+        Nominal (rest) vertices, same frame as ``points``.
+    F : (m, 3) int
+        Faces.
+    initial_V : (n, 3) float
+        Starting deformed vertices (e.g. the stitched model).
+    points : (k, 3) float
+        Scan points to fit (undamaged, segmented).
+    span_axis : (3,) float, optional
+        Span axis of the blade, for the span-wise sliding prior (``config.span_weight``).
+    config : RefinementConfig, optional
+    point_weights : (k,) float, optional
+        Prior weight per point (default 1).
+
+    Returns
+    -------
+    RefinementResult
+
+    Raises
+    ------
+    BladeCamInputError
+        Shapes that do not agree, bad options, no scan point near the mesh.
+    """
+    cfg = config or RefinementConfig()
+    if cfg.iterations < 1 or cfg.inner_iterations < 1:
+        raise BladeCamInputError(
+            f"config.iterations, config.inner_iterations: expected >= 1, got "
+            f"{cfg.iterations}, {cfg.inner_iterations}"
+        )
+    if not cfg.smoothness > 0:
+        raise BladeCamInputError(f"config.smoothness: expected > 0, got {cfg.smoothness}")
+    V0, F = as_mesh(rest_V, F, name="rest")
+    X = as_points(initial_V, name="initial_V").copy()
+    if X.shape != V0.shape:
+        raise BladeCamInputError(f"initial_V: expected shape {V0.shape}, got {X.shape}")
+    P = as_points(points, name="points", min_count=3)
+    n, k = len(V0), len(P)
+    prior = np.ones(k) if point_weights is None else np.asarray(point_weights, dtype=float)
+    if prior.shape != (k,):
+        raise BladeCamInputError(f"point_weights: expected ({k},) weights, got {prior.shape}")
+    solver = ArapSolver(V0, faces=F)
+    E, we = solver.edges, solver.weights
+    # Directed pairs for the ARAP right-hand side b_i = sum_j w_ij/2 (R_i + R_j)(v_i - v_j).
+    ei = np.concatenate([E[:, 0], E[:, 1]])
+    ej = np.concatenate([E[:, 1], E[:, 0]])
+    ew = np.concatenate([we, we])
+    rest_e = V0[ei] - V0[ej]
+    I3 = sp.identity(3, format="csr")
+    density = k / n
+    lam = cfg.smoothness * density
+    H_smooth = lam * sp.kron(solver.laplacian, I3, format="csr")
+    rhs_prior = np.zeros(3 * n)
+    # Global unknowns g (Schur complement): the scanner offset along the normal, and an
+    # affine span-wise displacement a0 + a . v that the span prior leaves free (it absorbs
+    # what the rigid alignment got wrong along the span).
+    B_prior = np.zeros((3 * n, 0))
+    C_prior = np.zeros((0, 0))
+    e_prior = np.zeros(0)
+    if span_axis is not None and cfg.span_weight > 0:
+        sa = np.asarray(span_axis, dtype=np.float64)
+        sa = sa / np.linalg.norm(sa)
+        S = np.outer(sa, sa)
+        mu = cfg.span_weight * density
+        H_smooth = H_smooth + mu * sp.kron(sp.identity(n), S, format="csr")
+        rhs_prior = mu * (V0 @ S).ravel()
+        centre = V0.mean(axis=0)
+        scale = max(float(np.abs(V0 - centre).max()), 1e-9)
+        phi = np.column_stack([np.ones(n), (V0 - centre) / scale])  # (n, 4)
+        B_prior = -mu * (phi[:, None, :] * sa[None, :, None]).reshape(3 * n, 4)
+        C_prior = mu * phi.T @ phi
+        e_prior = -mu * phi.T @ (V0 @ sa)
+    H_smooth = H_smooth + 1e-9 * lam * sp.identity(3 * n, format="csr")
+    history: list[float] = []
+    used = np.zeros(k, dtype=bool)
+    nbhd = face_neighbourhoods(F, n)
+    face = None
+    offset = 0.0
+    for _ in range(cfg.iterations):
+        if face is None:
+            q = MeshQuery(X, F).closest(P)
+            cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
+        else:
+            cpts, dist, face, bary = _local_closest(X, F, P, face, nbhd)
+        nrm = face_normals(X, F)[face]
+        r = np.einsum("kd,kd->k", nrm, cpts - P)
+        near = dist <= cfg.max_distance_mm
+        if near.sum() < 3:
+            raise BladeCamInputError(
+                "points: no scan point within max_distance_mm of the mesh to refine"
+            )
+        med = np.median(r[near])
+        sigma = 1.4826 * np.median(np.abs(r[near] - med))
+        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm)
+        used = near & (np.abs(r - med) <= trim)
+        history.append(float(np.median(np.abs(r[used] + offset))))
+        w = prior[used]
+        fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
+        # Data rows: D[j, 3 v + d] = b_jv n_jd (point-to-plane).
+        rows = np.repeat(np.arange(len(fu)), 9)
+        cols = (3 * F[fu][:, :, None] + np.arange(3)[None, None, :]).reshape(-1)
+        vals = (bu[:, :, None] * nu[:, None, :]).reshape(-1)
+        D = sp.csr_matrix((vals, (rows, cols)), shape=(len(fu), 3 * n))
+        dvec = np.einsum("kd,kd->k", nu, pu)
+        Dw = sp.csr_matrix(D.multiply(w[:, None]))
+        solve = factor_spd((Dw.T @ D).tocsr() + H_smooth)
+        rhs_data = Dw.T @ dvec + rhs_prior
+        B, C, e = B_prior, C_prior, e_prior
+        if cfg.estimate_offset:
+            a = np.asarray(Dw.T @ np.ones(len(fu))).ravel()
+            B = np.column_stack([a, B])
+            C = np.block([[np.array([[w.sum()]]), np.zeros((1, len(e)))],
+                          [np.zeros((len(e), 1)), C]])
+            e = np.concatenate([[float(w @ dvec)], e])
+        Y = solve(B) if B.shape[1] else None
+        schur = C - B.T @ Y if Y is not None else None
+        # The matrix does not depend on the rotations: ARAP local/global iterations reuse it.
+        for _ in range(cfg.inner_iterations):
+            R = solver.rotations(X)
+            Re = 0.5 * np.einsum("eab,eb->ea", R[ei] + R[ej], rest_e) * ew[:, None]
+            b = np.zeros((n, 3))
+            np.add.at(b, ei, Re)
+            y = solve(rhs_data + lam * b.ravel())
+            if Y is not None:
+                g = np.linalg.solve(schur, e - B.T @ y)
+                y = y - Y @ g
+                if cfg.estimate_offset:
+                    offset = float(g[0])
+            X = y.reshape(n, 3)
+    cpts, _, face, _ = _local_closest(X, F, P, face, nbhd)
+    nrm = face_normals(X, F)[face]
+    r = np.einsum("kd,kd->k", nrm, P - cpts)
+    history.append(float(np.median(np.abs(r[used] - offset))))
+    return RefinementResult(
+        vertices=X,
+        residual_history=np.asarray(history),
+        used_points=used,
+        residuals=r,
+        offset_mm=float(offset),
+        support=np.bincount(F[face[used]].ravel(), minlength=n),
+    )

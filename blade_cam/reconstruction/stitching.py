@@ -1,0 +1,239 @@
+"""Stitching: the whole nominal deformed as-rigid-as-possible onto fixed vertices (Eq. 10).
+
+The undamaged vertices found by :mod:`~blade_cam.reconstruction.separation` are held at their
+scan positions; every other vertex (edges, damaged tip, platform) follows by minimising the
+ARAP energy of the nominal mesh (Sorkine & Alexa 2007). Rows and columns of the fixed
+vertices are removed from the cotangent Laplacian ``L_Q`` and moved to the right-hand side,
+the starting guess minimises ``||L_Q q' - L_Q q||^2`` under the same constraints, and the
+reduced matrix is factored once (by :class:`~blade_cam.registration.arap.ArapSolver`) and
+reused by every ARAP iteration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import vertex_adjacency
+from blade_cam.io.validation import as_mesh
+from blade_cam.registration.arap import ArapSolver
+
+
+@dataclass(frozen=True)
+class StitchResult:
+    """Result of :func:`stitch`.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float
+        Deformed nominal vertices (fixed ones exactly at their given positions).
+    energy_history : (k,) float
+        ARAP energy after the Laplacian starting guess and after each ARAP iteration (mm²).
+    initial_vertices : (n, 3) float
+        The Laplacian starting guess (the result with the ARAP step off).
+    """
+
+    vertices: np.ndarray
+    energy_history: np.ndarray
+    initial_vertices: np.ndarray
+
+
+def _check_fixed(n: int, fixed_idx, fixed_positions) -> tuple[np.ndarray, np.ndarray]:
+    idx = np.asarray(fixed_idx)
+    if idx.dtype == bool:
+        if idx.shape != (n,):
+            raise BladeCamInputError(f"fixed_idx: expected a ({n},) mask, got {idx.shape}")
+        idx = np.flatnonzero(idx)
+    idx = idx.astype(np.int64).ravel()
+    if idx.size and (idx.min() < 0 or idx.max() >= n):
+        raise BladeCamInputError(f"fixed_idx: vertex index out of range [0, {n - 1}]")
+    if len(np.unique(idx)) != len(idx):
+        raise BladeCamInputError("fixed_idx: repeated vertex index")
+    pos = np.asarray(fixed_positions, dtype=np.float64)
+    if pos.shape != (len(idx), 3):
+        raise BladeCamInputError(
+            f"fixed_positions: expected ({len(idx)}, 3) positions, got shape {pos.shape}"
+        )
+    if not np.isfinite(pos).all():
+        raise BladeCamInputError("fixed_positions: non-finite coordinate (NaN or inf)")
+    return idx, pos
+
+
+def stitch(
+    nominal_V: np.ndarray,
+    nominal_F: np.ndarray,
+    fixed_idx: np.ndarray,
+    fixed_positions: np.ndarray,
+    *,
+    iterations: int = 10,
+    rel_tolerance: float = 1e-4,
+) -> StitchResult:
+    """Deform the nominal ARAP with some vertices fixed (Su et al. Eq. 10).
+
+    Parameters
+    ----------
+    nominal_V : (n, 3) float
+        Rest (nominal) vertices, same frame as ``fixed_positions``.
+    nominal_F : (m, 3) int
+        Faces (unchanged by the deformation).
+    fixed_idx : (f,) int or (n,) bool
+        Vertices held fixed.
+    fixed_positions : (f, 3) float
+        Their positions.
+    iterations : int
+        ARAP local/global iterations after the Laplacian starting guess (0: starting guess
+        only).
+    rel_tolerance : float
+        Stop when the energy decreases by less than this fraction in one iteration.
+
+    Returns
+    -------
+    StitchResult
+
+    Raises
+    ------
+    BladeCamInputError
+        Bad shapes, indices out of range, no fixed vertex, negative ``iterations``.
+    """
+    V, F = as_mesh(nominal_V, nominal_F, name="nominal")
+    n = len(V)
+    idx, pos = _check_fixed(n, fixed_idx, fixed_positions)
+    if iterations < 0:
+        raise BladeCamInputError(f"iterations: expected >= 0, got {iterations}")
+    if len(idx) == 0:
+        raise BladeCamInputError("fixed_idx: at least one fixed vertex is needed to stitch")
+    order = np.argsort(idx)
+    idx, pos = idx[order], pos[order]
+    out = V.copy()
+    out[idx] = pos
+    if len(idx) == n:
+        return StitchResult(vertices=out, energy_history=np.zeros(1), initial_vertices=out)
+    solver = ArapSolver(V, faces=F, fixed=idx)
+    # Starting guess: min ||L q' - L q||^2 with the fixed positions (Sec. 3.4).
+    current = solver.initial_guess(pos)
+    initial = current.copy()
+    history = [solver.energy(current)]
+    for _ in range(iterations):
+        result = solver.solve(current, fixed_positions=pos, iterations=1)
+        current = result.vertices
+        history.append(float(result.energy_history[-1]))
+        prev, now = history[-2], history[-1]
+        if prev - now <= rel_tolerance * max(prev, 1e-30):
+            break
+    current[idx] = pos
+    return StitchResult(
+        vertices=current, energy_history=np.asarray(history), initial_vertices=initial
+    )
+
+
+def _poly_basis(U: np.ndarray, degree: int) -> np.ndarray:
+    """Monomials of the three coordinates of ``U`` up to ``degree`` (total), (k, b)."""
+    cols = [np.ones(len(U))]
+    for d in range(1, degree + 1):
+        for a in range(d + 1):
+            for b in range(d + 1 - a):
+                c = d - a - b
+                cols.append(U[:, 0] ** a * U[:, 1] ** b * U[:, 2] ** c)
+    return np.column_stack(cols)
+
+
+def extrapolate_field(
+    nominal_V: np.ndarray,
+    nominal_F: np.ndarray,
+    supported: np.ndarray,
+    supported_positions: np.ndarray,
+    *,
+    band_mm: float = 15.0,
+    degree: int = 2,
+) -> np.ndarray:
+    """Continue a smooth deformation field from supported vertices into unsupported ones.
+
+    For each connected unsupported region, the displacement ``u = q' - q`` of the supported
+    vertices within ``band_mm`` of it is fitted by a polynomial of total ``degree`` in the
+    three coordinates (bending, untwist and camber change are smooth fields of position)
+    and evaluated on the region; the gap left at the rim is spread into the region by the
+    Laplacian starting guess of :func:`stitch` (``min ||L r||^2``), so the result matches
+    every supported vertex exactly and has no seam. Unlike ARAP or Laplacian stitching,
+    this continues a growing bend or untwist instead of freezing its last rotation.
+
+    Parameters
+    ----------
+    nominal_V : (n, 3) float
+    nominal_F : (m, 3) int
+    supported : (n,) bool
+        Vertices whose positions are known.
+    supported_positions : (s, 3) float
+        Their positions (order of ``np.flatnonzero(supported)``).
+    band_mm : float
+        Supported vertices within this distance of a connected unsupported region are
+        used for that region's fit (mm).
+    degree : int
+        Total polynomial degree.
+
+    Returns
+    -------
+    (n, 3) float
+        All vertices: supported ones at their positions, the others extrapolated.
+    """
+    V, F = as_mesh(nominal_V, nominal_F, name="nominal")
+    sup = np.asarray(supported, dtype=bool)
+    if sup.shape != (len(V),):
+        raise BladeCamInputError(f"supported: expected a ({len(V)},) mask, got {sup.shape}")
+    idx = np.flatnonzero(sup)
+    pos = np.asarray(supported_positions, dtype=np.float64)
+    if pos.shape != (len(idx), 3):
+        raise BladeCamInputError(
+            f"supported_positions: expected ({len(idx)}, 3), got shape {pos.shape}"
+        )
+    out = V.copy()
+    out[idx] = pos
+    free = np.flatnonzero(~sup)
+    if len(free) == 0 or len(idx) == 0:
+        return out
+    field = V.copy()
+    adj = vertex_adjacency(F, len(V))
+    sub = adj[free][:, free]
+    ncomp, comp = connected_components(sub, directed=False)
+    for c in range(ncomp):
+        members = free[comp == c]
+        d, _ = cKDTree(V[members]).query(V[idx], distance_upper_bound=band_mm)
+        band = idx[np.isfinite(d)]
+        if len(band) == 0:
+            d, _ = cKDTree(V[members]).query(V[idx])
+            band = idx[np.argsort(d)[: min(len(idx), 20)]]
+        centre = V[band].mean(axis=0)
+        scale = max(float(np.abs(V[band] - centre).max()), 1e-9)
+        deg = degree
+        while deg > 0 and len(band) < 3 * _poly_basis(V[band[:1]], deg).shape[1]:
+            deg -= 1
+        basis_band = _poly_basis((V[band] - centre) / scale, deg)
+        coef, *_ = np.linalg.lstsq(basis_band, out[band] - V[band], rcond=None)
+        field[members] = V[members] + _poly_basis((V[members] - centre) / scale, deg) @ coef
+    solver = ArapSolver(V, faces=F, fixed=idx)
+    resid = _seam_correction(V, F, sup, out, field, adj, solver)
+    out[free] = field[free] + resid[free]
+    return out
+
+
+def _seam_correction(V, F, sup, out, field, adj, solver) -> np.ndarray:
+    """Smooth correction that removes the seam between supported and extrapolated parts.
+
+    At every supported vertex next to the free region the correction equals the gap
+    between the supported position and the free neighbours' polynomial prediction
+    (evaluated by the average of the neighbours' fields); it is spread into the free
+    region by ``min ||L r||^2`` with the supported vertices fixed.
+    """
+    idx = solver.fixed
+    free = ~sup
+    rim = sup & (np.asarray(adj @ free.astype(np.float64)).ravel() > 0)
+    gap = np.zeros_like(V)
+    if rim.any():
+        A = adj[rim][:, free]
+        cnt = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
+        pred = (A @ (field[free] - V[free])) / cnt[:, None]
+        gap[rim] = (out[rim] - V[rim]) - pred
+    return solver.initial_guess(V[idx] + gap[idx]) - V

@@ -1,0 +1,332 @@
+"""Coarse scan → nominal alignment from principal axes, without manual picking.
+
+The scan may arrive in any rigid pose. The principal frames (mean, principal axes) of the
+scan points and of the nominal surface are matched under each of the 24 proper signed axis
+permutations (det = +1); every candidate is refined by a few trimmed point-to-point ICP
+iterations and scored by the median closest-point distance; the best one wins. A scale
+mismatch (e.g. a scan in inches) or a poor best score raises :class:`RegistrationError`.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.mesh_ops import face_areas
+from blade_cam.geometry.rigid import apply_transform, kabsch
+from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.registration.rigid_icp import (
+    RigidIcpConfig,
+    rigid_icp,
+    sampled_query,
+    select_correspondences,
+)
+from blade_cam.tolerances import REGISTRATION
+
+#: Unit factors recognised in scale-mismatch messages: name → scan-units-per-mm ratio.
+_UNIT_RATIOS = {"inches": 1.0 / 25.4, "centimetres": 0.1, "metres": 1e-3}
+
+
+@dataclass(frozen=True)
+class CoarseAlignment:
+    """Result of :func:`coarse_align`.
+
+    Attributes
+    ----------
+    transform : (4, 4) float
+        Scan frame → nominal frame.
+    score_mm : float
+        Median closest-point distance of the scan sample at ``transform`` (mm).
+    inlier_fraction : float
+        Fraction of the sample within the inlier distance.
+    candidates_tried : int
+        Principal-frame candidates refined.
+    scale_ratio : float
+        Scan extent / nominal extent along the main principal axis.
+    """
+
+    transform: np.ndarray
+    score_mm: float
+    inlier_fraction: float
+    candidates_tried: int
+    scale_ratio: float
+
+
+def surface_moments(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Area-weighted mean (3,) and covariance (3, 3) of a triangle surface (exact)."""
+    tri = V[F]
+    area = face_areas(V, F)
+    total = float(area.sum())
+    if total <= 0:
+        raise BladeCamInputError("faces: the nominal surface has zero area")
+    s = tri.sum(axis=1)
+    mean = (area @ s) / (3.0 * total)
+    second = np.einsum("f,fai,faj->ij", area, tri, tri) + np.einsum("f,fi,fj->ij", area, s, s)
+    second /= 12.0 * total
+    return mean, second - np.outer(mean, mean)
+
+
+def principal_frame(cov: np.ndarray) -> np.ndarray:
+    """Principal axes as columns (3, 3), largest variance first, det = +1."""
+    w, U = np.linalg.eigh(cov)
+    U = U[:, np.argsort(w)[::-1]]
+    if np.linalg.det(U) < 0:
+        U[:, 2] *= -1.0
+    return U
+
+
+def proper_signed_permutations() -> np.ndarray:
+    """The 24 signed permutation matrices with determinant +1, identity first (24, 3, 3)."""
+    out = []
+    for perm in itertools.permutations(range(3)):
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            M = np.zeros((3, 3))
+            M[np.arange(3), perm] = signs
+            if np.linalg.det(M) > 0:
+                out.append(M)
+    return np.array(out)
+
+
+def _tree_icp(S, Y, tree, T, iterations: int, floor_mm: float) -> np.ndarray:
+    """Trimmed point-to-point ICP against surface samples ``Y`` (k-d tree ``tree``)."""
+    for _ in range(iterations):
+        X = apply_transform(T, S)
+        d, idx = tree.query(X)
+        keep = select_correspondences(
+            d, trim_fraction=0.2, reject_median_factor=3.0, reject_floor_mm=floor_mm
+        )
+        if keep.sum() < 6:
+            break
+        T = kabsch(X[keep], Y[idx[keep]]) @ T
+    return T
+
+
+def _same_pose(T1: np.ndarray, T2: np.ndarray, points: np.ndarray, tol_mm: float = 0.2) -> bool:
+    """True when two transforms move ``points`` to within ``tol_mm`` of each other."""
+    d = apply_transform(T1, points) - apply_transform(T2, points)
+    return bool(np.max(np.linalg.norm(d, axis=1)) <= tol_mm)
+
+
+def _extents(X: np.ndarray, axes: np.ndarray, *, robust: bool) -> np.ndarray:
+    proj = (X - X.mean(axis=0)) @ axes
+    if robust:
+        lo, hi = np.percentile(proj, [0.5, 99.5], axis=0)
+    else:
+        lo, hi = proj.min(axis=0), proj.max(axis=0)
+    return hi - lo
+
+
+def _scale_message(ratio: float, scan_ext: float, nom_ext: float) -> str:
+    base = f"scan extent {scan_ext:.4g} vs nominal {nom_ext:.4g} (ratio {ratio:.4g})"
+    for unit, r in _UNIT_RATIOS.items():
+        if abs(ratio / r - 1.0) < 0.15:
+            return (
+                f"scan looks like {unit}: extent {scan_ext:.4g} vs nominal {nom_ext:.4g} mm; "
+                "convert the scan to millimetres"
+            )
+    return f"scale mismatch: {base}; both must be in millimetres"
+
+
+def coarse_align(
+    points,
+    vertices,
+    faces,
+    *,
+    root_hint=None,
+    query: MeshQuery | None = None,
+    seed: int = 0,
+) -> CoarseAlignment:
+    """Coarse rigid alignment of scan points to the nominal mesh (no manual picking).
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        Scan points in the scan frame (any rigid pose).
+    vertices : (n, 3) float
+        Nominal vertices.
+    faces : (m, 3) int
+        Nominal triangles.
+    root_hint : tuple of two (3,) float, optional
+        ``(scan_point, nominal_point)``: a point near the blade root in each frame.
+        Candidates that map the scan point farther than a quarter of the nominal's
+        diagonal from the nominal point are skipped.
+    query : MeshQuery, optional
+        Prebuilt query on ``(vertices, faces)``.
+    seed : int
+        Seed of the scan subsample.
+
+    Returns
+    -------
+    CoarseAlignment
+
+    Raises
+    ------
+    BladeCamInputError
+        Bad arrays or ``root_hint``.
+    RegistrationError
+        Scale mismatch between scan and nominal, or no candidate fits well.
+    """
+    tol = REGISTRATION
+    P = as_points(points, name="points", min_count=10)
+    V, F = as_mesh(vertices, faces, name="nominal")
+    hint = None
+    if root_hint is not None:
+        try:
+            hs, hn = (np.asarray(h, dtype=np.float64) for h in root_hint)
+        except (TypeError, ValueError):
+            raise BladeCamInputError(
+                "root_hint: expected (scan_point, nominal_point), two (3,) points"
+            ) from None
+        if (
+            hs.shape != (3,)
+            or hn.shape != (3,)
+            or not (np.isfinite(hs).all() and np.isfinite(hn).all())
+        ):
+            raise BladeCamInputError(
+                "root_hint: expected (scan_point, nominal_point), two finite (3,) points"
+            )
+        hint = (hs, hn)
+    query = query or MeshQuery(V, F)
+
+    rng = np.random.default_rng(seed)
+    n_sample = min(len(P), tol.coarse_sample_points)
+    S = P[np.sort(rng.choice(len(P), size=n_sample, replace=False))]
+
+    mean_n, cov_n = surface_moments(V, F)
+    axes_n = principal_frame(cov_n)
+    mean_s = P.mean(axis=0)
+    axes_s = principal_frame(np.cov(P.T))
+    ext_n = _extents(V, axes_n, robust=False)
+    ext_s = _extents(P, axes_s, robust=True)
+    ratio = float(ext_s[0] / max(ext_n[0], 1e-300))
+    limit = tol.coarse_scale_ratio_limit
+    if not 1.0 / limit <= ratio <= limit:
+        raise RegistrationError(f"coarse alignment: {_scale_message(ratio, ext_s[0], ext_n[0])}")
+
+    diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
+    inlier_mm = tol.coarse_inlier_fraction_of_diag * diag
+    max_score = tol.coarse_max_score_fraction * diag
+    fast = sampled_query(query)
+    screen = S[:: max(1, len(S) // tol.coarse_screen_points)]
+
+    def allowed(T: np.ndarray) -> bool:
+        if hint is None:
+            return True
+        return bool(np.linalg.norm(apply_transform(T, hint[0][None])[0] - hint[1]) <= 0.25 * diag)
+
+    # A sparse sample keeps the k-d tree fast for far-off starts (a dense sheet of samples
+    # at similar distances is the k-d tree's worst case).
+    Y = fast.sample_points[
+        np.sort(
+            rng.choice(
+                len(fast.sample_points),
+                size=min(len(fast.sample_points), tol.coarse_tree_points),
+                replace=False,
+            )
+        )
+    ]
+    tree = cKDTree(Y)
+
+    def screen_start(T: np.ndarray) -> tuple[float, np.ndarray]:
+        T = _tree_icp(screen, Y, tree, T, tol.coarse_refine_iterations, inlier_mm)
+        return float(np.median(tree.query(apply_transform(T, screen))[0])), T
+
+    # 1. The 24 orientations of the principal frames, screened by a quick trimmed ICP
+    #    against the surface samples (k-d tree) and scored on the triangles.
+    screened = []
+    tried = 0
+    for M in proper_signed_permutations():
+        R = axes_n @ M @ axes_s.T
+        T = np.eye(4)
+        T[:3, :3] = R
+        T[:3, 3] = mean_n - R @ mean_s
+        if not allowed(T):
+            continue
+        tried += 1
+        screened.append(screen_start(T))
+    if not screened:
+        raise RegistrationError(
+            "coarse alignment: no candidate orientation could be refined (root_hint excluded "
+            "all of them?)"
+        )
+    screened.sort(key=lambda item: item[0])
+    if screened[0][0] > 3.0 * max_score:
+        raise RegistrationError(
+            f"coarse alignment failed: best median distance {screened[0][0]:.3g} mm (limit "
+            f"{max_score:.3g} mm) over {tried} candidate orientations; the scan does not "
+            "overlap the nominal"
+        )
+    # 2. The scan's centroid is biased by unscanned faces (platform underside, deposit),
+    #    which can trap the fit in a slid position: retry the best orientations from starts
+    #    shifted along the nominal's principal axes.
+    shifted = []
+    for _, T0 in screened[: tol.coarse_shift_orientations]:
+        for axis in range(3):
+            for frac in tol.coarse_shift_fractions:
+                for sign in (1.0, -1.0):
+                    T = T0.copy()
+                    T[:3, 3] += sign * frac * ext_n[axis] * axes_n[:, axis]
+                    if allowed(T):
+                        tried += 1
+                        shifted.append(screen_start(T))
+    # The sparse samples' distances only rank coarsely (their spacing dominates): rescore
+    # the plausible starts on the triangles and drop duplicates of the same pose.
+    pool = sorted(screened + shifted, key=lambda item: item[0])
+    plausible = [T for score, T in pool if score <= 2.0 * pool[0][0] + inlier_mm]
+    rescored = sorted(
+        (
+            (float(np.median(fast.closest(apply_transform(T, screen)).distance)), T)
+            for T in plausible
+        ),
+        key=lambda item: item[0],
+    )
+    candidates = []
+    for score, T in rescored:
+        if all(not _same_pose(T, T2, screen) for _, T2 in candidates):
+            candidates.append((score, T))
+    # 3. Refine the best few with point-to-plane ICP and keep the lowest median distance.
+    refine = RigidIcpConfig(
+        max_iterations=2 * tol.coarse_refine_iterations,
+        root_iterations=0,
+        trim_fraction=0.2,
+        reject_median_factor=3.0,
+        reject_floor_mm=inlier_mm,
+        update_tolerance_mm=1e-5 * diag,
+        sample_points=None,
+    )
+    best = None
+    for _, T0 in candidates[: tol.coarse_exact_candidates]:
+        try:
+            fit = rigid_icp(S, query, init=T0, config=refine)
+        except RegistrationError:
+            continue
+        d = query.closest(apply_transform(fit.transform, S)).distance
+        score = float(np.median(d))
+        inliers = float(np.mean(d <= inlier_mm))
+        if best is None or score < best[0]:
+            best = (score, inliers, fit.transform)
+    if best is None:
+        raise RegistrationError(
+            "coarse alignment: no candidate orientation could be refined"
+            + (" (root_hint excluded all of them?)" if hint is not None else "")
+        )
+    score, inliers, T = best
+    if score > max_score or inliers < tol.coarse_min_inlier_fraction:
+        raise RegistrationError(
+            f"coarse alignment failed: best median distance {score:.3g} mm (limit "
+            f"{max_score:.3g} mm), {100 * inliers:.0f}% of the scan within {inlier_mm:.3g} mm "
+            f"(need {100 * tol.coarse_min_inlier_fraction:.0f}%); the scan does not overlap "
+            "the nominal"
+        )
+    return CoarseAlignment(
+        transform=T,
+        score_mm=score,
+        inlier_fraction=inliers,
+        candidates_tried=tried,
+        scale_ratio=ratio,
+    )

@@ -1,0 +1,442 @@
+"""Optimal-step non-rigid ICP (Amberg et al. 2007) of scan points onto the nominal (Eq. 3–4).
+
+Every template point ``p_i`` (segmented scan, nominal frame after rigid ICP) gets an affine
+3×4 transform ``X_i``; the energy
+
+``Σ w_i ||X_i p̄_i − q_i||² + α Σ_edges ||(X_i − X_j) G||²_F``,  ``G = diag(1, 1, 1, γ)``
+
+is minimised for a decreasing stiffness α, with ``q_i`` the closest point on the nominal
+**triangles**. The normal equations ``(α (L ⊗ G²) + Dᵀ W D) X = Dᵀ W U`` are 4k × 4k with
+3 right-hand sides. Rejected correspondences (too far, incompatible normals, on the target's
+boundary) are handled as a proximal term — the point is pulled towards its own current
+position — so the matrix depends on α only and is factored **once per stage**; at a fixed
+point that term vanishes, which gives the same answer as a zero weight.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.mesh_ops import boundary_edges, face_normals
+from blade_cam.io.validation import as_points
+from blade_cam.registration.rigid_icp import sampled_query
+from blade_cam.tolerances import REGISTRATION
+
+try:  # cholespy bundles CHOLMOD; it is a declared dependency, SuperLU is the fallback.
+    import cholespy as _cholespy
+except ImportError:  # pragma: no cover - exercised only without cholespy
+    _cholespy = None
+
+
+def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray], np.ndarray]:
+    """Factor a sparse symmetric positive-definite matrix once; return its solve function.
+
+    Parameters
+    ----------
+    A : (n, n) scipy.sparse matrix
+        Symmetric positive definite.
+    backend : {"auto", "cholespy", "superlu"}
+        ``auto`` uses cholespy (CHOLMOD) when importable, else SuperLU with the
+        ``MMD_AT_PLUS_A`` ordering.
+
+    Returns
+    -------
+    callable
+        ``solve(b)`` for ``b`` of shape (n,) or (n, r), returning an array of the same shape.
+    """
+    if backend not in ("auto", "cholespy", "superlu"):
+        raise BladeCamInputError(
+            f"backend: expected 'auto', 'cholespy' or 'superlu', got {backend!r}"
+        )
+    n = A.shape[0]
+    if backend == "cholespy" or (backend == "auto" and _cholespy is not None):
+        if _cholespy is None:
+            raise BladeCamInputError("backend: 'cholespy' requested but cholespy is not installed")
+        C = sp.tril(A, format="coo")
+        solver = _cholespy.CholeskySolverD(
+            n,
+            C.row.astype(np.int32),
+            C.col.astype(np.int32),
+            np.ascontiguousarray(C.data, dtype=np.float64),
+            _cholespy.MatrixType.COO,
+        )
+
+        def solve(b: np.ndarray) -> np.ndarray:
+            b = np.ascontiguousarray(b, dtype=np.float64)
+            x = np.zeros_like(b)
+            solver.solve(b, x)
+            return x
+
+        return solve
+    lu = sp.linalg.splu(
+        sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}
+    )
+    return lu.solve
+
+
+def subsample_points(points, n: int, *, seed: int = 0) -> np.ndarray:
+    """Indices of about ``n`` well-spread points (voxel-grid subsampling, one per cell).
+
+    The voxel size is bisected until the number of occupied cells is close to ``n``; one
+    random point per cell is kept, then a seeded random subset trims to exactly ``n``.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        Points.
+    n : int
+        Wanted number of points (all points are returned when ``k <= n``).
+    seed : int
+        Seed of the random choices.
+
+    Returns
+    -------
+    (min(n, k),) int64
+        Sorted indices into ``points``.
+    """
+    P = as_points(points, name="points")
+    if n < 1:
+        raise BladeCamInputError(f"n: expected >= 1, got {n}")
+    if len(P) <= n:
+        return np.arange(len(P), dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    lo = P.min(axis=0)
+    extent = P.max(axis=0) - lo
+    diag = float(np.linalg.norm(extent)) or 1.0
+    small, large = diag * 1e-6, diag
+    order = rng.permutation(len(P))
+    best = None
+    Po = P[order] - lo
+    for _ in range(40):
+        h = np.sqrt(small * large)
+        cells = np.floor(Po / h).astype(np.int64)
+        dims = cells.max(axis=0) + 1
+        keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+        _, first = np.unique(keys, return_index=True)
+        if len(first) >= n:
+            best = order[first]
+            small = h
+            if len(first) <= 1.05 * n:
+                break
+        else:
+            large = h
+    if best is None:  # pragma: no cover - the smallest cell holds one point each
+        best = order
+    if len(best) > n:
+        best = rng.choice(best, size=n, replace=False)
+    return np.sort(best).astype(np.int64)
+
+
+def knn_edges(points, *, k: int = 8) -> np.ndarray:
+    """Unique undirected edges of the k-nearest-neighbour graph.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+        Points.
+    k : int
+        Neighbours per point.
+
+    Returns
+    -------
+    (e, 2) int64
+        Sorted pairs ``i < j``, unique.
+    """
+    P = as_points(points, name="points", min_count=2)
+    if k < 1:
+        raise BladeCamInputError(f"k: expected >= 1, got {k}")
+    k = min(k, len(P) - 1)
+    _, nn = cKDTree(P).query(P, k=k + 1)
+    i = np.repeat(np.arange(len(P)), k)
+    j = nn[:, 1:].ravel()
+    e = np.sort(np.stack([i, j], axis=1), axis=1)
+    e = e[e[:, 0] != e[:, 1]]
+    return np.unique(e, axis=0).astype(np.int64)
+
+
+def check_edges(edges, n: int, *, name: str = "edges") -> np.ndarray:
+    """Validate an (e, 2) index array into ``n`` points and return it as int64."""
+    E = np.asarray(edges)
+    if E.ndim != 2 or E.shape[1] != 2 or len(E) == 0:
+        raise BladeCamInputError(f"{name}: expected a non-empty (e, 2) index array, got {E.shape}")
+    if not np.issubdtype(E.dtype, np.integer):
+        raise BladeCamInputError(f"{name}: expected integer indices, got {E.dtype}")
+    E = E.astype(np.int64)
+    if E.min() < 0 or E.max() >= n:
+        raise BladeCamInputError(
+            f"{name}: index out of range [0, {n - 1}] (found {E.min()}..{E.max()})"
+        )
+    if np.any(E[:, 0] == E[:, 1]):
+        raise BladeCamInputError(f"{name}: self-loop edge (i, i) found")
+    return E
+
+
+def graph_laplacian(edges: np.ndarray, n: int, weights: np.ndarray | None = None) -> sp.csr_matrix:
+    """Combinatorial Laplacian ``D − W`` of an undirected edge list (n, n)."""
+    w = np.ones(len(edges)) if weights is None else np.asarray(weights, dtype=np.float64)
+    i, j = edges[:, 0], edges[:, 1]
+    W = sp.coo_matrix(
+        (np.concatenate([w, w]), (np.concatenate([i, j]), np.concatenate([j, i]))), shape=(n, n)
+    ).tocsr()
+    return (sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W).tocsr()
+
+
+@dataclass(frozen=True)
+class NonrigidIcpConfig:
+    """Options of :func:`nonrigid_icp`.
+
+    Attributes
+    ----------
+    stiffness : tuple of float
+        Decreasing stiffness weights α, one per stage (dimensionless: points are centred and
+        scaled by their RMS radius internally).
+    iterations_per_stage : int
+        Iteration cap per stage.
+    gamma : float
+        Weight of the translation column in ``G = diag(1, 1, 1, γ)``.
+    step_tolerance_mm : float
+        A stage stops when no point moves more than this between iterations (mm).
+    max_distance_mm : float
+        Correspondences farther than this are rejected (mm).
+    max_normal_angle_deg : float or None
+        Correspondences whose (unsigned) normals differ more are rejected; None: no check.
+    reject_boundary : bool
+        Reject correspondences that fall on a boundary edge of the target mesh.
+    fast_correspondences : bool
+        Find closest points with :class:`~blade_cam.registration.rigid_icp.SampledSurfaceQuery`
+        (exact near the surface, much faster than the exact query on large meshes).
+    """
+
+    stiffness: tuple[float, ...] = (20.0, 5.0, 1.0)
+    iterations_per_stage: int = 4
+    gamma: float = 1.0
+    step_tolerance_mm: float = REGISTRATION.nonrigid_step_tolerance_mm
+    max_distance_mm: float = REGISTRATION.nonrigid_max_distance_mm
+    max_normal_angle_deg: float | None = REGISTRATION.nonrigid_max_normal_angle_deg
+    reject_boundary: bool = True
+    fast_correspondences: bool = True
+
+
+@dataclass(frozen=True)
+class NonrigidIcpResult:
+    """Result of :func:`nonrigid_icp`.
+
+    Attributes
+    ----------
+    points : (k, 3) float
+        Matched (deformed) template positions ``X_i p̄_i`` in the nominal frame (mm).
+    affine : (k, 3, 4) float
+        Per-point affine transforms acting on ``[p, 1]`` in millimetres.
+    iterations : int
+        Iterations run over all stages.
+    residual_mm : float
+        RMS distance of the accepted matched points to the nominal surface (mm).
+    rejected : (k,) bool
+        Points whose last correspondence was rejected.
+    history : tuple of float
+        RMS distance (mm) of the accepted correspondences at each iteration.
+    """
+
+    points: np.ndarray
+    affine: np.ndarray
+    iterations: int
+    residual_mm: float
+    rejected: np.ndarray
+    history: tuple[float, ...]
+
+
+def _check_config(config: NonrigidIcpConfig) -> None:
+    s = tuple(config.stiffness)
+    if len(s) == 0 or any(not np.isfinite(a) or a <= 0 for a in s):
+        raise BladeCamInputError(
+            f"config.stiffness: expected a non-empty tuple of positive values, got {s}"
+        )
+    if config.iterations_per_stage < 1:
+        raise BladeCamInputError(
+            f"config.iterations_per_stage: expected >= 1, got {config.iterations_per_stage}"
+        )
+    if config.gamma <= 0:
+        raise BladeCamInputError(f"config.gamma: expected > 0, got {config.gamma}")
+    if config.max_distance_mm <= 0:
+        raise BladeCamInputError(
+            f"config.max_distance_mm: expected > 0, got {config.max_distance_mm}"
+        )
+
+
+class _Target:
+    """Closest points on the nominal plus the data needed for rejection."""
+
+    def __init__(self, query, *, reject_boundary: bool) -> None:
+        self.query = query
+        V = np.asarray(query.vertices, dtype=np.float64)
+        F = np.asarray(query.faces, dtype=np.int64)
+        self.normals = face_normals(V, F)
+        self.F = F
+        self.boundary_keys = None
+        if reject_boundary:
+            B = boundary_edges(F)
+            if len(B):
+                B = np.sort(B, axis=1)
+                self.n = len(V)
+                self.boundary_keys = np.unique(B[:, 0] * len(V) + B[:, 1])
+
+    def on_boundary(self, face: np.ndarray, bary: np.ndarray) -> np.ndarray:
+        if self.boundary_keys is None:
+            return np.zeros(len(face), dtype=bool)
+        out = np.zeros(len(face), dtype=bool)
+        tri = self.F[face]
+        for k in range(3):
+            zero = bary[:, k] <= 1e-9
+            if not zero.any():
+                continue
+            a = tri[zero, (k + 1) % 3]
+            b = tri[zero, (k + 2) % 3]
+            key = np.minimum(a, b) * self.n + np.maximum(a, b)
+            out[np.flatnonzero(zero)[np.isin(key, self.boundary_keys)]] = True
+        return out
+
+
+def nonrigid_icp(
+    points,
+    edges,
+    query,
+    *,
+    normals=None,
+    weights=None,
+    config: NonrigidIcpConfig | None = None,
+) -> NonrigidIcpResult:
+    """Deform template points onto the nominal surface with optimal-step NICP (Eq. 4).
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        Template points (segmented scan in the nominal frame, after rigid ICP).
+    edges : (e, 2) int
+        Neighbour graph of the template (k-NN graph, see :func:`knn_edges`, or the edges of
+        a triangulation).
+    query : blade_cam.geometry.closest_point.MeshQuery
+        Closest-point query on the nominal triangles (``vertices``/``faces`` exposed).
+    normals : (k, 3) float, optional
+        Template normals (sign ignored) for the normal-compatibility test; without them
+        that test is skipped.
+    weights : (k,) float, optional
+        Non-negative per-point data weights (default 1).
+    config : NonrigidIcpConfig, optional
+        Options.
+
+    Returns
+    -------
+    NonrigidIcpResult
+
+    Raises
+    ------
+    BladeCamInputError
+        Bad points, edges, normals, weights or options.
+    RegistrationError
+        No correspondence survives the rejection.
+    """
+    config = config or NonrigidIcpConfig()
+    _check_config(config)
+    P = as_points(points, name="points", min_count=4)
+    k = len(P)
+    E = check_edges(edges, k)
+    N = None
+    if normals is not None:
+        N = as_points(normals, name="normals")
+        if N.shape != P.shape:
+            raise BladeCamInputError(f"normals: expected shape {P.shape}, got {N.shape}")
+        N = N / np.maximum(np.linalg.norm(N, axis=1, keepdims=True), 1e-300)
+    w = np.ones(k)
+    if weights is not None:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (k,) or not np.isfinite(w).all() or np.any(w < 0):
+            raise BladeCamInputError(f"weights: expected ({k},) finite non-negative values")
+    target = _Target(query, reject_boundary=config.reject_boundary)
+    finder = sampled_query(query) if config.fast_correspondences else query
+    cos_limit = (
+        None
+        if config.max_normal_angle_deg is None or N is None
+        else float(np.cos(np.radians(config.max_normal_angle_deg)))
+    )
+
+    centre = P.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.sum((P - centre) ** 2, axis=1)))) or 1.0
+    Pn = (P - centre) / scale
+    Ph = np.hstack([Pn, np.ones((k, 1))])  # (k, 4) homogeneous p̄_i
+
+    # D: k × 4k, row i holds p̄_iᵀ in columns 4i..4i+3.
+    rows = np.repeat(np.arange(k), 4)
+    cols = np.arange(4 * k)
+    D = sp.csr_matrix((Ph.ravel(), (rows, cols)), shape=(k, 4 * k))
+    # Data weights: rejected points keep weight max(w_i, 1) and target their own position.
+    w_eff = np.where(w > 0, w, 0.0)
+    anchor_w = np.maximum(w_eff, 1.0)
+    DtWD = (D.T @ sp.diags(anchor_w) @ D).tocsr()
+    Lg = graph_laplacian(E, k)
+    G2 = sp.diags([1.0, 1.0, 1.0, config.gamma**2])
+    LG = sp.kron(Lg, G2, format="csr")
+    eps = REGISTRATION.sparse_regularisation * float(DtWD.diagonal().mean())
+
+    X = np.zeros((k, 4, 3))
+    X[:, :3, :] = np.eye(3)
+    history: list[float] = []
+    total_iterations = 0
+    rejected = np.zeros(k, dtype=bool)
+    tol = config.step_tolerance_mm / scale
+    max_d = config.max_distance_mm / scale
+    current = Pn.copy()
+    for alpha in config.stiffness:
+        A = (alpha * LG + DtWD + eps * sp.eye(4 * k)).tocsr()
+        solve = factor_spd(A)
+        for _ in range(config.iterations_per_stage):
+            total_iterations += 1
+            cp = finder.closest(current * scale + centre)
+            q = (cp.points - centre) / scale
+            dist = cp.distance / scale
+            bad = dist > max_d
+            if cos_limit is not None:
+                # x' = Xlinᵀ p + t, so normals map with (Xlinᵀ)⁻ᵀ = Xlin⁻¹.
+                nt = np.linalg.solve(X[:, :3, :], N[..., None])[..., 0]
+                nt /= np.maximum(np.linalg.norm(nt, axis=1, keepdims=True), 1e-300)
+                cosang = np.abs(np.einsum("ij,ij->i", nt, target.normals[cp.face]))
+                bad |= cosang < cos_limit
+            bad |= target.on_boundary(cp.face, cp.barycentric)
+            bad |= w_eff == 0
+            if bad.all():
+                raise RegistrationError(
+                    "non-rigid ICP: every correspondence was rejected (median distance "
+                    f"{np.median(cp.distance):.3g} mm, max_distance_mm={config.max_distance_mm})"
+                )
+            rejected = bad
+            history.append(float(np.sqrt(np.mean(cp.distance[~bad] ** 2))))
+            U = np.where(bad[:, None], current, q)
+            rhs = D.T @ (anchor_w[:, None] * U) + eps * X.reshape(4 * k, 3)
+            X = solve(rhs).reshape(k, 4, 3)
+            new = np.einsum("ki,kij->kj", Ph, X)
+            step = float(np.max(np.linalg.norm(new - current, axis=1)))
+            current = new
+            if step < tol:
+                break
+
+    matched = current * scale + centre
+    final = finder.closest(matched)
+    ok = ~rejected
+    residual = float(np.sqrt(np.mean(final.distance[ok] ** 2))) if ok.any() else float("inf")
+    # Affine in millimetres: q = s Xnᵀ [(p − c)/s; 1] + c = A p + (c + s t − A c).
+    lin = np.transpose(X[:, :3, :], (0, 2, 1))  # (k, 3, 3)
+    trans = X[:, 3, :] * scale + centre - np.einsum("kij,j->ki", lin, centre)
+    affine = np.concatenate([lin, trans[:, :, None]], axis=2)
+    return NonrigidIcpResult(
+        points=matched,
+        affine=affine,
+        iterations=total_iterations,
+        residual_mm=residual,
+        rejected=rejected,
+        history=tuple(history),
+    )

@@ -1,0 +1,533 @@
+"""Rigid, trimmed ICP of scan points against the nominal triangle surface (paper Eq. 2).
+
+The first iterations may use only the blade-root points (paper 3.3.1: the root is the least
+deformed part, so it seeds the fit); later iterations use every (segmented) scan point.
+"""
+
+from __future__ import annotations
+
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.closest_point import ClosestPoints, closest_point_on_triangles
+from blade_cam.geometry.mesh_ops import face_areas, face_normals
+from blade_cam.geometry.rigid import apply_transform, kabsch, rotation_about_axis
+from blade_cam.io.validation import as_points
+from blade_cam.tolerances import REGISTRATION
+
+RootMask = Callable[[np.ndarray], np.ndarray] | np.ndarray
+
+#: Fewest correspondences a rigid step accepts.
+_MIN_PAIRS = 6
+
+
+class SampledSurfaceQuery:
+    """Fast closest points for queries near a triangle surface.
+
+    The ``k`` nearest of a dense set of surface samples (every face centroid plus
+    area-proportional random points) nominate triangles; the exact closest point on each
+    nominated triangle is computed and the nearest kept. Near the surface (within about the
+    sample spacing) this is the exact closest point; farther away it is a point on the
+    surface whose distance may slightly exceed the true one. Same ``closest`` interface as
+    :class:`blade_cam.geometry.closest_point.MeshQuery`, for the inner ICP iterations.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Vertices.
+    faces : (m, 3) int
+        Triangles.
+    samples : int
+        Approximate number of surface samples besides the face centroids.
+    k : int
+        Nominated triangles per query.
+    seed : int
+        Seed of the random samples.
+    """
+
+    def __init__(self, vertices, faces, *, samples: int = 100_000, k: int = 2, seed: int = 0):
+        V = np.asarray(vertices, dtype=np.float64)
+        F = np.asarray(faces, dtype=np.int64)
+        self.vertices = V
+        self.faces = F
+        tri = V[F]
+        self._a, self._b, self._c = tri[:, 0].copy(), tri[:, 1].copy(), tri[:, 2].copy()
+        area = face_areas(V, F)
+        total = float(area.sum())
+        rng = np.random.default_rng(seed)
+        extra = np.zeros(len(F), dtype=np.int64)
+        if total > 0 and samples > 0:
+            extra = rng.poisson(area / total * samples)
+        face = np.concatenate([np.arange(len(F)), np.repeat(np.arange(len(F)), extra)])
+        r1, r2 = rng.random(len(face)), rng.random(len(face))
+        sq = np.sqrt(r1)
+        bary = np.column_stack([1 - sq, sq * (1 - r2), sq * r2])
+        bary[: len(F)] = 1.0 / 3.0
+        pts = np.einsum("ki,kij->kj", bary, tri[face])
+        self._face = face
+        self.sample_points = pts
+        self._tree = cKDTree(pts)
+        self._k = int(min(k, len(face)))
+        self._ring = np.concatenate([np.arange(len(F))[:, None], _edge_neighbours(F)], axis=1)
+
+    def nearest_sample(self, points) -> tuple[np.ndarray, np.ndarray]:
+        """Distance to and index of the nearest surface sample (``sample_points``)."""
+        return self._tree.query(np.asarray(points, dtype=np.float64))
+
+    def closest(self, points) -> ClosestPoints:
+        """Closest points (see the class notes on accuracy).
+
+        Parameters
+        ----------
+        points : (q, 3) float
+            Query points.
+
+        Returns
+        -------
+        ClosestPoints
+        """
+        P = np.asarray(points, dtype=np.float64)
+        _, si = self._tree.query(P, k=self._k)
+        si = si.reshape(len(P), self._k)
+        # Each nominated face brings its edge neighbours: a query whose nearest sample lies
+        # just across an edge still meets its own triangle.
+        f = self._ring[self._face[si]].reshape(len(P), -1)
+        m = f.shape[1]
+        f = f.ravel()
+        p = np.repeat(P, m, axis=0)
+        cp, bary = closest_point_on_triangles(p, self._a[f], self._b[f], self._c[f])
+        d2 = np.sum((cp - p) ** 2, axis=1).reshape(len(P), m)
+        best = np.argmin(d2, axis=1)
+        pick = np.arange(len(P)) * m + best
+        return ClosestPoints(
+            points=cp[pick],
+            distance=np.sqrt(d2[np.arange(len(P)), best]),
+            face=f[pick],
+            barycentric=bary[pick],
+        )
+
+
+def _edge_neighbours(F: np.ndarray) -> np.ndarray:
+    """(m, 3) index of the face across each edge of every face (the face itself if none)."""
+    m = len(F)
+    e = np.concatenate([F[:, [1, 2]], F[:, [2, 0]], F[:, [0, 1]]])  # edge k opposite corner k
+    e = np.sort(e, axis=1)
+    owner = np.tile(np.arange(m), 3)
+    slot = np.repeat(np.arange(3), m)
+    _, inv = np.unique(e, axis=0, return_inverse=True)
+    order = np.argsort(inv, kind="stable")
+    inv_s = inv[order]
+    out = np.tile(np.arange(m)[:, None], (1, 3))
+    same = inv_s[1:] == inv_s[:-1]
+    a, b = order[:-1][same], order[1:][same]
+    out[owner[a], slot[a]] = owner[b]
+    out[owner[b], slot[b]] = owner[a]
+    return out
+
+
+_SAMPLED_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def sampled_query(query) -> SampledSurfaceQuery:
+    """The :class:`SampledSurfaceQuery` of a mesh query (built once per query object)."""
+    if isinstance(query, SampledSurfaceQuery):
+        return query
+    try:
+        cached = _SAMPLED_CACHE.get(query)
+    except TypeError:  # not weak-referenceable
+        cached = None
+    if cached is None:
+        cached = SampledSurfaceQuery(np.asarray(query.vertices), np.asarray(query.faces))
+        try:
+            _SAMPLED_CACHE[query] = cached
+        except TypeError:
+            pass
+    return cached
+
+
+@dataclass(frozen=True)
+class RigidIcpConfig:
+    """Options of :func:`rigid_icp`.
+
+    Attributes
+    ----------
+    max_iterations : int
+        Iteration cap (root phase included).
+    root_iterations : int
+        Iterations that use only the root points when a root mask is given (the root phase
+        also ends early once its update falls below the tolerance).
+    root_only : bool
+        Fit the root points only, in every iteration (the deformation is then measured
+        relative to the root).
+    method : {"point_to_plane", "point_to_point"}
+        Linearised point-to-plane step or closed-form point-to-point (Kabsch) step.
+    point_weight : float
+        Weight of the point-to-point term blended into the point-to-plane step.
+    trim_fraction : float
+        Fraction of the worst remaining correspondences dropped each iteration.
+    reject_median_factor : float
+        Correspondences farther than this multiple of the median distance are dropped.
+    reject_floor_mm : float
+        The median-based threshold never goes below this distance (mm).
+    max_distance_mm : float or None
+        Absolute rejection distance (mm); None for none.
+    update_tolerance_mm : float
+        Converged when an update moves no corner of the scan's bounding box by more (mm).
+    freeze_tolerance_mm : float
+        Once an update is below this (mm), the set of kept correspondences is frozen so
+        that the rejection cannot make the fit oscillate; closest points are still updated.
+    stall_iterations : int
+        After the freeze, also converged when the inlier RMS has not dropped by more than
+        ``stall_relative`` (relative) over this many iterations (on a deformed or noisy
+        scan the closest faces keep switching and the update never reaches zero).
+    stall_relative : float
+        Relative RMS improvement that counts as progress.
+    sample_points : int or None
+        Use at most this many scan points (seeded random subset); None for all.
+    fast_correspondences : bool
+        Run the iterations on :class:`SampledSurfaceQuery` and only the final ones (until
+        converged again) on the exact query.
+    exact_points : int or None
+        The exact final iterations use at most this many of the points (seeded subset).
+    seed : int
+        Seed of the subset.
+    """
+
+    max_iterations: int = 60
+    root_iterations: int = 5
+    root_only: bool = False
+    method: Literal["point_to_plane", "point_to_point"] = "point_to_plane"
+    point_weight: float = REGISTRATION.rigid_point_weight
+    trim_fraction: float = REGISTRATION.rigid_trim_fraction
+    reject_median_factor: float = REGISTRATION.rigid_reject_median_factor
+    reject_floor_mm: float = REGISTRATION.rigid_reject_floor_mm
+    max_distance_mm: float | None = None
+    update_tolerance_mm: float = REGISTRATION.rigid_update_tolerance_mm
+    freeze_tolerance_mm: float = REGISTRATION.rigid_freeze_tolerance_mm
+    stall_iterations: int = 5
+    stall_relative: float = 1e-6
+    sample_points: int | None = 8000
+    fast_correspondences: bool = True
+    exact_points: int | None = 2000
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RigidIcpResult:
+    """Result of :func:`rigid_icp`.
+
+    Attributes
+    ----------
+    transform : (4, 4) float
+        Scan frame → nominal frame.
+    rmse_mm : float
+        Root-mean-square distance of the kept (inlier) correspondences at ``transform``.
+    inlier_fraction : float
+        Fraction of the used scan points kept at ``transform``.
+    iterations : int
+        Iterations run.
+    converged : bool
+        True when the update fell below the tolerance before ``max_iterations``.
+    history : tuple of float
+        Inlier RMS distance (mm) at the start of each iteration.
+    """
+
+    transform: np.ndarray
+    rmse_mm: float
+    inlier_fraction: float
+    iterations: int
+    converged: bool
+    history: tuple[float, ...]
+
+
+def _check_config(config: RigidIcpConfig) -> None:
+    if config.method not in ("point_to_plane", "point_to_point"):
+        raise BladeCamInputError(
+            f"config.method: expected 'point_to_plane' or 'point_to_point', got {config.method!r}"
+        )
+    if config.max_iterations < 1:
+        raise BladeCamInputError(
+            f"config.max_iterations: expected >= 1, got {config.max_iterations}"
+        )
+    if not 0.0 <= config.trim_fraction < 1.0:
+        raise BladeCamInputError(
+            f"config.trim_fraction: expected in [0, 1), got {config.trim_fraction}"
+        )
+
+
+def _as_transform(init) -> np.ndarray:
+    T = np.asarray(init, dtype=np.float64)
+    if T.shape != (4, 4) or not np.isfinite(T).all():
+        raise BladeCamInputError(f"init: expected a finite (4, 4) transform, got shape {T.shape}")
+    R = T[:3, :3]
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) <= 0:
+        raise BladeCamInputError("init: the 3×3 block is not a proper rotation")
+    return T
+
+
+def select_correspondences(
+    distance: np.ndarray,
+    *,
+    trim_fraction: float,
+    reject_median_factor: float,
+    reject_floor_mm: float,
+    max_distance_mm: float | None = None,
+) -> np.ndarray:
+    """Robust correspondence mask: median-based rejection, absolute limit, then trimming.
+
+    Parameters
+    ----------
+    distance : (k,) float
+        Closest-point distances (mm).
+    trim_fraction : float
+        Fraction of the remaining worst pairs dropped.
+    reject_median_factor, reject_floor_mm : float
+        Pairs farther than ``max(reject_floor_mm, reject_median_factor · median)`` are dropped.
+    max_distance_mm : float or None
+        Absolute limit (mm).
+
+    Returns
+    -------
+    (k,) bool
+        Kept pairs.
+    """
+    limit = max(reject_floor_mm, reject_median_factor * float(np.median(distance)))
+    if max_distance_mm is not None:
+        limit = min(limit, max_distance_mm)
+    keep = distance <= limit
+    if trim_fraction > 0 and keep.sum() > _MIN_PAIRS:
+        cut = np.quantile(distance[keep], 1.0 - trim_fraction)
+        keep &= distance <= cut
+    return keep
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices ``[v]×`` (k, 3, 3)."""
+    K = np.zeros((len(v), 3, 3))
+    K[:, 0, 1], K[:, 0, 2] = -v[:, 2], v[:, 1]
+    K[:, 1, 0], K[:, 1, 2] = v[:, 2], -v[:, 0]
+    K[:, 2, 0], K[:, 2, 1] = -v[:, 1], v[:, 0]
+    return K
+
+
+def _point_to_plane_step(
+    x: np.ndarray, c: np.ndarray, n: np.ndarray, point_weight: float
+) -> np.ndarray:
+    """Linearised point-to-plane update (rotation about the centroid), as a rigid (4, 4).
+
+    Minimises ``Σ ((x' − c)·n)² + λ Σ ||x' − c||²`` to first order in the rotation; the small
+    point-to-point part (λ = ``point_weight``) keeps the tangential directions determined.
+    """
+    centre = x.mean(axis=0)
+    xc = x - centre
+    J = np.hstack([np.cross(xc, n), n])
+    r = np.einsum("ij,ij->i", x - c, n)
+    H = J.T @ J
+    g = J.T @ r
+    if point_weight > 0:
+        Jp = np.concatenate([-_skew(xc), np.broadcast_to(np.eye(3), (len(x), 3, 3))], axis=2)
+        H = H + point_weight * np.einsum("kai,kaj->ij", Jp, Jp)
+        g = g + point_weight * np.einsum("kai,ka->i", Jp, x - c)
+    H += np.eye(6) * (1e-12 * np.trace(H) + 1e-300)
+    delta = -np.linalg.solve(H, g)
+    omega, t = delta[:3], delta[3:]
+    angle = float(np.linalg.norm(omega))
+    R = rotation_about_axis(omega / angle, angle) if angle > 0 else np.eye(3)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = centre + t - R @ centre
+    return T
+
+
+def _resolve_root(root_mask: RootMask | None, k: int) -> Callable[[np.ndarray], np.ndarray] | None:
+    if root_mask is None:
+        return None
+    if callable(root_mask):
+        return root_mask
+    mask = np.asarray(root_mask)
+    if mask.shape != (k,) or mask.dtype != bool:
+        raise BladeCamInputError(
+            f"root_mask: expected a callable or a ({k},) bool array, got {mask.dtype} {mask.shape}"
+        )
+    return lambda _points: mask
+
+
+def rigid_icp(
+    points,
+    query,
+    *,
+    init=None,
+    root_mask: RootMask | None = None,
+    config: RigidIcpConfig | None = None,
+) -> RigidIcpResult:
+    """Fit the rigid transform that brings scan points onto the nominal surface (Eq. 2).
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        Scan points in the scan frame.
+    query : blade_cam.geometry.closest_point.MeshQuery
+        Closest-point query on the nominal triangles (must expose ``vertices`` and ``faces``
+        for the point-to-plane normals).
+    init : (4, 4) float, optional
+        Initial scan → nominal transform (identity if None).
+    root_mask : callable or (k,) bool, optional
+        Root-region selector. A callable receives the points in the nominal frame
+        (current estimate) and returns a (k,) bool mask; an array is a fixed mask. The
+        first ``config.root_iterations`` iterations use only those points.
+    config : RigidIcpConfig, optional
+        Options.
+
+    Returns
+    -------
+    RigidIcpResult
+
+    Raises
+    ------
+    BladeCamInputError
+        Bad points, transform, mask or options.
+    RegistrationError
+        Too few correspondences survive the rejection.
+    """
+    config = config or RigidIcpConfig()
+    _check_config(config)
+    P = as_points(points, name="points", min_count=_MIN_PAIRS)
+    T = np.eye(4) if init is None else _as_transform(init)
+    root_fn = _resolve_root(root_mask, len(P))
+    if config.sample_points is not None and len(P) > config.sample_points:
+        rng = np.random.default_rng(config.seed)
+        idx = np.sort(rng.choice(len(P), size=config.sample_points, replace=False))
+    else:
+        idx = np.arange(len(P))
+    sub_mask = None
+    if root_fn is not None and not callable(root_mask):
+        sub_mask = root_fn(P)[idx]
+        root_fn_sub = lambda _x: sub_mask  # noqa: E731  (late-bound: follows sub_mask)
+    else:
+        root_fn_sub = root_fn
+    S = P[idx]
+    normals = None
+    if config.method == "point_to_plane":
+        normals = face_normals(np.asarray(query.vertices), np.asarray(query.faces))
+    lo, hi = S.min(axis=0), S.max(axis=0)
+    corners = np.array(
+        [[a, b, c] for a in (lo[0], hi[0]) for b in (lo[1], hi[1]) for c in (lo[2], hi[2])]
+    )
+
+    history: list[float] = []
+    converged = False
+    iteration = 0
+    exact = query
+    current_query = sampled_query(query) if config.fast_correspondences else query
+    frozen: np.ndarray | None = None  # kept-pair mask over the points in use, once frozen
+    frozen_at = 0
+
+    def to_exact() -> None:
+        """Finish on the exact closest points, with at most ``config.exact_points`` points."""
+        nonlocal S, sub_mask, current_query, frozen
+        current_query, frozen = exact, None
+        if config.exact_points is not None and len(S) > config.exact_points:
+            pick = np.sort(
+                np.random.default_rng(config.seed + 1).choice(
+                    len(S), size=config.exact_points, replace=False
+                )
+            )
+            S = S[pick]
+            if sub_mask is not None:
+                sub_mask = sub_mask[pick]
+
+    for iteration in range(1, config.max_iterations + 1):
+        X = apply_transform(T, S)
+        in_root = root_fn_sub is not None and (
+            config.root_only or iteration <= config.root_iterations
+        )
+        if in_root:
+            sel = np.asarray(root_fn_sub(X), dtype=bool)
+            if sel.sum() < _MIN_PAIRS:
+                in_root, sel = False, np.ones(len(S), dtype=bool)
+        else:
+            sel = np.ones(len(S), dtype=bool)
+        Xs = X[sel]
+        cp = current_query.closest(Xs)
+        if frozen is not None and frozen.shape == (len(Xs),):
+            keep = frozen
+        else:
+            keep = select_correspondences(
+                cp.distance,
+                trim_fraction=config.trim_fraction,
+                reject_median_factor=config.reject_median_factor,
+                reject_floor_mm=config.reject_floor_mm,
+                max_distance_mm=config.max_distance_mm,
+            )
+        if keep.sum() < _MIN_PAIRS:
+            raise RegistrationError(
+                f"rigid ICP: only {int(keep.sum())} correspondences survive the rejection "
+                f"(median distance {np.median(cp.distance):.3g} mm); check the initial alignment"
+            )
+        history.append(float(np.sqrt(np.mean(cp.distance[keep] ** 2))))
+        x, c = Xs[keep], cp.points[keep]
+        if config.method == "point_to_plane":
+            dT = _point_to_plane_step(x, c, normals[cp.face[keep]], config.point_weight)
+        else:
+            dT = kabsch(x, c)
+        before = apply_transform(T, corners)
+        T = dT @ T
+        moved = float(np.max(np.linalg.norm(apply_transform(T, corners) - before, axis=1)))
+        if moved < config.update_tolerance_mm and not in_root:
+            if current_query is not exact:
+                to_exact()
+                continue
+            converged = True
+            break
+        if in_root and moved < config.update_tolerance_mm:
+            if config.root_only:
+                if current_query is not exact:
+                    to_exact()
+                    continue
+                converged = True
+                break
+            # The root fit has settled: the full phase starts next iteration.
+            root_fn_sub = None
+            frozen = None
+            continue
+        if frozen is None and moved < config.freeze_tolerance_mm:
+            frozen = keep
+            frozen_at = len(history)
+        elif frozen is not None and len(history) - frozen_at > config.stall_iterations:
+            recent = history[-config.stall_iterations :]
+            before_best = min(history[frozen_at - 1 : -config.stall_iterations])
+            if min(recent) >= before_best * (1.0 - config.stall_relative):
+                if current_query is not exact:
+                    to_exact()
+                    continue
+                converged = True
+                break
+
+    if current_query is not exact:
+        to_exact()
+    X = apply_transform(T, S)
+    if config.root_only and root_fn_sub is not None:
+        X = X[np.asarray(root_fn_sub(X), dtype=bool)]
+    cp = query.closest(X)
+    keep = select_correspondences(
+        cp.distance,
+        trim_fraction=config.trim_fraction,
+        reject_median_factor=config.reject_median_factor,
+        reject_floor_mm=config.reject_floor_mm,
+        max_distance_mm=config.max_distance_mm,
+    )
+    rmse = float(np.sqrt(np.mean(cp.distance[keep] ** 2))) if keep.any() else float("inf")
+    return RigidIcpResult(
+        transform=T,
+        rmse_mm=rmse,
+        inlier_fraction=float(keep.mean()),
+        iterations=iteration,
+        converged=converged,
+        history=tuple(history),
+    )

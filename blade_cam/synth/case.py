@@ -1,0 +1,472 @@
+"""Synthetic blade-repair cases with full truth (Su et al., Section 4.1).
+
+A case is a nominal blade (CAD + mesh, blade frame), the same blade deformed in service
+(the *reference* the reconstruction must recover), the deformed blade with its damaged tip
+rebuilt by a weld deposit, and a noisy scan of the deposited blade placed arbitrarily in the
+scanner frame. Every parameter, the transform and the per-vertex labels are kept.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.rigid import apply_transform, invert_transform, random_rigid_transform
+from blade_cam.regions import REGION_NAMES
+from blade_cam.synth.blade_cad import (
+    PART_PLATFORM_BOTTOM,
+    BladeDesign,
+    BladeMesh,
+    MeshResolution,
+    blade_mesh,
+    blade_solid,
+    export_step,
+)
+from blade_cam.synth.damage import DamageParams, apply_damage_and_deposit
+from blade_cam.synth.deformation import DeformationParams, deform
+from blade_cam.synth.scanner import ScanParams, simulate_scan
+
+PRESETS = ("paper", "clean", "hard")
+SIZES = ("default", "small", "tiny")
+
+#: Mesh resolution and scan size of each case size.
+SIZE_SPECS: dict[str, tuple[MeshResolution, int]] = {
+    "tiny": (
+        MeshResolution(
+            n_side=28,
+            n_te=3,
+            cap_rows=2,
+            ring_coarse_mm=2.2,
+            ring_fine_mm=0.5,
+            fine_band_mm=8.0,
+            platform_rings=5,
+            platform_side_rings=3,
+        ),
+        20_000,
+    ),
+    "small": (
+        MeshResolution(
+            n_side=48,
+            n_te=5,
+            cap_rows=2,
+            ring_coarse_mm=1.1,
+            ring_fine_mm=0.35,
+            fine_band_mm=8.0,
+            platform_rings=7,
+            platform_side_rings=3,
+        ),
+        60_000,
+    ),
+    "default": (
+        MeshResolution(
+            n_side=90,
+            n_te=7,
+            cap_rows=4,
+            ring_coarse_mm=0.6,
+            ring_fine_mm=0.25,
+            fine_band_mm=9.0,
+            platform_rings=10,
+            platform_side_rings=4,
+        ),
+        200_000,
+    ),
+}
+
+#: Largest translation of the random scanner placement, mm.
+PLACEMENT_TRANSLATION_MM = 60.0
+
+
+def preset_parameters(preset: str) -> tuple[DeformationParams, DamageParams, dict]:
+    """Deformation, damage and scanner settings of a preset.
+
+    Parameters
+    ----------
+    preset : {"paper", "clean", "hard"}
+        ``paper``: the paper's noise (mean 0.02 mm, std 0.02 mm) and 1 % LE/TE outliers;
+        ``clean``: no noise, no outliers; ``hard``: twice the deformation, 1.6 times deeper
+        damage, biased noise with a larger spread and 3 % outliers.
+
+    Returns
+    -------
+    deformation : DeformationParams
+    damage : DamageParams
+    scan : dict
+        Keyword arguments of :class:`ScanParams` except ``n_points``.
+    """
+    _check_choice("preset", preset, PRESETS)
+    if preset == "paper":
+        return DeformationParams(), DamageParams(), {"noise": "paper", "outlier_fraction": 0.01}
+    if preset == "clean":
+        return DeformationParams(), DamageParams(), {"noise": "none", "outlier_fraction": 0.0}
+    return (
+        DeformationParams().scaled(2.0),
+        DamageParams().deeper(1.6),
+        {"noise": "paper", "noise_std_mm": 0.03, "outlier_fraction": 0.03},
+    )
+
+
+def _check_choice(name: str, value, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise BladeCamInputError(
+            f"{name}: unknown value {value!r} (expected one of {', '.join(choices)})"
+        )
+
+
+@dataclass(frozen=True)
+class RepairCase:
+    """A synthetic repair case with its truth (see ARCHITECTURE.md).
+
+    Attributes
+    ----------
+    nominal_vertices : (n, 3) float ndarray
+        Nominal blade, blade frame (z = span, platform top at z = 0).
+    nominal_faces : (m, 3) int64 ndarray
+        Closed, outward-oriented triangles, shared by every mesh of the case.
+    reference_vertices : (n, 3) float ndarray
+        Deformed blade (the truth to reconstruct), scan frame.
+    deposited_vertices : (n, 3) float ndarray
+        Deformed blade with the tip deposit, scan frame.
+    scan_points : (k, 3) float ndarray
+        Simulated scan of the deposited blade, scan frame.
+    scan_to_blade : (4, 4) float ndarray
+        Rigid transform scan frame -> blade (nominal) frame.
+    labels : (n,) int8 ndarray
+        :class:`blade_cam.regions.Region` of each nominal vertex.
+    damaged : (n,) bool ndarray
+        Vertices in the damaged (lost, then deposited) region.
+    deposit_excess_mm : (n,) float ndarray
+        Deposit thickness over the reference surface at each vertex.
+    parameters : dict
+        Every parameter of the case (JSON-compatible).
+    """
+
+    nominal_vertices: np.ndarray
+    nominal_faces: np.ndarray
+    reference_vertices: np.ndarray
+    deposited_vertices: np.ndarray
+    scan_points: np.ndarray
+    scan_to_blade: np.ndarray
+    labels: np.ndarray
+    damaged: np.ndarray
+    deposit_excess_mm: np.ndarray
+    parameters: dict = field(repr=False)
+
+    def __post_init__(self) -> None:
+        for name in (
+            "nominal_vertices",
+            "nominal_faces",
+            "reference_vertices",
+            "deposited_vertices",
+            "scan_points",
+            "scan_to_blade",
+            "labels",
+            "damaged",
+            "deposit_excess_mm",
+        ):
+            arr = np.array(getattr(self, name))
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        n = len(self.nominal_vertices)
+        for name in ("reference_vertices", "deposited_vertices"):
+            if getattr(self, name).shape != (n, 3):
+                raise BladeCamInputError(
+                    f"{name}: expected shape ({n}, 3), got {getattr(self, name).shape}"
+                )
+        for name in ("labels", "damaged", "deposit_excess_mm"):
+            if getattr(self, name).shape != (n,):
+                raise BladeCamInputError(
+                    f"{name}: expected shape ({n},), got {getattr(self, name).shape}"
+                )
+        if self.scan_to_blade.shape != (4, 4):
+            raise BladeCamInputError(
+                f"scan_to_blade: expected (4, 4), got {self.scan_to_blade.shape}"
+            )
+
+    @property
+    def blade_to_scan(self) -> np.ndarray:
+        """(4, 4) rigid transform blade frame -> scan frame."""
+        return invert_transform(self.scan_to_blade)
+
+
+def _nominal_geometry(size: str, rotor37) -> tuple[BladeMesh, float, dict]:
+    res, _ = SIZE_SPECS[size]
+    if rotor37 is not None:
+        from blade_cam.synth.rotor37 import rotor37_mesh
+
+        mesh, span, info = rotor37_mesh(rotor37, resolution=res)
+        return mesh, span, {"geometry": "rotor37", **info}
+    design = BladeDesign()
+    return (
+        blade_mesh(design, resolution=res),
+        design.span_mm,
+        {"geometry": "naca", "design": design.to_dict()},
+    )
+
+
+def make_case(
+    preset: str = "paper",
+    *,
+    seed: int = 0,
+    size: str = "default",
+    rotor37: str | os.PathLike | None = None,
+) -> RepairCase:
+    """Build a synthetic repair case.
+
+    Parameters
+    ----------
+    preset : {"paper", "clean", "hard"}
+        See :func:`preset_parameters`.
+    seed : int
+        Seed of ``numpy.random.default_rng``; the same seed gives the same case.
+    size : {"default", "small", "tiny"}
+        About 30k / 9k / 3k nominal vertices and 200k / 60k / 20k scan points.
+    rotor37 : path-like, optional
+        Folder with the NASA Rotor 37 sections; the nominal blade is then Rotor 37 (z is
+        its radius) instead of the parametric NACA blade.
+
+    Returns
+    -------
+    RepairCase
+
+    Raises
+    ------
+    BladeCamInputError
+        Unknown preset or size, bad seed, missing Rotor 37 folder.
+    """
+    _check_choice("preset", preset, PRESETS)
+    _check_choice("size", size, SIZES)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise BladeCamInputError(f"seed: expected a non-negative integer, got {seed!r}")
+    rng = np.random.default_rng(int(seed))
+    mesh, span, geometry = _nominal_geometry(size, rotor37)
+    def_params, dmg_params, scan_kw = preset_parameters(preset)
+    if "tip_chord_mm" in geometry:
+        # same edge displacements as on the 26 mm-chord parametric blade: the untwist scales
+        # with the inverse chord, the camber change follows this blade's own tip chord
+        ratio = BladeDesign().chord_tip_mm / geometry["tip_chord_mm"]
+        def_params = replace(
+            def_params,
+            untwist_tip_deg=def_params.untwist_tip_deg * ratio,
+            camber_axis_deg=geometry["tip_chord_angle_deg"],
+            camber_half_chord_mm=0.5 * geometry["tip_chord_mm"],
+        )
+    _, n_points = SIZE_SPECS[size]
+    scan_params = ScanParams(n_points=n_points, **scan_kw)
+
+    # the deformation acts about the stacking axis, from the platform top
+    root_z = float(geometry.get("root_z_mm", 0.0))
+    cx, cy = geometry.get("platform", {}).get("centre_xy_mm", (0.0, 0.0))
+    shift = np.array([cx, cy, root_z], dtype=np.float64)
+    nominal = mesh.vertices
+    local = nominal - shift
+    deformed = deform(local, def_params, span_mm=span) + shift
+    fixed = local[:, 2] <= 0.0
+    deformed[fixed] = nominal[fixed]  # the platform does not move, bit for bit
+    phase = float(rng.uniform(0.0, 2 * np.pi))
+    dep = apply_damage_and_deposit(
+        deformed,
+        mesh.faces,
+        nominal=local,
+        chord_fraction=mesh.chord_fraction,
+        chord_mm=mesh.chord_mm,
+        face_part=mesh.face_part,
+        span_mm=span,
+        params=dmg_params,
+        phase=phase,
+        tip_z=mesh.tip_z - root_z,
+    )
+    blade_to_scan = random_rigid_transform(rng, max_translation_mm=PLACEMENT_TRANSLATION_MM)
+    reference_s = apply_transform(blade_to_scan, deformed)
+    deposited_s = apply_transform(blade_to_scan, dep.vertices)
+    scan = simulate_scan(
+        deposited_s,
+        mesh.faces,
+        visible=mesh.face_part != PART_PLATFORM_BOTTOM,
+        labels=mesh.labels,
+        params=scan_params,
+        rng=rng,
+    )
+    parameters = {
+        "preset": preset,
+        "seed": int(seed),
+        "size": size,
+        **geometry,
+        "span_mm": float(span),
+        "mesh_resolution": asdict(SIZE_SPECS[size][0]),
+        "deformation": def_params.to_dict(),
+        "damage": dmg_params.to_dict(),
+        "deposit_phase_rad": phase,
+        "scan": scan_params.to_dict(),
+        "scan_outlier_indices": np.flatnonzero(scan.outlier).tolist(),
+        "blade_to_scan": blade_to_scan.tolist(),
+        "units": "mm",
+        "frames": {
+            "nominal_vertices": "blade",
+            "reference_vertices": "scan",
+            "deposited_vertices": "scan",
+            "scan_points": "scan",
+        },
+    }
+    return RepairCase(
+        nominal_vertices=nominal,
+        nominal_faces=mesh.faces,
+        reference_vertices=reference_s,
+        deposited_vertices=deposited_s,
+        scan_points=scan.points,
+        scan_to_blade=invert_transform(blade_to_scan),
+        labels=mesh.labels,
+        damaged=dep.damaged,
+        deposit_excess_mm=dep.deposit_excess_mm,
+        parameters=parameters,
+    )
+
+
+#: Files of a case folder.
+CASE_FILES = (
+    "nominal.step",
+    "nominal.ply",
+    "reference.ply",
+    "deposited.ply",
+    "scan.ply",
+    "case.json",
+)
+
+
+def _case_solid(parameters: dict):
+    if parameters.get("geometry") == "rotor37":
+        from blade_cam.synth.rotor37 import rotor37_solid
+
+        return rotor37_solid(parameters["rotor37_folder"])
+    return blade_solid(BladeDesign(**parameters["design"]))
+
+
+def write_case(case: RepairCase, outdir: str | os.PathLike) -> Path:
+    """Write a case folder: STEP, meshes, scan and case.json.
+
+    All files are written to a staging folder next to ``outdir`` and moved in only when
+    every one of them succeeded; on failure nothing is left behind.
+
+    Parameters
+    ----------
+    case : RepairCase
+    outdir : path-like
+        Created if missing (its parent must exist).
+
+    Returns
+    -------
+    pathlib.Path
+        ``outdir``.
+    """
+    from blade_cam.io import write_json, write_mesh, write_points
+
+    out = Path(outdir)
+    parent = out.parent if str(out.parent) else Path(".")
+    if not parent.is_dir():
+        raise BladeCamInputError(f"{out}: parent folder {parent} does not exist")
+    if out.exists() and not out.is_dir():
+        raise BladeCamInputError(f"{out}: exists and is not a folder")
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=parent))
+    created = False
+    try:
+        export_step(_case_solid(case.parameters), stage / "nominal.step")
+        write_mesh(stage / "nominal.ply", case.nominal_vertices, case.nominal_faces)
+        write_mesh(stage / "reference.ply", case.reference_vertices, case.nominal_faces)
+        write_mesh(stage / "deposited.ply", case.deposited_vertices, case.nominal_faces)
+        write_points(stage / "scan.ply", case.scan_points)
+        masks = {
+            name: np.flatnonzero(case.labels == int(r)).tolist() for r, name in REGION_NAMES.items()
+        }
+        doc = {
+            "format": "blade_cam repair case 1",
+            "parameters": case.parameters,
+            "scan_to_blade": case.scan_to_blade.tolist(),
+            "n_vertices": len(case.nominal_vertices),
+            "n_scan_points": len(case.scan_points),
+            "labels": {"damaged": np.flatnonzero(case.damaged).tolist(), **masks},
+            "deposit_excess_mm": case.deposit_excess_mm.tolist(),
+        }
+        write_json(stage / "case.json", doc)
+        if not out.exists():
+            out.mkdir()
+            created = True
+        for name in CASE_FILES:
+            os.replace(stage / name, out / name)
+    except BaseException:
+        if created:
+            for name in CASE_FILES:
+                with contextlib.suppress(FileNotFoundError):
+                    (out / name).unlink()
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return out
+
+
+def read_case(outdir: str | os.PathLike) -> RepairCase:
+    """Read a case folder written by :func:`write_case`.
+
+    Parameters
+    ----------
+    outdir : path-like
+
+    Returns
+    -------
+    RepairCase
+
+    Raises
+    ------
+    BladeCamInputError
+        Missing folder or file, inconsistent sizes.
+    """
+    from blade_cam.io import read_json, read_mesh, read_points
+
+    d = Path(outdir)
+    if not d.is_dir():
+        raise BladeCamInputError(f"{d}: case folder not found")
+    for name in CASE_FILES[1:]:
+        if not (d / name).is_file():
+            raise BladeCamInputError(f"{d / name}: missing case file")
+    doc = read_json(d / "case.json")
+    try:
+        nv, nf = read_mesh(d / "nominal.ply")
+        rv, rf = read_mesh(d / "reference.ply")
+        dv, df = read_mesh(d / "deposited.ply")
+        n = int(doc["n_vertices"])
+        if not (len(nv) == len(rv) == len(dv) == n) or not (
+            np.array_equal(nf, rf) and np.array_equal(nf, df)
+        ):
+            raise BladeCamInputError(f"{d}: the case meshes do not share one topology")
+        labels = np.full(n, -1, dtype=np.int8)
+        for region, name in REGION_NAMES.items():
+            labels[np.asarray(doc["labels"][name], dtype=np.int64)] = int(region)
+        if np.any(labels < 0):
+            raise BladeCamInputError(f"{d / 'case.json'}: labels do not cover every vertex")
+        damaged = np.zeros(n, dtype=bool)
+        damaged[np.asarray(doc["labels"]["damaged"], dtype=np.int64)] = True
+        return RepairCase(
+            nominal_vertices=nv,
+            nominal_faces=nf,
+            reference_vertices=rv,
+            deposited_vertices=dv,
+            scan_points=read_points(d / "scan.ply"),
+            scan_to_blade=np.asarray(doc["scan_to_blade"], dtype=np.float64),
+            labels=labels,
+            damaged=damaged,
+            deposit_excess_mm=np.asarray(doc["deposit_excess_mm"], dtype=np.float64),
+            parameters=doc["parameters"],
+        )
+    except (KeyError, TypeError, IndexError, ValueError) as exc:
+        if isinstance(exc, BladeCamInputError):
+            raise
+        raise BladeCamInputError(
+            f"{d / 'case.json'}: malformed case ({type(exc).__name__}: {exc})"
+        ) from None

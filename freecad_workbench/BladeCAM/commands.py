@@ -1,0 +1,310 @@
+"""GUI commands of the BladeCAM workbench (registered by :func:`register`)."""
+
+from __future__ import annotations
+
+import os
+
+import FreeCAD
+import FreeCADGui
+
+from . import features, flow, jobs, preferences
+from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES, WorkbenchInputError
+
+__all__ = ["COMMANDS", "MENU", "TOOLBAR", "register", "report_failure"]
+
+
+def report_failure(exc: BaseException) -> None:
+    """Show an error in the Report view the way the CLI prints it."""
+    text = str(exc).strip() or type(exc).__name__
+    if not text.startswith(("blade-cam: error:", "BladeCAM: error:")):
+        text = f"BladeCAM: error: {text}"
+    jobs.log_error(text)
+
+
+def _guarded(action):
+    """Run ``action()``; report engine/input errors instead of raising into Qt."""
+    try:
+        return action()
+    except (jobs.EngineError, WorkbenchInputError, ValueError, OSError) as exc:
+        report_failure(exc)
+    return None
+
+
+def _selection(type_id: str):
+    return [o for o in FreeCADGui.Selection.getSelection() if o.isDerivedFrom(type_id)]
+
+
+def _first(doc, type_id: str, *, exclude=()):
+    picked = [o for o in _selection(type_id) if o not in exclude]
+    if picked:
+        return picked[0]
+    for obj in doc.Objects:
+        if obj.isDerivedFrom(type_id) and obj not in exclude:
+            return obj
+    return None
+
+
+def _nominal(doc):
+    for obj in doc.Objects:
+        if obj.Label.startswith("Nominal") and obj.isDerivedFrom("Mesh::Feature"):
+            return obj
+    return _first(doc, "Mesh::Feature")
+
+
+def _open_file(title: str, suffixes) -> str:
+    from PySide2 import QtWidgets
+
+    pattern = " ".join(f"*{s}" for s in suffixes)
+    name, _ = QtWidgets.QFileDialog.getOpenFileName(
+        FreeCADGui.getMainWindow(), title, "", f"{title} ({pattern});;All files (*)"
+    )
+    return name
+
+
+def _doc():
+    return FreeCAD.ActiveDocument or FreeCAD.newDocument("BladeCAM")
+
+
+class _Command:
+    NAME = ""
+    ICON = "BladeCAM"
+    MENU_TEXT = ""
+    TOOLTIP = ""
+    NEEDS_DOC = True
+
+    def GetResources(self):
+        return {
+            "Pixmap": features.icon(self.ICON),
+            "MenuText": self.MENU_TEXT,
+            "ToolTip": self.TOOLTIP,
+        }
+
+    def IsActive(self):
+        if jobs.busy():
+            return False
+        return FreeCAD.ActiveDocument is not None or not self.NEEDS_DOC
+
+    def Activated(self):
+        _guarded(self.run)
+
+    def run(self):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+class ImportNominal(_Command):
+    NAME = "BladeCAM_ImportNominal"
+    ICON = "ImportNominal"
+    MENU_TEXT = "Import nominal"
+    TOOLTIP = "Import the nominal blade model (STEP, PLY, STL, OBJ) as a mesh"
+    NEEDS_DOC = False
+
+    def run(self):
+        path = _open_file("Nominal model", STEP_SUFFIXES + MESH_SUFFIXES)
+        if path:
+            flow.import_nominal(_doc(), path)
+
+
+class ImportScan(_Command):
+    NAME = "BladeCAM_ImportScan"
+    ICON = "ImportScan"
+    MENU_TEXT = "Import scan"
+    TOOLTIP = "Import the scan of the deposited blade (PLY, XYZ, CSV, ASC, NPY) as points"
+    NEEDS_DOC = False
+
+    def run(self):
+        path = _open_file("Scan points", POINT_SUFFIXES)
+        if path:
+            flow.import_scan(_doc(), path)
+
+
+class Reconstruct(_Command):
+    NAME = "BladeCAM_Reconstruct"
+    ICON = "Reconstruct"
+    MENU_TEXT = "Reconstruct deformed model"
+    TOOLTIP = (
+        "Rebuild the deformed blade from the nominal mesh and the scan, keeping the "
+        "nominal topology (select a mesh and points, or use the first of each)"
+    )
+
+    def run(self):
+        doc = FreeCAD.ActiveDocument
+        nominal, scan = _nominal(doc), _first(doc, "Points::Feature")
+        if nominal is None or scan is None:
+            raise WorkbenchInputError("reconstruct: import a nominal model and a scan first")
+        flow.reconstruct(doc, nominal, scan)
+
+
+class Deviation(_Command):
+    NAME = "BladeCAM_Deviation"
+    ICON = "Deviation"
+    MENU_TEXT = "Show deviation colour map"
+    TOOLTIP = (
+        "Colour a model by its deviation from a reference mesh (select the model, then the "
+        "reference) and show the engine's deviation picture"
+    )
+
+    def run(self):
+        doc = FreeCAD.ActiveDocument
+        meshes = _selection("Mesh::Feature")
+        if len(meshes) < 2:
+            raise WorkbenchInputError("deviation: select the model and then the reference mesh")
+        flow.show_deviation(doc, meshes[0], meshes[1])
+
+
+def _of_type(doc, type_name: str):
+    """Selected, else first, BladeCAM object of proxy type ``type_name``."""
+    for obj in FreeCADGui.Selection.getSelection() + list(doc.Objects):
+        if getattr(getattr(obj, "Proxy", None), "Type", "") == type_name:
+            return obj
+    return None
+
+
+def _deformed(doc):
+    """The deformed model: a Reconstruction, else a Repair's Deformed mesh."""
+    found = _of_type(doc, features.Reconstruction.TYPE)
+    if found is None:
+        repair = _of_type(doc, features.Repair.TYPE)
+        found = repair.Deformed if repair is not None else None
+    return found
+
+
+def _tool_params() -> dict:
+    prefs = preferences.load()
+    return {"tool_diameter_mm": prefs["ToolDiameter"], "scallop_mm": prefs["Scallop"]}
+
+
+class Toolpaths(_Command):
+    NAME = "BladeCAM_Toolpaths"
+    ICON = "Toolpaths"
+    MENU_TEXT = "Make nominal toolpaths"
+    TOOLTIP = (
+        "Program the finishing and tip toolpaths on the nominal model (tool diameter and "
+        "scallop from the preferences; edit them in the object's properties)"
+    )
+
+    def run(self):
+        doc = FreeCAD.ActiveDocument
+        nominal = _nominal(doc)
+        if nominal is None:
+            raise WorkbenchInputError("toolpaths: import a nominal model first")
+        flow.toolpaths(doc, nominal, **_tool_params())
+
+
+class Transfer(_Command):
+    NAME = "BladeCAM_Transfer"
+    ICON = "Transfer"
+    MENU_TEXT = "Transfer and clip to the deposit"
+    TOOLTIP = (
+        "Transfer the nominal toolpaths onto the reconstructed (deformed) model and keep "
+        "only the moves over the weld deposit; the result is a Path object FreeCAD's posts "
+        "can export"
+    )
+
+    def run(self):
+        doc = FreeCAD.ActiveDocument
+        paths = _of_type(doc, features.Toolpaths.TYPE)
+        deformed = _deformed(doc)
+        scan = _first(doc, "Points::Feature")
+        if paths is None:
+            raise WorkbenchInputError("transfer: run 'Make nominal toolpaths' first")
+        if deformed is None:
+            raise WorkbenchInputError("transfer: run 'Reconstruct deformed model' first")
+        if scan is None:
+            raise WorkbenchInputError("transfer: import the scan first (it shows the deposit)")
+        flow.transfer(doc, paths, deformed, scan, clip=True)
+
+
+class Simulate(_Command):
+    NAME = "BladeCAM_Simulate"
+    ICON = "Simulate"
+    MENU_TEXT = "Simulate"
+    TOOLTIP = (
+        "Run the engine's repair check: gouge check, material-removal simulation and "
+        "machine post (uses the nominal toolpaths when there are some) and show the result"
+    )
+
+    def run(self):
+        doc = FreeCAD.ActiveDocument
+        obj = _of_type(doc, features.Repair.TYPE)
+        if obj is None:
+            nominal, scan = _nominal(doc), _first(doc, "Points::Feature")
+            if nominal is None or scan is None:
+                raise WorkbenchInputError("simulate: import a nominal model and a scan first")
+            prefs = preferences.load()
+            obj = flow.repair(
+                doc,
+                nominal,
+                scan,
+                toolpaths=_of_type(doc, features.Toolpaths.TYPE),
+                machine=prefs["Machine"],
+                dialect=prefs["Dialect"],
+                **_tool_params(),
+            )
+        FreeCAD.Console.PrintMessage(f"BladeCAM: simulation: {obj.Summary or '(no report)'}\n")
+        if obj.SimulationImage and os.path.isfile(obj.SimulationImage):
+            import ImageGui
+
+            ImageGui.open(obj.SimulationImage)
+
+
+class ExportGcode(_Command):
+    NAME = "BladeCAM_ExportGcode"
+    ICON = "ExportGcode"
+    MENU_TEXT = "Export G-code"
+    TOOLTIP = "Post the selected Path objects with FreeCAD's post-processor (preference Post)"
+
+    def run(self):
+        from PySide2 import QtWidgets
+
+        doc = FreeCAD.ActiveDocument
+        paths = [
+            o
+            for o in _selection("Path::Feature")
+            if getattr(getattr(o, "Proxy", None), "Type", "").startswith("BladeCAM::")
+            or not hasattr(o, "Proxy")
+        ]
+        if not paths:
+            last = _of_type(doc, features.Repair.TYPE) or _of_type(doc, features.Transfer.TYPE)
+            if last is None:
+                raise WorkbenchInputError("export G-code: select a Path object first")
+            paths = [last]
+        name, _ = QtWidgets.QFileDialog.getSaveFileName(
+            FreeCADGui.getMainWindow(), "Export G-code", "repair.ngc", "G-code (*.ngc *.nc *.tap)"
+        )
+        if name:
+            flow.export_gcode(paths, name, post=str(preferences.load()["Post"]))
+
+
+class RunFlow(_Command):
+    NAME = "BladeCAM_RunFlow"
+    ICON = "RunFlow"
+    MENU_TEXT = "Repair flow..."
+    TOOLTIP = "Whole repair flow from a nominal model and a scan, with its parameters"
+    NEEDS_DOC = False
+
+    def run(self):
+        from .taskpanel import FlowTaskPanel
+
+        FreeCADGui.Control.showDialog(FlowTaskPanel(_doc()))
+
+
+COMMANDS = [
+    ImportNominal,
+    ImportScan,
+    Reconstruct,
+    Deviation,
+    Toolpaths,
+    Transfer,
+    Simulate,
+    ExportGcode,
+    RunFlow,
+]
+MENU = [c.NAME for c in COMMANDS]
+TOOLBAR = [c.NAME for c in COMMANDS]
+
+
+def register() -> list[str]:
+    """Register every command with FreeCADGui (idempotent); return their names."""
+    for cls in COMMANDS:
+        FreeCADGui.addCommand(cls.NAME, cls())
+    return [c.NAME for c in COMMANDS]

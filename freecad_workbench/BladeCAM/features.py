@@ -1,0 +1,843 @@
+"""Parametric BladeCAM document objects, one per engine step.
+
+- :class:`Reconstruction` (``Mesh::FeaturePython``): the deformed model rebuilt from a
+  nominal mesh and a scan (``blade-cam reconstruct``), nominal topology kept.
+- :class:`Toolpaths` (``Path::FeaturePython``): nominal toolpaths on the nominal model
+  (``blade-cam toolpaths``), bound to its triangles (``ToolpathFile``).
+- :class:`Transfer` (``Path::FeaturePython``): those toolpaths on the deformed model,
+  clipped to the weld deposit (``blade-cam transfer --clip``).
+- :class:`Repair` (``Path::FeaturePython``): the whole ``blade-cam repair`` (reconstruct,
+  transfer, clip, gouge check, simulate, post) with its deformed model in a linked
+  ``Mesh::Feature``, the engine's G-code and simulation.
+
+Every Path object gets its ``Path`` from the engine's CLDATA and a FreeCAD ToolController,
+so FreeCAD's own posts (linuxcnc, fanuc, grbl) export it. Parameters are properties with
+tooltips, saved with the document (meshes and paths included); a recompute re-runs the
+engine. The engine work is in the ``compute_*`` functions, which touch no document: a failed
+run leaves everything as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+
+import FreeCAD
+
+from . import cldata, jobs, preferences, toolcontroller
+from .importers import WorkbenchInputError, engine_file
+
+__all__ = [
+    "Reconstruction",
+    "Repair",
+    "Toolpaths",
+    "Transfer",
+    "apply_program",
+    "apply_reconstruction",
+    "apply_repair",
+    "apply_toolpaths",
+    "compute_reconstruction",
+    "compute_repair",
+    "compute_toolpaths",
+    "compute_transfer",
+    "make_reconstruction",
+    "make_repair",
+    "make_toolpaths",
+    "make_transfer",
+    "output_folder",
+    "summarise",
+]
+
+ICON_DIR = os.path.join(
+    os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "Resources", "icons"
+)
+DIALECTS = ["linuxcnc", "fanuc"]
+ROTARY = ["auto", "none", "ab"]
+_HELP_CACHE: dict[tuple, str] = {}
+
+
+def icon(name: str) -> str:
+    """Absolute path of ``Resources/icons/<name>.svg``."""
+    return os.path.join(ICON_DIR, f"{name}.svg")
+
+
+def output_folder(doc, obj_name: str, override: str = "") -> str:
+    """Folder for an object's engine results.
+
+    ``override`` (the object's ``OutputFolder``), else the ``OutputFolder`` preference,
+    else ``<document folder>/<document>_BladeCAM``, else a temporary folder; then
+    ``/<object name>``.
+    """
+    base = override or str(preferences.load()["OutputFolder"])
+    if not base:
+        if doc is not None and getattr(doc, "FileName", ""):
+            base = os.path.join(os.path.dirname(doc.FileName), f"{doc.Name}_BladeCAM")
+        else:
+            name = doc.Name if doc is not None else "BladeCAM"
+            base = os.path.join(tempfile.gettempdir(), "BladeCAM", name)
+    folder = os.path.join(os.path.expanduser(base), obj_name)
+    os.makedirs(folder, exist_ok=True)
+    return folder
+
+
+def _subcommand_help(subcommand: str) -> str:
+    """``blade-cam SUBCOMMAND --help`` text (cached per engine), "" if it fails."""
+    engine = jobs.current_engine()
+    key = (engine.mode, engine.argv, subcommand)
+    if key not in _HELP_CACHE:
+        try:
+            result = jobs._engine.run_engine(engine, [subcommand, "--help"], timeout_s=120)
+            _HELP_CACHE[key] = "\n".join(result.lines)
+        except jobs.EngineError:
+            _HELP_CACHE[key] = ""
+    return _HELP_CACHE[key]
+
+
+def summarise(report: dict, *, limit: int = 10) -> str:
+    """One line ``key=value; ...`` of the numeric entries of an engine JSON report.
+
+    Breadth first (top-level figures before nested ones), numbers and booleans only.
+    """
+    items: list[str] = []
+    queue = [("", report)]
+    while queue and len(items) < limit:
+        prefix, value = queue.pop(0)
+        if isinstance(value, dict):
+            queue.extend((f"{prefix}{k}.", v) for k, v in value.items())
+        elif isinstance(value, bool):
+            items.append(f"{prefix.rstrip('.')}={value}")
+        elif isinstance(value, (int, float)):
+            items.append(f"{prefix.rstrip('.')}={value:.4g}")
+    return "; ".join(items)
+
+
+def _read_json(path: str) -> dict:
+    if not os.path.isfile(path):
+        return {}
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {"value": data}
+
+
+# ---- engine steps (no document access) ----
+
+
+def _with_options(args: list, subcommand: str, options: dict) -> tuple[list, list]:
+    """Append ``--flag value`` for the options the engine's subcommand knows (from --help).
+
+    Options it does not know are left out with one warning, so a workbench newer than its
+    engine still runs (on the engine's defaults).
+    """
+    help_text = _subcommand_help(subcommand)
+    args = list(args)
+    ignored = []
+    for flag, value in options.items():
+        if value is None or value == "":
+            continue
+        if flag in help_text:
+            args += [flag, f"{float(value):g}" if isinstance(value, float) else str(value)]
+        else:
+            ignored.append(flag)
+    if ignored and ("warned", subcommand, *ignored) not in _HELP_CACHE:
+        _HELP_CACHE[("warned", subcommand, *ignored)] = ""
+        FreeCAD.Console.PrintWarning(
+            f"BladeCAM: this engine's '{subcommand}' has no "
+            + ", ".join(ignored)
+            + " option; it uses its own defaults\n"
+        )
+    return args, ignored
+
+
+def compute_toolpaths(
+    nominal_file: str,
+    folder: str,
+    *,
+    tool_diameter_mm: float | None = None,
+    scallop_mm: float | None = None,
+    strategies: tuple[str, ...] = (),
+) -> dict:
+    """Run ``blade-cam toolpaths``: nominal toolpaths bound to the nominal mesh.
+
+    Returns
+    -------
+    dict
+        ``npz`` (bound toolpaths for ``transfer`` / ``repair --toolpaths``), ``cldata``
+        (the same paths on the nominal, APT CLDATA), ``seconds``.
+    """
+    npz = os.path.join(folder, "nominal_paths.npz")
+    cl = os.path.join(folder, "nominal.cl")
+    args = ["toolpaths", nominal_file, "-o", npz, "--cldata", cl]
+    for strategy in strategies:
+        args += ["--strategy", strategy]
+    args, _ = _with_options(
+        args, "toolpaths", {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm}
+    )
+    result = jobs.blade_cam(args, label="nominal toolpaths")
+    for path in (npz, cl):
+        if not os.path.isfile(path):
+            raise jobs.EngineError(f"blade-cam: error: toolpaths wrote no {path}")
+    return {"npz": npz, "cldata": cl, "seconds": result.seconds}
+
+
+def compute_transfer(
+    paths_file: str, deformed_file: str, folder: str, *, scan_file: str = "", clip: bool = True
+) -> dict:
+    """Run ``blade-cam transfer``: nominal toolpaths onto the deformed model, clipped.
+
+    Returns
+    -------
+    dict
+        ``cldata`` (transferred program), ``seconds``.
+    """
+    if clip and not scan_file:
+        raise WorkbenchInputError("transfer: clipping to the deposit needs the scan")
+    out = os.path.join(folder, "transfer.cl")
+    args = ["transfer", paths_file, deformed_file, "-o", out]
+    if scan_file:
+        args += ["--scan", scan_file]
+    if clip:
+        args.append("--clip")
+    result = jobs.blade_cam(args, label="transfer and clip to the deposit")
+    if not os.path.isfile(out):
+        raise jobs.EngineError(f"blade-cam: error: transfer wrote no {out}")
+    return {"cldata": out, "seconds": result.seconds}
+
+
+def compute_reconstruction(nominal_file: str, scan_file: str, folder: str) -> dict:
+    """Run ``blade-cam reconstruct``; return the result files and the report.
+
+    Returns
+    -------
+    dict
+        ``mesh`` (deformed PLY), ``report_file``, ``report`` (dict), ``seconds``.
+
+    Raises
+    ------
+    EngineError
+        The engine failed (message: its ``blade-cam: error:`` line).
+    """
+    out = os.path.join(folder, "deformed.ply")
+    report_file = os.path.join(folder, "reconstruction.json")
+    result = jobs.blade_cam(
+        ["reconstruct", nominal_file, scan_file, "-o", out, "--report", report_file],
+        label="reconstruct the deformed model",
+    )
+    if not os.path.isfile(out):
+        raise jobs.EngineError(f"blade-cam: error: reconstruct wrote no {out}")
+    return {
+        "mesh": out,
+        "report_file": report_file if os.path.isfile(report_file) else "",
+        "report": _read_json(report_file),
+        "seconds": result.seconds,
+    }
+
+
+def compute_repair(
+    nominal_file: str,
+    scan_file: str,
+    folder: str,
+    *,
+    machine: str = "",
+    dialect: str = "linuxcnc",
+    tool_diameter_mm: float | None = None,
+    scallop_mm: float | None = None,
+    toolpaths_file: str = "",
+) -> dict:
+    """Run ``blade-cam repair``; return the result files.
+
+    Tool diameter and scallop are passed when the engine's ``repair`` accepts
+    ``--tool-diameter`` / ``--scallop`` (read from its ``--help``).
+
+    Returns
+    -------
+    dict
+        ``folder``, ``mesh`` (deformed.ply), ``cldata`` (repair.cl), ``gcode`` (repair.ngc),
+        ``simulation_file``, ``simulation_png`` ("" when absent), ``report`` (dict),
+        ``seconds``, ``ignored_options`` (list of str).
+
+    Raises
+    ------
+    EngineError
+        The engine failed or wrote no CLDATA.
+    """
+    if dialect not in DIALECTS:
+        raise WorkbenchInputError(f"dialect: expected one of {DIALECTS}, got {dialect!r}")
+    args = ["repair", nominal_file, scan_file, "-o", folder, "--dialect", dialect]
+    if machine:
+        args += ["--machine", machine]
+    if toolpaths_file:
+        args += ["--toolpaths", toolpaths_file]
+    args, ignored = _with_options(
+        args, "repair", {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm}
+    )
+    result = jobs.blade_cam(args, label="repair: reconstruct, transfer, clip, simulate, post")
+    files = {
+        "folder": folder,
+        "mesh": os.path.join(folder, "deformed.ply"),
+        "cldata": os.path.join(folder, "repair.cl"),
+        "gcode": os.path.join(folder, "repair.ngc"),
+        "simulation_file": os.path.join(folder, "simulation.json"),
+        "simulation_png": os.path.join(folder, "simulation.png"),
+    }
+    for key in ("mesh", "cldata"):
+        if not os.path.isfile(files[key]):
+            raise jobs.EngineError(f"blade-cam: error: repair wrote no {files[key]}")
+    for key in ("gcode", "simulation_file", "simulation_png"):
+        if not os.path.isfile(files[key]):
+            files[key] = ""
+    files["report"] = _read_json(files["simulation_file"]) if files["simulation_file"] else {}
+    files["seconds"] = result.seconds
+    files["ignored_options"] = ignored
+    return files
+
+
+# ---- proxies ----
+
+# (type, name, group, tooltip, default, read-only)
+_FOLDER = (
+    "App::PropertyPath",
+    "OutputFolder",
+    "Engine",
+    "Folder for engine files; empty: preference or next to the document",
+    "",
+    False,
+)
+_SECONDS = (
+    "App::PropertyFloat",
+    "EngineSeconds",
+    "Results",
+    "Wall time of the last engine run (s)",
+    0.0,
+    True,
+)
+_TOOL = [
+    ("App::PropertyLength", "ToolDiameter", "Tool", "Ball-end mill diameter", 6.0, False),
+    (
+        "App::PropertyLength",
+        "Scallop",
+        "Tool",
+        "Scallop height of the finishing passes",
+        0.01,
+        False,
+    ),
+]
+_PATH = [
+    (
+        "App::PropertyEnumeration",
+        "Rotary",
+        "Path",
+        "Tool axis in the Path: auto (XYZ when vertical, else A/B tilt), none, ab",
+        ROTARY,
+        False,
+    ),
+    (
+        "App::PropertyLink",
+        "ToolController",
+        "Path",
+        "Tool controller (tool number, spindle, feeds) the posts emit first",
+        None,
+        False,
+    ),
+    (
+        "App::PropertyEnumeration",
+        "CoolantMode",
+        "Path",
+        "Coolant the posts switch on (from CLDATA COOLNT)",
+        ["None", "Flood", "Mist"],
+        False,
+    ),
+    ("App::PropertyFile", "CldataFile", "Results", "The toolpath as APT CLDATA", "", True),
+    ("App::PropertyInteger", "Moves", "Results", "Number of moves in the toolpath", 0, True),
+]
+
+_RECONSTRUCTION_PROPS = [
+    ("App::PropertyLink", "Nominal", "Inputs", "Nominal model (mesh)", None, False),
+    ("App::PropertyLink", "Scan", "Inputs", "Scan of the deposited blade (points)", None, False),
+    _FOLDER,
+    (
+        "App::PropertyFile",
+        "ResultFile",
+        "Results",
+        "Deformed model written by the engine",
+        "",
+        True,
+    ),
+    ("App::PropertyFile", "ReportFile", "Results", "Engine report (JSON)", "", True),
+    ("App::PropertyString", "Summary", "Results", "Key figures of the engine report", "", True),
+    _SECONDS,
+]
+
+_TOOLPATHS_PROPS = [
+    ("App::PropertyLink", "Nominal", "Inputs", "Nominal model (mesh)", None, False),
+    *_TOOL,
+    (
+        "App::PropertyStringList",
+        "Strategies",
+        "Tool",
+        "Engine strategies (finishing, tip, roughing); empty: the engine's default",
+        [],
+        False,
+    ),
+    _FOLDER,
+    *_PATH,
+    (
+        "App::PropertyFile",
+        "ToolpathFile",
+        "Results",
+        "Toolpaths bound to the nominal triangles (.npz), input of Transfer",
+        "",
+        True,
+    ),
+    _SECONDS,
+]
+
+_TRANSFER_PROPS = [
+    (
+        "App::PropertyLink",
+        "Toolpaths",
+        "Inputs",
+        "Nominal toolpaths (BladeCAM Toolpaths)",
+        None,
+        False,
+    ),
+    (
+        "App::PropertyLink",
+        "Deformed",
+        "Inputs",
+        "Deformed model of the nominal's topology (Reconstruction)",
+        None,
+        False,
+    ),
+    ("App::PropertyLink", "Scan", "Inputs", "Scan (finds the deposit to clip to)", None, False),
+    (
+        "App::PropertyBool",
+        "Clip",
+        "Inputs",
+        "Keep only the moves over the weld deposit",
+        True,
+        False,
+    ),
+    _FOLDER,
+    *_PATH,
+    _SECONDS,
+]
+
+_REPAIR_PROPS = [
+    ("App::PropertyLink", "Nominal", "Inputs", "Nominal model (mesh)", None, False),
+    ("App::PropertyLink", "Scan", "Inputs", "Scan of the deposited blade (points)", None, False),
+    (
+        "App::PropertyLink",
+        "Toolpaths",
+        "Inputs",
+        "Nominal toolpaths to use (BladeCAM Toolpaths); empty: the engine programs them",
+        None,
+        False,
+    ),
+    *_TOOL,
+    (
+        "App::PropertyString",
+        "Machine",
+        "Machine",
+        "Machine for blade-cam --machine (generic-3axis, generic-4axis-a, generic-5axis-ac-trt "
+        "or a machine JSON file); empty: the engine's default",
+        "",
+        False,
+    ),
+    (
+        "App::PropertyEnumeration",
+        "Dialect",
+        "Machine",
+        "G-code dialect of the engine's post",
+        DIALECTS,
+        False,
+    ),
+    _FOLDER,
+    *_PATH,
+    (
+        "App::PropertyLink",
+        "Deformed",
+        "Results",
+        "Deformed model (Mesh) kept up to date",
+        None,
+        True,
+    ),
+    (
+        "App::PropertyFile",
+        "GcodeFile",
+        "Results",
+        "G-code posted by the engine for the machine (its own kinematics)",
+        "",
+        True,
+    ),
+    ("App::PropertyFile", "SimulationFile", "Results", "Simulation report (JSON)", "", True),
+    ("App::PropertyFile", "SimulationImage", "Results", "Simulation picture (PNG)", "", True),
+    ("App::PropertyString", "Summary", "Results", "Key figures of the simulation report", "", True),
+    _SECONDS,
+]
+
+
+def _add_properties(obj, specs) -> None:
+    for type_id, name, group, tooltip, default, readonly in specs:
+        if name in obj.PropertiesList:
+            continue
+        obj.addProperty(type_id, name, group, tooltip)
+        if default is not None:
+            setattr(obj, name, default)
+        if readonly:
+            obj.setEditorMode(name, 1)
+
+
+class _Proxy:
+    """Common behaviour: type tag, (de)serialisation for FreeCAD 0.20 to 1.x."""
+
+    TYPE = ""
+    PROPS: list = []
+
+    def __init__(self, obj):
+        self.Type = self.TYPE
+        self.filling = True  # set while make_* fills the object: no engine run then
+        obj.Proxy = self
+        _add_properties(obj, self.PROPS)
+
+    def onDocumentRestored(self, obj):
+        self.filling = False
+        _add_properties(obj, self.PROPS)  # objects saved by an older workbench
+
+    def __getstate__(self):
+        return {"Type": self.TYPE}
+
+    def __setstate__(self, state):
+        self.Type = (state or {}).get("Type", self.TYPE)
+        self.filling = False
+
+    dumps = __getstate__
+    loads = __setstate__
+
+    def busy_filling(self) -> bool:
+        """True while make_* is still setting the object up (a recompute must wait)."""
+        return bool(getattr(self, "filling", False))
+
+    def execute(self, obj):
+        if self.busy_filling():
+            return
+        self.run(obj, output_folder(obj.Document, obj.Name, obj.OutputFolder))
+
+    def run(self, obj, folder):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+def _need(obj, *names) -> None:
+    missing = [n for n in names if getattr(obj, n) is None]
+    if missing:
+        raise WorkbenchInputError(f"{obj.Label}: set {', '.join(missing)} first")
+
+
+class Reconstruction(_Proxy):
+    """Deformed model from nominal + scan (``Mesh::FeaturePython``)."""
+
+    TYPE = "BladeCAM::Reconstruction"
+    PROPS = _RECONSTRUCTION_PROPS
+
+    def run(self, obj, folder):
+        _need(obj, "Nominal", "Scan")
+        result = compute_reconstruction(
+            engine_file(obj.Nominal, folder), engine_file(obj.Scan, folder), folder
+        )
+        apply_reconstruction(obj, result)
+
+
+class Toolpaths(_Proxy):
+    """Nominal finishing/tip toolpaths on the nominal model (``Path::FeaturePython``)."""
+
+    TYPE = "BladeCAM::Toolpaths"
+    PROPS = _TOOLPATHS_PROPS
+
+    def run(self, obj, folder):
+        _need(obj, "Nominal")
+        files = compute_toolpaths(
+            engine_file(obj.Nominal, folder),
+            folder,
+            tool_diameter_mm=obj.ToolDiameter.Value,
+            scallop_mm=obj.Scallop.Value,
+            strategies=tuple(obj.Strategies),
+        )
+        apply_toolpaths(obj, files)
+
+
+class Transfer(_Proxy):
+    """Nominal toolpaths transferred onto the deformed model and clipped to the deposit."""
+
+    TYPE = "BladeCAM::Transfer"
+    PROPS = _TRANSFER_PROPS
+
+    def run(self, obj, folder):
+        _need(obj, "Toolpaths", "Deformed")
+        paths_file = getattr(obj.Toolpaths, "ToolpathFile", "")
+        if not paths_file or not os.path.isfile(paths_file):
+            raise WorkbenchInputError(
+                f"{obj.Label}: {obj.Toolpaths.Label} has no toolpath file; recompute it first"
+            )
+        scan = engine_file(obj.Scan, folder) if obj.Scan is not None else ""
+        files = compute_transfer(
+            paths_file, engine_file(obj.Deformed, folder), folder, scan_file=scan, clip=obj.Clip
+        )
+        apply_program(obj, files["cldata"], files["seconds"])
+
+
+class Repair(_Proxy):
+    """Repair toolpath (``Path::FeaturePython``): ``blade-cam repair`` in one go."""
+
+    TYPE = "BladeCAM::Repair"
+    PROPS = _REPAIR_PROPS
+
+    def run(self, obj, folder):
+        _need(obj, "Nominal", "Scan")
+        toolpaths = getattr(obj.Toolpaths, "ToolpathFile", "") if obj.Toolpaths else ""
+        files = compute_repair(
+            engine_file(obj.Nominal, folder),
+            engine_file(obj.Scan, folder),
+            folder,
+            machine=obj.Machine,
+            dialect=obj.Dialect,
+            tool_diameter_mm=obj.ToolDiameter.Value,
+            scallop_mm=obj.Scallop.Value,
+            toolpaths_file=toolpaths,
+        )
+        apply_repair(obj, files)
+
+
+class ViewProvider:
+    """View provider with the workbench icon; keeps no state but the icon name."""
+
+    def __init__(self, vobj, icon_name: str):
+        self.icon_name = icon_name
+        vobj.Proxy = self
+
+    def getIcon(self):
+        return icon(self.icon_name)
+
+    def attach(self, vobj):
+        self.Object = vobj.Object
+
+    def claimChildren(self):
+        obj = getattr(self, "Object", None)
+        if obj is None or getattr(getattr(obj, "Proxy", None), "Type", "") != Repair.TYPE:
+            return []
+        return [obj.Deformed] if obj.Deformed is not None else []
+
+    def __getstate__(self):
+        return {"icon_name": self.icon_name}
+
+    def __setstate__(self, state):
+        self.icon_name = (state or {}).get("icon_name", "BladeCAM")
+
+    dumps = __getstate__
+    loads = __setstate__
+
+
+# ---- apply results to objects ----
+
+
+def _load_mesh(path: str):
+    import Mesh
+
+    mesh = Mesh.Mesh(path)
+    if mesh.CountFacets == 0:
+        raise jobs.EngineError(f"blade-cam: error: {path}: engine result has no triangles")
+    return mesh
+
+
+def apply_reconstruction(obj, result: dict) -> None:
+    """Put a :func:`compute_reconstruction` result into a Reconstruction object."""
+    obj.Mesh = _load_mesh(result["mesh"])
+    obj.ResultFile = result["mesh"]
+    obj.ReportFile = result["report_file"]
+    obj.Summary = summarise(result["report"])
+    obj.EngineSeconds = float(result["seconds"])
+
+
+def apply_program(obj, cl_file: str, seconds: float, *, tool_diameter_mm: float = 0.0):
+    """Set a Path object's ``Path`` (and its tool controller) from an engine CLDATA file.
+
+    Returns
+    -------
+    ClProgramText
+        The parsed program.
+    """
+    program = cldata.read_cldata(cl_file)
+    tc = obj.ToolController
+    commands = cldata.to_commands(program, rotary=obj.Rotary, tool_change=tc is None)
+    for line, statement in program.ignored[:5]:
+        FreeCAD.Console.PrintWarning(f"BladeCAM: {cl_file}: line {line}: ignored {statement!r}\n")
+    obj.Path = cldata.to_path(commands)
+    if tc is not None:
+        setup = _tool_setup(program)
+        toolcontroller.update_tool_controller(
+            tc,
+            number=setup["tool"],
+            diameter_mm=program.cutter[0] if program.cutter else tool_diameter_mm,
+            spindle_rpm=setup["spindle"],
+            feed_mm_per_min=setup["feed"],
+        )
+    obj.CoolantMode = _coolant_mode(program)
+    obj.CldataFile = cl_file
+    obj.Moves = len(program.moves)
+    obj.EngineSeconds = float(seconds)
+    return program
+
+
+def apply_toolpaths(obj, files: dict) -> None:
+    """Put a :func:`compute_toolpaths` result into a Toolpaths object."""
+    apply_program(obj, files["cldata"], files["seconds"], tool_diameter_mm=obj.ToolDiameter.Value)
+    obj.ToolpathFile = files["npz"]
+
+
+def apply_repair(obj, files: dict) -> None:
+    """Put a :func:`compute_repair` result into a Repair object (Path and Deformed mesh)."""
+    mesh = _load_mesh(files["mesh"])
+    apply_program(obj, files["cldata"], files["seconds"], tool_diameter_mm=obj.ToolDiameter.Value)
+    if obj.Deformed is not None:
+        obj.Deformed.Mesh = mesh
+        if "SourceFile" in obj.Deformed.PropertiesList:
+            obj.Deformed.SourceFile = files["mesh"]
+    obj.GcodeFile = files["gcode"]
+    obj.SimulationFile = files["simulation_file"]
+    obj.SimulationImage = files["simulation_png"]
+    obj.Summary = summarise(files["report"])
+
+
+def _tool_setup(program) -> dict:
+    """First tool number, spindle speed and feed of a parsed CLDATA program."""
+    tool = next((int(v) for _, k, v in program.events if k == "tool"), 1)
+    spindle = next((float(v) for _, k, v in program.events if k == "spindle" and v), 0.0)
+    feed = next((m.feed_mm_per_min for m in program.moves if m.kind == "feed"), 0.0)
+    return {"tool": tool, "spindle": spindle, "feed": feed}
+
+
+def _coolant_mode(program) -> str:
+    """FreeCAD CoolantMode ("None", "Flood", "Mist") of the first COOLNT statement."""
+    mode = next((str(v) for _, k, v in program.events if k == "coolant"), "off")
+    return {"flood": "Flood", "mist": "Mist"}.get(mode, "None")
+
+
+# ---- object creation ----
+
+
+def _attach_view(obj, icon_name: str) -> None:
+    if FreeCAD.GuiUp and obj.ViewObject is not None:
+        ViewProvider(obj.ViewObject, icon_name)
+
+
+def _finish(obj, fill, extra=()) -> None:
+    """Leave set-up mode, fill the object (``fill()`` or an engine run), clear touch marks."""
+    obj.Proxy.filling = False
+    if fill is None:
+        obj.Proxy.execute(obj)
+    else:
+        fill()
+    for item in (obj, *extra):
+        if item is not None:
+            item.purgeTouched()
+
+
+def make_reconstruction(doc, nominal, scan, *, name: str = "Reconstruction", result=None):
+    """Add a Reconstruction object; fill it from ``result`` or run the engine now."""
+    obj = doc.addObject("Mesh::FeaturePython", name)
+    Reconstruction(obj)
+    obj.Nominal = nominal
+    obj.Scan = scan
+    _attach_view(obj, "Reconstruct")
+    _finish(obj, None if result is None else (lambda: apply_reconstruction(obj, result)))
+    return obj
+
+
+def _path_object(doc, cls, name: str, icon_name: str, params: dict, tool_controller=None):
+    # Tool controller first: FreeCAD's tool-bit factory recomputes the whole document.
+    if tool_controller is None:
+        tool_controller = toolcontroller.make_tool_controller(doc)
+    obj = doc.addObject("Path::FeaturePython", name)
+    cls(obj)
+    obj.ToolController = tool_controller
+    obj.Rotary = str(params.get("rotary") or "auto")
+    obj.OutputFolder = str(params.get("output_folder") or "")
+    if "ToolDiameter" in obj.PropertiesList:
+        if params.get("tool_diameter_mm") is not None:
+            obj.ToolDiameter = float(params["tool_diameter_mm"])
+        if params.get("scallop_mm") is not None:
+            obj.Scallop = float(params["scallop_mm"])
+    _attach_view(obj, icon_name)
+    return obj
+
+
+def make_toolpaths(doc, nominal, *, name: str = "NominalToolpaths", files=None, **params):
+    """Add a Toolpaths object on ``nominal``; fill from ``files`` or run the engine.
+
+    ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``strategies``, ``output_folder``,
+    ``rotary``.
+    """
+    obj = _path_object(doc, Toolpaths, name, "Toolpaths", params)
+    obj.Nominal = nominal
+    obj.Strategies = list(params.get("strategies") or [])
+    _finish(
+        obj, None if files is None else (lambda: apply_toolpaths(obj, files)), (obj.ToolController,)
+    )
+    return obj
+
+
+def make_transfer(
+    doc,
+    toolpaths,
+    deformed,
+    scan,
+    *,
+    name: str = "TransferredToolpaths",
+    files=None,
+    clip: bool = True,
+    **params,
+):
+    """Add a Transfer object (toolpaths onto ``deformed``, clipped with ``scan``)."""
+    obj = _path_object(
+        doc,
+        Transfer,
+        name,
+        "Transfer",
+        params,
+        tool_controller=getattr(toolpaths, "ToolController", None),
+    )
+    obj.Toolpaths = toolpaths
+    obj.Deformed = deformed
+    obj.Scan = scan
+    obj.Clip = bool(clip)
+    _finish(
+        obj,
+        None if files is None else (lambda: apply_program(obj, files["cldata"], files["seconds"])),
+    )
+    return obj
+
+
+def make_repair(doc, nominal, scan, *, name: str = "RepairToolpath", files=None, **params):
+    """Add a Repair object and its deformed Mesh; fill from ``files`` or run the engine.
+
+    ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``,
+    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object).
+    """
+    obj = _path_object(doc, Repair, name, "Simulate", params)
+    obj.Nominal = nominal
+    obj.Scan = scan
+    obj.Toolpaths = params.get("toolpaths")
+    obj.Machine = str(params.get("machine") or "")
+    obj.Dialect = str(params.get("dialect") or "linuxcnc")
+    deformed = doc.addObject("Mesh::Feature", "Deformed")
+    deformed.Label = "Deformed"
+    deformed.addProperty("App::PropertyFile", "SourceFile", "BladeCAM", "deformed model file")
+    obj.Deformed = deformed
+    _finish(
+        obj,
+        None if files is None else (lambda: apply_repair(obj, files)),
+        (deformed, obj.ToolController),
+    )
+    return obj

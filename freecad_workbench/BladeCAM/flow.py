@@ -1,0 +1,331 @@
+"""The BladeCAM steps as plain functions for commands, macros and the Python console.
+
+Every function runs the engine first and changes the document only afterwards, inside an
+undo transaction; on any error the transaction is aborted and objects it added are removed,
+so a failure leaves the document as it was. Errors are :class:`EngineError` (engine's own
+``blade-cam: error: ...`` line) or :class:`WorkbenchInputError`.
+
+Example (FreeCAD Python console or macro)::
+
+    import BladeCAM.flow as flow
+    doc = App.newDocument("Repair")
+    objs = flow.run_flow(doc, "case/nominal.ply", "case/scan.ply", machine="generic-3axis")
+    flow.export_gcode([objs["repair"]], "/tmp/repair.ngc", post="linuxcnc")
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+
+import FreeCAD
+
+from . import colours, features, importers, jobs
+from .importers import WorkbenchInputError
+
+__all__ = [
+    "EngineError",
+    "WorkbenchInputError",
+    "export_gcode",
+    "import_nominal",
+    "import_scan",
+    "post_module",
+    "reconstruct",
+    "repair",
+    "run_flow",
+    "show_deviation",
+    "toolpaths",
+    "transaction",
+    "transfer",
+]
+
+EngineError = jobs.EngineError
+POSTS = ("linuxcnc", "fanuc", "grbl")
+
+
+@contextlib.contextmanager
+def transaction(doc, name: str):
+    """Undo transaction that leaves ``doc`` unchanged when the body raises."""
+    before = {o.Name for o in doc.Objects}
+    doc.openTransaction(name)
+    try:
+        yield
+    except BaseException:
+        doc.abortTransaction()
+        for obj_name in [o.Name for o in doc.Objects if o.Name not in before]:
+            with contextlib.suppress(Exception):
+                doc.removeObject(obj_name)
+        raise
+    doc.commitTransaction()
+
+
+def import_nominal(doc, path: str, *, name: str = "Nominal"):
+    """Add the nominal model file as a Mesh (see :func:`importers.import_nominal`)."""
+    with transaction(doc, "Import nominal"):
+        obj = importers.import_nominal(doc, path, name=name)
+    doc.recompute()
+    return obj
+
+
+def import_scan(doc, path: str, *, name: str = "Scan"):
+    """Add the scan file as Points (see :func:`importers.import_scan`)."""
+    with transaction(doc, "Import scan"):
+        obj = importers.import_scan(doc, path, name=name)
+    doc.recompute()
+    return obj
+
+
+def reconstruct(doc, nominal, scan, *, name: str = "Reconstruction"):
+    """Reconstruct the deformed model from a nominal Mesh and a scan Points object."""
+    folder = features.output_folder(doc, name)
+    result = features.compute_reconstruction(
+        importers.engine_file(nominal, folder), importers.engine_file(scan, folder), folder
+    )
+    with transaction(doc, "Reconstruct deformed model"):
+        obj = features.make_reconstruction(doc, nominal, scan, name=name, result=result)
+    return obj
+
+
+def toolpaths(doc, nominal, *, name: str = "NominalToolpaths", **params):
+    """Nominal toolpaths on a nominal Mesh (``blade-cam toolpaths``).
+
+    ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``strategies``, ``output_folder``,
+    ``rotary``.
+    """
+    folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
+    files = features.compute_toolpaths(
+        importers.engine_file(nominal, folder),
+        folder,
+        tool_diameter_mm=params.get("tool_diameter_mm"),
+        scallop_mm=params.get("scallop_mm"),
+        strategies=tuple(params.get("strategies") or ()),
+    )
+    with transaction(doc, "Nominal toolpaths"):
+        obj = features.make_toolpaths(doc, nominal, name=name, files=files, **params)
+    FreeCAD.Console.PrintMessage(f"BladeCAM: {obj.Label}: {obj.Moves} moves on the nominal\n")
+    return obj
+
+
+def transfer(
+    doc,
+    toolpaths_obj,
+    deformed,
+    scan,
+    *,
+    clip: bool = True,
+    name: str = "TransferredToolpaths",
+    **params,
+):
+    """Transfer nominal toolpaths onto a deformed model and clip them to the deposit."""
+    folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
+    paths_file = getattr(toolpaths_obj, "ToolpathFile", "")
+    if not paths_file or not os.path.isfile(paths_file):
+        raise WorkbenchInputError(
+            "transfer: select nominal toolpaths made by 'Make nominal toolpaths'"
+        )
+    files = features.compute_transfer(
+        paths_file,
+        importers.engine_file(deformed, folder),
+        folder,
+        scan_file=importers.engine_file(scan, folder) if scan is not None else "",
+        clip=clip,
+    )
+    with transaction(doc, "Transfer and clip"):
+        obj = features.make_transfer(
+            doc, toolpaths_obj, deformed, scan, name=name, files=files, clip=clip, **params
+        )
+    FreeCAD.Console.PrintMessage(f"BladeCAM: {obj.Label}: {obj.Moves} moves on the deposit\n")
+    return obj
+
+
+def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
+    """Repair toolpath (transfer, clip, simulate, post) for a nominal Mesh and a scan.
+
+    ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``,
+    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object to use).
+    """
+    folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
+    files = features.compute_repair(
+        importers.engine_file(nominal, folder),
+        importers.engine_file(scan, folder),
+        folder,
+        machine=str(params.get("machine") or ""),
+        dialect=str(params.get("dialect") or "linuxcnc"),
+        tool_diameter_mm=params.get("tool_diameter_mm"),
+        scallop_mm=params.get("scallop_mm"),
+        toolpaths_file=getattr(params.get("toolpaths"), "ToolpathFile", ""),
+    )
+    with transaction(doc, "Repair toolpath"):
+        obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
+    _report_repair(obj)
+    return obj
+
+
+def _report_repair(obj) -> None:
+    FreeCAD.Console.PrintMessage(
+        f"BladeCAM: {obj.Label}: {obj.Moves} moves, G-code {obj.GcodeFile or '(none)'}"
+        + (f"; {obj.Summary}" if obj.Summary else "")
+        + "\n"
+    )
+
+
+def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
+    """Whole flow from files: import nominal and scan, reconstruct, repair toolpath.
+
+    The engine runs once (``blade-cam repair``) on the files themselves; the document gets
+    ``Nominal`` (Mesh), ``Scan`` (Points), ``Deformed`` (Mesh) and ``RepairToolpath``
+    (Path) only when it succeeded.
+
+    Parameters
+    ----------
+    doc : App.Document
+    nominal_path, scan_path : str
+        Nominal model (STEP or mesh) and scan points.
+    **params
+        ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``, ``output_folder``,
+        ``rotary``.
+
+    Returns
+    -------
+    dict
+        ``nominal``, ``scan``, ``deformed``, ``repair`` objects.
+    """
+    nominal_file = importers._check_file(
+        nominal_path, importers.STEP_SUFFIXES + importers.MESH_SUFFIXES, "nominal model"
+    )
+    scan_file = importers._check_file(scan_path, importers.POINT_SUFFIXES, "scan")
+    name = "RepairToolpath"
+    folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
+    files = features.compute_repair(
+        str(nominal_file.resolve()),
+        str(scan_file.resolve()),
+        folder,
+        machine=str(params.get("machine") or ""),
+        dialect=str(params.get("dialect") or "linuxcnc"),
+        tool_diameter_mm=params.get("tool_diameter_mm"),
+        scallop_mm=params.get("scallop_mm"),
+    )
+    with transaction(doc, "BladeCAM repair flow"):
+        nominal = importers.import_nominal(doc, str(nominal_file))
+        scan = importers.import_scan(doc, str(scan_file))
+        obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
+    _report_repair(obj)
+    if FreeCAD.GuiUp:
+        _style_flow_view(nominal, scan, obj)
+    return {"nominal": nominal, "scan": scan, "deformed": obj.Deformed, "repair": obj}
+
+
+def _style_flow_view(nominal, scan, repair_obj) -> None:
+    with contextlib.suppress(Exception):
+        nominal.ViewObject.Visibility = False
+        scan.ViewObject.PointSize = 1.0
+        scan.ViewObject.ShapeColor = (0.2, 0.2, 0.2)
+        repair_obj.Deformed.ViewObject.ShapeColor = (0.72, 0.75, 0.82)
+        import FreeCADGui
+
+        FreeCADGui.SendMsgToActiveView("ViewFit")
+        FreeCADGui.activeDocument().activeView().viewIsometric()
+
+
+def show_deviation(doc, model, reference, *, labels_file: str = "", name: str = "Deviation"):
+    """Compare ``model`` with ``reference`` (``blade-cam compare``) and colour ``model``.
+
+    Writes ``compare.json`` and ``compare.png`` in the model's output folder; when the JSON
+    holds one value per vertex of ``model`` those become vertex colours (blue 0 → red max),
+    and in the GUI the PNG opens in an image view.
+
+    Returns
+    -------
+    dict
+        ``json`` and ``png`` paths, ``report`` (dict), ``coloured`` (bool).
+    """
+    folder = features.output_folder(doc, name)
+    model_file = importers.engine_file(model, folder)
+    reference_file = importers.engine_file(reference, folder)
+    out_json = os.path.join(folder, "compare.json")
+    out_png = os.path.join(folder, "compare.png")
+    args = ["compare", model_file, reference_file, "--json", out_json, "--png", out_png]
+    if not labels_file:  # a blade_cam case folder: per-region statistics from its case.json
+        candidate = os.path.join(os.path.dirname(reference_file), "case.json")
+        labels_file = candidate if os.path.isfile(candidate) else ""
+    if labels_file:
+        args += ["--labels", labels_file]
+    jobs.blade_cam(args, label="deviation map")
+    report = features._read_json(out_json)
+    values = colours.find_vertex_values(report, model.Mesh.CountPoints)
+    coloured = False
+    with transaction(doc, "Deviation colour map"):
+        if values is not None:
+            colours.apply_vertex_colours(model, values)
+            coloured = True
+    FreeCAD.Console.PrintMessage(f"BladeCAM: deviation {features.summarise(report)}\n")
+    if FreeCAD.GuiUp and os.path.isfile(out_png):
+        with contextlib.suppress(Exception):
+            import ImageGui
+
+            ImageGui.open(out_png)
+    return {"json": out_json, "png": out_png, "report": report, "coloured": coloured}
+
+
+def post_module(name: str):
+    """FreeCAD's post-processor module ``<name>_post`` (0.20 PathScripts or 0.21+ Path.Post)."""
+    if name not in POSTS:
+        raise WorkbenchInputError(f"post: expected one of {POSTS}, got {name!r}")
+    import importlib
+
+    for package in ("Path.Post.scripts", "PathScripts.post"):
+        try:
+            return importlib.import_module(f"{package}.{name}_post")
+        except ImportError:
+            continue
+    raise WorkbenchInputError(f"post {name!r}: FreeCAD's {name}_post module not found")
+
+
+def export_gcode(objects, path: str = "-", *, post: str = "linuxcnc", args: str = "") -> str:
+    """Export Path objects through a FreeCAD post-processor.
+
+    Parameters
+    ----------
+    objects : list of Path objects
+    path : str
+        Output file, or ``"-"`` to only return the text.
+    post : {"linuxcnc", "fanuc", "grbl"}
+    args : str
+        Extra post arguments (``--no-show-editor`` is always added).
+
+    Returns
+    -------
+    str
+        The G-code.
+    """
+    objects = list(objects)
+    if not objects or not all(hasattr(o, "Path") for o in objects):
+        raise WorkbenchInputError("export G-code: select one or more Path objects")
+    module = post_module(post)
+    ordered = []
+    for obj in objects:  # tool controllers go first, as in a Path Job
+        tc = getattr(obj, "ToolController", None)
+        for item in (tc, obj):
+            if item is not None and item not in ordered:
+                ordered.append(item)
+    target = path
+    if path == "-":  # some posts (grbl) always write a file: use a temporary one
+        handle, target = tempfile.mkstemp(suffix=".ngc", prefix="bladecam_post_")
+        os.close(handle)
+    try:
+        text = module.export(ordered, target, f"--no-show-editor {args}".strip())
+        if text is None and os.path.isfile(target):
+            with open(target, encoding="utf-8") as handle:
+                text = handle.read()
+    finally:
+        if path == "-":
+            os.remove(target)
+    if not text:
+        raise WorkbenchInputError(f"export G-code: the {post} post produced no output")
+    FreeCAD.Console.PrintMessage(
+        f"BladeCAM: {post} post wrote {text.count(chr(10))} lines"
+        + (f" to {path}" if path != "-" else "")
+        + "\n"
+    )
+    return text

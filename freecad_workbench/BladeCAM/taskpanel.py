@@ -1,0 +1,123 @@
+"""Task panel of the whole repair flow: files, tool, machine, output folder."""
+
+from __future__ import annotations
+
+import FreeCADGui
+from PySide2 import QtWidgets
+
+from . import flow, jobs, preferences
+from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES
+
+__all__ = ["FlowTaskPanel", "MACHINES"]
+
+MACHINES = ["generic-5axis-ac-trt", "generic-4axis-a", "generic-3axis"]
+
+
+class FlowTaskPanel:
+    """Parameters of :func:`flow.run_flow`; OK runs it, errors keep the panel open."""
+
+    def __init__(self, doc):
+        self.doc = doc
+        prefs = preferences.load()
+        self.form = QtWidgets.QWidget()
+        self.form.setWindowTitle("BladeCAM repair flow")
+        layout = QtWidgets.QFormLayout(self.form)
+        self.nominal = self._file_row(layout, "Nominal model", STEP_SUFFIXES + MESH_SUFFIXES)
+        self.scan = self._file_row(layout, "Scan points", POINT_SUFFIXES)
+        self.tool = QtWidgets.QDoubleSpinBox()
+        self.tool.setRange(0.1, 50.0)
+        self.tool.setDecimals(3)
+        self.tool.setSuffix(" mm")
+        self.tool.setValue(float(prefs["ToolDiameter"]))
+        self.tool.setToolTip("Ball-end mill diameter")
+        layout.addRow("Tool diameter", self.tool)
+        self.scallop = QtWidgets.QDoubleSpinBox()
+        self.scallop.setRange(0.0001, 1.0)
+        self.scallop.setDecimals(4)
+        self.scallop.setSuffix(" mm")
+        self.scallop.setValue(float(prefs["Scallop"]))
+        self.scallop.setToolTip("Scallop height of the finishing passes")
+        layout.addRow("Scallop", self.scallop)
+        self.machine = QtWidgets.QComboBox()
+        self.machine.setEditable(True)
+        self.machine.addItems(MACHINES)
+        self.machine.setEditText(str(prefs["Machine"]) or MACHINES[0])
+        self.machine.setToolTip("Machine name or machine JSON file for blade-cam --machine")
+        layout.addRow("Machine", self.machine)
+        self.dialect = QtWidgets.QComboBox()
+        self.dialect.addItems(["linuxcnc", "fanuc"])
+        self.dialect.setCurrentText(str(prefs["Dialect"]))
+        layout.addRow("Dialect", self.dialect)
+        self.output = QtWidgets.QLineEdit(str(prefs["OutputFolder"]))
+        self.output.setPlaceholderText("next to the document")
+        layout.addRow("Output folder", self.output)
+        self.status = QtWidgets.QLabel("")
+        self.status.setWordWrap(True)
+        layout.addRow(self.status)
+
+    def _file_row(self, layout, label, suffixes):
+        row = QtWidgets.QWidget()
+        box = QtWidgets.QHBoxLayout(row)
+        box.setContentsMargins(0, 0, 0, 0)
+        edit = QtWidgets.QLineEdit()
+        button = QtWidgets.QPushButton("...")
+        pattern = " ".join(f"*{s}" for s in suffixes)
+
+        def browse():
+            name, _ = QtWidgets.QFileDialog.getOpenFileName(
+                self.form, label, "", f"{label} ({pattern});;All files (*)"
+            )
+            if name:
+                edit.setText(name)
+
+        button.clicked.connect(browse)
+        box.addWidget(edit)
+        box.addWidget(button)
+        layout.addRow(label, row)
+        return edit
+
+    def parameters(self) -> dict:
+        """The values in the panel, as :func:`flow.run_flow` keywords."""
+        return {
+            "tool_diameter_mm": self.tool.value(),
+            "scallop_mm": self.scallop.value(),
+            "machine": self.machine.currentText().strip(),
+            "dialect": self.dialect.currentText(),
+            "output_folder": self.output.text().strip(),
+        }
+
+    def run(self) -> dict | None:
+        """Run the flow with the panel's values; None (and a Report line) on failure."""
+        self.status.setText("running the engine...")
+        try:
+            objs = flow.run_flow(
+                self.doc,
+                self.nominal.text().strip(),
+                self.scan.text().strip(),
+                **self.parameters(),
+            )
+        except (jobs.EngineError, flow.WorkbenchInputError, ValueError, OSError) as exc:
+            from .commands import report_failure
+
+            report_failure(exc)
+            self.status.setText(str(exc))
+            return None
+        self.status.setText(f"done: {objs['repair'].Moves} moves")
+        return objs
+
+    def accept(self):
+        if jobs.busy():
+            return False
+        if self.run() is None:
+            return False  # keep the panel open to fix the input
+        FreeCADGui.Control.closeDialog()
+        return True
+
+    def reject(self):
+        if jobs.busy():
+            return False
+        FreeCADGui.Control.closeDialog()
+        return True
+
+    def getStandardButtons(self):
+        return int(QtWidgets.QDialogButtonBox.Ok | QtWidgets.QDialogButtonBox.Cancel)

@@ -1,0 +1,74 @@
+"""FreeCAD Path tool controllers for the engine's cutter (ball-end mill).
+
+FreeCAD's posts take the tool change and spindle start from a ToolController object that
+precedes the operations (as a Path Job does), not from the operation's own path. The
+module names moved between versions: 0.20 ``PathScripts.PathToolController`` and
+``PathToolBit``; 0.21+ ``Path.Tool.Controller`` and ``Path.Tool.Bit``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+
+__all__ = ["BALL_END_BIT", "make_tool_controller", "update_tool_controller"]
+
+#: FreeCAD's shipped ball-end bit definition (relative to the Path module folder).
+BALL_END_BIT = os.path.join("Tools", "Bit", "6mm_Ball_End.fctb")
+
+
+def _modules():
+    for controller, bit in (
+        ("Path.Tool.Controller", "Path.Tool.Bit"),
+        ("PathScripts.PathToolController", "PathScripts.PathToolBit"),
+    ):
+        try:
+            return importlib.import_module(controller), importlib.import_module(bit)
+        except ImportError:
+            continue
+    return None, None
+
+
+def _bit_file() -> str:
+    import FreeCAD
+
+    for root in (FreeCAD.getResourceDir(), FreeCAD.getHomePath()):
+        for sub in ("Mod/Path", "Mod/CAM"):
+            path = os.path.join(root, sub, BALL_END_BIT)
+            if os.path.isfile(path):
+                return path
+    return ""
+
+
+def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
+    """Add a ToolController with a ball-end bit; None when this FreeCAD has no Path tools."""
+    controller_mod, bit_mod = _modules()
+    bit_file = _bit_file()
+    if controller_mod is None or not bit_file:
+        return None
+    try:
+        bit = bit_mod.Factory.CreateFrom(bit_file, "BallEnd")
+        tc = controller_mod.Create(name, tool=bit, toolNumber=number)
+    except Exception:  # a FreeCAD without a working Path tool library
+        return None
+    # FreeCAD 0.20's fanuc post reads Tool.ToolType (legacy tools) on M3: give it one.
+    if "ToolType" not in bit.PropertiesList:
+        bit.addProperty("App::PropertyString", "ToolType", "Base", "legacy tool type")
+        bit.ToolType = "BallEndMill"
+    return tc
+
+
+def update_tool_controller(
+    tc, *, number: int, diameter_mm: float, spindle_rpm: float, feed_mm_per_min: float
+) -> None:
+    """Set tool number, ball diameter (mm), spindle (rpm, < 0 counter-clockwise), feed."""
+    tc.ToolNumber = int(number)
+    if diameter_mm > 0 and hasattr(tc.Tool, "Diameter"):
+        tc.Tool.Diameter = float(diameter_mm)
+    tc.SpindleSpeed = abs(float(spindle_rpm))
+    if hasattr(tc, "SpindleDir"):
+        tc.SpindleDir = "Reverse" if spindle_rpm < 0 else "Forward"
+    if feed_mm_per_min > 0:
+        tc.HorizFeed = feed_mm_per_min / 60.0  # FreeCAD velocities are mm/s
+        tc.VertFeed = feed_mm_per_min / 60.0
+    tc.recompute()

@@ -1,0 +1,60 @@
+"""Shared helpers of the scripts run inside FreeCAD by tests/test_freecad_*.py.
+
+The scripts get their inputs from environment variables and write one JSON result file
+(``BLADECAM_RESULT``); every check records either its values or the error text, so the
+pytest side can assert on each separately.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import traceback
+
+RESULT_PATH = os.environ.get("BLADECAM_RESULT", "")
+RESULTS: dict = {}
+
+
+def addon_dir() -> str:
+    """The workbench folder (``BLADECAM_ADDON`` or ``<repo>/freecad_workbench``)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    return os.environ.get(
+        "BLADECAM_ADDON", os.path.join(os.path.dirname(os.path.dirname(here)), "freecad_workbench")
+    )
+
+
+def ensure_addon_on_path() -> None:
+    """Make ``import BladeCAM`` work even when FreeCAD did not load the addon as a Mod."""
+    folder = addon_dir()
+    if folder not in sys.path:
+        sys.path.append(folder)
+
+
+def check(name: str):
+    """Decorator: run the function now, store its return value or the exception text."""
+
+    def run(func):
+        try:
+            RESULTS[name] = {"ok": True, "value": func()}
+        except BaseException as exc:  # record everything, the pytest side decides
+            RESULTS[name] = {
+                "ok": False,
+                "error": f"{type(exc).__name__}: {exc}",
+                "traceback": traceback.format_exc(),
+            }
+        write()
+        return func
+
+    return run
+
+
+def write() -> None:
+    """Write the results so far (atomic enough for one writer)."""
+    if not RESULT_PATH:
+        print(json.dumps(RESULTS, indent=1, default=str))
+        return
+    tmp = RESULT_PATH + ".tmp"
+    with open(tmp, "w", encoding="utf-8") as handle:
+        json.dump(RESULTS, handle, indent=1, default=str)
+    os.replace(tmp, RESULT_PATH)

@@ -1,0 +1,199 @@
+"""FreeCAD GUI script (run as ``freecad gui_smoke.py`` under Xvfb): the workbench end to end.
+
+Steps run from QTimer callbacks once the main window is up (a timer kept referenced at
+module level does fire in FreeCAD 0.20.2): activate the workbench, list its menu, run the
+repair flow through its task panel while counting event-loop ticks (the window must stay
+live), take a screenshot with ImageMagick, then feed a bad scan and read the Report view.
+
+Environment: BLADECAM_RESULT, BLADECAM_ENGINE (engine preference), BLADECAM_CASE (case
+folder), BLADECAM_BAD_SCAN, BLADECAM_WORK, BLADECAM_SCREENSHOT (PNG paths, ``;``-separated).
+"""
+
+import os
+import subprocess
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common  # noqa: E402
+import FreeCAD  # noqa: E402
+import FreeCADGui  # noqa: E402
+from _common import check  # noqa: E402
+from PySide2 import QtCore, QtWidgets  # noqa: E402
+
+_common.ensure_addon_on_path()
+CASE = os.environ.get("BLADECAM_CASE", "")
+WORK = os.environ.get("BLADECAM_WORK", "/tmp")
+TICKS = {"n": 0}
+_KEEP = []
+
+
+def _tick():
+    TICKS["n"] += 1
+
+
+def _later(ms, func):
+    timer = QtCore.QTimer()
+    timer.setSingleShot(True)
+    timer.timeout.connect(func)
+    timer.start(ms)
+    _KEEP.append(timer)
+
+
+def _report_text() -> str:
+    mw = FreeCADGui.getMainWindow()
+    return "\n".join(w.toPlainText() for w in mw.findChildren(QtWidgets.QTextEdit))
+
+
+def _wait(ms):
+    loop = QtCore.QEventLoop()
+    QtCore.QTimer.singleShot(ms, loop.quit)
+    loop.exec_()
+
+
+def step_workbench():
+    from BladeCAM import preferences
+
+    mw = FreeCADGui.getMainWindow()
+    mw.showMaximized()
+    preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
+    for dock in mw.findChildren(QtWidgets.QDockWidget):
+        if dock.objectName() in ("Report view", "Combo View"):
+            dock.show()
+
+    @check("workbench")
+    def _workbench():
+        FreeCADGui.activateWorkbench("BladeCAMWorkbench")
+        active = FreeCADGui.activeWorkbench().name()
+        menus = {}
+        for action in mw.menuBar().actions():
+            if action.menu() is not None:
+                menus[action.text().replace("&", "")] = [
+                    a.text().replace("&", "") for a in action.menu().actions() if a.text()
+                ]
+        toolbars = [t.windowTitle() for t in mw.findChildren(QtWidgets.QToolBar) if t.isVisible()]
+        commands = sorted(c for c in FreeCADGui.listCommands() if c.startswith("BladeCAM_"))
+        return {
+            "active": active,
+            "menu": menus.get("BladeCAM", []),
+            "toolbars": toolbars,
+            "commands": commands,
+            "workbenches": sorted(FreeCADGui.listWorkbenches()),
+        }
+
+    _later(200, step_flow)
+
+
+def step_flow():
+    from BladeCAM import taskpanel
+
+    @check("flow")
+    def _flow():
+        doc = FreeCAD.newDocument("BladeRepair")
+        panel = taskpanel.FlowTaskPanel(doc)
+        FreeCADGui.Control.showDialog(panel)
+        panel.nominal.setText(os.path.join(CASE, "nominal.ply"))
+        panel.scan.setText(os.path.join(CASE, "scan.ply"))
+        panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-3axis"))
+        ticker = QtCore.QTimer()
+        ticker.timeout.connect(_tick)
+        ticker.start(100)
+        TICKS["n"] = 0
+        accepted = panel.accept()
+        ticker.stop()
+        objs = {o.Name: o.TypeId for o in doc.Objects}
+        repair = doc.getObject("RepairToolpath")
+        return {
+            "accepted": accepted,
+            "ticks_during_run": TICKS["n"],
+            "objects": objs,
+            "moves": repair.Moves if repair else 0,
+            "dialog_closed": FreeCADGui.Control.activeDialog() is False,
+        }
+
+    _later(300, step_screenshot)
+
+
+def step_screenshot():
+    @check("screenshot")
+    def _screenshot():
+        doc = FreeCAD.ActiveDocument
+        view = FreeCADGui.ActiveDocument.ActiveView
+        view.viewIsometric()
+        FreeCADGui.SendMsgToActiveView("ViewFit")
+        repair = doc.getObject("RepairToolpath")
+        if repair is not None:
+            FreeCADGui.Selection.clearSelection()
+            FreeCADGui.Selection.addSelection(repair)
+        _wait(1500)
+        written = []
+        for path in filter(None, os.environ.get("BLADECAM_SCREENSHOT", "").split(";")):
+            subprocess.run(["import", "-window", "root", path], check=True, timeout=60)
+            written.append(path)
+        return {"written": written}
+
+    _later(100, step_bad_input)
+
+
+def step_bad_input():
+    from BladeCAM import commands, flow
+
+    @check("bad_input")
+    def _bad_input():
+        doc = FreeCAD.ActiveDocument
+        before = sorted(o.Name for o in doc.Objects)
+        undo_before = list(doc.UndoNames)
+        messages = []
+        for nominal, scan in (
+            (os.path.join(CASE, "nominal.ply"), os.path.join(WORK, "no_such_scan.ply")),
+            (os.path.join(CASE, "nominal.ply"), os.environ["BLADECAM_BAD_SCAN"]),
+        ):
+            try:
+                flow.run_flow(doc, nominal, scan, machine="generic-3axis")
+            except Exception as exc:  # what the GUI command does with it
+                commands.report_failure(exc)
+                messages.append(str(exc))
+            else:
+                messages.append("")
+        # A GUI command used wrongly (nothing selected): its message goes to the Report view.
+        FreeCADGui.Selection.clearSelection()
+        FreeCADGui.runCommand("BladeCAM_Deviation")
+        messages.append("deviation: select the model and then the reference mesh")
+        QtWidgets.QApplication.processEvents()
+        TICKS["n"] = 0
+        ticker = QtCore.QTimer()
+        ticker.timeout.connect(_tick)
+        ticker.start(20)
+        _wait(500)
+        ticker.stop()
+        report = _report_text()
+        return {
+            "messages": messages,
+            "in_report_view": [bool(m) and m in report for m in messages],
+            "unchanged": before == sorted(o.Name for o in doc.Objects),
+            "undo_unchanged": undo_before == list(doc.UndoNames),
+            "ticks_after": TICKS["n"],
+        }
+
+    _later(100, step_quit)
+
+
+def step_quit():
+    for name in list(FreeCAD.listDocuments()):
+        FreeCAD.closeDocument(name)
+    _common.RESULTS["done"] = {"ok": True, "value": True}
+    _common.write()
+    FreeCADGui.getMainWindow().close()
+    QtWidgets.QApplication.quit()
+
+
+def _watchdog():
+    _common.RESULTS["watchdog"] = {"ok": False, "error": "timed out", "traceback": "timed out"}
+    _common.write()
+    os._exit(3)
+
+
+_later(1000, step_workbench)
+_watchdog_timer = QtCore.QTimer()
+_watchdog_timer.setSingleShot(True)
+_watchdog_timer.timeout.connect(_watchdog)
+_watchdog_timer.start(int(float(os.environ.get("BLADECAM_GUI_TIMEOUT_S", "900")) * 1000))

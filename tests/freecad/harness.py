@@ -1,0 +1,142 @@
+"""pytest-side helpers: run a script in freecadcmd / freecad (Xvfb) with the addon installed.
+
+The addon is installed the way a user does it, as a symlink in a temporary FreeCAD user
+folder (``$HOME/.local/share/FreeCAD/Mod/BladeCAM``), so FreeCAD itself runs its
+``Init.py`` / ``InitGui.py``; ``HOME`` points there so the user's own FreeCAD settings are
+neither read nor changed.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent.parent
+ADDON = REPO / "freecad_workbench"
+SCRIPTS = Path(__file__).resolve().parent
+CLI = REPO / ".venv" / "bin" / "blade-cam"
+
+
+def require(tool: str) -> str:
+    """Path of an executable, or skip the test naming what is missing."""
+    found = shutil.which(tool)
+    if found is None:
+        pytest.skip(f"{tool} not installed (FreeCAD tests need FreeCAD 0.20+ and its tools)")
+    return found
+
+
+def freecad_home(root: Path) -> Path:
+    """A HOME with the addon linked into FreeCAD's user Mod folder (0.20 and later)."""
+    home = root / "home"
+    for mod in (home / ".local" / "share" / "FreeCAD" / "Mod", home / ".FreeCAD" / "Mod"):
+        mod.mkdir(parents=True, exist_ok=True)
+        link = mod / "BladeCAM"
+        if not link.exists():
+            link.symlink_to(ADDON, target_is_directory=True)
+    return home
+
+
+def run_script(
+    script: str,
+    root: Path,
+    env: dict[str, str],
+    *,
+    gui: bool = False,
+    timeout: float = 600,
+) -> tuple[dict, subprocess.CompletedProcess]:
+    """Run ``tests/freecad/<script>`` in FreeCAD; return its JSON results and the process.
+
+    Parameters
+    ----------
+    script : str
+        File name in tests/freecad.
+    root : Path
+        Scratch folder (HOME, results).
+    env : dict
+        Extra environment (BLADECAM_*).
+    gui : bool
+        Run the full GUI ``freecad`` under ``xvfb-run`` instead of ``freecadcmd``.
+    timeout : float
+        Seconds before the run is killed (the test then fails).
+    """
+    result_file = root / f"{Path(script).stem}.json"
+    result_file.unlink(missing_ok=True)
+    full_env = dict(os.environ)
+    full_env.update(
+        {
+            "HOME": str(freecad_home(root)),
+            "BLADECAM_RESULT": str(result_file),
+            "BLADECAM_ADDON": str(ADDON),
+            "QTWEBENGINE_DISABLE_SANDBOX": "1",
+            "MPLBACKEND": "Agg",
+        }
+    )
+    for key in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV"):
+        full_env.pop(key, None)
+    full_env.update(env)
+    if gui:
+        argv = [
+            require("xvfb-run"),
+            "-a",
+            "-s",
+            "-screen 0 1280x800x24",
+            require("freecad"),
+            str(SCRIPTS / script),
+        ]
+    else:
+        argv = [require("freecadcmd"), str(SCRIPTS / script)]
+    proc = subprocess.run(
+        argv,
+        env=full_env,
+        cwd=str(root),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
+    if not result_file.is_file():
+        raise AssertionError(
+            f"{script} wrote no results (exit {proc.returncode}):\n"
+            f"{proc.stdout[-3000:]}\n{proc.stderr[-3000:]}"
+        )
+    return json.loads(result_file.read_text(encoding="utf-8")), proc
+
+
+def value(results: dict, name: str):
+    """The value a check in the FreeCAD script returned; fail with its traceback if it raised."""
+    if name not in results:
+        raise AssertionError(f"check {name!r} did not run; ran: {sorted(results)}")
+    entry = results[name]
+    if not entry["ok"]:
+        raise AssertionError(f"check {name!r} failed in FreeCAD:\n{entry['traceback']}")
+    return entry["value"]
+
+
+def cli_has(subcommand: str) -> bool:
+    """True when the project's ``blade-cam`` has ``subcommand``."""
+    if not CLI.is_file():
+        return False
+    try:
+        proc = subprocess.run(
+            [str(CLI), subcommand, "--help"], capture_output=True, text=True, timeout=120
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    return proc.returncode == 0
+
+
+def rs274(path: Path) -> subprocess.CompletedProcess:
+    """LinuxCNC's stand-alone interpreter on a G-code file (skip when not installed)."""
+    exe = require("rs274")
+    return subprocess.run(
+        [exe, "-g", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        stdin=subprocess.DEVNULL,
+    )

@@ -1,0 +1,165 @@
+"""freecadcmd script: the addon loads, CLDATA becomes a Path object, FreeCAD's posts export it.
+
+Needs no engine. Environment: BLADECAM_RESULT (JSON out), BLADECAM_CLDATA (a CLDATA file),
+BLADECAM_WORK (output folder).
+"""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common  # noqa: E402
+import FreeCAD  # noqa: E402
+from _common import check  # noqa: E402
+
+WORK = os.environ["BLADECAM_WORK"]
+
+
+@check("loaded_as_mod")
+def _loaded_as_mod():
+    # Init.py of the Mod ran if its import type is registered.
+    return {"json_importers": FreeCAD.getImportType("json"), "gui_up": bool(FreeCAD.GuiUp)}
+
+
+_common.ensure_addon_on_path()
+
+
+@check("modules")
+def _modules():
+    import BladeCAM
+    from BladeCAM import (  # noqa: F401  # noqa: F401
+        case_import,
+        cldata,
+        colours,
+        engine,
+        features,
+        flow,
+        importers,
+        jobs,
+        preferences,
+    )
+
+    return {"version": BladeCAM.__version__, "file": BladeCAM.__file__}
+
+
+@check("metadata")
+def _metadata():
+    meta = FreeCAD.Metadata(os.path.join(_common.addon_dir(), "package.xml"))
+    content = meta.Content
+    workbenches = content.get("workbench", [])
+    return {
+        "name": meta.Name,
+        "version": meta.Version,
+        "workbench_classnames": [w.Classname for w in workbenches],
+        "workbench_subdirectories": [w.Subdirectory for w in workbenches],
+        "icon": meta.Icon,
+        "freecadmin": meta.FreeCADMin,
+        "depends": [d["package"] for d in meta.Depend],
+    }
+
+
+@check("repair_from_engine_files")
+def _repair_from_engine_files():
+    # A Repair object filled from engine-style result files (no engine run): CLDATA -> Path,
+    # the tool controller, the deformed mesh; then FreeCAD's three posts.
+    from BladeCAM import cldata, features, flow
+
+    doc = FreeCAD.newDocument("CL")
+    nominal = flow.import_nominal(doc, os.environ["BLADECAM_MESH"])
+    scan = flow.import_scan(doc, os.environ["BLADECAM_POINTS"])
+    files = {
+        "mesh": os.environ["BLADECAM_MESH"],
+        "cldata": os.environ["BLADECAM_CLDATA"],
+        "gcode": "",
+        "simulation_file": "",
+        "simulation_png": "",
+        "report": {"max_gouge_mm": 0.0},
+        "seconds": 0.0,
+    }
+    with flow.transaction(doc, "repair"):
+        obj = features.make_repair(doc, nominal, scan, files=files, tool_diameter_mm=6.0)
+    program = cldata.read_cldata(os.environ["BLADECAM_CLDATA"])
+    commands = obj.Path.Commands
+    feeds = [c.Parameters["F"] for c in commands if c.Name == "G1"]
+    tc = obj.ToolController
+    out = {}
+    for post in ("linuxcnc", "fanuc", "grbl"):
+        target = os.path.join(WORK, f"cl_{post}.ngc")
+        text = flow.export_gcode([obj], target, post=post)
+        out[post] = {"file": target, "lines": text.count("\n")}
+    out["linuxcnc_text"] = flow.export_gcode([obj], "-", post="linuxcnc")
+    return {
+        "type": obj.TypeId,
+        "moves": len(program.moves),
+        "obj_moves": obj.Moves,
+        "commands": len(commands),
+        "feed_mm_per_s": feeds[:3],
+        "names": [c.Name for c in commands][:12],
+        "tool_controller": None
+        if tc is None
+        else {
+            "number": tc.ToolNumber,
+            "diameter": tc.Tool.Diameter.Value,
+            "spindle": tc.SpindleSpeed,
+            "path": [c.Name for c in tc.Path.Commands],
+        },
+        "coolant": obj.CoolantMode,
+        "deformed_points": obj.Deformed.Mesh.CountPoints,
+        "nominal_points": nominal.Mesh.CountPoints,
+        "scan_points": scan.Points.CountPoints,
+        "summary": obj.Summary,
+        "posts": out,
+        "undo_names": doc.UndoNames,
+    }
+
+
+@check("bad_cldata_leaves_document_unchanged")
+def _bad_cldata():
+    from BladeCAM import cldata
+
+    doc = FreeCAD.getDocument("CL")
+    before = [o.Name for o in doc.Objects]
+    bad = os.path.join(WORK, "bad.cl")
+    with open(bad, "w", encoding="utf-8") as handle:
+        handle.write("FEDRAT/100,MMPM\nGOTO/1,2\n")
+    try:
+        cldata.read_cldata(bad)
+    except cldata.ClDataError as exc:
+        message = str(exc)
+    else:
+        message = ""
+    return {"message": message, "unchanged": before == [o.Name for o in doc.Objects]}
+
+
+@check("step_nominal")
+def _step_nominal():
+    from BladeCAM import flow
+
+    doc = FreeCAD.newDocument("Step")
+    obj = flow.import_nominal(doc, os.environ["BLADECAM_STEP"])
+    return {
+        "type": obj.TypeId,
+        "facets": obj.Mesh.CountFacets,
+        "volume": obj.Mesh.Volume,
+        "source": obj.SourceFile,
+    }
+
+
+@check("bad_files")
+def _bad_files():
+    from BladeCAM import flow
+
+    doc = FreeCAD.newDocument("Bad")
+    out = {}
+    for key, func, path in (
+        ("nominal_not_mesh", flow.import_nominal, os.environ["BLADECAM_NOT_MESH"]),
+        ("nominal_suffix", flow.import_nominal, os.environ["BLADECAM_CLDATA"]),
+        ("scan_not_points", flow.import_scan, os.environ["BLADECAM_NOT_POINTS"]),
+    ):
+        try:
+            func(doc, path)
+            out[key] = ""
+        except Exception as exc:
+            out[key] = f"{type(exc).__name__}: {exc}"
+    out["objects"] = [o.Name for o in doc.Objects]
+    return out

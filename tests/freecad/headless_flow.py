@@ -1,0 +1,178 @@
+"""freecadcmd script: the whole BladeCAM flow on a small case through the real engine.
+
+Environment: BLADECAM_RESULT (JSON out), BLADECAM_ENGINE (engine preference),
+BLADECAM_CASE (case folder from ``blade-cam make-case``), BLADECAM_WORK (output folder),
+BLADECAM_MACHINE, BLADECAM_BAD_SCAN (points that do not fit the nominal),
+BLADECAM_BAD_NOMINAL (a file that is not a mesh).
+"""
+
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _common  # noqa: E402
+import FreeCAD  # noqa: E402
+from _common import check  # noqa: E402
+
+_common.ensure_addon_on_path()
+
+from BladeCAM import features, flow, preferences  # noqa: E402
+
+CASE = os.environ["BLADECAM_CASE"]
+WORK = os.environ["BLADECAM_WORK"]
+MACHINE = os.environ.get("BLADECAM_MACHINE", "generic-3axis")
+preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
+STATE = {}
+
+
+def _path_info(obj):
+    return {
+        "type": obj.TypeId,
+        "proxy": obj.Proxy.Type,
+        "moves": obj.Moves,
+        "commands": len(obj.Path.Commands),
+        "g1": sum(1 for c in obj.Path.Commands if c.Name == "G1"),
+        "cldata": obj.CldataFile,
+        "tc": None
+        if obj.ToolController is None
+        else {
+            "number": obj.ToolController.ToolNumber,
+            "diameter": obj.ToolController.Tool.Diameter.Value,
+            "spindle": obj.ToolController.SpindleSpeed,
+        },
+        "seconds": obj.EngineSeconds,
+    }
+
+
+@check("flow")
+def _flow():
+    doc = FreeCAD.newDocument("Flow")
+    objs = flow.run_flow(
+        doc,
+        os.path.join(CASE, "nominal.ply"),
+        os.path.join(CASE, "scan.ply"),
+        tool_diameter_mm=6.0,
+        scallop_mm=0.02,
+        machine=MACHINE,
+        dialect="linuxcnc",
+    )
+    STATE.update(objs)
+    repair = objs["repair"]
+    return {
+        "objects": {o.Name: o.TypeId for o in doc.Objects},
+        "repair": _path_info(repair),
+        "nominal_points": objs["nominal"].Mesh.CountPoints,
+        "nominal_facets": objs["nominal"].Mesh.CountFacets,
+        "deformed_points": objs["deformed"].Mesh.CountPoints,
+        "deformed_facets": objs["deformed"].Mesh.CountFacets,
+        "scan_points": objs["scan"].Points.CountPoints,
+        "gcode": repair.GcodeFile,
+        "simulation": repair.SimulationFile,
+        "simulation_png": repair.SimulationImage,
+        "summary": repair.Summary,
+        "tool_diameter": repair.ToolDiameter.Value,
+    }
+
+
+@check("steps")
+def _steps():
+    # The step-by-step commands: reconstruct, nominal toolpaths, transfer + clip, deviation.
+    doc = FreeCAD.getDocument("Flow")
+    rec = flow.reconstruct(doc, STATE["nominal"], STATE["scan"])
+    paths = flow.toolpaths(doc, STATE["nominal"], tool_diameter_mm=6.0, scallop_mm=0.02)
+    moved = flow.transfer(doc, paths, rec, STATE["scan"], clip=True)
+    reference = flow.import_nominal(doc, os.path.join(CASE, "reference.ply"), name="Reference")
+    deviation = flow.show_deviation(doc, rec, reference)
+    STATE.update(reconstruction=rec, toolpaths=paths, transfer=moved)
+    return {
+        "reconstruction": {
+            "type": rec.TypeId,
+            "proxy": rec.Proxy.Type,
+            "points": rec.Mesh.CountPoints,
+            "facets": rec.Mesh.CountFacets,
+            "result": rec.ResultFile,
+            "summary": rec.Summary,
+            "seconds": rec.EngineSeconds,
+        },
+        "toolpaths": dict(_path_info(paths), npz=paths.ToolpathFile),
+        "transfer": _path_info(moved),
+        "deviation": {
+            "png": deviation["png"],
+            "coloured": deviation["coloured"],
+            "colours": len(getattr(rec, "VertexColors", []) or []),
+            "summary": features.summarise(deviation["report"]),
+        },
+    }
+
+
+@check("export")
+def _export():
+    out = {}
+    for name, obj in (("repair", STATE["repair"]), ("transfer", STATE.get("transfer"))):
+        if obj is None:
+            continue
+        target = os.path.join(WORK, f"freecad_{name}_linuxcnc.ngc")
+        text = flow.export_gcode([obj], target, post="linuxcnc")
+        out[name] = {"file": target, "lines": text.count("\n")}
+    return out
+
+
+@check("save_reopen")
+def _save_reopen():
+    doc = FreeCAD.getDocument("Flow")
+    path = os.path.join(WORK, "flow.FCStd")
+    names = sorted(o.Name for o in doc.Objects)
+    doc.saveAs(path)
+    FreeCAD.closeDocument(doc.Name)
+    doc = FreeCAD.openDocument(path)
+    repair = doc.getObject("RepairToolpath")
+    info = {
+        "names_equal": names == sorted(o.Name for o in doc.Objects),
+        "repair": _path_info(repair),
+        "tool_diameter": repair.ToolDiameter.Value,
+        "scallop": repair.Scallop.Value,
+        "machine": repair.Machine,
+        "dialect": repair.Dialect,
+        "nominal": repair.Nominal.Name,
+        "scan": repair.Scan.Name,
+        "deformed_points": repair.Deformed.Mesh.CountPoints,
+        "tooltip": doc.getObject("RepairToolpath").getDocumentationOfProperty("Scallop"),
+    }
+    rec = doc.getObject("Reconstruction")
+    if rec is not None:
+        info["reconstruction"] = {"proxy": rec.Proxy.Type, "points": rec.Mesh.CountPoints}
+    target = os.path.join(WORK, "freecad_repair_reopened.ngc")
+    flow.export_gcode([repair], target, post="linuxcnc")
+    info["reexport"] = target
+    # Parametric: touch the transfer and recompute: the engine runs again.
+    moved = doc.getObject("TransferredToolpaths")
+    if moved is not None:
+        before = moved.Moves
+        moved.touch()
+        doc.recompute()
+        info["recompute"] = {
+            "moves_before": before,
+            "moves_after": moved.Moves,
+            "state": list(moved.State),
+        }
+    return info
+
+
+@check("bad_input")
+def _bad_input():
+    doc = FreeCAD.ActiveDocument
+    before = sorted(o.Name for o in doc.Objects)
+    out = []
+    cases = (
+        (os.environ["BLADECAM_BAD_NOMINAL"], os.path.join(CASE, "scan.ply")),
+        (os.path.join(CASE, "nominal.ply"), os.path.join(WORK, "missing_scan.ply")),
+        (os.path.join(CASE, "nominal.ply"), os.environ["BLADECAM_BAD_SCAN"]),
+    )
+    for nominal, scan in cases:
+        try:
+            flow.run_flow(doc, nominal, scan, machine=MACHINE)
+        except Exception as exc:
+            out.append({"type": type(exc).__name__, "message": str(exc)})
+        else:
+            out.append({"type": "", "message": ""})
+    return {"errors": out, "unchanged": before == sorted(o.Name for o in doc.Objects)}

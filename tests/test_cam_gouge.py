@@ -1,0 +1,155 @@
+"""Tests of the gouge / collision check and of settling balls on a faceted mesh."""
+
+import numpy as np
+import pytest
+
+from blade_cam.cam.gouge import BoundedDistance, check_gouge, settle
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.tools import BallEndMill, default_tool
+from blade_cam.cam.toolpath import bind, evaluate
+from blade_cam.errors import BladeCamInputError, ToolpathGougeError
+from blade_cam.geometry.closest_point import MeshQuery
+
+
+def plate(nx=21, ny=11, lx=20.0, ly=10.0):
+    x, y = np.linspace(0, lx, nx), np.linspace(0, ly, ny)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    V = np.column_stack([X.ravel(), Y.ravel(), np.zeros(X.size)])
+    idx = np.arange(nx * ny).reshape(nx, ny)
+    a, b = idx[:-1, :-1].ravel(), idx[1:, :-1].ravel()
+    c, d = idx[1:, 1:].ravel(), idx[:-1, 1:].ravel()
+    return V, np.vstack([np.column_stack([a, b, c]), np.column_stack([a, c, d])])
+
+
+def icosphere(subdivisions=2, radius=10.0):
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    return np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+
+
+def program(tips, axes=None, motion=None, tool=None):
+    tips = np.asarray(tips, dtype=float)
+    k = len(tips)
+    axes = np.tile([0, 0, 1.0], (k, 1)) if axes is None else np.asarray(axes, dtype=float)
+    motion = np.ones(k, np.int8) if motion is None else np.asarray(motion, np.int8)
+    feed = np.where(motion == Motion.FEED, 1000.0, 0.0)
+    return ClProgram(tip=tips, axis=axes, motion=motion, feed_mm_per_min=feed, tool=tool or default_tool())
+
+
+def test_a_clean_pass_on_a_plate_passes_with_its_report():
+    V, F = plate()
+    tips = [[2, 5, 10], [2, 5, 0], [10, 5, 0], [18, 5, 0], [18, 5, 10]]
+    rep = check_gouge(program(tips, motion=[0, 1, 1, 1, 0]), V, F)
+    assert rep.moves_checked == 5 and rep.samples_checked > 20
+    assert abs(rep.min_clearance_mm) < 1e-12 and rep.max_penetration_mm < 1e-12
+    assert rep.min_rapid_clearance_mm == pytest.approx(0.0, abs=1e-12)
+    assert rep.min_body_clearance_mm >= 0.0 and not rep.region_checked
+    assert set(rep.to_dict()) >= {"moves_checked", "min_clearance_mm"}
+
+
+def test_a_tip_driven_into_the_plate_is_refused_naming_the_move():
+    V, F = plate()
+    tips = [[2, 5, 0], [6, 5, 0], [10, 5, -0.1], [14, 5, 0]]
+    with pytest.raises(ToolpathGougeError, match=r"move 2 \(feed\): the ball gouges .* by 0\.1000 mm"):
+        check_gouge(program(tips), V, F)
+    # Within the tolerance it passes.
+    ok = [[2, 5, 0], [10, 5, -0.004]]
+    assert check_gouge(program(ok), V, F).max_penetration_mm == pytest.approx(0.004)
+
+
+def test_deep_penetrations_count_through_the_signed_distance():
+    import trimesh
+
+    m = trimesh.creation.box(extents=(20.0, 20.0, 20.0)).subdivide().subdivide()
+    V, F = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+    tips = [[0, 0, 15.0], [0, 0, 11.0], [0, 0, 7.0]]  # ends 3 mm deep into the top face z = 10
+    with pytest.raises(ToolpathGougeError, match=r"move 2 \(feed\).*by 3\.0000 mm"):
+        check_gouge(program(tips), V, F)
+
+
+def test_a_rapid_touching_the_part_is_refused():
+    V, F = plate()
+    tips = [[2, 5, 10], [2, 5, -0.2], [10, 5, 0.0]]
+    with pytest.raises(ToolpathGougeError, match=r"move 1 \(rapid\): a rapid move runs the ball"):
+        check_gouge(program(tips, motion=[0, 0, 1]), V, F)
+
+
+def test_the_shank_is_checked_against_the_model():
+    import trimesh
+
+    Vp, Fp = plate()
+    cube = trimesh.creation.box(extents=(4.0, 4.0, 4.0))
+    Vc = np.asarray(cube.vertices) + [10.0, 5.0, 12.0]
+    V = np.vstack([Vp, Vc])
+    F = np.vstack([Fp, np.asarray(cube.faces) + len(Vp)])
+    tips = [[6, 5, 0], [10, 5, 0], [14, 5, 0]]  # the shank passes through the cube above
+    with pytest.raises(ToolpathGougeError, match=r"move 0 \(feed\): the tool body .* by 1\.0000 mm"):
+        check_gouge(program(tips), V, F)
+    rep = check_gouge(program(tips), V, F, check_body=False)
+    assert np.isinf(rep.min_body_clearance_mm)
+    short = BallEndMill(diameter_mm=6.0, flute_length_mm=8.0, shank_diameter_mm=6.0, overall_length_mm=9.0)
+    check_gouge(program(tips, tool=short), V, F)  # too short to reach the cube
+
+
+def test_cutting_protected_surface_is_refused():
+    V, F = plate()
+    protected = V[:, 0] > 12.0
+    with pytest.raises(ToolpathGougeError, match=r"move 1 \(feed\): cuts protected \(undamaged\)"):
+        check_gouge(program([[2, 5, 0], [18, 5, 0]]), V, F, protected_mask=protected)
+    rep = check_gouge(program([[2, 5, 0], [11, 5, 0]]), V, F, protected_mask=protected)
+    assert rep.region_checked
+    # Lifted above the protected surface it does not cut it.
+    check_gouge(program([[14, 5, 0.5], [18, 5, 0.5]]), V, F, protected_mask=protected)
+
+
+def test_check_gouge_rejects_bad_input():
+    V, F = plate()
+    p = program([[2, 5, 0], [4, 5, 0]])
+    with pytest.raises(BladeCamInputError, match="program: expected a ClProgram"):
+        check_gouge("p", V, F)
+    with pytest.raises(BladeCamInputError, match="tolerance_mm"):
+        check_gouge(p, V, F, tolerance_mm=-1.0)
+    with pytest.raises(BladeCamInputError, match="sample_fraction"):
+        check_gouge(p, V, F, sample_fraction=0.0)
+    with pytest.raises(BladeCamInputError, match="protected_mask: expected"):
+        check_gouge(p, V, F, protected_mask=np.zeros(3, bool))
+    empty = ClProgram(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int8), np.zeros(0), default_tool())
+    assert check_gouge(empty, V, F).moves_checked == 0
+
+
+def test_bounded_distance_matches_mesh_query_within_the_bound():
+    V, F = icosphere(3)
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(500, 3))
+    P *= (10 + rng.uniform(-4, 4, (500, 1))) / np.linalg.norm(P, axis=1)[:, None]
+    ref = MeshQuery(V, F).closest(P, signed=True)
+    got = BoundedDistance(V, F).nearest(P, 2.5)
+    within = np.abs(ref.distance) <= 2.5
+    np.testing.assert_allclose(got.distance[within], ref.distance[within], atol=1e-12)
+    np.testing.assert_allclose(got.points[within], ref.points[within], atol=1e-9)
+    assert np.all(np.isinf(got.distance[~within])) and np.all(got.face[~within] == -1)
+
+
+def test_settle_removes_facet_gouges_of_interpolated_normals():
+    V, F = icosphere(1)  # coarse: interpolated normals differ from face normals by ~10 degrees
+    th = np.linspace(0, 2 * np.pi, 200)
+    d = np.column_stack([np.cos(th), np.sin(th), 0.2 * np.ones(200)])
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    path = bind(10 * d, d, V, F, tool=default_tool(), name="ring")
+    g = evaluate(path, V, F)
+
+    def prog(geo):
+        return ClProgram(geo.tip, geo.axis, np.ones(len(geo.tip), np.int8), np.full(len(geo.tip), 1e3), default_tool())
+
+    with pytest.raises(ToolpathGougeError, match="the ball gouges"):
+        check_gouge(prog(g), V, F)
+    settled = settle(path, V, F)
+    g2 = evaluate(settled, V, F)
+    dist = BoundedDistance(V, F).nearest(g2.centre, 4.0).distance
+    np.testing.assert_allclose(dist, 3.0, atol=2e-5)
+    np.testing.assert_allclose(g2.axis, g.axis, atol=1e-12)
+    assert settled.centre_local is not None and len(settled) == len(path)
+    # The moves between the settled points may still cut the facet edges slightly.
+    rep = check_gouge(prog(g2), V, F, tolerance_mm=0.05)
+    assert rep.max_penetration_mm < 0.05

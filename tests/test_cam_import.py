@@ -1,0 +1,191 @@
+"""Tests of blade_cam.cam.import_paths (CLDATA and 3-axis G-code import, binding)."""
+
+import numpy as np
+import pytest
+
+from blade_cam.cam.import_paths import (
+    bind_program_to_mesh,
+    import_toolpath,
+    read_cldata,
+    read_gcode_3axis,
+)
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.toolpath import evaluate
+from blade_cam.cam.tools import BallEndMill, default_tool
+from blade_cam.errors import BladeCamInputError, ToolpathFormatError
+
+
+def plate(n=11, size=40.0):
+    """Flat square plate z = 0, normals +Z, split into 2 (n-1)^2 triangles."""
+    g = np.linspace(-size / 2, size / 2, n)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    V = np.column_stack([X.ravel(), Y.ravel(), np.zeros(n * n)])
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    F = np.concatenate(
+        [np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)]
+    )
+    return V, F.astype(np.int64)
+
+
+GCODE = """%
+O0100 (3-axis test)
+N10 G17 G20 G40 G49 G80 G90 G94 ; inches
+N20 T1 M6
+N30 G43 H1 S8000 M3
+N40 G0 Z1.0
+N50 X0.5 Y-0.25        (modal G0)
+N60 G1 Z0. F20.
+N70 X1.0
+N80 G91 Y0.5
+N90 G90 G21 G0 Z50.
+M30
+%
+"""
+
+
+def test_read_gcode_3axis_modal_words_and_inches(tmp_path):
+    path = tmp_path / "p.nc"
+    path.write_text(GCODE)
+    p = read_gcode_3axis(path)
+    # N40 has only Z: position unknown until N50; then 4 moves in inches and one in mm.
+    np.testing.assert_allclose(
+        p.tip,
+        [
+            [12.7, -6.35, 25.4],
+            [12.7, -6.35, 0.0],
+            [25.4, -6.35, 0.0],
+            [25.4, 6.35, 0.0],
+            [25.4, 6.35, 50.0],
+        ],
+        atol=1e-12,
+    )
+    np.testing.assert_array_equal(p.motion, [0, 1, 1, 1, 0])
+    np.testing.assert_allclose(p.feed_mm_per_min[1:4], 20 * 25.4)
+    np.testing.assert_array_equal(p.axis, np.tile([0, 0, 1.0], (5, 1)))
+    assert p.tool == default_tool()
+
+
+@pytest.mark.parametrize(
+    ("line", "match"),
+    [
+        ("G1 X1.2.3 F100", r"p.ngc:3: word X1.2.3"),
+        ("G2 X1 Y1 I0.5 J0", r"p.ngc:3: arc G2"),
+        ("G1 X1 A30 F100", r"p.ngc:3: rotary/extra axis word A30"),
+        ("G1 X5", r"p.ngc:3: feed move G1 without a feed F"),
+        ("G1 X1 (open comment F100", r"p.ngc:3: unbalanced comment"),
+        ("G81 X1 Y1 Z-1 R1", r"p.ngc:3: canned cycle G81"),
+        ("G1 X1 #1=5", r"p.ngc:3: cannot read"),
+    ],
+)
+def test_malformed_gcode_names_file_and_line(tmp_path, line, match):
+    path = tmp_path / "p.ngc"
+    path.write_text(f"G21 G90\nG0 X0 Y0 Z5\n{line}\nM30\n")
+    with pytest.raises(ToolpathFormatError, match=match):
+        read_gcode_3axis(path)
+
+
+CLDATA = """PARTNO/IMPORTED TEST
+UNITS/MM
+$$ a comment
+CUTTER/4.0,2.0
+LOADTL/3
+RAPID
+GOTO/0,0,10,0,0,1
+FEDRAT/500,MMPM
+GOTO/0,0,0
+GOTO/5,0,0,$
+0,0,1
+TLAXIS/0,0.6,0.8
+GOTO/10,0,0
+RAPID
+GOTO/10,0,10,0,0,1
+FINI
+"""
+
+
+def test_read_cldata_statements(tmp_path):
+    path = tmp_path / "p.cl"
+    path.write_text(CLDATA)
+    p = read_cldata(path)
+    assert p.name == "IMPORTED TEST"
+    assert p.tool.diameter_mm == 4.0 and p.tool.tool_number == 3
+    np.testing.assert_allclose(p.tip, [[0, 0, 10], [0, 0, 0], [5, 0, 0], [10, 0, 0], [10, 0, 10]])
+    np.testing.assert_allclose(p.axis[3], [0, 0.6, 0.8])
+    np.testing.assert_array_equal(p.motion, [0, 1, 1, 1, 0])
+    np.testing.assert_allclose(p.feed_mm_per_min[1:4], 500.0)
+
+
+def test_read_cldata_inches(tmp_path):
+    path = tmp_path / "in.cl"
+    path.write_text("UNITS/INCHES\nCUTTER/0.25,0.125\nFEDRAT/10,IPM\nGOTO/1,2,3\nFINI\n")
+    p = read_cldata(path)
+    np.testing.assert_allclose(p.tip, [[25.4, 50.8, 76.2]])
+    assert p.tool.diameter_mm == pytest.approx(6.35)
+    assert p.feed_mm_per_min[0] == pytest.approx(254.0)
+
+
+@pytest.mark.parametrize(
+    ("line", "match"),
+    [
+        ("GOTO/1,2", r"p.cl:3: GOTO: expected x,y,z or x,y,z,i,j,k, got 2"),
+        ("GOTO/1,2,x", r"p.cl:3: GOTO: expected a number, got 'X'"),
+        ("GOTO/1,2,3,0,0,0", r"p.cl:3: GOTO: zero tool-axis"),
+        ("FEDRAT/fast", r"p.cl:3: FEDRAT"),
+        ("CUTTER/6,1", r"p.cl:3: CUTTER: corner radius 1 .*ball-end"),
+        ("12 GOTO 4", r"p.cl:3: not a CLDATA statement"),
+        ("UNITS/FEET", r"p.cl:3: UNITS"),
+    ],
+)
+def test_malformed_cldata_names_file_and_line(tmp_path, line, match):
+    path = tmp_path / "p.cl"
+    path.write_text(f"UNITS/MM\nGOTO/0,0,0\n{line}\nGOTO/1,1,1\nFINI\n")
+    with pytest.raises(ToolpathFormatError, match=match):
+        read_cldata(path)
+
+
+def test_empty_toolpath_files(tmp_path):
+    (tmp_path / "e.cl").write_text("PARTNO/X\nFINI\n")
+    with pytest.raises(ToolpathFormatError, match="no GOTO"):
+        read_cldata(tmp_path / "e.cl")
+    (tmp_path / "e.ngc").write_text("G21\nM30\n")
+    with pytest.raises(ToolpathFormatError, match="no G0/G1 move"):
+        read_gcode_3axis(tmp_path / "e.ngc")
+    with pytest.raises(BladeCamInputError, match="cannot read toolpath file"):
+        read_cldata(tmp_path / "missing.cl")
+
+
+def test_bind_program_to_plate_reproduces_tips(tmp_path):
+    V, F = plate()
+    tool = BallEndMill(diameter_mm=4.0, flute_length_mm=8.0, shank_diameter_mm=4.0)
+    path = tmp_path / "p.cl"
+    path.write_text(CLDATA.replace("TLAXIS/0,0.6,0.8\n", ""))
+    bound = import_toolpath(path, V, F, max_distance_mm=0.01, tool=tool)
+    # Rapids are air moves: the three feed moves make one pass that starts with RAPID.
+    assert len(bound) == 3 and bound.n_passes == 1
+    np.testing.assert_array_equal(bound.motion, [Motion.RAPID, Motion.FEED, Motion.FEED])
+    geo = evaluate(bound, V, F)
+    np.testing.assert_allclose(geo.tip, [[0, 0, 0], [5, 0, 0], [10, 0, 0]], atol=1e-9)
+    np.testing.assert_allclose(geo.axis, np.tile([0, 0, 1.0], (3, 1)), atol=1e-12)
+
+
+def test_bind_far_point_names_the_line(tmp_path):
+    V, F = plate()
+    path = tmp_path / "far.ngc"
+    path.write_text("G21 G90\nG0 X0 Y0 Z10\nG1 Z0 F300\nG1 X5\nG1 X10 Z0.5\nG0 Z20\n")
+    with pytest.raises(
+        ToolpathFormatError, match=r"far.ngc: line 5: .*\+0.5000 mm from the surface"
+    ):
+        import_toolpath(path, V, F, max_distance_mm=0.05)
+    bound = import_toolpath(path, V, F, max_distance_mm=0.6)
+    assert len(bound) == 3
+    np.testing.assert_allclose(bound.offset_mm, [0, 0, 0.5], atol=1e-9)
+
+
+def test_bind_program_requires_feed_moves():
+    V, F = plate()
+    p = ClProgram(np.zeros((2, 3)), np.tile([0, 0, 1.0], (2, 1)), [0, 0], [0, 0], default_tool())
+    with pytest.raises(ToolpathFormatError, match="no feed move"):
+        bind_program_to_mesh(p, V, F, max_distance_mm=0.1)
+    with pytest.raises(BladeCamInputError, match="max_distance_mm"):
+        bind_program_to_mesh(p, V, F, max_distance_mm=-1)

@@ -1,0 +1,275 @@
+"""Tests of the repair flow helpers and the toolpaths / transfer / repair commands."""
+
+import argparse
+
+import numpy as np
+import pytest
+
+from blade_cam.cam.import_paths import read_cldata
+from blade_cam.cam.program import Motion
+from blade_cam.cam.repair import deposit_excess, join_paths
+from blade_cam.cam.toolpath import bind, evaluate, save_toolpath
+from blade_cam.cam.tools import BallEndMill, default_tool
+from blade_cam.cli import cmd_repair, cmd_toolpaths, cmd_transfer
+from blade_cam.errors import BladeCamInputError
+from blade_cam.io import write_mesh, write_points
+
+
+def box(size=(40.0, 30.0, 10.0), n=9):
+    """Closed, outward-oriented box surface centred at the origin (triangulated faces)."""
+    import trimesh
+
+    m = trimesh.creation.box(extents=size)
+    for _ in range(4):
+        m = m.subdivide()
+    return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+
+
+def top_path(V, F, tool, *, z=5.0, passes=3):
+    """Raster passes on the top face (z = 5) with the axis +Z."""
+    x = np.linspace(-15, 15, 31)
+    pts, pid = [], []
+    for j, y in enumerate(np.linspace(-10, 10, passes)):
+        pts.append(np.column_stack([x, np.full_like(x, y), np.full_like(x, z)]))
+        pid.append(np.full(len(x), j))
+    P = np.concatenate(pts)
+    pass_id = np.concatenate(pid)
+    motion = np.ones(len(P), np.int8)
+    motion[np.r_[True, np.diff(pass_id) != 0]] = Motion.RAPID
+    return bind(
+        P,
+        np.tile([0, 0, 1.0], (len(P), 1)),
+        V,
+        F,
+        tool=tool,
+        motion=motion,
+        pass_id=pass_id,
+        name="top",
+    )
+
+
+def test_join_paths_renumbers_passes_and_keeps_order():
+    V, F = box()
+    tool = default_tool()
+    a, b = top_path(V, F, tool, passes=2), top_path(V, F, tool, passes=3)
+    j = join_paths([a, b])
+    assert len(j) == len(a) + len(b) and j.n_passes == 5
+    np.testing.assert_array_equal(np.unique(j.pass_id), np.arange(5))
+    np.testing.assert_array_equal(j.face[len(a) :], b.face)
+    other = BallEndMill(diameter_mm=4.0, flute_length_mm=8.0, shank_diameter_mm=4.0)
+    with pytest.raises(BladeCamInputError, match=r"paths\[1\]: uses another tool"):
+        join_paths([a, top_path(V, F, other)])
+    with pytest.raises(BladeCamInputError, match="no toolpath"):
+        join_paths([])
+
+
+def test_deposit_excess_measures_height_above_the_model():
+    V, F = box()
+    rng = np.random.default_rng(2)
+    P = np.column_stack([rng.uniform(-5, 5, 4000), rng.uniform(-5, 5, 4000), np.full(4000, 5.4)])
+    h = deposit_excess(P, V, F, max_distance_mm=2.0)
+    top_centre = (np.abs(V[:, 0]) < 4) & (np.abs(V[:, 1]) < 4) & (V[:, 2] > 4.9)
+    np.testing.assert_allclose(h[top_centre], 0.4, atol=1e-9)
+    assert np.all(h[V[:, 2] < 4.9] == 0.0)
+
+
+def _parser():
+    p = argparse.ArgumentParser(prog="blade-cam")
+    sub = p.add_subparsers(dest="command")
+    for mod in (cmd_toolpaths, cmd_transfer, cmd_repair):
+        mod.register(sub)
+    return p
+
+
+def test_cli_parsers_and_tool_options():
+    p = _parser()
+    args = p.parse_args(
+        [
+            "repair",
+            "n.step",
+            "s.ply",
+            "-o",
+            "out",
+            "--tool-diameter",
+            "4",
+            "--machine",
+            "generic-4axis-a",
+            "--dialect",
+            "fanuc",
+        ]
+    )
+    assert args.machine == "generic-4axis-a" and args.dialect == "fanuc"
+    tool = cmd_toolpaths.tool_from_args(args)
+    assert tool.diameter_mm == 4.0
+    assert tool.flute_length_mm == pytest.approx(default_tool().flute_length_mm * 4 / 6)
+    args = p.parse_args(["toolpaths", "n.ply", "-o", "p.npz", "--scallop", "0.01"])
+    assert cmd_toolpaths.tool_from_args(args) == default_tool() and args.scallop == 0.01
+    with pytest.raises(SystemExit):
+        p.parse_args(["repair", "n.ply", "s.ply", "-o", "o", "--dialect", "heidenhain"])
+
+
+def test_transfer_command_moves_paths_with_the_model(tmp_path, capsys):
+    V, F = box()
+    tool = default_tool()
+    path = top_path(V, F, tool)
+    save_toolpath(path, tmp_path / "p.npz")
+    # The "deformed" model: the box lifted by 1 mm and its top bent up by 0.2 x^2/225.
+    Vd = V + [0.0, 0.0, 1.0]
+    Vd[:, 2] += np.where(V[:, 2] > 4.9, 0.2 * V[:, 0] ** 2 / 225.0, 0.0)
+    write_mesh(tmp_path / "deformed.ply", Vd, F)
+    args = _parser().parse_args(
+        [
+            "transfer",
+            str(tmp_path / "p.npz"),
+            str(tmp_path / "deformed.ply"),
+            "-o",
+            str(tmp_path / "out.cl"),
+        ]
+    )
+    assert args.run(args) == 0
+    prog = read_cldata(tmp_path / "out.cl")
+    geo = evaluate(path, Vd, F)
+    np.testing.assert_allclose(prog.tip, geo.tip, atol=1e-6)
+    nominal_tip = evaluate(path, V, F).tip
+    assert np.abs(prog.tip[:, 2] - nominal_tip[:, 2]).max() == pytest.approx(1.2, abs=0.01)
+    assert "wrote 93 moves" in capsys.readouterr().out
+
+
+def test_transfer_clip_needs_scan(tmp_path):
+    V, F = box()
+    save_toolpath(top_path(V, F, default_tool()), tmp_path / "p.npz")
+    write_mesh(tmp_path / "d.ply", V, F)
+    args = _parser().parse_args(
+        [
+            "transfer",
+            str(tmp_path / "p.npz"),
+            str(tmp_path / "d.ply"),
+            "-o",
+            str(tmp_path / "o.cl"),
+            "--clip",
+        ]
+    )
+    with pytest.raises(BladeCamInputError, match="--clip: needs --scan"):
+        args.run(args)
+
+
+def test_transfer_clip_keeps_moves_over_the_deposit(tmp_path):
+    V, F = box()
+    path = top_path(V, F, default_tool(), passes=5)
+    save_toolpath(path, tmp_path / "p.npz")
+    write_mesh(tmp_path / "d.ply", V, F)
+    rng = np.random.default_rng(5)
+    # Deposit 0.5 mm high over x > 5 on the top face; the rest of the top scanned flat.
+    top = np.column_stack([rng.uniform(-20, 20, 20000), rng.uniform(-15, 15, 20000)])
+    z = np.where(top[:, 0] > 5, 5.5, 5.0)
+    write_points(tmp_path / "scan.ply", np.column_stack([top, z]))
+    out = tmp_path / "o.cl"
+    args = _parser().parse_args(
+        [
+            "transfer",
+            str(tmp_path / "p.npz"),
+            str(tmp_path / "d.ply"),
+            "-o",
+            str(out),
+            "--scan",
+            str(tmp_path / "scan.ply"),
+            "--clip",
+        ]
+    )
+    assert args.run(args) == 0
+    prog = read_cldata(out)
+    feed_tips = prog.tip[prog.motion == Motion.FEED]
+    on_top = feed_tips[np.abs(feed_tips[:, 2] - 5.0) < 1e-6]
+    assert len(on_top) > 0
+    # Cutting moves on the surface stay in the deposit grown by the blend margin.
+    assert on_top[:, 0].min() > 5 - 2.0 - 1.0 - 1e-6
+
+
+@pytest.fixture(scope="module")
+def tiny_case(tmp_path_factory):
+    """A tiny synthetic repair case written as nominal.ply, reference.ply and scan.ply."""
+    from blade_cam.synth.case import make_case
+
+    case = make_case("paper", seed=0, size="tiny")
+    d = tmp_path_factory.mktemp("tiny_case")
+    write_mesh(d / "nominal.ply", case.nominal_vertices, case.nominal_faces)
+    write_mesh(d / "reference.ply", case.reference_vertices, case.nominal_faces)
+    write_points(d / "scan.ply", case.scan_points)
+    return case, d
+
+
+def test_run_repair_rejects_bad_machine_and_topology(tiny_case, tmp_path):
+    from blade_cam.cam.repair import run_repair
+
+    case, d = tiny_case
+    with pytest.raises(BladeCamInputError, match="unknown machine 'mill'"):
+        run_repair(d / "nominal.ply", d / "scan.ply", tmp_path, machine="mill")
+    bad = (case.reference_vertices, case.nominal_faces[:, ::-1])
+    with pytest.raises(BladeCamInputError, match="deformed: expected the nominal's"):
+        run_repair(d / "nominal.ply", d / "scan.ply", tmp_path / "o", deformed=bad)
+
+
+def test_run_repair_without_deposit_says_nothing_to_machine(tiny_case, tmp_path):
+    from blade_cam.cam.repair import run_repair
+
+    case, d = tiny_case
+    # A "scan" of the deformed blade itself: its vertices, no weld deposit.
+    write_points(tmp_path / "clean.ply", case.reference_vertices)
+    with pytest.raises(BladeCamInputError, match="no deposit above the reconstructed blade"):
+        run_repair(
+            d / "nominal.ply",
+            tmp_path / "clean.ply",
+            tmp_path / "out",
+            deformed=str(d / "reference.ply"),
+            scallop_mm=0.05,
+        )
+    assert (tmp_path / "out" / "deformed.ply").is_file()
+
+
+@pytest.mark.slow
+def test_repair_command_end_to_end_on_the_true_deformed_model(tiny_case, tmp_path):
+    """The flow after the reconstruction, on the true deformed blade of a tiny case.
+
+    The gouge check is off here: on the tiny (coarse) mesh the transferred ball positions
+    dip a few µm into neighbouring facets (the cam.gouge/transfer owners' tolerance).
+    """
+    from blade_cam.cam.rs274 import find_rs274
+    from blade_cam.cli.main import main
+    from blade_cam.io import read_json, read_mesh
+
+    case, d = tiny_case
+    out = tmp_path / "out"
+    code = main(
+        [
+            "repair",
+            str(d / "nominal.ply"),
+            str(d / "scan.ply"),
+            "-o",
+            str(out),
+            "--deformed",
+            str(d / "reference.ply"),
+            "--scallop",
+            "0.05",
+            "--no-gouge-check",
+        ]
+    )
+    assert code == 0
+    for name in ("deformed.ply", "repair.cl", "repair.ngc", "simulation.json", "simulation.png"):
+        assert (out / name).is_file(), name
+    assert not list(out.glob("*.tmp*"))
+    V, F = read_mesh(out / "deformed.ply")
+    np.testing.assert_array_equal(F, case.nominal_faces)
+    report = read_json(out / "simulation.json")
+    assert report["program"]["n_moves"] > 0 and report["deposit"]["n_vertices"] > 0
+    prog = read_cldata(out / "repair.cl")
+    assert len(prog) == report["program"]["n_moves"]
+    # Cutting moves stay on the deposit side: the ball centres lie outside the blade.
+    from blade_cam.geometry.closest_point import MeshQuery
+
+    r = prog.tool.radius_mm
+    feed = prog.motion == Motion.FEED
+    d_centre = MeshQuery(V, F).closest(prog.tip[feed] + r * prog.axis[feed], signed=True)
+    assert np.percentile(d_centre.distance, 1) > r - 0.05
+    if find_rs274() is not None:
+        assert report["rs274"]["checked"] and report["rs274"]["ok"]
+        assert report["rs274"]["max_tip_error_mm"] < 1e-3

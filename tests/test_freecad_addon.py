@@ -1,0 +1,162 @@
+"""The addon inside freecadcmd without the engine: loading, CLDATA → Path, FreeCAD's posts."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "freecad"))
+
+import harness  # noqa: E402
+
+pytestmark = pytest.mark.freecad
+
+CLDATA = """PARTNO/TIP REPAIR
+UNITS/MM
+CUTTER/6,3
+LOADTL/2
+SPINDL/10000,CLW
+COOLNT/FLOOD
+RAPID
+GOTO/0,0,50,0,0,1
+FEDRAT/600,MMPM
+GOTO/1,2,3,0,0.6,0.8
+GOTO/2,2,3,0.6,0,0.8
+GOTO/3,2,3
+RAPID
+GOTO/3,2,50
+SPINDL/OFF
+FINI
+"""
+
+
+@pytest.fixture(scope="module")
+def addon_run(tmp_path_factory):
+    harness.require("freecadcmd")
+    root = tmp_path_factory.mktemp("fc_addon")
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=10.0)
+    sphere.export(root / "mesh.ply")
+    rng = np.random.default_rng(0)
+    points = sphere.vertices + rng.normal(scale=0.01, size=sphere.vertices.shape)
+    trimesh.PointCloud(points).export(root / "points.ply")
+    (root / "repair.cl").write_text(CLDATA, encoding="utf-8")
+    cq = pytest.importorskip("cadquery")
+    cq.Workplane().box(20.0, 10.0, 5.0).val().exportStep(str(root / "box.step"))
+    (root / "not_a_mesh.ply").write_text("ply\nformat nonsense\n", encoding="utf-8")
+    (root / "not_points.xyz").write_text("x y z\n1 2 3\nfour five six\n", encoding="utf-8")
+    env = {
+        "BLADECAM_STEP": str(root / "box.step"),
+        "BLADECAM_NOT_MESH": str(root / "not_a_mesh.ply"),
+        "BLADECAM_NOT_POINTS": str(root / "not_points.xyz"),
+        "BLADECAM_WORK": str(root),
+        "BLADECAM_MESH": str(root / "mesh.ply"),
+        "BLADECAM_POINTS": str(root / "points.ply"),
+        "BLADECAM_CLDATA": str(root / "repair.cl"),
+    }
+    results, proc = harness.run_script("headless_addon.py", root, env, timeout=180)
+    return results, proc, root, sphere
+
+
+def test_addon_loads_as_a_freecad_mod(addon_run):
+    results, _, _, _ = addon_run
+    loaded = harness.value(results, "loaded_as_mod")
+    assert "BladeCAM.case_import" in loaded["json_importers"]  # FreeCAD ran our Init.py
+    modules = harness.value(results, "modules")
+    assert "/Mod/BladeCAM/" in modules["file"]
+    meta = harness.value(results, "metadata")
+    assert meta["name"] == "BladeCAM" and meta["workbench_classnames"] == ["BladeCAMWorkbench"]
+    assert meta["freecadmin"].startswith("0.20")
+    assert set(meta["depends"]) == {"Path", "Mesh", "Points"}
+
+
+def test_cldata_becomes_a_path_with_tool_controller(addon_run):
+    results, _, _, sphere = addon_run
+    repair = harness.value(results, "repair_from_engine_files")
+    assert repair["type"] == "Path::FeaturePython"
+    assert repair["moves"] == repair["obj_moves"] == 5
+    assert repair["feed_mm_per_s"] == pytest.approx([10.0, 10.0, 10.0])  # 600 mm/min
+    assert repair["names"][:2] == ["(TIP REPAIR)", "(CUTTER 6, 3 mm)"]
+    assert [n for n in repair["names"] if n[0] != "("] == ["G0", "G1", "G1", "G1", "G0"]
+    tc = repair["tool_controller"]
+    assert tc["number"] == 2 and tc["diameter"] == pytest.approx(6.0)
+    assert tc["spindle"] == pytest.approx(10000.0) and tc["path"][1:] == ["M6", "M3"]
+    assert repair["coolant"] == "Flood"
+    assert repair["deformed_points"] == repair["nominal_points"] == len(sphere.vertices)
+    assert repair["scan_points"] == len(sphere.vertices)
+
+
+def test_linuxcnc_post_output_passes_rs274(addon_run):
+    results, _, _, _ = addon_run
+    repair = harness.value(results, "repair_from_engine_files")
+    text = repair["posts"]["linuxcnc_text"]
+    assert "M6 T2" in text and "M3 S10000" in text and "M8" in text
+    assert re.search(r"G1 X1\.000 Y2\.000 Z3\.000 A-36\.870 B0\.000 F600\.000", text)
+    proc = harness.rs274(Path(repair["posts"]["linuxcnc"]["file"]))
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    feeds = re.findall(r"STRAIGHT_FEED\(([^)]*)\)", proc.stdout)
+    assert len(feeds) == 3
+    first = [float(v) for v in feeds[0].split(",")]
+    assert first[:5] == pytest.approx([1.0, 2.0, 3.0, -36.87, 0.0])
+    assert "SET_FEED_RATE(600.0000)" in proc.stdout
+
+
+def test_fanuc_and_grbl_posts_export(addon_run):
+    results, _, _, _ = addon_run
+    posts = harness.value(results, "repair_from_engine_files")["posts"]
+    fanuc = Path(posts["fanuc"]["file"]).read_text()
+    grbl = Path(posts["grbl"]["file"]).read_text()
+    assert fanuc.startswith("%") and "G1 X1.000 Y2.000 Z3.000" in fanuc
+    assert "G1 X1.000 Y2.000 Z3.000" in grbl and "F600.000" in grbl
+
+
+def test_bad_cldata_message_and_document_unchanged(addon_run):
+    results, _, _, _ = addon_run
+    bad = harness.value(results, "bad_cldata_leaves_document_unchanged")
+    assert re.search(r"bad\.cl: line 2: expected GOTO/x,y,z", bad["message"])
+    assert bad["unchanged"]
+
+
+def test_freecad_own_test_runner_passes(tmp_path):
+    # Init.py registers TestBladeCAM with FreeCAD's unit-test runner.
+    exe = harness.require("freecadcmd")
+    env = dict(os.environ, HOME=str(harness.freecad_home(tmp_path)))
+    proc = subprocess.run(
+        [exe, "-t", "TestBladeCAM"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=180,
+        stdin=subprocess.DEVNULL,
+    )
+    output = proc.stdout + proc.stderr
+    assert re.search(r"Ran 2 tests", output), output[-2000:]
+    assert re.search(r"^OK", output, re.MULTILINE), output[-2000:]
+
+
+def test_step_nominal_is_tessellated_for_display(addon_run):
+    results, _, root, _ = addon_run
+    step = harness.value(results, "step_nominal")
+    assert step["type"] == "Mesh::Feature" and step["facets"] >= 12
+    assert step["volume"] == pytest.approx(1000.0, rel=1e-6)
+    assert step["source"] == str((root / "box.step").resolve())
+
+
+def test_bad_files_are_refused_with_their_name(addon_run):
+    results, _, _, _ = addon_run
+    bad = harness.value(results, "bad_files")
+    assert re.search(
+        r"not_a_mesh\.ply: (cannot read the nominal model|nominal model has no)",
+        bad["nominal_not_mesh"],
+    )
+    assert re.search(r"repair\.cl: expected a nominal model file", bad["nominal_suffix"])
+    assert re.search(
+        r"not_points\.xyz: cannot read the scan .*non-numeric line", bad["scan_not_points"]
+    )
+    assert bad["objects"] == []

@@ -1,0 +1,102 @@
+"""GUI smoke test: FreeCAD under Xvfb runs the workbench's repair flow and takes a screenshot.
+
+Set ``BLADECAM_UPDATE_SCREENSHOT=1`` to also write the README picture
+``freecad_workbench/Resources/screenshot.png``.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "freecad"))
+
+import harness  # noqa: E402
+
+pytestmark = [pytest.mark.freecad, pytest.mark.slow]
+README_SHOT = harness.ADDON / "Resources" / "screenshot.png"
+
+
+@pytest.fixture(scope="module")
+def gui_run(tmp_path_factory):
+    for tool in ("freecad", "xvfb-run", "Xvfb", "import"):
+        harness.require(tool)
+    for sub in ("make-case", "repair"):
+        if not harness.cli_has(sub):
+            pytest.skip(f"blade-cam {sub} not available (engine CLI not installed or incomplete)")
+    root = tmp_path_factory.mktemp("fc_gui")
+    case = root / "case"
+    proc = subprocess.run(
+        [str(harness.CLI), "make-case", str(case), "--preset", "paper", "--size", "tiny"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    rng = np.random.default_rng(1)
+    sphere = rng.normal(size=(3000, 3))
+    sphere = 200.0 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)
+    trimesh.PointCloud(sphere).export(root / "bad_scan.ply")
+    shots = [str(root / "screenshot.png")]
+    if os.environ.get("BLADECAM_UPDATE_SCREENSHOT") == "1":
+        shots.append(str(README_SHOT))
+    env = {
+        "BLADECAM_ENGINE": str(harness.CLI),
+        "BLADECAM_CASE": str(case),
+        "BLADECAM_WORK": str(root / "work"),
+        "BLADECAM_BAD_SCAN": str(root / "bad_scan.ply"),
+        "BLADECAM_SCREENSHOT": ";".join(shots),
+        "BLADECAM_MACHINE": "generic-3axis",
+    }
+    (root / "work").mkdir()
+    results, proc = harness.run_script("gui_smoke.py", root, env, gui=True, timeout=1200)
+    return results, proc, root
+
+
+def test_workbench_activates_with_its_menu(gui_run):
+    results, _, _ = gui_run
+    wb = harness.value(results, "workbench")
+    assert wb["active"] == "BladeCAMWorkbench"
+    assert "BladeCAM" in wb["toolbars"]
+    assert wb["menu"][:3] == ["Import nominal", "Import scan", "Reconstruct deformed model"]
+    assert {"Export G-code", "Repair flow...", "Transfer and clip to the deposit"} <= set(
+        wb["menu"]
+    )
+    assert len(wb["commands"]) == 9
+
+
+def test_flow_runs_from_the_task_panel_and_window_stays_live(gui_run):
+    results, _, _ = gui_run
+    flow = harness.value(results, "flow")
+    assert flow["accepted"] and flow["dialog_closed"]
+    assert flow["objects"]["RepairToolpath"] == "Path::FeaturePython"
+    assert flow["moves"] > 10
+    assert flow["ticks_during_run"] >= 3  # the Qt event loop ran during the engine call
+
+
+def test_screenshot_is_written(gui_run):
+    results, _, root = gui_run
+    shot = harness.value(results, "screenshot")
+    assert str(root / "screenshot.png") in shot["written"]
+    data = (root / "screenshot.png").read_bytes()
+    assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 20_000
+
+
+def test_bad_scan_is_reported_and_freecad_stays_responsive(gui_run):
+    results, proc, _ = gui_run
+    bad = harness.value(results, "bad_input")
+    missing, unfit, command = bad["messages"]
+    assert command.startswith("deviation: select")
+    assert missing.endswith("no_such_scan.ply: scan file not found")
+    assert unfit.startswith("blade-cam: error:")
+    assert all(bad["in_report_view"])
+    assert bad["unchanged"] and bad["undo_unchanged"]
+    assert bad["ticks_after"] >= 5  # timers still fire after the failure
+    assert harness.value(results, "done") is True
+    assert proc.returncode == 0

@@ -1,0 +1,138 @@
+import numpy as np
+import pytest
+import trimesh
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry import (
+    MeshQuery,
+    barycentric_coordinates,
+    closest_point_on_triangles,
+    interpolate,
+)
+
+
+def _brute(P, V, F):
+    tri = V[F]
+    best = np.full(len(P), np.inf)
+    for i, p in enumerate(P):
+        pts, _ = closest_point_on_triangles(
+            np.repeat(p[None], len(F), 0), tri[:, 0], tri[:, 1], tri[:, 2]
+        )
+        best[i] = np.linalg.norm(pts - p, axis=1).min()
+    return best
+
+
+def _mixed_mesh():
+    """A sphere with small triangles plus a big-triangle box: uneven triangle sizes."""
+    s = trimesh.creation.icosphere(subdivisions=3, radius=5.0)
+    b = trimesh.creation.box(extents=(30.0, 4.0, 4.0))
+    b.apply_translation([20.0, 0, 0])
+    m = trimesh.util.concatenate([s, b])
+    return np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+
+
+def test_closest_matches_brute_force():
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(0)
+    P = rng.uniform([-8, -8, -8], [38, 8, 8], size=(400, 3))
+    cp = q.closest(P)
+    np.testing.assert_allclose(cp.distance, _brute(P, V, F), atol=1e-9)
+    # The points are on their faces, at the barycentric coordinates returned.
+    np.testing.assert_allclose(interpolate(V, F, cp.face, cp.barycentric), cp.points, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(P - cp.points, axis=1), cp.distance, atol=1e-12)
+    assert np.all(cp.barycentric >= -1e-12)
+    np.testing.assert_allclose(cp.barycentric.sum(axis=1), 1.0)
+
+
+def test_far_points_and_vertices():
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    P = np.array([[0.0, 0, 0], [100.0, 50, -20], [-40, 0, 0]])
+    np.testing.assert_allclose(q.closest(P).distance, _brute(P, V, F), atol=1e-9)
+    # Vertices are at distance 0.
+    assert q.closest(V[::7]).distance.max() < 1e-12
+
+
+def test_signed_distance_sphere():
+    m = trimesh.creation.icosphere(subdivisions=3, radius=2.0)
+    V, F = np.asarray(m.vertices), np.asarray(m.faces)
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(1)
+    d = rng.normal(size=(500, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    r = np.r_[np.full(250, 1.5), np.full(250, 2.5)]
+    s = q.signed_distance(d * r[:, None])
+    assert np.all(s[:250] < 0) and np.all(s[250:] > 0)
+    # Query exactly along vertex directions (closest feature = vertex) and edge midpoints.
+    assert np.all(q.signed_distance(V * 1.1) > 0) and np.all(q.signed_distance(V * 0.9) < 0)
+    mid = V[F[:, [0, 1]]].mean(axis=1)
+    assert np.all(q.signed_distance(mid * 1.1) > 0) and np.all(q.signed_distance(mid * 0.9) < 0)
+
+
+def test_ray_hits():
+    m = trimesh.creation.icosphere(subdivisions=3, radius=2.0)
+    V, F = np.asarray(m.vertices), np.asarray(m.faces)
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(2)
+    d = rng.normal(size=(200, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    origins = np.zeros((200, 3))
+    h = q.ray_hits(origins, d * 3.0, max_distance=5.0)
+    assert h.hit.all()
+    np.testing.assert_allclose(np.linalg.norm(h.points, axis=1), 2.0, atol=0.05)
+    np.testing.assert_allclose(interpolate(V, F, h.face, h.barycentric), h.points, atol=1e-9)
+    np.testing.assert_allclose(h.t, np.linalg.norm(h.points, axis=1), atol=1e-12)
+    # Too short: no hit.  Backwards from outside: only with both_directions.
+    assert not q.ray_hits(origins, d, max_distance=1.0).hit.any()
+    out = d * 3.0
+    assert not q.ray_hits(out, d, max_distance=5.0).hit.any()
+    back = q.ray_hits(out, d, max_distance=5.0, both_directions=True)
+    assert back.hit.all()
+    np.testing.assert_allclose(back.t, -1.0, atol=0.05)
+
+
+def test_barycentric_coordinates():
+    tri = np.array([[[0.0, 0, 0], [2, 0, 0], [0, 2, 0]]])
+    np.testing.assert_allclose(
+        barycentric_coordinates(np.array([[0.5, 1.0, 0.0]]), tri), [[0.25, 0.25, 0.5]]
+    )
+
+
+def test_bad_inputs():
+    V, F = _mixed_mesh()
+    with pytest.raises(BladeCamInputError, match="at least one triangle"):
+        MeshQuery(V, np.zeros((0, 3), dtype=np.int64))
+    q = MeshQuery(V, F)
+    with pytest.raises(BladeCamInputError, match="points: expected"):
+        q.closest(np.zeros((3, 2)))
+    with pytest.raises(BladeCamInputError, match="NaN"):
+        q.closest(np.array([[np.nan, 0, 0]]))
+    with pytest.raises(BladeCamInputError, match="max_distance"):
+        q.ray_hits(np.zeros((1, 3)), np.ones((1, 3)), max_distance=0.0)
+    with pytest.raises(BladeCamInputError, match="directions: expected finite non-zero"):
+        q.ray_hits(np.zeros((1, 3)), np.zeros((1, 3)), max_distance=1.0)
+    with pytest.raises(BladeCamInputError, match="triangles: expected"):
+        barycentric_coordinates(np.zeros((2, 3)), np.zeros((1, 3, 3)))
+
+
+def test_ray_hits_match_brute_force_on_uneven_mesh():
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(5)
+    origins = rng.uniform([-8, -8, -8], [38, 8, 8], size=(300, 3))
+    dirs = rng.normal(size=(300, 3))
+    h = q.ray_hits(origins, dirs, max_distance=12.0, both_directions=True)
+    dirs = dirs / np.linalg.norm(dirs, axis=1, keepdims=True)
+    expected = np.full(300, np.inf)
+    for i in range(300):
+        f = np.arange(len(F))
+        hit, t, _ = q._moller_trumbore(
+            np.repeat(origins[i][None], len(F), 0), np.repeat(dirs[i][None], len(F), 0), f
+        )
+        t = t[hit & (np.abs(t) <= 12.0)]
+        if t.size:
+            expected[i] = t[np.argmin(np.abs(t))]
+    assert np.array_equal(np.isfinite(expected), h.hit)
+    assert h.hit.sum() > 50
+    np.testing.assert_allclose(h.t[h.hit], expected[h.hit], atol=1e-9)

@@ -1,0 +1,125 @@
+import numpy as np
+import pytest
+from _registration_fixtures import (
+    blade_like_mesh,
+    random_rotation,
+    rigid,
+    rotation_angle_deg,
+    sample_surface,
+)
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.rigid import apply_transform
+from blade_cam.registration import coarse_align, rigid_icp
+from blade_cam.registration.coarse import proper_signed_permutations, surface_moments
+
+
+@pytest.fixture(scope="module")
+def blade():
+    V, F = blade_like_mesh(4)
+    return V, F, MeshQuery(V, F)
+
+
+def _scan(V, F, seed, *, n=4000, noise=0.0):
+    rng = np.random.default_rng(seed)
+    P = sample_surface(V, F, n, rng)
+    T = rigid(random_rotation(rng), rng.normal(size=3) * 100.0)
+    scan = apply_transform(np.linalg.inv(T), P) + rng.normal(scale=noise, size=P.shape)
+    return P, scan, T
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_finds_an_arbitrary_rotation(blade, seed):
+    V, F, q = blade
+    P, scan, T = _scan(V, F, seed)
+    res = coarse_align(scan, V, F, query=q)
+    assert rotation_angle_deg(res.transform[:3, :3].T @ T[:3, :3]) < 1.0
+    assert np.abs(apply_transform(res.transform, scan) - P).max() < 1.0
+    assert res.candidates_tried >= 24  # 24 orientations, then shifted starts
+    assert res.inlier_fraction > 0.9
+    assert 0.9 < res.scale_ratio < 1.1
+    # The coarse result is inside the basin of the exact rigid ICP.
+    fine = rigid_icp(scan, q, init=res.transform)
+    assert np.abs(fine.transform - T).max() <= 1e-6
+
+
+def test_partial_noisy_scan(blade):
+    V, F, q = blade
+    P, scan, T = _scan(V, F, 4, n=6000, noise=0.02)
+    keep = P[:, 0] < 22.0  # the tip end is missing (cut off, e.g. damaged)
+    res = coarse_align(scan[keep], V, F, query=q)
+    assert rotation_angle_deg(res.transform[:3, :3].T @ T[:3, :3]) < 1.0
+
+
+def test_scan_in_inches_is_detected(blade):
+    V, F, q = blade
+    _, scan, _ = _scan(V, F, 0)
+    with pytest.raises(RegistrationError, match="scan looks like inches: extent"):
+        coarse_align(scan / 25.4, V, F, query=q)
+    with pytest.raises(RegistrationError, match="scale mismatch"):
+        coarse_align(scan * 3.0, V, F, query=q)
+
+
+def test_non_overlapping_cloud_is_rejected(blade):
+    V, F, q = blade
+    rng = np.random.default_rng(3)
+    # A sphere of the blade's length: right extent, wrong shape, no overlap with the surface.
+    d = rng.normal(size=(3000, 3))
+    sphere = 30.0 * d / np.linalg.norm(d, axis=1, keepdims=True) + 200.0
+    with pytest.raises(RegistrationError, match="does not overlap"):
+        coarse_align(sphere, V, F, query=q)
+
+
+def test_root_hint(blade):
+    V, F, q = blade
+    P, scan, T = _scan(V, F, 5)
+    i = int(np.argmin(P[:, 0]))
+    res = coarse_align(scan, V, F, root_hint=(scan[i], P[i]), query=q)
+    assert res.candidates_tried < coarse_align(scan, V, F, query=q).candidates_tried
+    assert rotation_angle_deg(res.transform[:3, :3].T @ T[:3, :3]) < 1.0
+    with pytest.raises(RegistrationError, match="root_hint excluded"):
+        coarse_align(scan, V, F, root_hint=(scan[i], P[i] + 1000.0), query=q)
+    with pytest.raises(BladeCamInputError, match="root_hint"):
+        coarse_align(scan, V, F, root_hint=(scan[i], P[i][:2]))
+
+
+def test_bad_inputs(blade):
+    V, F, _ = blade
+    with pytest.raises(BladeCamInputError, match="points: expected"):
+        coarse_align(np.zeros((5, 2)), V, F)
+    with pytest.raises(BladeCamInputError, match="nominal"):
+        coarse_align(np.zeros((50, 3)), V, F[:, :2])
+
+
+def test_helpers():
+    M = proper_signed_permutations()
+    assert M.shape == (24, 3, 3)
+    assert np.allclose(np.linalg.det(M), 1.0)
+    assert len({m.tobytes() for m in M}) == 24
+    # Exact moments of a unit square (two triangles) in z = 0.
+    V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [0, 2, 3]])
+    mean, cov = surface_moments(V, F)
+    assert np.allclose(mean, [0.5, 0.5, 0])
+    assert np.allclose(np.diag(cov), [1 / 12, 1 / 12, 0])
+
+
+@pytest.mark.parametrize(("preset", "seed"), [("paper", 0), ("hard", 2)])
+def test_synthetic_repair_case_coarse_then_rigid(preset, seed):
+    from blade_cam.synth.case import make_case
+
+    case = make_case(preset, size="tiny", seed=seed)
+    V, F, P = case.nominal_vertices, case.nominal_faces, case.scan_points
+    T = case.scan_to_blade
+    q = MeshQuery(V, F)
+    coarse = coarse_align(P, V, F, query=q)
+    span = V[:, 2]
+    root_limit = span.min() + 0.25 * np.ptp(span)  # platform and blade root: least deformed
+    fine = rigid_icp(P, q, init=coarse.transform, root_mask=lambda X: X[:, 2] < root_limit)
+    D = fine.transform @ np.linalg.inv(T)
+    assert rotation_angle_deg(D[:3, :3]) < 0.5
+    assert np.linalg.norm(D[:3, 3]) < 0.5
+    assert fine.converged
+    # The deposit and the deformation stay outside the trimmed inliers' RMS.
+    assert fine.rmse_mm < 0.1

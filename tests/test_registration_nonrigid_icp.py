@@ -1,0 +1,150 @@
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from _registration_fixtures import plate_mesh
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.registration import (
+    NonrigidIcpConfig,
+    factor_spd,
+    knn_edges,
+    nonrigid_icp,
+    subsample_points,
+)
+
+BEND_MM = 1.5
+
+
+def _bend(X):
+    return BEND_MM * ((X[:, 0] - 20.0) / 20.0) ** 2 + 0.3 * np.sin(X[:, 1] / 20.0 * np.pi)
+
+
+@pytest.fixture(scope="module")
+def bent_plate():
+    V, F = plate_mesh(81, 41, 40.0, 20.0)
+    V[:, 2] = _bend(V)
+    return V, F, MeshQuery(V, F)
+
+
+def _flat_points(n, seed):
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(2, 38, n), rng.uniform(2, 18, n), np.zeros(n)])
+
+
+def test_flat_template_matches_bent_plate(bent_plate):
+    V, F, q = bent_plate
+    P = _flat_points(2500, 0)
+    E = knn_edges(P, k=8)
+    res = nonrigid_icp(P, E, q)
+    # Before: up to BEND_MM + 0.3 mm away; after: far below the bending.
+    assert res.history[0] > 0.5
+    assert res.residual_mm < 0.02 * BEND_MM
+    assert np.abs(res.points[:, 2] - _bend(res.points)).max() < 0.1
+    assert not res.rejected.any()
+    assert res.points.shape == P.shape and res.affine.shape == (len(P), 3, 4)
+    # The affine field reproduces the matched points and is smooth over the graph.
+    recon = np.einsum("kij,kj->ki", res.affine[:, :, :3], P) + res.affine[:, :, 3]
+    assert np.abs(recon - res.points).max() < 1e-9
+    jump = np.linalg.norm(res.affine[E[:, 0], :, :3] - res.affine[E[:, 1], :, :3], axis=(1, 2))
+    assert jump.max() < 0.02
+    # Points move mostly along the bending direction (z), not across the plate.
+    assert np.median(np.abs(res.points[:, :2] - P[:, :2])) < 0.1
+
+
+def test_template_on_the_target_stays_put():
+    V, F = plate_mesh(21, 11, 40.0, 20.0)
+    q = MeshQuery(V, F)
+    P = _flat_points(500, 1)
+    res = nonrigid_icp(P, knn_edges(P, k=6), q)
+    assert np.abs(res.points - P).max() < 1e-9
+    # Columns acting on x and y are the identity (z is unconstrained on a planar template).
+    assert np.abs(res.affine[:, :, :2] - np.eye(3)[:, :2]).max() < 1e-9
+    assert res.residual_mm < 1e-9
+
+
+def test_far_points_are_rejected_and_do_not_drag(bent_plate):
+    V, F, q = bent_plate
+    P = _flat_points(2500, 2)
+    P[:, 2] = _bend(P)
+    blob = np.hypot(P[:, 0] - 30.0, P[:, 1] - 10.0) < 3.0
+    P[blob, 2] += 5.0  # a deposit-like bump far above the surface
+    cfg = NonrigidIcpConfig(max_distance_mm=2.0)
+    res = nonrigid_icp(P, knn_edges(P, k=8), q, config=cfg)
+    assert res.rejected[blob].all()
+    assert not res.rejected[~blob].any()
+    far = np.hypot(P[:, 0] - 30.0, P[:, 1] - 10.0) > 6.0
+    assert np.abs(res.points[far] - P[far]).max() < 0.05
+
+
+def test_boundary_and_normal_rejection():
+    V, F = plate_mesh(21, 11, 40.0, 20.0)
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(4)
+    P = np.column_stack([rng.uniform(-5, 45, 800), rng.uniform(2, 18, 800), np.full(800, 0.2)])
+    res = nonrigid_icp(P, knn_edges(P, k=8), q)
+    outside = (P[:, 0] < 0) | (P[:, 0] > 40)
+    assert res.rejected[outside].mean() > 0.9
+    assert not res.rejected[~outside & (np.abs(P[:, 0] - 20) < 15)].any()
+    # Template normals perpendicular to the plate: every correspondence is incompatible.
+    normals = np.tile([1.0, 0.0, 0.0], (len(P), 1))
+    with pytest.raises(RegistrationError, match="every correspondence was rejected"):
+        nonrigid_icp(P, knn_edges(P, k=8), q, normals=normals)
+
+
+def test_subsample_points_is_spread_and_seeded():
+    rng = np.random.default_rng(0)
+    P = rng.random((20000, 3)) * [40, 20, 1]
+    idx = subsample_points(P, 2000, seed=3)
+    assert idx.shape == (2000,) and len(np.unique(idx)) == 2000
+    assert np.array_equal(idx, subsample_points(P, 2000, seed=3))
+    # Better spread than a random subset: the largest gap to the subsample is smaller.
+    gap = cKDTree(P[idx]).query(P)[0].max()
+    rand = rng.choice(len(P), 2000, replace=False)
+    assert gap < cKDTree(P[rand]).query(P)[0].max()
+    assert np.array_equal(subsample_points(P[:10], 50), np.arange(10))
+    with pytest.raises(BladeCamInputError, match="n: expected >= 1"):
+        subsample_points(P, 0)
+
+
+def test_knn_edges_are_unique_and_sorted():
+    P = np.random.default_rng(1).random((300, 3))
+    E = knn_edges(P, k=5)
+    assert (E[:, 0] < E[:, 1]).all()
+    assert len(np.unique(E, axis=0)) == len(E)
+    assert len(E) >= 300 * 5 / 2
+    with pytest.raises(BladeCamInputError, match="k: expected"):
+        knn_edges(P, k=0)
+
+
+@pytest.mark.parametrize("backend", ["auto", "cholespy", "superlu"])
+def test_factor_spd(backend):
+    rng = np.random.default_rng(2)
+    A = sp.random(200, 200, density=0.02, random_state=3)
+    A = (A @ A.T + sp.eye(200)).tocsr()
+    b = rng.normal(size=(200, 3))
+    x = factor_spd(A, backend=backend)(b)
+    assert np.abs(A @ x - b).max() < 1e-9
+    with pytest.raises(BladeCamInputError, match="backend"):
+        factor_spd(A, backend="mkl")
+
+
+def test_bad_inputs(bent_plate):
+    _, _, q = bent_plate
+    P = _flat_points(50, 5)
+    E = knn_edges(P, k=4)
+    with pytest.raises(BladeCamInputError, match="edges: index out of range"):
+        nonrigid_icp(P, np.array([[0, 50]]), q)
+    with pytest.raises(BladeCamInputError, match="edges: expected a non-empty"):
+        nonrigid_icp(P, np.zeros((0, 2), dtype=int), q)
+    with pytest.raises(BladeCamInputError, match="edges: self-loop"):
+        nonrigid_icp(P, np.array([[3, 3]]), q)
+    with pytest.raises(BladeCamInputError, match="config.stiffness"):
+        nonrigid_icp(P, E, q, config=NonrigidIcpConfig(stiffness=()))
+    with pytest.raises(BladeCamInputError, match="config.gamma"):
+        nonrigid_icp(P, E, q, config=NonrigidIcpConfig(gamma=0.0))
+    with pytest.raises(BladeCamInputError, match="normals: expected shape"):
+        nonrigid_icp(P, E, q, normals=np.ones((3, 3)))
+    with pytest.raises(BladeCamInputError, match="weights"):
+        nonrigid_icp(P, E, q, weights=-np.ones(50))

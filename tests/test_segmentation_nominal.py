@@ -1,0 +1,88 @@
+"""Tests of the nominal-mesh segmentation (SF, PF, LE, TE, tip, platform)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _segmentation_fixtures import blade_mesh
+from scipy.sparse.csgraph import connected_components
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import vertex_adjacency
+from blade_cam.geometry.rigid import rotation_about_axis
+from blade_cam.regions import Region
+from blade_cam.segmentation import segment_nominal
+
+
+def _band_components(labels, region, F):
+    mask = labels == region
+    idx = np.flatnonzero(mask)
+    adj = vertex_adjacency(F, len(labels))[idx][:, idx]
+    return connected_components(adj, directed=False)[0]
+
+
+def _check_fixture(V, F, truth, frac):
+    seg = segment_nominal(V, F)
+    lab = seg.labels
+    assert lab.dtype == np.int8 and lab.shape == (len(V),)
+    assert seg.mean_curvature.shape == (len(V),)
+    wall = np.isfinite(frac)
+    n_ring = int(np.sum(truth[: len(frac)] == Region.PLATFORM))
+    inner = wall.copy()
+    inner[:n_ring] = False  # root ring
+    inner[len(frac) - n_ring : len(frac)] = False  # tip ring
+    # the LE/TE bands hug the edges: never past 12 % of the chord, always the edge line
+    le, te = inner & (lab == Region.LEADING_EDGE), inner & (lab == Region.TRAILING_EDGE)
+    assert frac[le].max() < 0.12 and frac[te].min() > 0.88
+    assert np.all(lab[inner & (frac == 0.0)] == Region.LEADING_EDGE)
+    assert np.all(lab[inner & (frac == 1.0)] == Region.TRAILING_EDGE)
+    # mid-chord vertices are on the right flank (the cambered upper side is the suction face)
+    mid = inner & (frac > 0.15) & (frac < 0.85)
+    assert np.mean(lab[mid] == truth[mid]) > 0.99
+    # one connected band along each edge
+    assert _band_components(lab, Region.LEADING_EDGE, F) == 1
+    assert _band_components(lab, Region.TRAILING_EDGE, F) == 1
+    # the caps
+    assert lab[-2] == Region.PLATFORM and lab[-1] == Region.TIP
+    return seg
+
+
+def test_segment_nominal_regular_fixture():
+    V, F, truth, frac = blade_mesh()
+    seg = _check_fixture(V, F, truth, frac)
+    # the edges are where |H| is large: the LE band's median |H| is far above the flanks'
+    h = np.abs(seg.mean_curvature)
+    flank = (seg.labels == Region.SUCTION) | (seg.labels == Region.PRESSURE)
+    assert np.median(h[seg.labels == Region.LEADING_EDGE]) > 10 * np.median(h[flank])
+
+
+def test_segment_nominal_irregular_rotated_blade():
+    rot = rotation_about_axis(np.array([1.0, 2.0, 0.5]), 2.0)
+    V, F, truth, frac = blade_mesh(seed=3, rotation=rot)
+    seg = _check_fixture(V, F, truth, frac)
+    assert abs(abs(seg.frame.span_axis @ (rot @ [0, 0, 1.0])) - 1.0) < 1e-2
+
+
+def test_segment_nominal_matches_synthetic_case_labels():
+    case = pytest.importorskip("blade_cam.synth.case").make_case(
+        preset="paper", size="tiny", seed=0
+    )
+    seg = segment_nominal(case.nominal_vertices, case.nominal_faces)
+    truth = case.labels
+    airfoil = np.isin(
+        truth, [Region.SUCTION, Region.PRESSURE, Region.LEADING_EDGE, Region.TRAILING_EDGE]
+    )
+    assert np.mean(seg.labels[airfoil] == truth[airfoil]) > 0.9
+    assert np.mean(seg.labels == truth) > 0.9
+    for region in (Region.PLATFORM, Region.TIP):
+        assert np.mean(seg.labels[truth == region] == region) > 0.95
+
+
+def test_segment_nominal_bad_inputs():
+    V, F, _, _ = blade_mesh(n_side=20, n_span=10)
+    with pytest.raises(BladeCamInputError, match="nominal mesh vertices: expected"):
+        segment_nominal(V[:, :2], F)
+    with pytest.raises(BladeCamInputError, match="face index out of range"):
+        segment_nominal(V, F + len(V))
+    with pytest.raises(BladeCamInputError, match="no faces"):
+        segment_nominal(V, np.zeros((0, 3), dtype=np.int64))
