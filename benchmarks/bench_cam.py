@@ -26,11 +26,15 @@ import time
 
 import numpy as np
 
+#: Wall and CPU seconds of each timed step (the machine may be shared: wall time misleads).
+TIMES: dict[str, dict[str, float]] = {}
 
-def _timed(fn, *args, **kwargs):
-    t = time.perf_counter()
+
+def _timed(label, fn, *args, **kwargs):
+    t, c = time.perf_counter(), time.process_time()
     out = fn(*args, **kwargs)
-    return out, time.perf_counter() - t
+    TIMES[label] = {"wall_s": time.perf_counter() - t, "cpu_s": time.process_time() - c}
+    return out
 
 
 def main(argv=None) -> int:
@@ -62,7 +66,7 @@ def main(argv=None) -> int:
     from blade_cam.tolerances import TOOLPATH
 
     res: dict = {"size": args.size, "preset": args.preset, "seed": args.seed}
-    case, res["make_case_s"] = _timed(make_case, args.preset, seed=args.seed, size=args.size)
+    case = _timed("make_case_s", make_case, args.preset, seed=args.seed, size=args.size)
     F = case.nominal_faces
     V_nom = case.nominal_vertices
     truth = case.reference_vertices
@@ -74,7 +78,7 @@ def main(argv=None) -> int:
     else:
         from blade_cam.reconstruction.pipeline import reconstruct
 
-        rec, res["reconstruct_s"] = _timed(reconstruct, (V_nom, F), P)
+        rec = _timed("reconstruct_s", reconstruct, (V_nom, F), P)
         V = rec.vertices
         nominal_to_scan = rec.nominal_to_scan
         res["model"] = "reconstruction"
@@ -83,40 +87,37 @@ def main(argv=None) -> int:
             "mean": float(np.linalg.norm(V - truth, axis=1).mean()),
         }
     tool = default_tool()
-    base, res["strategies_s"] = _timed(
-        nominal_toolpaths, V_nom, F, tool, labels=case.labels, scallop_mm=0.002
+    base = _timed(
+        "strategies_s", nominal_toolpaths, V_nom, F, tool, labels=case.labels, scallop_mm=0.002
     )
     reps = int(np.ceil(args.points / len(base)))
     path = join_paths([base] * reps) if reps > 1 else base
     res["nominal_points_programmed"] = len(base)
     res["points"] = len(path)
 
-    t = {}
-    geo, t["transfer_s"] = _timed(transfer, path, V, F)
+    geo = _timed("transfer_s", transfer, path, V, F)
     query = MeshQuery(V, F)
-    mask, t["deposit_mask_s"] = _timed(deposit_mask, P, V, F, query=query)
+    mask = _timed("deposit_mask_s", deposit_mask, P, V, F, query=query)
     excess = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
     deposited_V = V + excess[:, None] * vertex_normals(V, F)
-    program, t["clip_s"] = _timed(
-        clip_to_region, geo, path, mask, V, F, tool, deposited_V=deposited_V, query=query
+    program = _timed(
+        "clip_s", clip_to_region, geo, path, mask, V, F, tool, deposited_V=deposited_V, query=query
     )
     machine = get_machine("generic-5axis-ac-trt")
     setup = default_setup(machine, V, F)
-    posted, t["post_clipped_s"] = _timed(post_gcode_detailed, program, machine, setup=setup)
+    posted = _timed("post_clipped_s", post_gcode_detailed, program, machine, setup=setup)
     full = ClProgram(geo.tip, geo.axis, path.motion, path.feed_mm_per_min, tool)
     try:
-        posted_full, t["post_full_s"] = _timed(post_gcode_detailed, full, machine, setup=setup)
+        posted_full = _timed("post_full_s", post_gcode_detailed, full, machine, setup=setup)
         res["full_program_gcode_lines"] = posted_full.text.count("\n")
     except BladeCamError as exc:
         res["post_full_error"] = str(exc)
-    _, t["cldata_full_s"] = _timed(write_cldata, full)
-    t["transfer_clip_post_s"] = (
-        t["transfer_s"]
-        + t["deposit_mask_s"]
-        + t["clip_s"]
-        + (t.get("post_full_s", t["post_clipped_s"]))
-    )
-    res["timing"] = t
+    _ = _timed("cldata_full_s", write_cldata, full)
+    post_key = "post_full_s" if "post_full_s" in TIMES else "post_clipped_s"
+    chain = ("transfer_s", "deposit_mask_s", "clip_s", post_key)
+    res["transfer_clip_post"] = {
+        kind: sum(TIMES[k][kind] for k in chain) for kind in ("wall_s", "cpu_s")
+    }
     res["clipped_moves"] = len(program)
     res["deposit_vertices"] = int(mask.sum())
 
@@ -137,7 +138,8 @@ def main(argv=None) -> int:
         prog = clip_to_region(g, base, mask, Vm, F, tool, deposited_V=deposited_V)
         entry: dict = {"moves": len(prog)}
         if len(prog):
-            sim, entry["simulate_s"] = _timed(
+            sim = _timed(
+                f"simulate_{label}",
                 simulate,
                 prog,
                 V,
@@ -155,6 +157,7 @@ def main(argv=None) -> int:
                 entry["gouge_check_vs_truth"] = str(exc)[:200]
         compare[label] = entry
     res["morphed_vs_unmorphed"] = compare
+    res["times"] = TIMES
     text = json.dumps(res, indent=2, default=float)
     print(text)
     if args.json:

@@ -18,6 +18,7 @@ from blade_cam.geometry.rigid import apply_transform
 from blade_cam.registration import (
     ArapSolver,
     MatchConfig,
+    NonrigidIcpConfig,
     coarse_align,
     knn_edges,
     match_with_rigidity,
@@ -38,8 +39,10 @@ def main() -> None:
     t0 = time.perf_counter()
     case = make_case("paper", size=size, seed=0)
     V, F, P, T = case.nominal_vertices, case.nominal_faces, case.scan_points, case.scan_to_blade
-    print(f"case {size}: nominal {len(V)} vertices / {len(F)} faces, scan {len(P)} points "
-          f"({time.perf_counter() - t0:.1f} s to make)")
+    print(
+        f"case {size}: nominal {len(V)} vertices / {len(F)} faces, scan {len(P)} points "
+        f"({time.perf_counter() - t0:.1f} s to make)"
+    )
     times = {}
 
     t = time.perf_counter()
@@ -51,35 +54,54 @@ def main() -> None:
     coarse = coarse_align(P, V, F, query=q)
     times["coarse"] = time.perf_counter() - t
     D = coarse.transform @ np.linalg.inv(T)
-    print(f"coarse: {_angle_deg(D[:3, :3]):.3f} deg, {np.linalg.norm(D[:3, 3]):.3f} mm, "
-          f"score {coarse.score_mm:.4f} mm, {coarse.candidates_tried} starts")
+    print(
+        f"coarse: {_angle_deg(D[:3, :3]):.3f} deg, {np.linalg.norm(D[:3, 3]):.3f} mm, "
+        f"score {coarse.score_mm:.4f} mm, {coarse.candidates_tried} starts"
+    )
 
     t = time.perf_counter()
     root = V[:, 2].min() + 0.25 * np.ptp(V[:, 2])
     rig = rigid_icp(P, q, init=coarse.transform, root_mask=lambda X: X[:, 2] < root)
     times["rigid"] = time.perf_counter() - t
     D = rig.transform @ np.linalg.inv(T)
-    print(f"rigid: {_angle_deg(D[:3, :3]):.4f} deg, {np.linalg.norm(D[:3, 3]):.4f} mm, "
-          f"rmse {rig.rmse_mm:.4f} mm, {rig.iterations} iterations, converged {rig.converged}")
+    print(
+        f"rigid: {_angle_deg(D[:3, :3]):.4f} deg, {np.linalg.norm(D[:3, 3]):.4f} mm, "
+        f"rmse {rig.rmse_mm:.4f} mm, {rig.iterations} iterations, converged {rig.converged}"
+    )
 
     Pn = apply_transform(rig.transform, P)
     t = time.perf_counter()
     d = sampled_query(q).closest(Pn).distance
-    kept = np.flatnonzero(d < 0.3)  # stand-in for the scan segmentation
+    kept = np.flatnonzero(d < 0.3)  # stand-in for the scan segmentation (not registration)
+    print(f"stand-in segmentation (closest points of {len(Pn)}): {time.perf_counter() - t:.2f} s")
+    t = time.perf_counter()
     idx = kept[subsample_points(Pn[kept], n_match, seed=0)]
     template = Pn[idx]
     edges = knn_edges(template, k=8)
     times["subsample+knn"] = time.perf_counter() - t
 
     t = time.perf_counter()
+    graph = MatchConfig(nonrigid=NonrigidIcpConfig(nodes=len(template) // 4))
+    match_nodes = match_with_rigidity(template, edges, q, config=graph)
+    t_nodes = time.perf_counter() - t
+    print(
+        f"match with {len(template) // 4} deformation-graph nodes: {t_nodes:.2f} s, "
+        f"rounds {match_nodes.iterations}, converged {match_nodes.converged}"
+    )
+
+    t = time.perf_counter()
     match = match_with_rigidity(template, edges, q, config=MatchConfig())
     times["match (nricp + rigidity)"] = time.perf_counter() - t
-    print(f"match {len(template)} points: distance per round {match.distance_history_mm}, "
-          f"rigidity {match.rigidity_history}")
+    print(
+        f"match {len(template)} points: distance per round {match.distance_history_mm}, "
+        f"rigidity {match.rigidity_history}"
+    )
     truth = apply_transform(T, case.reference_vertices)
     move = np.linalg.norm(match.points - template, axis=1)
-    print(f"match: median move {np.median(move):.4f} mm, max {move.max():.4f} mm; "
-          f"true deformation max {np.linalg.norm(truth - V, axis=1).max():.3f} mm")
+    print(
+        f"match: median move {np.median(move):.4f} mm, max {move.max():.4f} mm; "
+        f"true deformation max {np.linalg.norm(truth - V, axis=1).max():.3f} mm"
+    )
 
     t = time.perf_counter()
     fixed = np.flatnonzero(V[:, 2] > 0.5 * V[:, 2].max())
@@ -90,8 +112,10 @@ def main() -> None:
     res = solver.solve(guess, fixed_positions=truth[fixed], iterations=10)
     times["arap 10 iterations"] = time.perf_counter() - t
     err = np.linalg.norm(res.vertices - truth, axis=1)
-    print(f"arap on the nominal (half fixed at truth): max error {err.max():.4f} mm, "
-          f"energy {res.energy_history[0]:.3g} -> {res.energy_history[-1]:.3g}")
+    print(
+        f"arap on the nominal (half fixed at truth): max error {err.max():.4f} mm, "
+        f"energy {res.energy_history[0]:.3g} -> {res.energy_history[-1]:.3g}"
+    )
 
     for k, v in times.items():
         print(f"  {k:32s} {v:7.2f} s")

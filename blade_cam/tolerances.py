@@ -85,10 +85,10 @@ class SegmentationTolerances:
     normal_neighbours: int = 16
     #: Radius of the scan's quadric mean-curvature fit (mm); field notes: under 0.02 mm
     #: noise a fit needs 100-300 points, i.e. about 1 mm at 50 points/mm².
-    curvature_radius_mm: float = 1.2
+    curvature_radius_mm: float = 1.0
     #: Bounds of the quadric fit's neighbour count derived from the radius.
     min_curvature_neighbours: int = 20
-    max_curvature_neighbours: int = 300
+    max_curvature_neighbours: int = 200
     #: Neighbours of Eq. 1 and of the region-growing graph.
     smoothness_neighbours: int = 16
     #: Neighbours of the statistical outlier test (mean neighbour distance).
@@ -184,10 +184,14 @@ class RegistrationTolerances:
     sparse_regularisation: float = 1e-10
     #: Negative cotangent weights are clamped to this fraction of the mean weight.
     arap_min_weight_fraction: float = 1e-6
-    #: Rigidity loop: stop when the mean distance to the nominal is below this (mm) ...
-    match_distance_tolerance_mm: float = 0.01
-    #: ... and the relative rigidity energy below this (dimensionless).
-    match_rigidity_tolerance: float = 1e-4
+    #: Rigidity loop (paper ε_d): stop when the RMS distance of the rigidity-kept points to
+    #: the nominal is below this (mm; about 1.5 × a 0.02 mm scanner noise, which the
+    #: rigidity keeping restores from the noisy template) ...
+    match_distance_tolerance_mm: float = 0.03
+    #: ... and (paper ε_r) the relative rigidity energy Σ w ||e' − R e||² / Σ w ||e||² of
+    #: the projected points is below this (noise of 0.02 mm on ~1 mm neighbour spacing
+    #: alone gives ~1e-3).
+    match_rigidity_tolerance: float = 2e-3
 
 
 REGISTRATION = RegistrationTolerances()
@@ -280,7 +284,7 @@ class ToolpathTolerances:
     #: Allowed penetration of the ball below the target surface (mm).
     gouge_tolerance_mm: float = 0.005
     #: Moves are checked at samples this fraction of the tool radius apart.
-    gouge_sample_fraction: float = 0.25
+    gouge_sample_fraction: float = 0.1
     #: A rapid move must keep the ball this far from the part (mm).
     rapid_clearance_mm: float = 0.5
     #: Simulation: ball centres are sampled this fraction of the tool radius apart.

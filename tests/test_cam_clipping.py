@@ -8,8 +8,8 @@ import pytest
 from blade_cam.cam.clipping import clip_to_region, deposit_mask, geodesic_distance
 from blade_cam.cam.gouge import BoundedDistance, check_gouge, sample_segments
 from blade_cam.cam.program import Motion
-from blade_cam.cam.tools import default_tool
 from blade_cam.cam.toolpath import bind, evaluate
+from blade_cam.cam.tools import default_tool
 from blade_cam.errors import BladeCamInputError
 
 
@@ -63,7 +63,9 @@ def test_deposit_mask_finds_the_bump_and_grows_by_the_margin():
     V, F = box()
     rng = np.random.default_rng(0)
     # Scan of the top face (z = 5): a 0.5 mm deposit on |x|, |y| < 4, small noise elsewhere.
-    P = np.column_stack([rng.uniform(-19, 19, 20000), rng.uniform(-14, 14, 20000), np.full(20000, 5.0)])
+    P = np.column_stack(
+        [rng.uniform(-19, 19, 20000), rng.uniform(-14, 14, 20000), np.full(20000, 5.0)]
+    )
     bump = (np.abs(P[:, 0]) < 4) & (np.abs(P[:, 1]) < 4)
     P[bump, 2] += 0.5
     P[:, 2] += rng.normal(0, 0.005, len(P))
@@ -75,13 +77,18 @@ def test_deposit_mask_finds_the_bump_and_grows_by_the_margin():
     assert mask[inner].all() and mask[ring].all()
     assert not mask[far].any() and not mask[~top].any()
     no_margin = deposit_mask(P, V, F, blend_margin_mm=0.0)
-    assert no_margin.sum() < mask.sum() and not no_margin[top & (np.max(np.abs(V[:, :2]), axis=1) > 5.5)].any()
+    assert (
+        no_margin.sum() < mask.sum()
+        and not no_margin[top & (np.max(np.abs(V[:, :2]), axis=1) > 5.5)].any()
+    )
 
 
 def test_deposit_mask_is_empty_without_deposit_and_checks_input():
     V, F = box()
     rng = np.random.default_rng(1)
-    P = np.column_stack([rng.uniform(-19, 19, 3000), rng.uniform(-14, 14, 3000), np.full(3000, 5.0)])
+    P = np.column_stack(
+        [rng.uniform(-19, 19, 3000), rng.uniform(-14, 14, 3000), np.full(3000, 5.0)]
+    )
     assert not deposit_mask(P, V, F).any()
     with pytest.raises(BladeCamInputError, match="excess_tolerance_mm: expected a positive"):
         deposit_mask(P, V, F, excess_tolerance_mm=0.0)
@@ -112,7 +119,9 @@ def test_clipping_keeps_exactly_the_points_inside_the_region():
     kept = prog.tip[on_surface]
     expected = g.tip[g.tip[:, 0] <= 10.5]
     assert len(kept) == len(expected)
-    np.testing.assert_allclose(np.sort(kept[:, 0] * 1000 + kept[:, 1]), np.sort(expected[:, 0] * 1000 + expected[:, 1]))
+    np.testing.assert_allclose(
+        np.sort(kept[:, 0] * 1000 + kept[:, 1]), np.sort(expected[:, 0] * 1000 + expected[:, 1])
+    )
     assert np.all(prog.motion[on_surface] == Motion.FEED)
 
 
@@ -152,7 +161,9 @@ def test_rapids_route_over_a_deposit_that_blocks_the_direct_link():
     assert len(routed) > len(direct)
     rapid = routed.motion == Motion.RAPID
     seg = np.flatnonzero(rapid[1:]) + 1
-    _, tips, axes = sample_segments(routed.tip[seg - 1], routed.tip[seg], routed.axis[seg - 1], routed.axis[seg], 0.5)
+    _, tips, axes = sample_segments(
+        routed.tip[seg - 1], routed.tip[seg], routed.axis[seg - 1], routed.axis[seg], 0.5
+    )
     d = BoundedDistance(dep, F).nearest(tips + tool.radius_mm * axes, 2 * tool.radius_mm).distance
     assert np.all(d >= tool.radius_mm)
 

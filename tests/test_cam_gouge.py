@@ -5,8 +5,8 @@ import pytest
 
 from blade_cam.cam.gouge import BoundedDistance, check_gouge, settle
 from blade_cam.cam.program import ClProgram, Motion
-from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.cam.toolpath import bind, evaluate
+from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.errors import BladeCamInputError, ToolpathGougeError
 from blade_cam.geometry.closest_point import MeshQuery
 
@@ -34,7 +34,9 @@ def program(tips, axes=None, motion=None, tool=None):
     axes = np.tile([0, 0, 1.0], (k, 1)) if axes is None else np.asarray(axes, dtype=float)
     motion = np.ones(k, np.int8) if motion is None else np.asarray(motion, np.int8)
     feed = np.where(motion == Motion.FEED, 1000.0, 0.0)
-    return ClProgram(tip=tips, axis=axes, motion=motion, feed_mm_per_min=feed, tool=tool or default_tool())
+    return ClProgram(
+        tip=tips, axis=axes, motion=motion, feed_mm_per_min=feed, tool=tool or default_tool()
+    )
 
 
 def test_a_clean_pass_on_a_plate_passes_with_its_report():
@@ -51,7 +53,9 @@ def test_a_clean_pass_on_a_plate_passes_with_its_report():
 def test_a_tip_driven_into_the_plate_is_refused_naming_the_move():
     V, F = plate()
     tips = [[2, 5, 0], [6, 5, 0], [10, 5, -0.1], [14, 5, 0]]
-    with pytest.raises(ToolpathGougeError, match=r"move 2 \(feed\): the ball gouges .* by 0\.1000 mm"):
+    with pytest.raises(
+        ToolpathGougeError, match=r"move 2 \(feed\): the ball gouges .* by 0\.1000 mm"
+    ):
         check_gouge(program(tips), V, F)
     # Within the tolerance it passes.
     ok = [[2, 5, 0], [10, 5, -0.004]]
@@ -84,11 +88,15 @@ def test_the_shank_is_checked_against_the_model():
     V = np.vstack([Vp, Vc])
     F = np.vstack([Fp, np.asarray(cube.faces) + len(Vp)])
     tips = [[6, 5, 0], [10, 5, 0], [14, 5, 0]]  # the shank passes through the cube above
-    with pytest.raises(ToolpathGougeError, match=r"move 0 \(feed\): the tool body .* by 1\.0000 mm"):
+    with pytest.raises(
+        ToolpathGougeError, match=r"move 0 \(feed\): the tool body .* by 1\.0000 mm"
+    ):
         check_gouge(program(tips), V, F)
     rep = check_gouge(program(tips), V, F, check_body=False)
     assert np.isinf(rep.min_body_clearance_mm)
-    short = BallEndMill(diameter_mm=6.0, flute_length_mm=8.0, shank_diameter_mm=6.0, overall_length_mm=9.0)
+    short = BallEndMill(
+        diameter_mm=6.0, flute_length_mm=6.0, shank_diameter_mm=6.0, overall_length_mm=6.5
+    )
     check_gouge(program(tips, tool=short), V, F)  # too short to reach the cube
 
 
@@ -114,7 +122,9 @@ def test_check_gouge_rejects_bad_input():
         check_gouge(p, V, F, sample_fraction=0.0)
     with pytest.raises(BladeCamInputError, match="protected_mask: expected"):
         check_gouge(p, V, F, protected_mask=np.zeros(3, bool))
-    empty = ClProgram(np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int8), np.zeros(0), default_tool())
+    empty = ClProgram(
+        np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0, np.int8), np.zeros(0), default_tool()
+    )
     assert check_gouge(empty, V, F).moves_checked == 0
 
 
@@ -140,7 +150,13 @@ def test_settle_removes_facet_gouges_of_interpolated_normals():
     g = evaluate(path, V, F)
 
     def prog(geo):
-        return ClProgram(geo.tip, geo.axis, np.ones(len(geo.tip), np.int8), np.full(len(geo.tip), 1e3), default_tool())
+        return ClProgram(
+            geo.tip,
+            geo.axis,
+            np.ones(len(geo.tip), np.int8),
+            np.full(len(geo.tip), 1e3),
+            default_tool(),
+        )
 
     with pytest.raises(ToolpathGougeError, match="the ball gouges"):
         check_gouge(prog(g), V, F)

@@ -76,6 +76,7 @@ def test_read_gcode_3axis_modal_words_and_inches(tmp_path):
         ("G1 X1 (open comment F100", r"p.ngc:3: unbalanced comment"),
         ("G81 X1 Y1 Z-1 R1", r"p.ngc:3: canned cycle G81"),
         ("G1 X1 #1=5", r"p.ngc:3: cannot read"),
+        ("G92 X0 Y0", r"p.ngc:3: coordinate-offset code G92"),
     ],
 )
 def test_malformed_gcode_names_file_and_line(tmp_path, line, match):

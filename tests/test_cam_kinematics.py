@@ -284,3 +284,21 @@ def test_fit_axes_along_a_takes_the_previous_axis():
     np.testing.assert_allclose(fit.axis, [[0, 0, 1.0], [0, 0.6, 0.8], [0, 0.6, 0.8], [0, 0.6, 0.8]])
     r = p.tool.radius_mm
     np.testing.assert_allclose(fit.tip + r * fit.axis, p.tip + r * p.axis, atol=1e-12)
+
+
+def test_default_setup_from_estimated_blade_frame():
+    from blade_cam.synth.case import make_case
+
+    case = make_case("clean", seed=1, size="tiny")
+    V, F = case.reference_vertices, case.nominal_faces  # scan frame, random pose
+    trt = get_machine("generic-5axis-ac-trt")
+    S = default_setup(trt, V, F)
+    W = V @ S.workpiece_to_machine[:3, :3].T + S.workpiece_to_machine[:3, 3]
+    table_z = trt.pivot_mm[2] + trt.c_offset_mm[2]
+    assert W[:, 2].min() == pytest.approx(table_z + trt.fixture_height_mm)
+    # The blade stands up: its extent along Z is its span (blade frame z, platform at 0).
+    Vb = case.nominal_vertices
+    assert np.ptp(W[:, 2]) == pytest.approx(np.ptp(Vb[:, 2]), rel=0.02)
+    # Root (platform) down: the tip end is the top.
+    tip_b = Vb[:, 2] > Vb[:, 2].max() - 1.0
+    assert W[tip_b, 2].min() > W[:, 2].max() - 3.0

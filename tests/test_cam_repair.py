@@ -227,11 +227,12 @@ def test_run_repair_without_deposit_says_nothing_to_machine(tiny_case, tmp_path)
 
 
 @pytest.mark.slow
-def test_repair_command_end_to_end_on_the_true_deformed_model(tiny_case, tmp_path):
-    """The flow after the reconstruction, on the true deformed blade of a tiny case.
+def test_repair_command_end_to_end(tiny_case, tmp_path):
+    """``blade-cam repair NOMINAL SCAN -o OUT`` on a tiny case, reconstruction included.
 
-    The gouge check is off here: on the tiny (coarse) mesh the transferred ball positions
-    dip a few µm into neighbouring facets (the cam.gouge/transfer owners' tolerance).
+    The gouge check is off here: the nominal finishing/tip passes of the tiny case still
+    put the ball up to 0.1 mm into the blade near the tip (the strategies' owner is on it);
+    with the check on, the command refuses the program, as it must.
     """
     from blade_cam.cam.rs274 import find_rs274
     from blade_cam.cli.main import main
@@ -246,10 +247,6 @@ def test_repair_command_end_to_end_on_the_true_deformed_model(tiny_case, tmp_pat
             str(d / "scan.ply"),
             "-o",
             str(out),
-            "--deformed",
-            str(d / "reference.ply"),
-            "--scallop",
-            "0.05",
             "--no-gouge-check",
         ]
     )
@@ -259,6 +256,8 @@ def test_repair_command_end_to_end_on_the_true_deformed_model(tiny_case, tmp_pat
     assert not list(out.glob("*.tmp*"))
     V, F = read_mesh(out / "deformed.ply")
     np.testing.assert_array_equal(F, case.nominal_faces)
+    # The reconstruction is close to the true deformed blade (same vertex order).
+    assert np.median(np.linalg.norm(V - case.reference_vertices, axis=1)) < 0.2
     report = read_json(out / "simulation.json")
     assert report["program"]["n_moves"] > 0 and report["deposit"]["n_vertices"] > 0
     prog = read_cldata(out / "repair.cl")
@@ -273,3 +272,56 @@ def test_repair_command_end_to_end_on_the_true_deformed_model(tiny_case, tmp_pat
     if find_rs274() is not None:
         assert report["rs274"]["checked"] and report["rs274"]["ok"]
         assert report["rs274"]["max_tip_error_mm"] < 1e-3
+
+
+def test_toolpaths_then_transfer_to_gcode(tiny_case, tmp_path):
+    from blade_cam.cam.rs274 import find_rs274, run_rs274
+    from blade_cam.cam.toolpath import load_toolpath
+    from blade_cam.cli.main import main
+
+    case, d = tiny_case
+    npz, cl = tmp_path / "paths.npz", tmp_path / "nominal.cl"
+    assert (
+        main(
+            [
+                "toolpaths",
+                str(d / "nominal.ply"),
+                "-o",
+                str(npz),
+                "--strategy",
+                "finishing",
+                "--scallop",
+                "0.05",
+                "--cldata",
+                str(cl),
+            ]
+        )
+        == 0
+    )
+    path = load_toolpath(npz)
+    assert path.n_passes > 1 and path.tool == default_tool()
+    nominal_cl = read_cldata(cl)
+    assert len(nominal_cl) == len(path)
+    ngc = tmp_path / "deformed.ngc"
+    assert (
+        main(
+            [
+                "transfer",
+                str(npz),
+                str(d / "reference.ply"),
+                "-o",
+                str(ngc),
+                "--machine",
+                "generic-5axis-ac-trt",
+                "--dialect",
+                "fanuc",
+            ]
+        )
+        == 0
+    )
+    text = ngc.read_text()
+    assert text.startswith("%\nO1000") and "G93" in text
+    if find_rs274() is not None:
+        result = run_rs274(ngc)
+        assert result.ok, result.stderr
+        assert len(result.moves) >= len(path)

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from blade_cam.cam.program import Motion
-from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.cam.toolpath import (
     BoundToolpath,
     MeshFingerprint,
@@ -15,6 +14,7 @@ from blade_cam.cam.toolpath import (
     load_toolpath,
     save_toolpath,
 )
+from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.errors import BladeCamInputError
 
 
@@ -77,7 +77,9 @@ def test_tool_from_dict_rejects_unknown_keys():
 def test_face_frames_are_orthonormal_and_right_handed():
     V, F = sphere()
     fr = face_frames(V, F)
-    np.testing.assert_allclose(np.einsum("kij,klj->kil", fr, fr), np.tile(np.eye(3), (len(F), 1, 1)), atol=1e-12)
+    np.testing.assert_allclose(
+        np.einsum("kij,klj->kil", fr, fr), np.tile(np.eye(3), (len(F), 1, 1)), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(fr), 1.0, atol=1e-12)
     e1 = V[F[:, 1]] - V[F[:, 0]]
     np.testing.assert_allclose(fr[:, 0], e1 / np.linalg.norm(e1, axis=1)[:, None], atol=1e-12)
@@ -213,7 +215,15 @@ def test_save_and_load_round_trip(tmp_path):
     out = save_toolpath(path, tmp_path / "p.npz")
     assert out.is_file() and not list(tmp_path.glob(".p.*"))
     back = load_toolpath(out)
-    for field in ("face", "barycentric", "axis_local", "motion", "feed_mm_per_min", "pass_id", "offset_mm"):
+    for field in (
+        "face",
+        "barycentric",
+        "axis_local",
+        "motion",
+        "feed_mm_per_min",
+        "pass_id",
+        "offset_mm",
+    ):
         np.testing.assert_array_equal(getattr(back, field), getattr(path, field))
     assert back.tool == path.tool and back.name == "round trip" and back.topology == path.topology
     assert back.centre_local is None and back.n_passes == 3
@@ -232,3 +242,27 @@ def test_load_rejects_bad_files(tmp_path):
         load_toolpath(other)
     with pytest.raises(BladeCamInputError, match="expected a BoundToolpath"):
         save_toolpath("path", tmp_path / "x.npz")
+
+
+def test_concatenate_keeps_fields_and_renumbers_passes():
+    from blade_cam.cam.gouge import settle
+    from blade_cam.cam.toolpath import concatenate_toolpaths
+
+    V, F = sphere()
+    tool = default_tool()
+    d = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, 0, 0]])
+    a = bind(10 * d[:2], d[:2], V, F, tool=tool, pass_id=[3, 4], name="a")
+    b = settle(bind(10 * d[2:], d[2:], V, F, tool=tool, pass_id=[7, 7], name="b"), V, F)
+    with pytest.raises(BladeCamInputError, match="pass the binding mesh"):
+        concatenate_toolpaths([a, b])
+    j = concatenate_toolpaths([a, b], V=V, F=F)
+    np.testing.assert_array_equal(j.pass_id, [0, 1, 2, 2])
+    assert j.name == "a+b" and j.centre_local is not None
+    g = evaluate(j, V, F)
+    np.testing.assert_allclose(g.centre[:2], evaluate(a, V, F).centre, atol=1e-12)
+    np.testing.assert_allclose(g.centre[2:], evaluate(b, V, F).centre, atol=1e-12)
+    other = BallEndMill(diameter_mm=4.0, flute_length_mm=8.0, shank_diameter_mm=4.0)
+    with pytest.raises(BladeCamInputError, match=r"paths\[1\]: uses another tool"):
+        concatenate_toolpaths([a, bind(10 * d[:1], d[:1], V, F, tool=other)])
+    with pytest.raises(BladeCamInputError, match="no toolpath"):
+        concatenate_toolpaths([])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from blade_cam.cam.tools import default_tool
 from blade_cam.cam.toolpath import BoundToolpath, bind, evaluate
+from blade_cam.cam.tools import default_tool
 from blade_cam.cam.transfer import transfer
 from blade_cam.errors import BladeCamInputError
 
@@ -65,7 +65,9 @@ def test_axis_keeps_its_angle_to_the_normal_on_a_bent_mesh():
     a1 = np.einsum("ij,ij->i", g1.axis, g1.normal)
     np.testing.assert_allclose(a1, a0, atol=2e-3)
     # The contacts follow the vertices (same barycentric coordinates).
-    np.testing.assert_allclose(g1.contact[:, 0] - g0.contact[:, 0], 0.004 * g0.contact[:, 2] ** 2, atol=0.02)
+    np.testing.assert_allclose(
+        g1.contact[:, 0] - g0.contact[:, 0], 0.004 * g0.contact[:, 2] ** 2, atol=0.02
+    )
     assert np.max(np.abs(g1.axis - g0.axis)) > 0.01  # it did turn
 
 

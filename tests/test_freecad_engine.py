@@ -6,6 +6,7 @@ Child processes are small Python programs standing in for the CLI's process beha
 
 from __future__ import annotations
 
+import functools
 import shutil
 import sys
 from pathlib import Path
@@ -115,6 +116,7 @@ def test_parse_progress():
 CLI = ROOT / ".venv" / "bin" / "blade-cam"
 
 
+@functools.lru_cache(maxsize=1)
 def _cli_help() -> str:
     """``blade-cam --help`` of the project's CLI, "" when it is not usable yet."""
     if not CLI.is_file() or shutil.which(str(CLI)) is None:

@@ -42,6 +42,10 @@ def test_closest_matches_brute_force():
     np.testing.assert_allclose(interpolate(V, F, cp.face, cp.barycentric), cp.points, atol=1e-9)
     np.testing.assert_allclose(np.linalg.norm(P - cp.points, axis=1), cp.distance, atol=1e-12)
     assert np.all(cp.barycentric >= -1e-12)
+    # Per-vertex scalars interpolate too (here the x coordinate).
+    np.testing.assert_allclose(
+        interpolate(V[:, 0], F, cp.face, cp.barycentric), cp.points[:, 0], atol=1e-9
+    )
     np.testing.assert_allclose(cp.barycentric.sum(axis=1), 1.0)
 
 

@@ -134,3 +134,14 @@ def test_atomic_output_keeps_old_file_on_failure(tmp_path):
         raise TypeError("boom")
     assert read_json(target) == {"a": [0, 1, 2], "b": 1.5}
     assert len(list(tmp_path.iterdir())) == 1
+
+
+def test_atomic_output_gives_normal_permissions(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        out = write_json(tmp_path / "p.json", {})
+    finally:
+        os.umask(umask)
+    assert (out.stat().st_mode & 0o777) == 0o644

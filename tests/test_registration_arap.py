@@ -158,7 +158,8 @@ def test_match_with_rigidity_on_a_developable_bend():
     E = knn_edges(P, k=8)
     only_nr = nonrigid_icp(P, E, q)
     solver = ArapSolver(P, edges=E)
-    res = match_with_rigidity(P, E, q, config=MatchConfig(max_iterations=3))
+    strict = MatchConfig(max_iterations=3, distance_tolerance_mm=1e-6, rigidity_tolerance=1e-9)
+    res = match_with_rigidity(P, E, q, config=strict)
     assert res.iterations == 3 and len(res.distance_history_mm) == 4
     # The matched points stay on the nominal and are more rigid than NRICP's alone.
     assert np.abs(res.points[:, 2] - 3.0 * ((res.points[:, 0] - 20.0) / 20.0) ** 2).max() < 0.02

@@ -53,6 +53,20 @@ def test_flat_template_matches_bent_plate(bent_plate):
     assert np.median(np.abs(res.points[:, :2] - P[:, :2])) < 0.1
 
 
+def test_deformation_graph_nodes_match_too(bent_plate):
+    V, F, q = bent_plate
+    P = _flat_points(2500, 0)
+    E = knn_edges(P, k=8)
+    res = nonrigid_icp(P, E, q, config=NonrigidIcpConfig(nodes=300))
+    assert res.residual_mm < 0.03 * BEND_MM
+    recon = np.einsum("kij,kj->ki", res.affine[:, :, :3], P) + res.affine[:, :, 3]
+    assert np.abs(recon - res.points).max() < 1e-9
+    # Fewer nodes than needed for a point each falls back to the per-point formulation.
+    same = nonrigid_icp(P[:50], knn_edges(P[:50], k=4), q, config=NonrigidIcpConfig(nodes=1))
+    ref = nonrigid_icp(P[:50], knn_edges(P[:50], k=4), q)
+    assert np.allclose(same.points, ref.points)
+
+
 def test_template_on_the_target_stays_put():
     V, F = plate_mesh(21, 11, 40.0, 20.0)
     q = MeshQuery(V, F)
@@ -144,6 +158,10 @@ def test_bad_inputs(bent_plate):
         nonrigid_icp(P, E, q, config=NonrigidIcpConfig(stiffness=()))
     with pytest.raises(BladeCamInputError, match="config.gamma"):
         nonrigid_icp(P, E, q, config=NonrigidIcpConfig(gamma=0.0))
+    with pytest.raises(BladeCamInputError, match="config.nodes"):
+        nonrigid_icp(P, E, q, config=NonrigidIcpConfig(nodes=0))
+    with pytest.raises(BladeCamInputError, match="config.node_neighbours"):
+        nonrigid_icp(P, E, q, config=NonrigidIcpConfig(node_neighbours=0))
     with pytest.raises(BladeCamInputError, match="normals: expected shape"):
         nonrigid_icp(P, E, q, normals=np.ones((3, 3)))
     with pytest.raises(BladeCamInputError, match="weights"):

@@ -63,11 +63,15 @@ def test_segment_nominal_irregular_rotated_blade():
     assert abs(abs(seg.frame.span_axis @ (rot @ [0, 0, 1.0])) - 1.0) < 1e-2
 
 
-def test_segment_nominal_matches_synthetic_case_labels():
+@pytest.mark.parametrize("rotated", [False, True])
+def test_segment_nominal_matches_synthetic_case_labels(rotated):
     case = pytest.importorskip("blade_cam.synth.case").make_case(
         preset="paper", size="tiny", seed=0
     )
-    seg = segment_nominal(case.nominal_vertices, case.nominal_faces)
+    V = case.nominal_vertices
+    if rotated:  # not z-up, off the origin: only the blade frame may be used
+        V = V @ rotation_about_axis(np.array([0.3, -1.0, 0.6]), 2.2).T + [40.0, -7.0, 13.0]
+    seg = segment_nominal(V, case.nominal_faces)
     truth = case.labels
     airfoil = np.isin(
         truth, [Region.SUCTION, Region.PRESSURE, Region.LEADING_EDGE, Region.TRAILING_EDGE]
@@ -84,5 +88,7 @@ def test_segment_nominal_bad_inputs():
         segment_nominal(V[:, :2], F)
     with pytest.raises(BladeCamInputError, match="face index out of range"):
         segment_nominal(V, F + len(V))
+    with pytest.raises(BladeCamInputError, match="frame: expected a BladeFrame"):
+        segment_nominal(V, F, frame=np.eye(3))
     with pytest.raises(BladeCamInputError, match="no faces"):
         segment_nominal(V, np.zeros((0, 3), dtype=np.int64))

@@ -167,3 +167,10 @@ def test_cad_solid_is_valid_and_matches_the_mesh(tiny_mesh, tmp_path):
     assert [p.name for p in tmp_path.iterdir()] == ["blade.step"]
     with pytest.raises(BladeCamInputError, match="step"):
         export_step(solid, tmp_path / "blade.stl")
+
+
+def test_tessellate_bad_tolerance():
+    from blade_cam.synth.blade_cad import tessellate
+
+    with pytest.raises(BladeCamInputError, match="tolerance_mm"):
+        tessellate(None, tolerance_mm=0.0, angular_tolerance=0.5)

@@ -305,3 +305,20 @@ def test_read_case_errors(tmp_path):
     (tmp_path / "c").mkdir()
     with pytest.raises(BladeCamInputError, match="missing case file"):
         read_case(tmp_path / "c")
+
+
+def test_scan_truth(case):
+    from blade_cam.synth import scan_truth
+
+    truth = scan_truth(case)
+    k = len(case.scan_points)
+    assert truth.region.shape == truth.damaged.shape == truth.outlier.shape == (k,)
+    assert truth.outlier.sum() == len(case.parameters["scan_outlier_indices"])
+    # outliers are off the surface, inliers within a few noise sigmas
+    assert np.mean(truth.distance_mm[truth.outlier] > 0.3) > 0.95
+    assert np.percentile(truth.distance_mm[~truth.outlier], 99.9) < 0.1
+    # the damaged region is a subset of the deposit, and near the tip
+    assert np.all(truth.on_deposit[truth.damaged])
+    pts = apply_transform(case.scan_to_blade, case.scan_points)
+    assert np.all(pts[truth.damaged & ~truth.outlier, 2] > 60.0 - 3.5 - 0.1)
+    assert set(np.unique(truth.region)) == {int(r) for r in Region}

@@ -106,3 +106,14 @@ def test_rotor37_case():
     e = np.linalg.norm(ref - case.nominal_vertices, axis=1)
     assert 0.3 < e.max() < 1.0
     assert case.damaged.sum() > 20 and case.deposit_excess_mm.max() <= 1.5 + 1e-9
+
+
+def test_rotor37_case_files(tmp_path):
+    from blade_cam.synth import read_case, write_case
+
+    case = make_case("clean", seed=0, size="tiny", rotor37=FOLDER)
+    out = write_case(case, tmp_path / "r37")
+    back = read_case(out)
+    assert np.array_equal(back.deposited_vertices, case.deposited_vertices)
+    assert back.parameters["rotor37_folder"] == str(FOLDER.resolve())
+    assert (out / "nominal.step").stat().st_size > 10_000

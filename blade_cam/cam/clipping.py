@@ -22,10 +22,10 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from blade_cam.cam.program import ClProgram, Motion
-from blade_cam.cam.tools import BallEndMill
 from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
+from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import BoundToolpath, PathGeometry
+from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery, interpolate
 from blade_cam.geometry.mesh_ops import edges
@@ -345,7 +345,9 @@ def clip_to_region(
         if not (np.isfinite(value) and value > 0):
             raise BladeCamInputError(f"{pname}: expected a positive length, got {value}")
     if not (0 < mask_threshold <= 1):
-        raise BladeCamInputError(f"mask_threshold: expected a value in (0, 1], got {mask_threshold}")
+        raise BladeCamInputError(
+            f"mask_threshold: expected a value in (0, 1], got {mask_threshold}"
+        )
     if max_link_mm is None:
         max_link_mm = tool.radius_mm
     if not (np.isfinite(max_link_mm) and max_link_mm >= 0):

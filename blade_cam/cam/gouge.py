@@ -29,7 +29,15 @@ from blade_cam.tolerances import TOOLPATH
 #: Points searched at once (bounds the memory of the candidate pairs).
 _POINT_CHUNK = 20_000
 
-__all__ = ["BoundedDistance", "GougeReport", "SurfaceClearance", "body_heights", "check_gouge", "sample_segments", "settle"]
+__all__ = [
+    "BoundedDistance",
+    "GougeReport",
+    "SurfaceClearance",
+    "body_heights",
+    "check_gouge",
+    "sample_segments",
+    "settle",
+]
 
 
 @dataclass(frozen=True)
@@ -81,7 +89,7 @@ def sample_segments(
     a0, a1 : (s, 3) float
         Unit axes at the start and end.
     step : float
-        Largest spacing of the samples (mm); both ends are always sampled.
+        Largest spacing of the samples (mm); both ends and the midpoint are always sampled.
 
     Returns
     -------
@@ -95,7 +103,7 @@ def sample_segments(
     p1 = np.asarray(p1, dtype=np.float64)
     length = np.linalg.norm(p1 - p0, axis=1)
     turn = np.linalg.norm(np.asarray(a1) - np.asarray(a0), axis=1)
-    count = np.maximum(2, np.ceil(np.maximum(length, 3.0 * turn) / step).astype(np.int64) + 1)
+    count = np.maximum(3, np.ceil(np.maximum(length, 3.0 * turn) / step).astype(np.int64) + 1)
     seg = np.repeat(np.arange(len(p0)), count)
     first = np.r_[0, np.cumsum(count)[:-1]]
     u = (np.arange(int(count.sum())) - np.repeat(first, count)) / np.repeat(count - 1, count)
@@ -114,7 +122,7 @@ def body_heights(tool: BallEndMill) -> tuple[np.ndarray, np.ndarray]:
 
     Spheres of the body radius centred on the axis, spaced half the smaller body radius
     apart from the ball centre up to the holder: a cylinder is covered to within 3 % of its
-    radius.
+    radius (the last sphere reaches one radius beyond the holder face: conservative).
     """
     r = tool.radius_mm
     step = max(0.5 * min(r, tool.shank_radius_mm), 0.25)
@@ -250,7 +258,7 @@ class SurfaceClearance:
         clearance is reported as ``exact_within_mm`` (a lower bound).
     """
 
-    def __init__(self, V: np.ndarray, F: np.ndarray, *, exact_within_mm: float = 1.0) -> None:
+    def __init__(self, V: np.ndarray, F: np.ndarray, *, exact_within_mm: float = 0.25) -> None:
         self.distance = BoundedDistance(V, F)
         self.exact_within_mm = float(exact_within_mm)
 
@@ -364,7 +372,9 @@ def settle(
             break
         v = c[bad] - q_pt[bad]
         lv = np.linalg.norm(v, axis=1)
-        direction = np.where((lv > 1e-9)[:, None], v / np.maximum(lv, 1e-300)[:, None], g.normal[bad])
+        direction = np.where(
+            (lv > 1e-9)[:, None], v / np.maximum(lv, 1e-300)[:, None], g.normal[bad]
+        )
         c[bad] = q_pt[bad] + need[bad][:, None] * direction
     d, q_pt, q_face, q_bary = _nearest_in_ring(c, cur_face, ring, tri)
     moved = np.linalg.norm(c - g.centre, axis=1) > 0
@@ -489,16 +499,14 @@ def check_gouge(
             f"{depth:.4f} mm (tolerance {tolerance_mm:g} mm), tip at ({x:.4f}, {y:.4f}, {z:.4f})"
         )
 
-    bad = feed & (clearance < -tolerance_mm)
-    if np.any(bad):
-        s = int(np.flatnonzero(bad)[np.argmin(seg[bad])])
-        worst = float(-clearance[seg == seg[s]].min())
-        fail(int(seg[s]), "the ball gouges the target surface", worst)
-    bad = ~feed & (clearance < -tolerance_mm)
+    bad = clearance < -tolerance_mm
     if np.any(bad):
         s = int(np.flatnonzero(bad)[0])
-        worst = float(-clearance[seg == seg[s]].min())
-        fail(int(seg[s]), "a rapid move runs the ball into the part", worst)
+        i = int(seg[s])
+        worst = float(-clearance[seg == i].min())
+        if motion[i] == Motion.FEED:
+            fail(i, "the ball gouges the target surface", worst)
+        fail(i, "a rapid move runs the ball into the part", worst)
     if prot is not None:
         touching = feed & (clearance <= tolerance_mm)
         if np.any(touching):

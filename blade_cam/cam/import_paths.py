@@ -275,6 +275,10 @@ def _read_gcode_3axis(path, tool):
                     )
                 elif g in (28, 30):
                     home = True
+                elif g in (10, 52, 92, 92.1, 92.2, 92.3):
+                    raise ToolpathFormatError(
+                        f"{path}:{number}: coordinate-offset code G{value} is not supported"
+                    )
                 elif g == 53:
                     raise ToolpathFormatError(
                         f"{path}:{number}: machine-coordinate move G53 is not supported"

@@ -10,14 +10,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TYPE_CHECKING
 
 import numpy as np
 
+from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
-
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from blade_cam.cam.tools import BallEndMill
 
 __all__ = ["ClProgram", "Motion", "concatenate"]
 
@@ -130,7 +127,7 @@ class ClProgram:
                 raise BladeCamInputError(
                     f"ClProgram.feed_mm_per_min: feed move {bad} has feed {feed[bad]}, expected > 0"
                 )
-        if not hasattr(self.tool, "radius_mm"):
+        if not isinstance(self.tool, BallEndMill):
             raise BladeCamInputError(
                 f"ClProgram.tool: expected a BallEndMill, got {type(self.tool).__name__}"
             )

@@ -64,8 +64,8 @@ class SimulationReport:
     gouge_truth_mm : float or None
         Largest depth cut below the true surface, when ``truth_V`` was given.
     truth_rms_mm : float or None
-        RMS of (machined surface − true surface) over the cut region, when ``truth_V`` was
-        given.
+        RMS of (machined surface − true surface) over the cut samples of the region, when
+        ``truth_V`` was given.
     interface_step_mm : float
         Largest jump of the machined surface across a mesh edge joining a cut sample to an
         uncut one (the step between the machined patch and the untouched surface).
@@ -158,7 +158,9 @@ def _cut_heights(x, n, top, centres, r, tree) -> tuple[np.ndarray, np.ndarray]:
     mid_all = x + 0.5 * top[:, None] * n
     rad_all = r + 0.5 * top + 1e-9
     counts_all = tree.query_ball_point(mid_all, rad_all, return_length=True)
-    bounds = np.searchsorted(np.cumsum(counts_all), np.arange(1, 1 + counts_all.sum() // _PAIR_CHUNK) * _PAIR_CHUNK)
+    bounds = np.searchsorted(
+        np.cumsum(counts_all), np.arange(1, 1 + counts_all.sum() // _PAIR_CHUNK) * _PAIR_CHUNK
+    )
     cuts = np.unique(np.r_[0, bounds, q])
     for a, b in zip(cuts[:-1], cuts[1:], strict=True):
         xs, ns, ts = x[a:b], n[a:b], top[a:b]
@@ -250,7 +252,9 @@ def simulate(
         if arr is not None:
             a = as_points(arr, name=key)
             if a.shape != V.shape:
-                raise BladeCamInputError(f"{key}: expected {V.shape} (target topology), got {a.shape}")
+                raise BladeCamInputError(
+                    f"{key}: expected {V.shape} (target topology), got {a.shape}"
+                )
             attrs[key] = a
     if region_mask is not None:
         m = np.asarray(region_mask)
@@ -293,9 +297,10 @@ def simulate(
     gouge_truth = truth_rms = None
     if "truth_V" in attrs:
         h_truth = np.einsum("ij,ij->i", attrs["truth_V"] - Vs, n)
-        if np.any(cut):
+        sel = cut & region
+        if np.any(sel):
             gouge_truth = float(max(0.0, (h_truth[cut] - remaining[cut]).max()))
-            truth_rms = float(np.sqrt(np.mean((remaining[cut] - h_truth[cut]) ** 2)))
+            truth_rms = float(np.sqrt(np.mean((remaining[sel] - h_truth[sel]) ** 2)))
         else:
             gouge_truth, truth_rms = 0.0, 0.0
     E = edges(Fs)

@@ -27,8 +27,8 @@ import numpy as np
 
 from blade_cam.cam.gouge import settle
 from blade_cam.cam.program import Motion
-from blade_cam.cam.tools import BallEndMill
 from blade_cam.cam.toolpath import BoundToolpath, MeshFingerprint, face_frames
+from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import interpolate
 from blade_cam.geometry.mesh_ops import face_normals, vertex_normals
@@ -182,8 +182,8 @@ def _slice(
     d = V @ axis - level
     used = np.unique(F[faces])
     near = np.abs(d[used]) < 1e-10
-    if np.any(near):  # move the plane off the vertices so every crossing is on an edge
-        d = d - 1e-9
+    if np.any(near):  # move the plane off the vertices (inwards) so crossings are on edges
+        d = d + (1e-9 if level > np.median(V[used] @ axis) else -1e-9)
     sub = F[faces]
     pos = d[sub] > 0
     mixed = pos.any(axis=1) & ~pos.all(axis=1)
@@ -430,9 +430,7 @@ def _march(slicer: _Slicer, lo: float, hi: float, max_sections: int) -> list[tup
         level = nxt
 
 
-def _fingerprinted(
-    V, F, face, bary, axes, pass_id, tool, name, offset=None
-) -> BoundToolpath:
+def _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, offset=None) -> BoundToolpath:
     frames = face_frames(V, F, face)
     local = np.einsum("kjd,kd->kj", frames, axes)
     local /= np.linalg.norm(local, axis=1)[:, None]
@@ -638,8 +636,8 @@ def tip_finishing(
     """Zig-zag passes across the blade tip top surface, tool axis along the span.
 
     The tip cap (triangles touching a TIP vertex whose normal is within 45° of the span
-    axis) is sliced with planes normal to the chord direction, spaced by the scallop-limited stepover; consecutive passes run in
-    opposite directions.
+    axis) is sliced with planes normal to the chord direction, spaced by the
+    scallop-limited stepover; consecutive passes run in opposite directions.
 
     Parameters
     ----------

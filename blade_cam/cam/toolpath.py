@@ -35,7 +35,9 @@ __all__ = [
     "PathGeometry",
     "bind",
     "bind_tips",
+    "centre_directions_local",
     "check_topology",
+    "concatenate_toolpaths",
     "evaluate",
     "face_frames",
     "load_toolpath",
@@ -198,7 +200,9 @@ class BoundToolpath:
                 f"{type(self.topology).__name__}"
             )
         if k:
-            if face.min() < 0 or (self.topology is not None and face.max() >= self.topology.n_faces):
+            if face.min() < 0 or (
+                self.topology is not None and face.max() >= self.topology.n_faces
+            ):
                 raise BladeCamInputError("BoundToolpath.face: face index out of range")
             sums = bary.sum(axis=1)
             off = np.abs(sums - 1.0) > TOOLPATH.barycentric_tolerance
@@ -563,6 +567,92 @@ def bind_tips(
     )
 
 
+def centre_directions_local(path: BoundToolpath, V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The path's contact-to-centre directions in face-local coordinates.
+
+    Parameters
+    ----------
+    path : BoundToolpath
+    V : (n, 3) float
+    F : (m, 3) int
+        The mesh the path is bound on.
+
+    Returns
+    -------
+    (k, 3) float
+        ``path.centre_local`` when set, else the interpolated vertex normals expressed in
+        the face frames.
+    """
+    if path.centre_local is not None:
+        return np.asarray(path.centre_local)
+    g = evaluate(path, V, F)
+    return np.einsum("kjd,kd->kj", face_frames(V, F, path.face), g.normal)
+
+
+def concatenate_toolpaths(
+    paths,
+    *,
+    name: str | None = None,
+    V: np.ndarray | None = None,
+    F: np.ndarray | None = None,
+) -> BoundToolpath:
+    """Join bound toolpaths one after the other, keeping every per-point field.
+
+    Parameters
+    ----------
+    paths : sequence of BoundToolpath
+        Same tool and topology; pass ids are renumbered 0, 1, ... in order.
+    name : str, optional
+        Default the names joined with ``+``.
+    V, F : optional
+        The binding mesh; needed only when some paths carry ``centre_local`` and others do
+        not (the missing ones are filled with their interpolated normals).
+
+    Returns
+    -------
+    BoundToolpath
+    """
+    paths = [p for p in paths if len(p)]
+    if not paths:
+        raise BladeCamInputError("paths: no toolpath with points to join")
+    first = paths[0]
+    for i, p in enumerate(paths):
+        if not isinstance(p, BoundToolpath):
+            raise BladeCamInputError(f"paths[{i}]: expected a BoundToolpath")
+        if p.tool != first.tool:
+            raise BladeCamInputError(f"paths[{i}]: uses another tool than paths[0]")
+        if p.topology != first.topology:
+            raise BladeCamInputError(f"paths[{i}]: bound on another mesh topology")
+    pass_ids, base = [], 0
+    for p in paths:
+        runs = np.concatenate([[0], np.cumsum(np.diff(p.pass_id) != 0)])
+        pass_ids.append(runs + base)
+        base += int(runs[-1]) + 1
+    centre = None
+    have = [p.centre_local is not None for p in paths]
+    if all(have):
+        centre = np.concatenate([p.centre_local for p in paths])
+    elif any(have):
+        if V is None or F is None:
+            raise BladeCamInputError(
+                "V, F: some paths carry centre_local and others not; pass the binding mesh"
+            )
+        centre = np.concatenate([centre_directions_local(p, V, F) for p in paths])
+    return BoundToolpath(
+        face=np.concatenate([p.face for p in paths]),
+        barycentric=np.concatenate([p.barycentric for p in paths]),
+        axis_local=np.concatenate([p.axis_local for p in paths]),
+        motion=np.concatenate([p.motion for p in paths]),
+        feed_mm_per_min=np.concatenate([p.feed_mm_per_min for p in paths]),
+        pass_id=np.concatenate(pass_ids),
+        tool=first.tool,
+        name=name if name is not None else "+".join(p.name for p in paths if p.name),
+        offset_mm=np.concatenate([p.offset_mm for p in paths]),
+        topology=first.topology,
+        centre_local=centre,
+    )
+
+
 # ---- files ------------------------------------------------------------------------------
 
 
@@ -649,8 +739,7 @@ def load_toolpath(file: str | os.PathLike) -> BoundToolpath:
         raise BladeCamInputError(f"{p}: not a blade_cam toolpath (format {meta.get('format')!r})")
     if int(meta.get("version", 0)) > _FORMAT_VERSION:
         raise BladeCamInputError(
-            f"{p}: toolpath format version {meta.get('version')} is newer than "
-            f"{_FORMAT_VERSION}"
+            f"{p}: toolpath format version {meta.get('version')} is newer than {_FORMAT_VERSION}"
         )
     topo = meta.get("topology")
     try:

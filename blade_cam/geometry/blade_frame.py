@@ -168,23 +168,35 @@ def section_segments(
     start, end : (s, 3) float
         Segment end points.
     """
-    d = V @ axis - level
-    df = d[F]
-    above = df > 0
-    count = above.sum(axis=1)
-    cut = (count == 1) | (count == 2)
-    if not np.any(cut):
+    fc = np.asarray(F)
+    coord = V @ axis
+    cf = coord[fc]
+    cut = (cf.min(axis=1) <= level) & (cf.max(axis=1) > level)
+    return _segments(V, fc[cut], normals[cut], axis, np.full(int(cut.sum()), float(level)))
+
+
+def _segments(
+    V: np.ndarray, F: np.ndarray, normals: np.ndarray, axis: np.ndarray, level: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Segments cut from triangles ``F[i]`` by the planes ``x · axis = level[i]``.
+
+    Triangles not cut (all vertices on one side; a vertex on the plane counts as below)
+    give no segment.
+    """
+    if len(F) == 0:
         return np.empty((0, 3)), np.empty((0, 3))
-    fc = F[cut]
-    dc = df[cut]
+    dc = V[F] @ axis - level[:, None]
+    above = dc > 0
+    count = above.sum(axis=1)
+    ok = (count == 1) | (count == 2)
+    F, dc, above, count, normals = F[ok], dc[ok], above[ok], count[ok], normals[ok]
     # The lone vertex (the one on the minority side) of each cut triangle.
-    minority_above = count[cut] == 1
-    lone_mask = np.where(minority_above[:, None], above[cut], ~above[cut])
+    lone_mask = np.where((count == 1)[:, None], above, ~above)
     lone = np.argmax(lone_mask, axis=1)
-    rows = np.arange(len(fc))
-    i0 = fc[rows, lone]
-    i1 = fc[rows, (lone + 1) % 3]
-    i2 = fc[rows, (lone + 2) % 3]
+    rows = np.arange(len(F))
+    i0 = F[rows, lone]
+    i1 = F[rows, (lone + 1) % 3]
+    i2 = F[rows, (lone + 2) % 3]
     d0 = dc[rows, lone]
     d1 = dc[rows, (lone + 1) % 3]
     d2 = dc[rows, (lone + 2) % 3]
@@ -192,7 +204,7 @@ def section_segments(
     t2 = d0 / (d0 - d2)
     p = V[i0] + t1[:, None] * (V[i1] - V[i0])
     q = V[i0] + t2[:, None] * (V[i2] - V[i0])
-    direction = np.cross(axis, normals[cut])
+    direction = np.cross(axis, normals)
     flip = np.einsum("ij,ij->i", q - p, direction) < 0
     p[flip], q[flip] = q[flip].copy(), p[flip].copy()
     return p, q
@@ -206,16 +218,27 @@ def _section_area(p: np.ndarray, q: np.ndarray, axis: np.ndarray) -> float:
 
 
 def _profile(V, F, normals, axis, lo, hi) -> tuple[np.ndarray, np.ndarray]:
-    levels = lo + (np.arange(_LEVELS) + 0.5) / _LEVELS * (hi - lo)
-    coord = V @ axis
-    fc = coord[F]
-    fmin, fmax = fc.min(axis=1), fc.max(axis=1)
-    areas = np.zeros(_LEVELS)
-    for j, s in enumerate(levels):
-        idx = np.flatnonzero((fmin < s) & (fmax > s))
-        if idx.size:
-            p, q = section_segments(V, F[idx], axis, s, normals=normals[idx])
-            areas[j] = _section_area(p, q, axis)
+    """Absolute section areas at ``_LEVELS`` evenly spaced levels (all levels at once)."""
+    step = (hi - lo) / _LEVELS
+    levels = lo + (np.arange(_LEVELS) + 0.5) * step
+    cf = (V @ axis)[F]
+    # Level j cuts a face when fmin <= levels[j] < fmax (a vertex on the plane is below).
+    first = np.ceil((cf.min(axis=1) - lo) / step - 0.5).astype(np.int64)
+    last = np.ceil((cf.max(axis=1) - lo) / step - 0.5).astype(np.int64) - 1
+    first = np.clip(first, 0, _LEVELS)
+    last = np.clip(last, -1, _LEVELS - 1)
+    n_cross = np.maximum(last - first + 1, 0)
+    face = np.repeat(np.arange(len(F)), n_cross)
+    offset = np.arange(len(face)) - np.repeat(np.cumsum(n_cross) - n_cross, n_cross)
+    level_idx = np.repeat(first, n_cross) + offset
+    p, q = _segments(V, F[face], normals[face], axis, levels[level_idx])
+    # Keep the level of every surviving segment (faces touching a level only are dropped).
+    dc = V[F[face]] @ axis - levels[level_idx][:, None]
+    count = (dc > 0).sum(axis=1)
+    level_idx = level_idx[(count == 1) | (count == 2)]
+    o = V.mean(axis=0)
+    contrib = 0.5 * (np.cross(p - o, q - o) @ axis)
+    areas = np.bincount(level_idx, weights=contrib, minlength=_LEVELS)
     return levels, np.abs(areas)
 
 
@@ -291,8 +314,7 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     areas = 0.5 * np.linalg.norm(cross, axis=1)
     total = areas.sum()
-    used = V[np.unique(F)]
-    extent = np.ptp(used, axis=0).max()
+    extent = np.ptp(V[np.unique(F)], axis=0).max()
     if total <= 0 or extent <= 0:
         raise BladeCamInputError("vertices: degenerate blade mesh (zero area)")
     normals = _unit(cross)
@@ -313,10 +335,11 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
         if all(abs(c @ u) < 0.995 for u in unique):
             unique.append(c)
 
+    used_idx = np.unique(F)
     candidates_scored = []
     for axis in unique:
-        coord = V @ axis
-        lo, hi = coord[np.unique(F)].min(), coord[np.unique(F)].max()
+        coord = V[used_idx] @ axis
+        lo, hi = coord.min(), coord.max()
         _, A = _profile(V, F, normals, axis, lo, hi)
         n_end = _LEVELS // 5
         mid = np.median(A[int(0.3 * _LEVELS) : int(0.7 * _LEVELS)])
@@ -348,7 +371,6 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
         has_platform = False
         span = chosen["axis"]
 
-    used_idx = np.unique(F)
     coord = V @ span
     lo, hi = coord[used_idx].min(), coord[used_idx].max()
     span = _refine_with_caps(span, lo, hi, normals, areas, centroids @ span, root_only=has_platform)

@@ -27,7 +27,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.mesh_ops import _mesh, _unit
+from blade_cam.geometry.mesh_ops import _mesh, _pair_keys, _unit
 from blade_cam.tolerances import GEOMETRY
 
 #: Largest number of (query, triangle) pairs evaluated at once (memory bound).
@@ -448,8 +448,8 @@ class MeshQuery:
                 np.add.at(vn, F[:, k], fn * ang[:, None])
             vn = _unit(vn)
             fe = np.stack([F[:, [1, 2]], F[:, [2, 0]], F[:, [0, 1]]], axis=1)  # (m, 3, 2)
-            fe_sorted = np.sort(fe.reshape(-1, 2), axis=1)
-            _, inverse = np.unique(fe_sorted, axis=0, return_inverse=True)
+            keys, _ = _pair_keys(np.sort(fe.reshape(-1, 2), axis=1))
+            _, inverse = np.unique(keys, return_inverse=True)
             inverse = inverse.ravel()
             en = np.zeros((inverse.max() + 1, 3))
             np.add.at(en, inverse, np.repeat(fn, 3, axis=0))

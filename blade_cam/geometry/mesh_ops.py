@@ -121,9 +121,8 @@ def edges(F: np.ndarray) -> np.ndarray:
     (e, 2) int64
         Edges ``(i, j)`` with ``i < j``, sorted lexicographically.
     """
-    F = _faces(F)
-    directed = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    return np.unique(np.sort(directed, axis=1), axis=0)
+    unique, _ = _edge_face_counts(F)
+    return unique
 
 
 def vertex_adjacency(F: np.ndarray, n: int) -> sp.csr_matrix:
@@ -150,12 +149,19 @@ def vertex_adjacency(F: np.ndarray, n: int) -> sp.csr_matrix:
     return sp.csr_matrix((ones, (rows, cols)), shape=(n, n))
 
 
+def _pair_keys(pairs: np.ndarray) -> tuple[np.ndarray, int]:
+    """Encode (k, 2) non-negative index pairs as int64 keys ``i * base + j``."""
+    base = int(pairs.max()) + 1 if pairs.size else 1
+    return pairs[:, 0] * base + pairs[:, 1], base
+
+
 def _edge_face_counts(F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Unique undirected edges and how many triangles use each."""
+    """Unique undirected edges (sorted pairs, lexicographic order) and their face counts."""
     F = _faces(F)
     directed = np.sort(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
-    unique, counts = np.unique(directed, axis=0, return_counts=True)
-    return unique, counts
+    keys, base = _pair_keys(directed)
+    ukeys, counts = np.unique(keys, return_counts=True)
+    return np.stack([ukeys // base, ukeys % base], axis=1), counts
 
 
 def boundary_edges(F: np.ndarray) -> np.ndarray:
@@ -206,8 +212,8 @@ def is_consistently_oriented(F: np.ndarray) -> bool:
         non-manifold).
     """
     F = _faces(F)
-    directed = F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    _, counts = np.unique(directed, axis=0, return_counts=True)
+    keys, _ = _pair_keys(F[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2))
+    _, counts = np.unique(keys, return_counts=True)
     return bool(np.all(counts == 1))
 
 

@@ -358,9 +358,10 @@ def deposit_mask(points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: f
 
 
 def _refine(V, F, X, Pn, keep, inlier, frame, cfg):
-    # All inlier points (edges and platform too), except the deposit and its blend zone.
+    # All points (edges and platform too; outliers are trimmed by the fit), except the
+    # deposit and its blend zone.
     noise = local_noise_mm(Pn[keep], seed=cfg.seed)
-    cand = np.flatnonzero(inlier)
+    cand = np.arange(len(Pn))
     cand = cand[subsample_points(Pn[cand], cfg.refine_points, seed=cfg.seed + 1)]
     sd = MeshQuery(X, F).closest(Pn[cand], signed=True).distance
     dep = deposit_mask(Pn[cand], sd, noise_mm=noise)

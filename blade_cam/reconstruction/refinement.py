@@ -55,14 +55,15 @@ class RefinementConfig:
     min_trim_mm : float
         Floor of the trimming distance (mm).
     max_distance_mm : float
-        Points farther than this from the current surface are ignored (mm).
+        Points farther than this from the current surface are ignored (mm); also the
+        first iteration's trimming distance, shrunk by 0.35 per iteration.
     estimate_offset : bool
         Fit one global scanner offset along the surface normal (a biased noise mean, e.g.
         Su et al.'s 0.02 mm) together with the vertices, so that it is not taken for a
         change of thickness.
     """
 
-    iterations: int = 4
+    iterations: int = 6
     inner_iterations: int = 8
     smoothness: float = 0.2
     span_weight: float = 0.5
@@ -250,7 +251,7 @@ def refine(
     nbhd = face_neighbourhoods(F, n)
     face = None
     offset = 0.0
-    for _ in range(cfg.iterations):
+    for it in range(cfg.iterations):
         if face is None:
             q = MeshQuery(X, F).closest(P)
             cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
@@ -265,7 +266,9 @@ def refine(
             )
         med = np.median(r[near])
         sigma = 1.4826 * np.median(np.abs(r[near] - med))
-        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm)
+        # Annealed trimming: wide while the model is still far (a start at the nominal is
+        # up to the deformation away), down to trim_sigma robust sigmas.
+        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm, cfg.max_distance_mm * 0.35**it)
         used = near & (np.abs(r - med) <= trim)
         history.append(float(np.median(np.abs(r[used] + offset))))
         w = prior[used]

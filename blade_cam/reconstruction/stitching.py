@@ -195,6 +195,7 @@ def extrapolate_field(
     if len(free) == 0 or len(idx) == 0:
         return out
     field = V.copy()
+    gap = np.zeros_like(V)
     adj = vertex_adjacency(F, len(V))
     sub = adj[free][:, free]
     ncomp, comp = connected_components(sub, directed=False)
@@ -213,27 +214,9 @@ def extrapolate_field(
         basis_band = _poly_basis((V[band] - centre) / scale, deg)
         coef, *_ = np.linalg.lstsq(basis_band, out[band] - V[band], rcond=None)
         field[members] = V[members] + _poly_basis((V[members] - centre) / scale, deg) @ coef
+        # Misfit of the polynomial on its band, spread into the region below.
+        gap[band] = out[band] - V[band] - basis_band @ coef
     solver = ArapSolver(V, faces=F, fixed=idx)
-    resid = _seam_correction(V, F, sup, out, field, adj, solver)
+    resid = solver.initial_guess(V[idx] + gap[idx]) - V
     out[free] = field[free] + resid[free]
     return out
-
-
-def _seam_correction(V, F, sup, out, field, adj, solver) -> np.ndarray:
-    """Smooth correction that removes the seam between supported and extrapolated parts.
-
-    At every supported vertex next to the free region the correction equals the gap
-    between the supported position and the free neighbours' polynomial prediction
-    (evaluated by the average of the neighbours' fields); it is spread into the free
-    region by ``min ||L r||^2`` with the supported vertices fixed.
-    """
-    idx = solver.fixed
-    free = ~sup
-    rim = sup & (np.asarray(adj @ free.astype(np.float64)).ravel() > 0)
-    gap = np.zeros_like(V)
-    if rim.any():
-        A = adj[rim][:, free]
-        cnt = np.maximum(np.asarray(A.sum(axis=1)).ravel(), 1.0)
-        pred = (A @ (field[free] - V[free])) / cnt[:, None]
-        gap[rim] = (out[rim] - V[rim]) - pred
-    return solver.initial_guess(V[idx] + gap[idx]) - V

@@ -2,9 +2,14 @@
 
 The scan may arrive in any rigid pose. The principal frames (mean, principal axes) of the
 scan points and of the nominal surface are matched under each of the 24 proper signed axis
-permutations (det = +1); every candidate is refined by a few trimmed point-to-point ICP
-iterations and scored by the median closest-point distance; the best one wins. A scale
-mismatch (e.g. a scan in inches) or a poor best score raises :class:`RegistrationError`.
+permutations (det = +1); every start is refined by a few trimmed point-to-point ICP
+iterations against surface samples (k-d tree). The scan's centroid is biased by faces the
+scanner never sees (platform underside) and by the deposit, which can leave the fit slid
+along the span; so the best orientations are retried from starts shifted along the
+nominal's principal axes. The plausible results are rescored on the triangles (median
+closest-point distance), the best few refined by point-to-plane ICP, the lowest median
+distance wins. A scale mismatch (e.g. a scan in inches) or a poor best score raises
+:class:`RegistrationError`.
 """
 
 from __future__ import annotations

@@ -187,6 +187,35 @@ def graph_laplacian(edges: np.ndarray, n: int, weights: np.ndarray | None = None
     return (sp.diags(np.asarray(W.sum(axis=1)).ravel()) - W).tocsr()
 
 
+def _deformation_nodes(
+    Pn: np.ndarray, E: np.ndarray, config: NonrigidIcpConfig
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """Nodes carrying the affines: (node_of (k, K), weights (k, K), node edges, m)."""
+    k = len(Pn)
+    if config.nodes is None or config.nodes >= k:
+        return np.arange(k)[:, None], np.ones((k, 1)), E, k
+    node_idx = subsample_points(Pn, config.nodes, seed=0)
+    m = len(node_idx)
+    if m < 2:
+        return np.arange(k)[:, None], np.ones((k, 1)), E, k
+    K = min(config.node_neighbours, m - 1)
+    dist, nn = cKDTree(Pn[node_idx]).query(Pn, k=K + 1)
+    dist, nn = dist.reshape(k, K + 1), nn.reshape(k, K + 1)
+    # Sumner et al. 2007 weights: (1 − d / d_max)², d_max = distance to the (K+1)-th node.
+    wts = (1.0 - dist[:, :K] / np.maximum(dist[:, K:], 1e-300)) ** 2
+    wts = np.where(wts.sum(axis=1, keepdims=True) > 0, wts, 1.0)
+    wts /= wts.sum(axis=1, keepdims=True)
+    node_of = nn[:, :K]
+    # Nodes are neighbours when they influence a common point, or hold neighbouring points.
+    pairs = [
+        np.stack([node_of[:, a], node_of[:, b]], axis=1) for a in range(K) for b in range(a + 1, K)
+    ]
+    pairs.append(np.stack([node_of[E[:, 0], 0], node_of[E[:, 1], 0]], axis=1))
+    ne = np.sort(np.concatenate(pairs), axis=1)
+    ne = np.unique(ne[ne[:, 0] != ne[:, 1]], axis=0)
+    return node_of, wts, ne, m
+
+
 @dataclass(frozen=True)
 class NonrigidIcpConfig:
     """Options of :func:`nonrigid_icp`.
@@ -211,6 +240,13 @@ class NonrigidIcpConfig:
     fast_correspondences : bool
         Find closest points with :class:`~blade_cam.registration.rigid_icp.SampledSurfaceQuery`
         (exact near the surface, much faster than the exact query on large meshes).
+    nodes : int or None
+        None: one affine per template point (the paper's Eq. 4). An int: that many
+        deformation-graph nodes (voxel subsample of the template) carry the affines and
+        every point blends its ``node_neighbours`` nearest ones (embedded deformation,
+        Sumner et al. 2007) — a far smaller system for large templates.
+    node_neighbours : int
+        Nodes blended per point.
     """
 
     stiffness: tuple[float, ...] = (20.0, 5.0, 1.0)
@@ -221,6 +257,8 @@ class NonrigidIcpConfig:
     max_normal_angle_deg: float | None = REGISTRATION.nonrigid_max_normal_angle_deg
     reject_boundary: bool = True
     fast_correspondences: bool = True
+    nodes: int | None = None
+    node_neighbours: int = 4
 
 
 @dataclass(frozen=True)
@@ -263,6 +301,12 @@ def _check_config(config: NonrigidIcpConfig) -> None:
         )
     if config.gamma <= 0:
         raise BladeCamInputError(f"config.gamma: expected > 0, got {config.gamma}")
+    if config.nodes is not None and config.nodes < 1:
+        raise BladeCamInputError(f"config.nodes: expected None or >= 1, got {config.nodes}")
+    if config.node_neighbours < 1:
+        raise BladeCamInputError(
+            f"config.node_neighbours: expected >= 1, got {config.node_neighbours}"
+        )
     if config.max_distance_mm <= 0:
         raise BladeCamInputError(
             f"config.max_distance_mm: expected > 0, got {config.max_distance_mm}"
@@ -370,21 +414,29 @@ def nonrigid_icp(
     Pn = (P - centre) / scale
     Ph = np.hstack([Pn, np.ones((k, 1))])  # (k, 4) homogeneous p̄_i
 
-    # D: k × 4k, row i holds p̄_iᵀ in columns 4i..4i+3.
-    rows = np.repeat(np.arange(k), 4)
-    cols = np.arange(4 * k)
-    D = sp.csr_matrix((Ph.ravel(), (rows, cols)), shape=(k, 4 * k))
+    # Unknown affines live on the points themselves (paper, Eq. 4) or, with config.nodes, on
+    # a deformation graph whose affines each point blends (embedded deformation).
+    node_of, node_w, node_edges, m = _deformation_nodes(Pn, E, config)
+    K = node_of.shape[1]
+    # D: k × 4m, row i holds w_ij p̄_iᵀ in columns 4j..4j+3 of its nodes j.
+    rows = np.repeat(np.arange(k), 4 * K)
+    cols = (4 * node_of[:, :, None] + np.arange(4)).ravel()
+    vals = (node_w[:, :, None] * Ph[:, None, :]).ravel()
+    D = sp.csr_matrix((vals, (rows, cols)), shape=(k, 4 * m))
     # Data weights: rejected points keep weight max(w_i, 1) and target their own position.
     w_eff = np.where(w > 0, w, 0.0)
     anchor_w = np.maximum(w_eff, 1.0)
     DtWD = (D.T @ sp.diags(anchor_w) @ D).tocsr()
-    Lg = graph_laplacian(E, k)
+    Lg = graph_laplacian(node_edges, m)
     G2 = sp.diags([1.0, 1.0, 1.0, config.gamma**2])
+    # No rescaling for a coarser graph: its m nodes have ~k/m times fewer edges, but a smooth
+    # field differs ~(k/m)^½ times more across each (squared: k/m), so α keeps its meaning.
     LG = sp.kron(Lg, G2, format="csr")
     eps = REGISTRATION.sparse_regularisation * float(DtWD.diagonal().mean())
 
-    X = np.zeros((k, 4, 3))
-    X[:, :3, :] = np.eye(3)
+    Xn = np.zeros((m, 4, 3))
+    Xn[:, :3, :] = np.eye(3)
+    X = np.einsum("kj,kjab->kab", node_w, Xn[node_of])
     history: list[float] = []
     total_iterations = 0
     rejected = np.zeros(k, dtype=bool)
@@ -392,7 +444,7 @@ def nonrigid_icp(
     max_d = config.max_distance_mm / scale
     current = Pn.copy()
     for alpha in config.stiffness:
-        A = (alpha * LG + DtWD + eps * sp.eye(4 * k)).tocsr()
+        A = (alpha * LG + DtWD + eps * sp.eye(4 * m)).tocsr()
         solve = factor_spd(A)
         for _ in range(config.iterations_per_stage):
             total_iterations += 1
@@ -416,8 +468,9 @@ def nonrigid_icp(
             rejected = bad
             history.append(float(np.sqrt(np.mean(cp.distance[~bad] ** 2))))
             U = np.where(bad[:, None], current, q)
-            rhs = D.T @ (anchor_w[:, None] * U) + eps * X.reshape(4 * k, 3)
-            X = solve(rhs).reshape(k, 4, 3)
+            rhs = D.T @ (anchor_w[:, None] * U) + eps * Xn.reshape(4 * m, 3)
+            Xn = solve(rhs).reshape(m, 4, 3)
+            X = np.einsum("kj,kjab->kab", node_w, Xn[node_of])
             new = np.einsum("ki,kij->kj", Ph, X)
             step = float(np.max(np.linalg.norm(new - current, axis=1)))
             current = new

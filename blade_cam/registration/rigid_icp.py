@@ -2,6 +2,12 @@
 
 The first iterations may use only the blade-root points (paper 3.3.1: the root is the least
 deformed part, so it seeds the fit); later iterations use every (segmented) scan point.
+Each step is a linearised point-to-plane fit (or Kabsch point-to-point) to the closest
+points on the triangles, after robust rejection (median-based threshold, absolute limit,
+trimming of the worst fraction). Once the update is small the kept set is frozen so the
+rejection cannot make it oscillate. The iterations run on :class:`SampledSurfaceQuery`
+(fast, exact near the surface) and finish on the exact query, so a clean scan of the
+nominal is registered to ~1e-9 mm.
 """
 
 from __future__ import annotations

@@ -22,8 +22,8 @@ import scipy.sparse as sp
 from blade_cam.errors import BladeCamInputError
 
 
-def neighbour_graph(neighbours, count: int, *, name: str = "neighbours") -> sp.csr_matrix:
-    """Directed neighbour graph as a binary CSR matrix without self loops.
+def neighbour_pairs(neighbours, count: int, *, name: str = "neighbours"):
+    """Directed neighbour pairs ``(i, j)``: ``j`` is a neighbour of ``i``.
 
     Parameters
     ----------
@@ -36,8 +36,8 @@ def neighbour_graph(neighbours, count: int, *, name: str = "neighbours") -> sp.c
 
     Returns
     -------
-    (k, k) scipy.sparse.csr_matrix of int8
-        ``A[i, j] = 1`` when ``j`` is a neighbour of ``i`` (sorted indices, no duplicates).
+    rows, cols : (e,) int64 ndarray
+        Pairs without self pairs or repeats, grouped by ``rows`` in increasing order.
 
     Raises
     ------
@@ -51,26 +51,24 @@ def neighbour_graph(neighbours, count: int, *, name: str = "neighbours") -> sp.c
                 f"got shape {neighbours.shape}"
             )
         coo = sp.coo_matrix(neighbours)
-        stored = coo.data != 0
-        rows = coo.row[stored].astype(np.int64)
-        cols = coo.col[stored].astype(np.int64)
-    else:
-        arr = np.asarray(neighbours)
-        if arr.ndim != 2 or arr.shape[0] != count:
-            raise BladeCamInputError(
-                f"{name}: expected ({count}, K) neighbour indices or a sparse adjacency, "
-                f"got shape {arr.shape}"
-            )
-        if arr.size and not np.issubdtype(arr.dtype, np.integer):
-            raise BladeCamInputError(f"{name}: neighbour indices must be integers, got {arr.dtype}")
-        rows = np.repeat(np.arange(count, dtype=np.int64), arr.shape[1])
-        cols = arr.reshape(-1).astype(np.int64)
-        valid = (cols >= 0) & (cols < count)
-        rows, cols = rows[valid], cols[valid]
-    off_diagonal = rows != cols
-    rows, cols = rows[off_diagonal], cols[off_diagonal]
-    graph = sp.csr_matrix((np.ones(len(rows), dtype=np.int32), (rows, cols)), shape=(count, count))
-    graph.sum_duplicates()
-    graph.sort_indices()
-    graph.data = np.ones(len(graph.data), dtype=np.int8)
-    return graph
+        stored = (coo.data != 0) & (coo.row != coo.col)
+        graph = sp.csr_matrix(
+            (np.ones(int(stored.sum()), dtype=np.int32), (coo.row[stored], coo.col[stored])),
+            shape=(count, count),
+        )
+        graph.sum_duplicates()
+        rows = np.repeat(np.arange(count, dtype=np.int64), np.diff(graph.indptr))
+        return rows, graph.indices.astype(np.int64)
+    arr = np.asarray(neighbours)
+    if arr.ndim != 2 or arr.shape[0] != count:
+        raise BladeCamInputError(
+            f"{name}: expected ({count}, K) neighbour indices or a sparse adjacency, "
+            f"got shape {arr.shape}"
+        )
+    if arr.size and not np.issubdtype(arr.dtype, np.integer):
+        raise BladeCamInputError(f"{name}: neighbour indices must be integers, got {arr.dtype}")
+    cols = np.sort(arr.astype(np.int64), axis=1)
+    rows = np.broadcast_to(np.arange(count, dtype=np.int64)[:, None], cols.shape)
+    valid = (cols >= 0) & (cols < count) & (cols != rows)
+    valid[:, 1:] &= cols[:, 1:] != cols[:, :-1]
+    return rows[valid], cols[valid]

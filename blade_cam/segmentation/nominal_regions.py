@@ -5,21 +5,25 @@ pressure faces, mean curvature near 0) must be told from the sharp edges (leadin
 trailing edge, large mean curvature). This module does that on the clean nominal mesh with
 the cotangent mean curvature and the blade frame:
 
-1. **caps** — vertices whose normal is within ``nominal_cap_angle_deg`` of the span axis,
-   grouped in connected patches; the patches at the root end (and everything below the
-   platform's top face) are the platform, those at the far end (and everything beyond) the
-   tip cap;
-2. **sections** — the airfoil vertices are cut into ``nominal_sections`` slabs along the
-   span; in each slab the local chord direction is the principal axis of the vertices
-   (this follows the twist of the blade, not the frame's global chord axis);
-3. **edge bands** — at each end of each section the band reaches the farthest vertex
-   (along the local chord, within 25 % of the chord from the end) whose ``|H|`` exceeds
-   ``max(nominal_edge_curvature_ratio * median flank |H|, nominal_edge_min_curvature_chord
-   / chord)``, plus a margin of ``nominal_edge_margin_chord * chord``. The band widths are
-   median-filtered along the span and interpolated linearly between the section centres,
-   so each band is one connected strip along its edge (checked on the mesh adjacency);
-4. **LE vs TE** — the leading edge is the end whose first 10-30 % of chord is thicker
-   (rounded nose, thickest point ahead of mid-chord), by majority over the sections;
+1. **caps** — vertices all of whose triangles face within ``nominal_cap_angle_deg`` of the
+   span axis, grouped in connected patches. Patches in the first third of the span are
+   platform, in the last third tip cap; every vertex on or below the plane of the
+   platform's top patch is platform too (its sides, underside and the airfoil's root
+   ring), every vertex strictly beyond the tip patch's plane is tip (the tip rim stays
+   airfoil, as in the synthetic cases);
+2. **sections** — the airfoil vertices are cut into up to ``nominal_sections`` slabs along
+   the span; in each slab the local chord direction is the principal axis of the vertices
+   (this follows the twist of the blade, not only the frame's mid-span chord axis);
+3. **edge bands** — walking in from each end of a section along the local chord, the band
+   runs to the last vertex whose ``|H|`` exceeds ``max(nominal_edge_curvature_ratio *
+   median mid-chord |H|, nominal_edge_min_curvature_chord / chord)`` before a run of flank
+   vertices, plus ``nominal_edge_margin_chord * chord``, and is never narrower than
+   ``nominal_edge_min_band_chord * chord`` (a band too narrow leaves noisy edge points in
+   the fit). The widths are median-filtered along the span and interpolated between the
+   section centres, so each band is one strip along its edge; stray pieces (not the
+   largest connected piece on the mesh) go back to the flanks;
+4. **LE vs TE** — the leading edge is the end towards ``-frame.chord_axis`` (the frame's
+   chord axis points from the leading to the trailing edge); pass a ``frame`` to choose;
 5. **SF vs PF** — the side of each flank vertex is the sign of its normal along the local
    thickness direction; the suction face is the convex side (larger mean curvature,
    majority over the vertices).
@@ -92,12 +96,14 @@ def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmenta
     Raises
     ------
     BladeCamInputError
-        Invalid mesh, or a mesh on which no airfoil section can be found.
+        Invalid mesh or frame, or a mesh on which no airfoil section can be found.
     """
     V, F = as_mesh(V, F, name="nominal mesh")
     n = len(V)
     if frame is None:
         frame = estimate_blade_frame(V, F)
+    elif not all(hasattr(frame, a) for a in ("origin", "span_axis", "chord_axis", "root_side")):
+        raise BladeCamInputError(f"frame: expected a BladeFrame, got {type(frame).__name__}")
     H = mesh_mean_curvature(V, F)
     normals = vertex_normals(V, F)
     adjacency = vertex_adjacency(F, n)
@@ -207,13 +213,17 @@ def _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency) ->
     w_dir = np.zeros((len(idx), 3))
     u_lo = np.full(n_sec, np.nan)
     u_hi = np.full(n_sec, np.nan)
-    thick_lo = np.zeros(n_sec)
-    thick_hi = np.zeros(n_sec)
     width_lo = np.full(n_sec, np.nan)
     width_hi = np.full(n_sec, np.nan)
     absH = np.abs(H[idx])
-    prev_dir = chord_axis
-    for k in range(n_sec):
+    # walk from the mid-span section (where the frame's chord axis is measured) to each
+    # end, keeping each section's chord direction close to its neighbour's (twist)
+    mid_sec = int(np.argmin(np.abs(centres - np.median(sa))))
+    order = list(range(mid_sec, n_sec)) + list(range(mid_sec - 1, -1, -1))
+    prev_dir = mid_dir = chord_axis
+    for k in order:
+        if k == mid_sec - 1:
+            prev_dir = mid_dir
         m = np.flatnonzero(sec == k)
         if len(m) < _MIN_SECTION_VERTICES:
             continue
@@ -226,19 +236,16 @@ def _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency) ->
         if d @ prev_dir < 0:
             d = -d
         prev_dir = d
+        if k == mid_sec:
+            mid_dir = d
         wd = np.cross(span, d)
         uk = X @ d
-        wk = X @ wd
         u[m] = uk
         w_dir[m] = wd
         lo, hi = uk.min(), uk.max()
         chord = hi - lo
         u_lo[k], u_hi[k] = lo, hi
         frac = (uk - lo) / chord
-        near_lo = (frac > 0.1) & (frac < 0.3)
-        near_hi = (frac < 0.9) & (frac > 0.7)
-        thick_lo[k] = np.ptp(wk[near_lo]) if near_lo.sum() > 1 else 0.0
-        thick_hi[k] = np.ptp(wk[near_hi]) if near_hi.sum() > 1 else 0.0
         mid = (frac > 0.3) & (frac < 0.7)
         flank_level = np.median(absH[m][mid]) if mid.any() else np.median(absH[m])
         thr = max(
@@ -260,12 +267,8 @@ def _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency) ->
     band_lo = (u - lo_v) <= np.interp(sa, centres[valid], width_lo[valid])
     band_hi = (hi_v - u) <= np.interp(sa, centres[valid], width_hi[valid])
 
-    # the leading edge is the end whose 10-30 % band is thicker, by majority
-    le_is_lo = np.sum(thick_lo[valid] > thick_hi[valid]) >= np.sum(
-        thick_hi[valid] > thick_lo[valid]
-    )
-    le_band, te_band = (band_lo, band_hi) if le_is_lo else (band_hi, band_lo)
-    te_band &= ~le_band
+    # the leading edge is the end towards -chord_axis (the frame's LE -> TE convention)
+    le_band, te_band = band_lo, band_hi & ~band_lo
 
     # flanks: side of the local thickness direction; SF is the convex side
     side = np.einsum("ij,ij->i", normals[idx], w_dir) >= 0

@@ -7,7 +7,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.segmentation._neighbours import neighbour_graph
+from blade_cam.segmentation._neighbours import neighbour_pairs
 
 
 def region_grow(
@@ -89,16 +89,24 @@ def region_grow(
             f"min_region_size: expected an integer >= 1, got {min_region_size}"
         )
     k = len(c)
-    graph = neighbour_graph(neighbours, k)
+    rows, cols = neighbour_pairs(neighbours, k)
 
     accepted = (np.abs(c) < curvature_threshold) & (s < smoothness_threshold)
     keep_index = np.flatnonzero(accepted)
     labels = np.full(k, -1, dtype=np.int64)
     if len(keep_index) == 0:
         return labels
-    sub = graph[keep_index][:, keep_index]
-    sub = sub + sub.T
-    _, component = connected_components(sp.csr_matrix(sub), directed=False)
+    # the graph of accepted points with the edges between them; directed=False makes
+    # i ~ j when either lists the other
+    sub_id = np.full(k, -1, dtype=np.int64)
+    sub_id[keep_index] = np.arange(len(keep_index))
+    both = accepted[rows] & accepted[cols]
+    m = len(keep_index)
+    sub = sp.csr_matrix(
+        (np.ones(int(both.sum()), dtype=np.int8), (sub_id[rows[both]], sub_id[cols[both]])),
+        shape=(m, m),
+    )
+    _, component = connected_components(sub, directed=False)
 
     if seeds is not None:
         seed_mask = _seed_mask(seeds, k)

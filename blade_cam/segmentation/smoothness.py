@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.segmentation._neighbours import neighbour_graph
+from blade_cam.segmentation._neighbours import neighbour_pairs
 
 
 def smoothness(curvature, neighbours) -> np.ndarray:
@@ -42,10 +42,9 @@ def smoothness(curvature, neighbours) -> np.ndarray:
         raise BladeCamInputError(f"curvature: expected a (k,) array, got shape {c.shape}")
     if not np.isfinite(c).all():
         raise BladeCamInputError("curvature: non-finite value (NaN or inf)")
-    graph = neighbour_graph(neighbours, len(c))
-    count = np.diff(graph.indptr)
-    rows = np.repeat(np.arange(len(c)), count)
-    squared = (c[graph.indices] - c[rows]) ** 2
+    rows, cols = neighbour_pairs(neighbours, len(c))
+    count = np.bincount(rows, minlength=len(c))
+    squared = (c[cols] - c[rows]) ** 2
     total = np.bincount(rows, weights=squared, minlength=len(c))
     out = np.full(len(c), np.inf)
     has = count > 0

@@ -14,9 +14,11 @@ from blade_cam.synth.case import (
     PRESETS,
     SIZES,
     RepairCase,
+    ScanTruth,
     make_case,
     preset_parameters,
     read_case,
+    scan_truth,
     write_case,
 )
 from blade_cam.synth.damage import DamageParams, DepositResult, apply_damage_and_deposit
@@ -38,6 +40,7 @@ __all__ = [
     "RepairCase",
     "ScanParams",
     "ScanResult",
+    "ScanTruth",
     "airfoil_section",
     "apply_damage_and_deposit",
     "blade_mesh",
@@ -51,6 +54,7 @@ __all__ = [
     "read_case",
     "rotor37_mesh",
     "rotor37_solid",
+    "scan_truth",
     "simulate_scan",
     "tessellate",
     "write_case",

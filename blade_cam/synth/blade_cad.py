@@ -814,6 +814,7 @@ def tessellate(solid, *, tolerance_mm: float = 0.05, angular_tolerance: float = 
     faces : (m, 3) int64 ndarray
         Outward-oriented.
     """
+    from blade_cam.geometry.mesh_ops import signed_volume
     from blade_cam.io.mesh_io import tessellate_shape
 
     if not tolerance_mm > 0 or not angular_tolerance > 0:
@@ -822,11 +823,6 @@ def tessellate(solid, *, tolerance_mm: float = 0.05, angular_tolerance: float = 
             f"{tolerance_mm}, {angular_tolerance}"
         )
     v, f = tessellate_shape(solid, tolerance_mm=tolerance_mm, angular_tolerance=angular_tolerance)
-    if _signed_volume(v, f) < 0:
+    if signed_volume(v, f) < 0:
         f = f[:, ::-1].copy()
     return v, f
-
-
-def _signed_volume(v: np.ndarray, f: np.ndarray) -> float:
-    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
-    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)

@@ -328,6 +328,60 @@ def make_case(
     )
 
 
+@dataclass(frozen=True)
+class ScanTruth:
+    """Per-scan-point truth of a case (for scoring scan segmentation).
+
+    Attributes
+    ----------
+    region : (k,) int8 ndarray
+        :class:`blade_cam.regions.Region` of the surface the point was measured on.
+    damaged : (k,) bool ndarray
+        On the damaged (rebuilt) region.
+    on_deposit : (k,) bool ndarray
+        On the deposit, including its overlap below the damage line (excess > 0).
+    outlier : (k,) bool ndarray
+        Thrown off the surface by the scanner model.
+    distance_mm : (k,) float ndarray
+        Distance to the deposited surface.
+    """
+
+    region: np.ndarray
+    damaged: np.ndarray
+    on_deposit: np.ndarray
+    outlier: np.ndarray
+    distance_mm: np.ndarray
+
+
+def scan_truth(case: RepairCase) -> ScanTruth:
+    """Region, damage and outlier truth of every scan point.
+
+    Each point is attributed to its closest point on the deposited surface and takes the
+    labels of the nearest corner of that triangle.
+
+    Parameters
+    ----------
+    case : RepairCase
+
+    Returns
+    -------
+    ScanTruth
+    """
+    from blade_cam.geometry.closest_point import MeshQuery
+
+    cp = MeshQuery(case.deposited_vertices, case.nominal_faces).closest(case.scan_points)
+    corner = case.nominal_faces[cp.face, np.argmax(cp.barycentric, axis=1)]
+    outlier = np.zeros(len(case.scan_points), dtype=bool)
+    outlier[np.asarray(case.parameters.get("scan_outlier_indices", []), dtype=np.int64)] = True
+    return ScanTruth(
+        region=case.labels[corner].astype(np.int8),
+        damaged=case.damaged[corner],
+        on_deposit=case.deposit_excess_mm[corner] > 0,
+        outlier=outlier,
+        distance_mm=cp.distance,
+    )
+
+
 #: Files of a case folder.
 CASE_FILES = (
     "nominal.step",
@@ -396,7 +450,10 @@ def write_case(case: RepairCase, outdir: str | os.PathLike) -> Path:
         if not out.exists():
             out.mkdir()
             created = True
-        for name in CASE_FILES:
+        mask = os.umask(0)
+        os.umask(mask)
+        for name in CASE_FILES:  # temporary files are private (0600): give the usual mode
+            os.chmod(stage / name, 0o666 & ~mask)
             os.replace(stage / name, out / name)
     except BaseException:
         if created:

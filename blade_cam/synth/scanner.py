@@ -109,7 +109,8 @@ class ScanResult:
     normal : (k, 3) float ndarray
         Unit surface normal at the sampled point (interpolated vertex normals).
     offset_mm : (k,) float ndarray
-        Signed displacement along ``normal`` (noise, or the outlier distance).
+        Signed displacement along ``normal`` (noise), or the outlier's distance from its
+        surface point (outliers fly outwards within 30 degrees of the normal).
     outlier : (k,) bool ndarray
         Points thrown off the surface.
     """
@@ -186,9 +187,20 @@ def simulate_scan(
             candidates = np.arange(k)
         chosen = rng.choice(candidates, size=n_out, replace=False)
         outlier[chosen] = True
-        sign = np.where(rng.random(n_out) < 0.7, 1.0, -1.0)
-        offset[chosen] = sign * rng.uniform(p.outlier_min_mm, p.outlier_max_mm, size=n_out)
+        offset[chosen] = rng.uniform(p.outlier_min_mm, p.outlier_max_mm, size=n_out)
     points = surface + offset[:, None] * normal
+    if n_out:
+        # outliers fly off outwards, up to 30 degrees from the normal (spikes, ghost points)
+        jitter = rng.normal(size=(n_out, 3))
+        jitter -= np.sum(jitter * normal[chosen], axis=1, keepdims=True) * normal[chosen]
+        jitter *= (
+            np.tan(np.radians(30.0))
+            * rng.random(n_out)
+            / np.maximum(np.linalg.norm(jitter, axis=1), 1e-12)
+        )[:, None]
+        direction = normal[chosen] + jitter
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        points[chosen] = surface[chosen] + offset[chosen, None] * direction
     return ScanResult(
         points=points, face=face, barycentric=bary, normal=normal, offset_mm=offset, outlier=outlier
     )

@@ -246,6 +246,7 @@ def compute_repair(
     tool_diameter_mm: float | None = None,
     scallop_mm: float | None = None,
     toolpaths_file: str = "",
+    gouge_check: bool = True,
 ) -> dict:
     """Run ``blade-cam repair``; return the result files.
 
@@ -271,6 +272,8 @@ def compute_repair(
         args += ["--machine", machine]
     if toolpaths_file:
         args += ["--toolpaths", toolpaths_file]
+    if not gouge_check:
+        args.append("--no-gouge-check")
     args, ignored = _with_options(
         args, "repair", {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm}
     )
@@ -455,6 +458,14 @@ _REPAIR_PROPS = [
         DIALECTS,
         False,
     ),
+    (
+        "App::PropertyBool",
+        "GougeCheck",
+        "Machine",
+        "Refuse a program whose ball would cut below the target surface",
+        True,
+        False,
+    ),
     _FOLDER,
     *_PATH,
     (
@@ -606,6 +617,7 @@ class Repair(_Proxy):
             tool_diameter_mm=obj.ToolDiameter.Value,
             scallop_mm=obj.Scallop.Value,
             toolpaths_file=toolpaths,
+            gouge_check=obj.GougeCheck,
         )
         apply_repair(obj, files)
 
@@ -831,6 +843,7 @@ def make_repair(doc, nominal, scan, *, name: str = "RepairToolpath", files=None,
     obj.Toolpaths = params.get("toolpaths")
     obj.Machine = str(params.get("machine") or "")
     obj.Dialect = str(params.get("dialect") or "linuxcnc")
+    obj.GougeCheck = bool(params.get("gouge_check", True))
     deformed = doc.addObject("Mesh::Feature", "Deformed")
     deformed.Label = "Deformed"
     deformed.addProperty("App::PropertyFile", "SourceFile", "BladeCAM", "deformed model file")

@@ -155,6 +155,7 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
         tool_diameter_mm=params.get("tool_diameter_mm"),
         scallop_mm=params.get("scallop_mm"),
         toolpaths_file=getattr(params.get("toolpaths"), "ToolpathFile", ""),
+        gouge_check=bool(params.get("gouge_check", True)),
     )
     with transaction(doc, "Repair toolpath"):
         obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
@@ -184,7 +185,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         Nominal model (STEP or mesh) and scan points.
     **params
         ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``, ``output_folder``,
-        ``rotary``.
+        ``rotary``, ``gouge_check`` (default True).
 
     Returns
     -------
@@ -205,6 +206,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         dialect=str(params.get("dialect") or "linuxcnc"),
         tool_diameter_mm=params.get("tool_diameter_mm"),
         scallop_mm=params.get("scallop_mm"),
+        gouge_check=bool(params.get("gouge_check", True)),
     )
     with transaction(doc, "BladeCAM repair flow"):
         nominal = importers.import_nominal(doc, str(nominal_file))

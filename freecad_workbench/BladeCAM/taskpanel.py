@@ -48,6 +48,10 @@ class FlowTaskPanel:
         self.dialect.addItems(["linuxcnc", "fanuc"])
         self.dialect.setCurrentText(str(prefs["Dialect"]))
         layout.addRow("Dialect", self.dialect)
+        self.gouge = QtWidgets.QCheckBox("Gouge check")
+        self.gouge.setChecked(True)
+        self.gouge.setToolTip("Refuse a program whose ball would cut below the target surface")
+        layout.addRow("", self.gouge)
         self.output = QtWidgets.QLineEdit(str(prefs["OutputFolder"]))
         self.output.setPlaceholderText("next to the document")
         layout.addRow("Output folder", self.output)
@@ -84,6 +88,7 @@ class FlowTaskPanel:
             "machine": self.machine.currentText().strip(),
             "dialect": self.dialect.currentText(),
             "output_folder": self.output.text().strip(),
+            "gouge_check": self.gouge.isChecked(),
         }
 
     def run(self) -> dict | None:

@@ -55,6 +55,7 @@ def _flow():
         scallop_mm=0.02,
         machine=MACHINE,
         dialect="linuxcnc",
+        gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1",
     )
     STATE.update(objs)
     repair = objs["repair"]

@@ -1,0 +1,249 @@
+"""Tests of the nominal toolpath strategies (isoparametric loops, tip, roughing)."""
+
+import numpy as np
+import pytest
+
+from blade_cam.cam.clipping import clip_to_region
+from blade_cam.cam.gouge import BoundedDistance, check_gouge
+from blade_cam.cam.program import Motion
+from blade_cam.cam.strategies import (
+    isoparametric_finishing,
+    roughing_layers,
+    stepover_for_scallop,
+    tip_finishing,
+)
+from blade_cam.cam.toolpath import evaluate
+from blade_cam.cam.tools import default_tool
+from blade_cam.cam.transfer import transfer
+from blade_cam.errors import BladeCamInputError
+from blade_cam.regions import Region
+
+
+def cylinder(radius=10.0, height=40.0, sections=128, rings=41):
+    """Closed cylinder about z (rings of vertices, fan caps), labelled like a blade:
+    side = SUCTION, bottom cap = PLATFORM, top cap = TIP."""
+    th = np.linspace(0, 2 * np.pi, sections, endpoint=False)
+    z = np.linspace(-height / 2, height / 2, rings)
+    T, Z = np.meshgrid(th, z, indexing="ij")
+    V = np.column_stack([radius * np.cos(T.ravel()), radius * np.sin(T.ravel()), Z.ravel()])
+    idx = np.arange(sections * rings).reshape(sections, rings)
+    nxt = np.roll(idx, -1, axis=0)
+    a, b = idx[:, :-1].ravel(), nxt[:, :-1].ravel()
+    c, d = nxt[:, 1:].ravel(), idx[:, 1:].ravel()
+    n = len(V)
+    V = np.vstack([V, [[0, 0, -height / 2], [0, 0, height / 2]]])
+    F = [np.column_stack([a, b, c]), np.column_stack([a, c, d])]
+    F.append(np.column_stack([np.full(sections, n), np.roll(idx[:, 0], -1), idx[:, 0]]))
+    F.append(np.column_stack([np.full(sections, n + 1), idx[:, -1], np.roll(idx[:, -1], -1)]))
+    labels = np.full(len(V), int(Region.SUCTION), np.int8)
+    labels[n] = Region.PLATFORM
+    labels[n + 1] = Region.TIP
+    return V, np.vstack(F).astype(np.int64), labels
+
+
+def pass_levels(path, g, axis=2):
+    return np.array([g.contact[path.pass_id == k, axis].mean() for k in range(path.n_passes)])
+
+
+def test_isoparametric_loops_on_a_cylinder_have_the_flat_stepover_and_lie_on_it():
+    V, F, lab = cylinder()
+    tool = default_tool()
+    path = isoparametric_finishing(
+        V, F, lab, tool, scallop_mm=0.01, span_axis=(0, 0, 1), settle_balls=False
+    )
+    g = evaluate(path, V, F)
+    z = pass_levels(path, g)
+    s = stepover_for_scallop(3.0, 0.01)
+    np.testing.assert_allclose(np.diff(z)[:-1], s, atol=1e-9)
+    assert 0 < np.diff(z)[-1] <= s + 1e-12
+    assert z[0] == pytest.approx(-16.0) and z[-1] == pytest.approx(18.0)  # span 0.1 .. 0.95
+    for k in range(path.n_passes):
+        zk = g.contact[path.pass_id == k, 2]
+        assert np.ptp(zk) < 1e-8  # constant span
+    rad = np.hypot(g.contact[:, 0], g.contact[:, 1])
+    assert np.all(rad <= 10.0 + 1e-9) and np.all(rad >= 10.0 * np.cos(np.pi / 128) - 1e-9)
+    assert BoundedDistance(V, F).nearest(g.contact, 0.1).distance.max() < 1e-9
+    # Closed loops, first point of each pass an approach, counter-clockwise about +z.
+    first = np.r_[True, np.diff(path.pass_id) != 0]
+    last = np.r_[np.diff(path.pass_id) != 0, True]
+    np.testing.assert_allclose(g.contact[first], g.contact[last], atol=1e-9)
+    assert np.all(path.motion[first] == Motion.RAPID) and np.all(path.motion[~first] == Motion.FEED)
+    t = np.diff(g.contact, axis=0)[~last[:-1]]
+    assert np.all(np.cross(g.contact[:-1][~last[:-1]], t)[:, 2] > 0)
+    # Tool axis: the normal tilted by 10 degrees towards the tip (+z).
+    ang = np.degrees(np.arccos(np.einsum("ij,ij->i", g.axis, g.normal)))
+    np.testing.assert_allclose(ang, 10.0, atol=1e-6)
+    assert np.all(g.axis[:, 2] > 0)
+    # About 4 points per mm along the loops.
+    step = np.linalg.norm(np.diff(g.contact, axis=0), axis=1)[~last[:-1]]
+    assert step.max() < 0.26
+
+
+def test_span_range_in_mm_direction_and_axis_orientation():
+    V, F, lab = cylinder()
+    tool = default_tool()
+    down = isoparametric_finishing(
+        V,
+        F,
+        lab,
+        tool,
+        span_axis=(0, 0, -1),
+        span_range=(5.0, 10.0),
+        span_units="mm",
+        direction="cw",
+        tilt_deg=0.0,
+        scallop_mm=0.05,
+        settle_balls=False,
+    )
+    g = evaluate(down, V, F)
+    z = pass_levels(down, g)
+    # The axis is turned to point from the platform (bottom) to the tip: mm from z = -20.
+    assert z[0] == pytest.approx(-15.0) and z[-1] == pytest.approx(-10.0)
+    np.testing.assert_allclose(g.axis, g.normal, atol=1e-9)
+    first = np.r_[True, np.diff(down.pass_id) != 0]
+    t = np.diff(g.contact, axis=0)[~first[1:]]
+    assert np.all(np.cross(g.contact[:-1][~first[1:]], t)[:, 2] < 0)  # clockwise
+
+
+def test_convex_surfaces_get_a_smaller_span_step():
+    import trimesh
+
+    m = trimesh.creation.icosphere(subdivisions=5, radius=20.0)
+    V, F = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+    lab = np.full(len(V), int(Region.SUCTION), np.int8)
+    path = isoparametric_finishing(
+        V,
+        F,
+        lab,
+        default_tool(),
+        span_axis=(0, 0, 1),
+        span_range=(0.45, 0.55),
+        tilt_deg=0.0,
+        settle_balls=False,
+    )
+    g = evaluate(path, V, F)
+    z = pass_levels(path, g)
+    arc = 20.0 * np.diff(np.arcsin(z / 20.0))[:-1]
+    convex = stepover_for_scallop(3.0, 0.01, 1 / 20.0)
+    assert np.all(arc <= convex * 1.001) and np.all(arc >= convex * 0.97)
+    assert convex < stepover_for_scallop(3.0, 0.01)
+
+
+def test_tip_finishing_zigzags_across_the_cap_with_the_span_axis():
+    V, F, lab = cylinder()
+    lab = lab.copy()
+    lab[V[:, 2] > 19.99] = Region.TIP
+    path = tip_finishing(
+        V,
+        F,
+        lab,
+        default_tool(),
+        span_axis=(0, 0, 1),
+        chord_axis=(1, 0, 0),
+        scallop_mm=0.01,
+        settle_balls=False,
+    )
+    g = evaluate(path, V, F)
+    np.testing.assert_allclose(g.contact[:, 2], 20.0, atol=1e-9)
+    np.testing.assert_allclose(g.axis, np.tile([0, 0, 1.0], (len(g), 1)), atol=1e-12)
+    x = pass_levels(path, g, axis=0)
+    s = stepover_for_scallop(3.0, 0.01)
+    # Sections normal to the chord, at most one stepover apart (closer where the rim's
+    # blended normals tilt), covering the cap.
+    assert np.all(np.diff(x) <= s + 1e-9) and np.median(np.diff(x)) > 0.95 * s
+    assert x[0] < -10 + s and x[-1] > 10 - s
+    dirs = [
+        np.sign(g.contact[path.pass_id == k, 1][-1] - g.contact[path.pass_id == k, 1][0])
+        for k in range(path.n_passes)
+    ]
+    assert np.all(np.array(dirs[1:]) == -np.array(dirs[:-1]))  # alternate
+    prog = clip_to_region(g, path, np.ones(len(V), bool), V, F, default_tool())
+    assert int(np.sum(prog.motion == Motion.RAPID)) == 3  # zig-zag linked by feed moves
+
+
+def test_roughing_layers_stack_offsets_outside_in():
+    V, F, lab = cylinder()
+    path = roughing_layers(
+        V,
+        F,
+        lab,
+        default_tool(),
+        depth_of_cut_mm=0.4,
+        allowance_mm=0.1,
+        stock_mm=1.0,
+        span_axis=(0, 0, 1),
+        span_range=(0.4, 0.6),
+    )
+    offsets = np.unique(path.offset_mm)
+    np.testing.assert_allclose(offsets, [0.1, 0.5, 0.9, 1.3])
+    assert path.offset_mm[0] == pytest.approx(1.3) and path.offset_mm[-1] == pytest.approx(0.1)
+    g = evaluate(path, V, F)
+    rad = np.hypot(g.contact[:, 0], g.contact[:, 1])
+    for o in offsets:
+        sel = path.offset_mm == o
+        assert np.all(np.abs(rad[sel] - (10.0 + o)) < 0.01)
+    assert path.n_passes == len(np.unique(path.pass_id))
+    with pytest.raises(BladeCamInputError, match="stock_mm: expected more than allowance_mm"):
+        roughing_layers(
+            V, F, lab, default_tool(), allowance_mm=1.0, stock_mm=0.5, span_axis=(0, 0, 1)
+        )
+    with pytest.raises(BladeCamInputError, match="depth_of_cut_mm"):
+        roughing_layers(V, F, lab, default_tool(), depth_of_cut_mm=0.0, span_axis=(0, 0, 1))
+
+
+def test_strategies_reject_bad_input():
+    V, F, lab = cylinder()
+    tool = default_tool()
+    kw = {"span_axis": (0, 0, 1)}
+    with pytest.raises(BladeCamInputError, match=r"labels: expected \(5250,\)"):
+        isoparametric_finishing(V, F, lab[:-1], tool, **kw)
+    with pytest.raises(BladeCamInputError, match="span_range: expected 0 <= lo < hi <= 1"):
+        isoparametric_finishing(V, F, lab, tool, span_range=(0.5, 0.2), **kw)
+    with pytest.raises(BladeCamInputError, match="span_units"):
+        isoparametric_finishing(V, F, lab, tool, span_units="inch", **kw)
+    with pytest.raises(BladeCamInputError, match="span_range: expected 0 <= lo < hi <= 40"):
+        isoparametric_finishing(V, F, lab, tool, span_range=(1, 90), span_units="mm", **kw)
+    with pytest.raises(BladeCamInputError, match="scallop_mm: expected a height"):
+        isoparametric_finishing(V, F, lab, tool, scallop_mm=0.0, **kw)
+    with pytest.raises(BladeCamInputError, match="tilt_deg"):
+        isoparametric_finishing(V, F, lab, tool, tilt_deg=80.0, **kw)
+    with pytest.raises(BladeCamInputError, match="direction"):
+        isoparametric_finishing(V, F, lab, tool, direction="up", **kw)
+    with pytest.raises(BladeCamInputError, match="more than 3 passes needed"):
+        isoparametric_finishing(V, F, lab, tool, max_passes=3, **kw)
+    with pytest.raises(BladeCamInputError, match="span_axis: expected a non-zero"):
+        isoparametric_finishing(V, F, lab, tool, span_axis=(0, 0, 0))
+    with pytest.raises(BladeCamInputError, match="labels: no vertex carries"):
+        isoparametric_finishing(V, F, np.zeros(len(V), np.int8), tool, **kw)
+    with pytest.raises(BladeCamInputError, match="no triangle touches a TIP vertex"):
+        tip_finishing(V, F, np.ones(len(V), np.int8), tool, **kw)
+    with pytest.raises(BladeCamInputError, match="tool: expected a BallEndMill"):
+        isoparametric_finishing(V, F, lab, "tool", **kw)
+
+
+@pytest.fixture(scope="module")
+def tiny_case():
+    from blade_cam.synth.case import make_case
+
+    return make_case(preset="clean", size="tiny")
+
+
+def test_blade_loops_are_gouge_free_and_follow_the_deformed_blade(tiny_case):
+    c = tiny_case
+    V, F, lab = c.nominal_vertices, c.nominal_faces, c.labels
+    tool = default_tool()
+    path = isoparametric_finishing(V, F, lab, tool, span_range=(0.40, 0.43))
+    assert path.n_passes >= 3
+    g = evaluate(path, V, F)
+    assert BoundedDistance(V, F).nearest(g.contact, 0.1).distance.max() < 1e-9
+    prog = clip_to_region(g, path, np.ones(len(V), bool), V, F, tool)
+    rep = check_gouge(prog, V, F)
+    assert rep.max_penetration_mm < 0.005
+    # On the deformed blade (scan frame) the contacts stay on its surface.
+    gd = transfer(path, c.reference_vertices, F)
+    assert BoundedDistance(c.reference_vertices, F).nearest(gd.contact, 0.1).distance.max() < 1e-9
+    tip = tip_finishing(V, F, lab, tool)
+    gt = evaluate(tip, V, F)
+    frame_span = np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(gt.axis @ frame_span, 1.0, atol=1e-9)
+    assert gt.contact[:, 2].min() > V[:, 2].max() - 1.0

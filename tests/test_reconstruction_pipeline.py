@@ -1,0 +1,138 @@
+"""End-to-end reconstruction on a tiny synthetic case, and the pipeline's input checks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blade_cam.errors import BladeCamInputError, RegistrationError
+from blade_cam.geometry.rigid import apply_transform
+from blade_cam.inspection.deviation import deviation_report
+from blade_cam.reconstruction import (
+    Reconstruction,
+    ReconstructionConfig,
+    ReconstructionLabel,
+    reconstruct,
+)
+from blade_cam.synth.case import make_case
+
+
+@pytest.fixture(scope="module")
+def case():
+    return make_case("paper", seed=0, size="tiny")
+
+
+@pytest.fixture(scope="module")
+def result(case):
+    steps = []
+    rec = reconstruct(
+        (case.nominal_vertices, case.nominal_faces),
+        case.scan_points,
+        progress=lambda name, fraction: steps.append((name, fraction)),
+    )
+    return rec, steps
+
+
+@pytest.mark.slow
+def test_refined_reconstruction_is_accurate(case, result):
+    rec, steps = result
+    assert isinstance(rec, Reconstruction)
+    np.testing.assert_array_equal(rec.faces, case.nominal_faces)  # topology unchanged
+    assert rec.vertices.shape == case.nominal_vertices.shape
+    rep = deviation_report(
+        rec.vertices, case.reference_vertices, case.nominal_faces, labels=case.labels,
+        damaged=case.damaged,
+    ).to_dict()
+    base = deviation_report(
+        apply_transform(np.linalg.inv(case.scan_to_blade), case.nominal_vertices),
+        case.reference_vertices, case.nominal_faces,
+    ).to_dict()
+    sd, ve = rep["surface_deviation"], rep["vertex_error"]
+    # The best-fit nominal is about 0.12 mm mean / 0.55 mm max off; measured on this case:
+    # 0.009 / 0.12 mm surface, 0.033 / 0.15 mm vertex error.
+    assert base["surface_deviation"]["all"]["max_mm"] > 0.3
+    assert sd["all"]["mean_mm"] <= 0.02
+    assert sd["all"]["max_mm"] <= 0.2
+    assert ve["all"]["mean_mm"] <= 0.05
+    assert ve["all"]["max_mm"] <= 0.25
+    # Scanner offset (paper noise mean 0.02 mm) recovered, not taken for thickness.
+    assert abs(rec.report["refinement"]["scanner_offset_mm"] - 0.02) < 0.006
+    # Labels, confidence, report, progress.
+    assert rec.labels.dtype == np.int8
+    assert set(np.unique(rec.labels)) <= {int(x) for x in ReconstructionLabel}
+    assert np.all(rec.labels[case.labels == 0] == int(ReconstructionLabel.PLATFORM))
+    rebuilt = rec.labels == int(ReconstructionLabel.REBUILT)
+    assert rebuilt[case.damaged].mean() > 0.9
+    assert np.all((rec.confidence >= 0) & (rec.confidence <= 1))
+    assert rec.confidence[rebuilt].mean() < rec.confidence[~rebuilt].mean()
+    for step in ("rigid_alignment", "matching", "separation", "stitching", "refinement"):
+        assert rec.report[step]["seconds"] >= 0
+    assert [s for s, _ in steps][-1] == "done"
+    assert all(0.0 <= f <= 1.0 for _, f in steps)
+    assert rec.nominal_to_scan.shape == (4, 4)
+
+
+@pytest.mark.slow
+def test_paper_mode_runs_and_pins_undamaged_vertices(case):
+    rec = reconstruct(
+        (case.nominal_vertices, case.nominal_faces),
+        case.scan_points,
+        ReconstructionConfig(method="paper"),
+    )
+    assert "refinement" not in rec.report
+    und = rec.labels == int(ReconstructionLabel.UNDAMAGED)
+    assert und.sum() == rec.report["separation"]["undamaged_vertices"]
+    rep = deviation_report(rec.vertices, case.reference_vertices, case.nominal_faces).to_dict()
+    # Measured: 0.025 mm mean surface deviation (the noise level, as in the paper).
+    assert rep["surface_deviation"]["all"]["mean_mm"] <= 0.04
+
+
+def _nominal(case):
+    return case.nominal_vertices, case.nominal_faces
+
+
+def test_scan_in_inches_is_rejected(case):
+    with pytest.raises(RegistrationError, match="inches"):
+        reconstruct(_nominal(case), case.scan_points / 25.4)
+
+
+def test_scan_of_something_else_is_rejected(case):
+    rng = np.random.default_rng(0)
+    P = rng.normal(size=(5000, 3))
+    P = 30.0 * P / np.linalg.norm(P, axis=1, keepdims=True)  # a sphere of the blade's size
+    with pytest.raises(RegistrationError, match="overlap|fit|candidate|scale"):
+        reconstruct(_nominal(case), P)
+
+
+def test_bad_scans_are_rejected(case):
+    with pytest.raises(BladeCamInputError, match="at least 200"):
+        reconstruct(_nominal(case), case.scan_points[:50])
+    line = np.outer(np.linspace(0, 50, 1000), [1.0, 2.0, 3.0])
+    with pytest.raises(BladeCamInputError, match="line"):
+        reconstruct(_nominal(case), line)
+    P = case.scan_points.copy()
+    P[7, 1] = np.nan
+    with pytest.raises(BladeCamInputError, match="NaN"):
+        reconstruct(_nominal(case), P)
+    with pytest.raises(BladeCamInputError, match=r"\(n, 3\)"):
+        reconstruct(_nominal(case), case.scan_points[:, :2])
+
+
+def test_bad_nominals_are_rejected(case):
+    V = case.nominal_vertices
+    with pytest.raises(BladeCamInputError, match="no faces"):
+        reconstruct((V, np.zeros((0, 3), dtype=np.int64)), case.scan_points)
+    flat = np.zeros_like(V)
+    with pytest.raises(BladeCamInputError, match="degenerate"):
+        reconstruct((flat, case.nominal_faces), case.scan_points)
+    with pytest.raises(BladeCamInputError, match="vertices, faces"):
+        reconstruct(V, case.scan_points)
+
+
+def test_bad_config_is_rejected(case):
+    with pytest.raises(BladeCamInputError, match="config.method"):
+        reconstruct(_nominal(case), case.scan_points, ReconstructionConfig(method="magic"))
+    with pytest.raises(BladeCamInputError, match="config.span_axis"):
+        reconstruct(_nominal(case), case.scan_points, ReconstructionConfig(span_axis="w"))
+    with pytest.raises(BladeCamInputError, match="ReconstructionConfig"):
+        reconstruct(_nominal(case), case.scan_points, config={"method": "paper"})
