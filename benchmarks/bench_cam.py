@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     from blade_cam.cam.program import ClProgram
     from blade_cam.cam.repair import deposit_excess, join_paths, nominal_toolpaths
     from blade_cam.cam.simulation import simulate
-    from blade_cam.cam.toolpath import PathGeometry, evaluate
+    from blade_cam.cam.toolpath import BoundToolpath, PathGeometry, evaluate
     from blade_cam.cam.tools import default_tool
     from blade_cam.cam.transfer import transfer
     from blade_cam.errors import BladeCamError
@@ -92,6 +92,20 @@ def main(argv=None) -> int:
     )
     reps = int(np.ceil(args.points / len(base)))
     path = join_paths([base] * reps) if reps > 1 else base
+    if len(path) > args.points:
+        n = args.points
+        path = BoundToolpath(
+            face=path.face[:n],
+            barycentric=path.barycentric[:n],
+            axis_local=path.axis_local[:n],
+            motion=path.motion[:n],
+            feed_mm_per_min=path.feed_mm_per_min[:n],
+            pass_id=path.pass_id[:n],
+            tool=path.tool,
+            name=path.name,
+            offset_mm=path.offset_mm[:n],
+            topology=path.topology,
+        )
     res["nominal_points_programmed"] = len(base)
     res["points"] = len(path)
 
@@ -105,14 +119,14 @@ def main(argv=None) -> int:
     )
     machine = get_machine("generic-5axis-ac-trt")
     setup = default_setup(machine, V, F)
-    posted = _timed("post_clipped_s", post_gcode_detailed, program, machine, setup=setup)
+    _timed("post_clipped_s", post_gcode_detailed, program, machine, setup=setup)
     full = ClProgram(geo.tip, geo.axis, path.motion, path.feed_mm_per_min, tool)
     try:
         posted_full = _timed("post_full_s", post_gcode_detailed, full, machine, setup=setup)
         res["full_program_gcode_lines"] = posted_full.text.count("\n")
     except BladeCamError as exc:
         res["post_full_error"] = str(exc)
-    _ = _timed("cldata_full_s", write_cldata, full)
+    _timed("cldata_full_s", write_cldata, full)
     post_key = "post_full_s" if "post_full_s" in TIMES else "post_clipped_s"
     chain = ("transfer_s", "deposit_mask_s", "clip_s", post_key)
     res["transfer_clip_post"] = {

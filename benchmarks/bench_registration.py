@@ -56,7 +56,8 @@ def main() -> None:
     D = coarse.transform @ np.linalg.inv(T)
     print(
         f"coarse: {_angle_deg(D[:3, :3]):.3f} deg, {np.linalg.norm(D[:3, 3]):.3f} mm, "
-        f"score {coarse.score_mm:.4f} mm, {coarse.candidates_tried} starts"
+        f"score {coarse.score_mm:.4f} mm (runner-up pose {coarse.runner_up_mm:.4f} mm), "
+        f"{coarse.candidates_tried} starts"
     )
 
     t = time.perf_counter()

@@ -203,15 +203,11 @@ REGISTRATION = RegistrationTolerances()
 class ReconstructionTolerances:
     """Default thresholds of the deformed-blade reconstruction (Su et al. Sec. 3.4)."""
 
-    #: Fewest scan points a reconstruction accepts.
-    min_scan_points: int = 200
     #: Largest distance between a nominal vertex and the triangulated matched scan, measured
     #: along the nominal normal, for the vertex to count as undamaged (mm).
     separation_distance_mm: float = 0.1
     #: Triangles of the matched scan longer than this many median point spacings are holes.
     triangle_edge_factor: float = 4.0
-    #: Scan 25.4x smaller than the nominal within this relative band is "in inches".
-    inch_scale_band: float = 0.25
     #: Fewest fraction of scan points within ``overlap_distance_mm`` of the aligned nominal.
     min_overlap_fraction: float = 0.5
     #: Distance within which a scan point counts as overlapping the aligned nominal (mm).
@@ -259,6 +255,8 @@ class ToolpathTolerances:
     finishing_scallop_mm: float = 0.01
     #: Points per mm along a finishing pass (chordal step 1 / this).
     points_per_mm: float = 4.0
+    #: Points per mm along a tip pass (short passes over the cap rim need denser points).
+    tip_points_per_mm: float = 8.0
     #: Tilt of the tool axis from the surface normal towards the blade tip (degrees).
     tilt_deg: float = 10.0
     #: Roughing: radial depth between offset layers (mm).

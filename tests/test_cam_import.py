@@ -136,6 +136,8 @@ def test_read_cldata_inches(tmp_path):
         ("CUTTER/6,1", r"p.cl:3: CUTTER: corner radius 1 .*ball-end"),
         ("12 GOTO 4", r"p.cl:3: not a CLDATA statement"),
         ("UNITS/FEET", r"p.cl:3: UNITS"),
+        ("CIRCLE/0,0,0,0,0,1,5", r"p.cl:3: CIRCLE: only GOTO"),
+        ("GODLTA/0,0,1", r"p.cl:3: GODLTA: only GOTO"),
     ],
 )
 def test_malformed_cldata_names_file_and_line(tmp_path, line, match):
@@ -190,3 +192,25 @@ def test_bind_program_requires_feed_moves():
         bind_program_to_mesh(p, V, F, max_distance_mm=0.1)
     with pytest.raises(BladeCamInputError, match="max_distance_mm"):
         bind_program_to_mesh(p, V, F, max_distance_mm=-1)
+
+
+def test_bound_path_round_trips_through_cldata(tmp_path):
+    from blade_cam.cam.posts.cldata import write_cldata_file
+    from blade_cam.cam.toolpath import bind
+
+    V, F = plate(n=21)
+    x = np.linspace(-15, 15, 16)
+    pts = np.concatenate([np.column_stack([x, np.full(16, y), np.zeros(16)]) for y in (-5, 0, 5)])
+    pass_id = np.repeat(np.arange(3), 16)
+    motion = np.ones(48, np.int8)
+    motion[::16] = Motion.RAPID  # pass starts lie on the surface (BoundToolpath convention)
+    axes = np.tile([0.3, 0.0, 1.0], (48, 1))
+    tool = default_tool()
+    bound = bind(pts, axes, V, F, tool=tool, motion=motion, pass_id=pass_id)
+    geo = evaluate(bound, V, F)
+    program = ClProgram(geo.tip, geo.axis, bound.motion, bound.feed_mm_per_min, tool)
+    write_cldata_file(tmp_path / "b.cl", program)
+    back = import_toolpath(tmp_path / "b.cl", V, F, max_distance_mm=1e-4)
+    assert len(back) == 48 and back.n_passes == 3
+    np.testing.assert_array_equal(back.motion, bound.motion)
+    np.testing.assert_allclose(evaluate(back, V, F).tip, geo.tip, atol=1e-5)

@@ -173,6 +173,7 @@ def test_roughing_layers_stack_offsets_outside_in():
         stock_mm=1.0,
         span_axis=(0, 0, 1),
         span_range=(0.4, 0.6),
+        settle_balls=False,
     )
     offsets = np.unique(path.offset_mm)
     np.testing.assert_allclose(offsets, [0.1, 0.5, 0.9, 1.3])
@@ -235,13 +236,16 @@ def test_blade_loops_are_gouge_free_and_follow_the_deformed_blade(tiny_case):
     path = isoparametric_finishing(V, F, lab, tool, span_range=(0.40, 0.43))
     assert path.n_passes >= 3
     g = evaluate(path, V, F)
-    assert BoundedDistance(V, F).nearest(g.contact, 0.1).distance.max() < 1e-9
+    surface = g.contact - path.offset_mm[:, None] * g.normal  # the settle lift is small
+    assert BoundedDistance(V, F).nearest(surface, 0.1).distance.max() < 1e-9
+    assert 0 <= path.offset_mm.min() and path.offset_mm.max() < 0.1
     prog = clip_to_region(g, path, np.ones(len(V), bool), V, F, tool)
     rep = check_gouge(prog, V, F)
     assert rep.max_penetration_mm < 0.005
     # On the deformed blade (scan frame) the contacts stay on its surface.
     gd = transfer(path, c.reference_vertices, F)
-    assert BoundedDistance(c.reference_vertices, F).nearest(gd.contact, 0.1).distance.max() < 1e-9
+    surface = gd.contact - path.offset_mm[:, None] * gd.normal
+    assert BoundedDistance(c.reference_vertices, F).nearest(surface, 0.1).distance.max() < 1e-9
     tip = tip_finishing(V, F, lab, tool)
     gt = evaluate(tip, V, F)
     frame_span = np.array([0.0, 0.0, 1.0])

@@ -139,6 +139,13 @@ def test_document_saves_and_reopens_with_parameters(flow_run):
     assert "Invalid" not in recompute["state"]
 
 
+def test_engine_runs_once_per_step(flow_run):
+    # No hidden re-runs: one engine call per command, plus the explicit recompute.
+    results, _, _, _ = flow_run
+    runs = harness.value(results, "engine_runs")
+    assert runs == ["repair", "reconstruct", "toolpaths", "transfer", "compare", "transfer"]
+
+
 def test_bad_input_message_and_document_unchanged(flow_run):
     results, _, _, _ = flow_run
     bad = harness.value(results, "bad_input")

@@ -26,8 +26,17 @@ def test_reconstruct_writes_mesh_and_report(files, capsys):
     out = d / "out.obj"
     code = main(
         [
-            "reconstruct", str(d / "nominal.ply"), str(d / "scan.npy"), "-o", str(out),
-            "--report", str(d / "report.json"), "--method", "paper", "--span-axis", "z",
+            "reconstruct",
+            str(d / "nominal.ply"),
+            str(d / "scan.npy"),
+            "-o",
+            str(out),
+            "--report",
+            str(d / "report.json"),
+            "--method",
+            "paper",
+            "--span-axis",
+            "z",
         ]
     )
     assert code == 0
@@ -58,11 +67,27 @@ def test_reconstruct_cli_errors(files, capsys):
     assert code == 2
     assert "at least" in capsys.readouterr().err
     code = main(
-        ["reconstruct", str(d / "nominal.ply"), str(d / "scan.ply"), "-o", str(d / "o.ply"),
-         "--report", str(d / "r.txt")]
+        [
+            "reconstruct",
+            str(d / "nominal.ply"),
+            str(d / "scan.ply"),
+            "-o",
+            str(d / "o.ply"),
+            "--report",
+            str(d / "r.txt"),
+        ]
     )
     assert code == 2
     assert ".json" in capsys.readouterr().err
     with pytest.raises(SystemExit):
-        main(["reconstruct", str(d / "nominal.ply"), str(d / "scan.ply"), "-o", "o.ply",
-              "--method", "magic"])
+        main(
+            [
+                "reconstruct",
+                str(d / "nominal.ply"),
+                str(d / "scan.ply"),
+                "-o",
+                "o.ply",
+                "--method",
+                "magic",
+            ]
+        )

@@ -40,21 +40,26 @@ def test_refined_reconstruction_is_accurate(case, result):
     np.testing.assert_array_equal(rec.faces, case.nominal_faces)  # topology unchanged
     assert rec.vertices.shape == case.nominal_vertices.shape
     rep = deviation_report(
-        rec.vertices, case.reference_vertices, case.nominal_faces, labels=case.labels,
+        rec.vertices,
+        case.reference_vertices,
+        case.nominal_faces,
+        labels=case.labels,
         damaged=case.damaged,
     ).to_dict()
     base = deviation_report(
         apply_transform(np.linalg.inv(case.scan_to_blade), case.nominal_vertices),
-        case.reference_vertices, case.nominal_faces,
+        case.reference_vertices,
+        case.nominal_faces,
     ).to_dict()
     sd, ve = rep["surface_deviation"], rep["vertex_error"]
-    # The best-fit nominal is about 0.12 mm mean / 0.55 mm max off; measured on this case:
-    # 0.009 / 0.12 mm surface, 0.033 / 0.15 mm vertex error.
+    # The best-fit nominal is about 0.08 mm mean / 0.49 mm max off (surface); measured on
+    # this case: 0.004 / 0.05 mm surface deviation, 0.023 / 0.14 mm vertex error.
     assert base["surface_deviation"]["all"]["max_mm"] > 0.3
-    assert sd["all"]["mean_mm"] <= 0.02
-    assert sd["all"]["max_mm"] <= 0.2
-    assert ve["all"]["mean_mm"] <= 0.05
-    assert ve["all"]["max_mm"] <= 0.25
+    assert sd["all"]["mean_mm"] <= 0.01
+    assert sd["all"]["max_mm"] <= 0.1
+    assert sd["damaged"]["max_mm"] <= 0.1
+    assert ve["all"]["mean_mm"] <= 0.04
+    assert ve["all"]["max_mm"] <= 0.2
     # Scanner offset (paper noise mean 0.02 mm) recovered, not taken for thickness.
     assert abs(rec.report["refinement"]["scanner_offset_mm"] - 0.02) < 0.006
     # Labels, confidence, report, progress.
@@ -136,3 +141,25 @@ def test_bad_config_is_rejected(case):
         reconstruct(_nominal(case), case.scan_points, ReconstructionConfig(span_axis="w"))
     with pytest.raises(BladeCamInputError, match="ReconstructionConfig"):
         reconstruct(_nominal(case), case.scan_points, config={"method": "paper"})
+
+
+def test_residual_check_rejects_a_model_that_does_not_fit():
+    from blade_cam.reconstruction.pipeline import _residual_check, local_noise_mm
+
+    rng = np.random.default_rng(0)
+    x, y = np.meshgrid(np.linspace(0, 20, 60), np.linspace(0, 20, 60))
+    V = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    idx = np.arange(3600).reshape(60, 60)
+    F = np.concatenate(
+        [
+            np.stack([idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:]], -1).reshape(-1, 3),
+            np.stack([idx[:-1, :-1], idx[1:, 1:], idx[:-1, 1:]], -1).reshape(-1, 3),
+        ]
+    )
+    P = np.column_stack([rng.uniform(0, 20, (5000, 2)), rng.normal(0, 0.02, 5000)])
+    assert abs(local_noise_mm(P) - 0.02) < 0.005
+    cfg = ReconstructionConfig()
+    _, details = _residual_check(V, F, P, cfg)
+    assert details["median_distance_mm"] < 0.02
+    with pytest.raises(RegistrationError, match="does not fit the scan"):
+        _residual_check(V + [0.0, 0.0, 0.3], F, P, cfg)

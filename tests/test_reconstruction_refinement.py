@@ -78,9 +78,7 @@ def test_face_neighbourhoods_share_a_vertex():
     V, F = _body(1)
     nb = face_neighbourhoods(F, len(V))
     assert np.array_equal(nb[:, 0], np.arange(len(F)))
-    shares = np.array(
-        [np.isin(F[nb[f]], F[f]).any(axis=1).all() for f in range(len(F))]
-    )
+    shares = np.array([np.isin(F[nb[f]], F[f]).any(axis=1).all() for f in range(len(F))])
     assert shares.all()
 
 

@@ -68,8 +68,13 @@ def test_boundary_is_undamaged_next_to_the_rest():
     grid = sep.undamaged.reshape(11, 11)
     inner = np.zeros_like(grid)
     inner[1:-1, 1:-1] = (
-        grid[1:-1, 1:-1] & grid[:-2, 1:-1] & grid[2:, 1:-1] & grid[1:-1, :-2] & grid[1:-1, 2:]
-        & grid[:-2, :-2] & grid[2:, 2:]
+        grid[1:-1, 1:-1]
+        & grid[:-2, 1:-1]
+        & grid[2:, 1:-1]
+        & grid[1:-1, :-2]
+        & grid[1:-1, 2:]
+        & grid[:-2, :-2]
+        & grid[2:, 2:]
     )
     expected = grid & ~inner
     np.testing.assert_array_equal(sep.boundary.reshape(11, 11), expected)
@@ -154,6 +159,10 @@ def test_triangulate_flanks_keeps_points_and_opens_holes():
     assert e.max() < 3.0  # nothing bridges the 6 x 8 mm hole
     with pytest.raises(BladeCamInputError, match="flank"):
         triangulate_flanks(
-            P, flank[:-1], origin=np.zeros(3), span_axis=np.array([0.0, 0, 1]),
-            chord_axis=np.array([1.0, 0, 0]), thickness_axis=np.array([0.0, 1, 0]),
+            P,
+            flank[:-1],
+            origin=np.zeros(3),
+            span_axis=np.array([0.0, 0, 1]),
+            chord_axis=np.array([1.0, 0, 0]),
+            thickness_axis=np.array([0.0, 1, 0]),
         )

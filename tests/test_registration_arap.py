@@ -132,8 +132,24 @@ def test_laplacian_initial_guess(blade):
     shift = np.array([1.0, -2.0, 0.5])
     moved = laplacian_initial_guess(V, faces=F, fixed=fixed, fixed_positions=V[fixed] + shift)
     assert np.abs(moved - (V + shift)).max() < 1e-8
+    # Free rows only: exact Laplacian coordinates at every free vertex, same invariances.
+    fr = laplacian_initial_guess(
+        V, faces=F, fixed=fixed, fixed_positions=V[fixed] + shift, rows="free"
+    )
+    assert np.abs(fr - (V + shift)).max() < 1e-8
+    solver = ArapSolver(V, faces=F, fixed=fixed)
+    pulled = V[fixed] + np.array([0.0, 0.0, 1.0]) * (V[fixed, 0:1] - 20.0) / 10.0
+    fr = solver.initial_guess(pulled, rows="free")
+    free = np.setdiff1d(np.arange(len(V)), fixed)
+    assert np.abs((solver.laplacian @ fr)[free] - (solver.laplacian @ V)[free]).max() < 1e-9
+    # All rows: the least-squares optimum, so no worse than the free-rows answer.
+    al = solver.initial_guess(pulled)
+    lsq = lambda X: float(np.sum((solver.laplacian @ (X - V)) ** 2))  # noqa: E731
+    assert lsq(al) <= lsq(fr) + 1e-12
     with pytest.raises(BladeCamInputError, match="needs fixed vertices"):
         ArapSolver(V, faces=F).initial_guess(V[:0])
+    with pytest.raises(BladeCamInputError, match="rows: expected"):
+        solver.initial_guess(pulled, rows="some")
 
 
 def test_rigidity_keeping_undoes_shrinking():

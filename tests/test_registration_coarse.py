@@ -39,6 +39,7 @@ def test_finds_an_arbitrary_rotation(blade, seed):
     assert res.candidates_tried >= 24  # 24 orientations, then shifted starts
     assert res.inlier_fraction > 0.9
     assert 0.9 < res.scale_ratio < 1.1
+    assert res.runner_up_mm > 5 * res.score_mm  # an asymmetric part: no close second pose
     # The coarse result is inside the basin of the exact rigid ICP.
     fine = rigid_icp(scan, q, init=res.transform)
     assert np.abs(fine.transform - T).max() <= 1e-6
@@ -114,6 +115,8 @@ def test_synthetic_repair_case_coarse_then_rigid(preset, seed):
     T = case.scan_to_blade
     q = MeshQuery(V, F)
     coarse = coarse_align(P, V, F, query=q)
+    # The pose slid by the platform thickness along the span is a clear second.
+    assert coarse.runner_up_mm > 2 * coarse.score_mm
     span = V[:, 2]
     root_limit = span.min() + 0.25 * np.ptp(span)  # platform and blade root: least deformed
     fine = rigid_icp(P, q, init=coarse.transform, root_mask=lambda X: X[:, 2] < root_limit)

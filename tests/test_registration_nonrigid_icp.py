@@ -144,6 +144,12 @@ def test_factor_spd(backend):
         factor_spd(A, backend="mkl")
 
 
+def test_factor_spd_rejects_an_indefinite_matrix():
+    A = sp.csr_matrix(np.diag([1.0, -1.0, 2.0]))
+    with pytest.raises(RegistrationError, match="not positive definite"):
+        factor_spd(A, backend="cholespy")
+
+
 def test_bad_inputs(bent_plate):
     _, _, q = bent_plate
     P = _flat_points(50, 5)

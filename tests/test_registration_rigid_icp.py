@@ -124,3 +124,18 @@ def test_sampled_surface_query_matches_the_exact_query_near_the_surface(blade):
     # Built once per query object.
     assert sampled_query(q) is sampled_query(q)
     assert sampled_query(fast) is fast
+
+
+def test_noise_and_outliers_are_rejected(blade):
+    V, F, q = blade
+    rng = np.random.default_rng(21)
+    P = sample_surface(V, F, 5000, rng) + rng.normal(scale=0.02, size=(5000, 3))
+    outliers = rng.uniform(-40, 40, size=(250, 3))  # 5 % stray points around the part
+    T = rigid(random_rotation(rng), [4.0, 9.0, -2.0])
+    scan = apply_transform(np.linalg.inv(T), np.vstack([P, outliers]))
+    init = rigid(rotation_about_axis(np.array([0.0, 1.0, 0.0]), np.radians(2.0)), [0.5, 0, 0]) @ T
+    res = rigid_icp(scan, q, init=init)
+    D = res.transform @ np.linalg.inv(T)
+    angle = np.degrees(np.arccos(np.clip((np.trace(D[:3, :3]) - 1) / 2, -1, 1)))
+    assert angle < 0.02 and np.linalg.norm(D[:3, 3]) < 0.01
+    assert res.converged and 0.015 < res.rmse_mm < 0.03

@@ -22,7 +22,8 @@ from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import BoundToolpath, evaluate, face_frames
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError, ToolpathGougeError
-from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles, interpolate
+from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles
+from blade_cam.geometry.mesh_ops import edges
 from blade_cam.io.validation import as_mesh
 from blade_cam.tolerances import TOOLPATH
 
@@ -169,6 +170,8 @@ class BoundedDistance:
         self._m = len(F)
         centroid = tri.mean(axis=1)
         radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
+        self._centroid = centroid
+        self._radius = radius
         base = max(float(np.median(radius)), 1e-9)
         cls = np.maximum(0, np.ceil(np.log2(np.maximum(radius, 1e-300) / base))).astype(int)
         self._classes = []
@@ -190,7 +193,11 @@ class BoundedDistance:
             fis.append(idx[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=total)])
         if not pis:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        return np.concatenate(pis), np.concatenate(fis)
+        pi, fi = np.concatenate(pis), np.concatenate(fis)
+        # Keep the faces whose own bounding sphere reaches within the bound.
+        d2 = np.sum((P[pi] - self._centroid[fi]) ** 2, axis=1)
+        keep = d2 <= (bound[pi] + self._radius[fi]) ** 2
+        return pi[keep], fi[keep]
 
     def nearest(self, points: np.ndarray, bound: np.ndarray | float) -> NearestOnMesh:
         """Signed nearest point for every point within ``bound`` of the mesh.
@@ -281,6 +288,26 @@ class SurfaceClearance:
         return np.minimum(d - need, self.exact_within_mm)
 
 
+def _body_poses(tip, axis, motion, *, spacing_mm: float, max_turn_deg: float = 2.0) -> np.ndarray:
+    """Indices of the poses whose tool body is checked.
+
+    The body (flutes, shank) is long and moves slowly compared with the ball, so a pose is
+    checked when the tip has travelled ``spacing_mm`` or the axis has turned
+    ``max_turn_deg`` since the last checked pose, at every rapid end and at the last pose.
+    """
+    k = len(tip)
+    step = np.r_[0.0, np.linalg.norm(np.diff(tip, axis=0), axis=1)]
+    turn = np.r_[
+        0.0, np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", axis[1:], axis[:-1]), -1, 1)))
+    ]
+    travel = np.cumsum(step + spacing_mm / max_turn_deg * turn)
+    bucket = np.floor(travel / spacing_mm).astype(np.int64)
+    pick = np.r_[True, bucket[1:] != bucket[:-1]]
+    pick |= motion == Motion.RAPID
+    pick[-1] = True
+    return np.flatnonzero(pick[:k])
+
+
 def _body_clearance(
     tips: np.ndarray, axes: np.ndarray, tool: BallEndMill, sc: SurfaceClearance
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -329,11 +356,12 @@ def settle(
     closer than ``r + offset`` to the faces around its contact (those sharing a vertex with
     the contact face) is pushed out from its nearest point there to that distance, a few
     times over (concave corners). The search is local, so use :func:`check_gouge` to
-    verify a whole program. The result is re-bound: contact = the
-    nearest mesh point, ``centre_local`` = the unit direction to the centre in that face's
-    frame (the face normal on a face interior), the tool axis re-expressed in that frame.
+    verify a whole program. The contacts (face, barycentric) and axes stay; the corrected
+    centre is stored as ``centre_local`` (unit direction from the surface point to the
+    centre, in the face frame) and ``offset_mm`` (the extra lift, ``|centre − point| − r``).
     Evaluated on a deformed mesh of the same topology the ball then sits on the deformed
-    facets the same way.
+    facets the same way; a path that drops ``centre_local`` (and keeps ``offset_mm``) falls
+    back to the interpolated normals, lifted by the small correction.
 
     Parameters
     ----------
@@ -376,31 +404,31 @@ def settle(
             (lv > 1e-9)[:, None], v / np.maximum(lv, 1e-300)[:, None], g.normal[bad]
         )
         c[bad] = q_pt[bad] + need[bad][:, None] * direction
-    d, q_pt, q_face, q_bary = _nearest_in_ring(c, cur_face, ring, tri)
     moved = np.linalg.norm(c - g.centre, axis=1) > 0
-    face = path.face.copy()
-    bary = path.barycentric.copy()
+    # Keep the contacts where they are (smooth on the surface, and a path that loses its
+    # centre_local falls back to the interpolated normals without jumps): the corrected
+    # centre is encoded as a direction and a small extra lift from the contact.
+    surface = g.contact - path.offset_mm[:, None] * g.normal
     u = g.normal.copy()
+    offset = path.offset_mm.copy()
     if np.any(moved):
-        face[moved] = q_face[moved]
-        bary[moved] = q_bary[moved]
-        v = c[moved] - q_pt[moved]
-        u[moved] = v / np.linalg.norm(v, axis=1)[:, None]
-    frames = face_frames(V, F, face)
+        v = c[moved] - surface[moved]
+        length = np.linalg.norm(v, axis=1)
+        u[moved] = v / length[:, None]
+        offset[moved] = length - r
+    frames = face_frames(V, F, path.face)
     centre_local = np.einsum("kjd,kd->kj", frames, u)
     centre_local /= np.linalg.norm(centre_local, axis=1)[:, None]
-    axis_local = np.einsum("kjd,kd->kj", frames, g.axis)
-    axis_local /= np.linalg.norm(axis_local, axis=1)[:, None]
     return BoundToolpath(
-        face=face,
-        barycentric=bary,
-        axis_local=axis_local,
+        face=path.face,
+        barycentric=path.barycentric,
+        axis_local=path.axis_local,
         motion=path.motion,
         feed_mm_per_min=path.feed_mm_per_min,
         pass_id=path.pass_id,
         tool=path.tool,
         name=path.name,
-        offset_mm=path.offset_mm,
+        offset_mm=offset,
         topology=path.topology,
         centre_local=centre_local,
     )
@@ -434,12 +462,14 @@ def check_gouge(
         Allowed penetration of a cutting ball.
     protected_mask : (n,) bool, optional
         Vertices that must not be cut (the undamaged surface outside the machining region):
-        a cutting sample touching the target (within ``tolerance_mm``) where the
-        interpolated mask exceeds 0.5 is refused.
+        a cutting sample touching the target (within ``tolerance_mm``) on a face whose three
+        vertices are protected one edge deep is refused (the ball may touch the neighbours
+        of its contact face at the region boundary).
     sample_fraction : float
         Sample spacing along the moves as a fraction of the tool radius.
     check_body : bool
-        Also check the flutes and shank at every move end.
+        Also check the flutes and shank: at every rapid end and wherever the tip has moved
+        half a shank radius (or the axis 2°) since the last checked pose.
     query : MeshQuery, optional
         Accepted for symmetry with the other cam functions; the check builds its own
         bounded-distance search (:class:`BoundedDistance`), much faster for balls.
@@ -511,8 +541,15 @@ def check_gouge(
         touching = feed & (clearance <= tolerance_mm)
         if np.any(touching):
             cp = sc.distance.nearest(centre[touching], r + 2 * tolerance_mm + 1e-9)
-            val = interpolate(prot, F, cp.face, cp.barycentric)
-            bad_t = val > 0.5 + 1e-9
+            # A touch counts on faces whose vertices are protected one edge deep: the ball
+            # may touch a neighbour of its contact face at the region boundary.
+            deep = prot > 0.5
+            E = edges(F)
+            open_v = np.zeros(len(V), dtype=bool)
+            open_v[E[~deep[E[:, 0]], 1]] = True
+            open_v[E[~deep[E[:, 1]], 0]] = True
+            deep &= ~open_v
+            bad_t = np.all(deep[F[cp.face]], axis=1)
             if np.any(bad_t):
                 j = int(np.flatnonzero(bad_t)[0])
                 s = int(np.flatnonzero(touching)[j])
@@ -525,11 +562,13 @@ def check_gouge(
                 )
     min_body = inf
     if check_body:
-        body, height = _body_clearance(tip, axis, tool, sc)
+        poses = _body_poses(tip, axis, motion, spacing_mm=0.5 * tool.shank_radius_mm)
+        body, height = _body_clearance(tip[poses], axis[poses], tool, sc)
         bad = body < -tolerance_mm
         if np.any(bad):
-            i = int(np.flatnonzero(bad)[0])
-            fail(i, f"the tool body {height[i]:.2f} mm above the tip touches the part", -body[i])
+            j = int(np.flatnonzero(bad)[0])
+            i = int(poses[j])
+            fail(i, f"the tool body {height[j]:.2f} mm above the tip touches the part", -body[j])
         min_body = float(body.min())
     min_clear = float(clearance[feed].min()) if np.any(feed) else inf
     min_rapid = float(clearance[~feed].min()) if np.any(~feed) else inf

@@ -41,6 +41,23 @@ __all__ = [
 _INCH = 25.4
 _NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
 _NUMBER_RE = re.compile(rf"^{_NUMBER}$")
+#: Motion statements that are not plain GOTO points.
+_REFUSED_CLDATA = frozenset(
+    {
+        "MOVARC",
+        "CIRCLE",
+        "GODLTA",
+        "GOFWD",
+        "GOLFT",
+        "GORGT",
+        "GOBACK",
+        "GOUP",
+        "GODOWN",
+        "CYCLE",
+        "INDIRV",
+        "INDIRP",
+    }
+)
 _FEED_UNITS = ("MMPM", "IPM", "PERMIN", "MMPR", "IPR")
 _STATEMENT = re.compile(r"^([A-Z][A-Z0-9_]*)\s*(?:/(.*))?$")
 
@@ -170,6 +187,11 @@ def _read_cldata(path, tool):
         elif word == "LOADTL":
             if fields:
                 tool_number = int(_float(fields[0], path=path, line=number, what="LOADTL"))
+        elif word in _REFUSED_CLDATA:
+            raise ToolpathFormatError(
+                f"{path}:{number}: {word}: only GOTO point-to-point motion is supported "
+                "(arcs, incremental and drive-surface moves must be expanded to GOTO points)"
+            )
         elif word in ("FINI", "END"):
             break
         # other statements (PARTNO, SPINDL, COOLNT, MULTAX, PPRINT, ...) carry no geometry
@@ -408,7 +430,8 @@ def bind_program_to_mesh(
 ) -> BoundToolpath:
     """Bind an imported program to the nominal mesh as a :class:`BoundToolpath`.
 
-    Rapid moves are air moves and are not bound: each run of feed moves becomes a pass
+    Rapids in the air are dropped; a rapid that ends on the surface starts a pass (the
+    convention of :class:`BoundToolpath`). Each run of moves after a rapid becomes a pass
     whose first point is marked RAPID ("approach here"), the links being rebuilt later by
     :func:`blade_cam.cam.clipping.clip_to_region`. Every feed move's ball centre
     (``tip + r · axis``) must lie within ``r ± max_distance_mm`` of the surface.
@@ -443,9 +466,8 @@ def bind_program_to_mesh(
     if not (np.isfinite(max_distance_mm) and max_distance_mm > 0):
         raise BladeCamInputError(f"max_distance_mm: expected > 0, got {max_distance_mm}")
     V, F = as_mesh(V, F, name="mesh")
-    feed_idx = np.flatnonzero(program.motion == Motion.FEED)
     where = source or program.name or "program"
-    if feed_idx.size == 0:
+    if not np.any(program.motion == Motion.FEED):
         raise ToolpathFormatError(f"{where}: no feed move to bind to the mesh")
     lines = None if line_numbers is None else np.asarray(line_numbers, dtype=np.int64)
     if lines is not None and lines.shape != (len(program),):
@@ -454,30 +476,33 @@ def bind_program_to_mesh(
         )
     tool = program.tool
     r = tool.radius_mm
-    tips = program.tip[feed_idx]
-    axes = program.axis[feed_idx]
     query = MeshQuery(V, F)
-    cp = query.closest(tips + r * axes, signed=True)
+    cp = query.closest(program.tip + r * program.axis, signed=True)
     gap = np.asarray(cp.distance) - r
-    bad = np.abs(gap) > max_distance_mm
+    near = np.abs(gap) <= max_distance_mm
+    is_feed = program.motion == Motion.FEED
+    bad = is_feed & ~near
     if np.any(bad):
-        j = int(np.flatnonzero(bad)[0])
-        i = int(feed_idx[j])
+        i = int(np.flatnonzero(bad)[0])
         at = f"line {int(lines[i])}" if lines is not None else f"move {i}"
         raise ToolpathFormatError(
             f"{where}: {at}: the cutter location {np.round(program.tip[i], 4).tolist()} is "
-            f"{gap[j]:+.4f} mm from the surface of the mesh (ball gap), more than "
+            f"{gap[i]:+.4f} mm from the surface of the mesh (ball gap), more than "
             f"max_distance_mm={max_distance_mm}"
         )
-    # A new pass starts at the first move and after every rapid.
-    is_rapid = (program.motion == Motion.RAPID).astype(np.int64)
-    pass_all = np.cumsum(is_rapid)
-    pass_id = pass_all[feed_idx]
-    _, pass_id = np.unique(pass_id, return_inverse=True)
-    motion = np.full(feed_idx.size, int(Motion.FEED), np.int8)
-    first = np.ones(feed_idx.size, bool)
+    # Keep the feed moves and the rapids that end on the surface (a pass start); a new pass
+    # starts at the first move and at every rapid.
+    keep = np.flatnonzero(is_feed | near)
+    pass_all = np.cumsum(program.motion == Motion.RAPID)
+    _, pass_id = np.unique(pass_all[keep], return_inverse=True)
+    motion = np.full(keep.size, int(Motion.FEED), np.int8)
+    first = np.ones(keep.size, bool)
     first[1:] = pass_id[1:] != pass_id[:-1]
     motion[first] = Motion.RAPID
+    tips = program.tip[keep]
+    axes = program.axis[keep]
+    feed = program.feed_mm_per_min[keep]
+    feed = np.where(feed > 0, feed, float(tool.feed_mm_per_min))
     return bind_tips(
         tips,
         axes,
@@ -485,7 +510,7 @@ def bind_program_to_mesh(
         F,
         tool=tool,
         motion=motion,
-        feed_mm_per_min=program.feed_mm_per_min[feed_idx],
+        feed_mm_per_min=feed,
         pass_id=pass_id.astype(np.int64),
         name=program.name if name is None else name,
         query=query,

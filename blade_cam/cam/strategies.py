@@ -628,7 +628,7 @@ def tip_finishing(
     frame=None,
     span_axis: np.ndarray | None = None,
     chord_axis: np.ndarray | None = None,
-    points_per_mm: float = TOOLPATH.points_per_mm,
+    points_per_mm: float = TOOLPATH.tip_points_per_mm,
     max_passes: int = 5000,
     settle_balls: bool = True,
     name: str = "tip_finishing",
@@ -745,7 +745,8 @@ def roughing_layers(
     Returns
     -------
     BoundToolpath
-        ``pass_id`` = layer · n_loops + loop; ``offset_mm`` the layer offset.
+        ``pass_id`` = layer · n_loops + loop; ``offset_mm`` the layer offset (plus the
+        finishing loops' small settle lift).
     """
     doc = _positive("depth_of_cut_mm", depth_of_cut_mm)
     if not (np.isfinite(allowance_mm) and allowance_mm >= 0):
@@ -770,7 +771,7 @@ def roughing_layers(
         pass_id=np.concatenate([layer * n_loops + base.pass_id for layer in range(n_layers)]),
         tool=tool,
         name=name,
-        offset_mm=np.repeat(offsets, k),
+        offset_mm=np.tile(base.offset_mm, n_layers) + np.repeat(offsets, k),
         topology=base.topology,
         centre_local=None
         if base.centre_local is None

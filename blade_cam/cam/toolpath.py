@@ -79,7 +79,9 @@ class PathGeometry:
     contact : (k, 3) float
         Cutter-contact points (lifted by the path's ``offset_mm`` along the normal).
     normal : (k, 3) float
-        Unit surface normals at the contacts (interpolated vertex normals).
+        Unit direction from the surface point to the ball centre: the interpolated vertex
+        normal, or the path's ``centre_local`` turned with its face when set (a settled
+        path, :func:`blade_cam.cam.gouge.settle`).
     axis : (k, 3) float
         Unit tool axes (tip towards spindle).
     centre : (k, 3) float

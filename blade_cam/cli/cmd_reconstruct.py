@@ -115,7 +115,9 @@ def run(args: argparse.Namespace) -> int:
     write_mesh(out, rec.vertices, rec.faces)
     say(f"wrote {out} ({len(rec.vertices)} vertices, {len(rec.faces)} faces)")
     if args.report is not None:
-        counts = {lab.name.lower(): int((rec.labels == int(lab)).sum()) for lab in ReconstructionLabel}
+        counts = {
+            lab.name.lower(): int((rec.labels == int(lab)).sum()) for lab in ReconstructionLabel
+        }
         write_json(
             args.report,
             {

@@ -68,10 +68,19 @@ def run(args: argparse.Namespace) -> int:
     geo = transfer(path, V, F)
     if args.clip:
         from blade_cam.cam.clipping import clip_to_region, deposit_mask
+        from blade_cam.cam.repair import deposit_excess
+        from blade_cam.geometry.closest_point import MeshQuery
+        from blade_cam.geometry.mesh_ops import vertex_normals
+        from blade_cam.tolerances import TOOLPATH
 
         P = read_points(args.scan)
-        mask = deposit_mask(P, V, F)
-        program = clip_to_region(geo, path, mask, V, F, path.tool)
+        query = MeshQuery(V, F)
+        mask = deposit_mask(P, V, F, query=query)
+        excess = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
+        deposited = V + excess[:, None] * vertex_normals(V, F)
+        program = clip_to_region(
+            geo, path, mask, V, F, path.tool, deposited_V=deposited, query=query
+        )
         if len(program) == 0:
             raise BladeCamInputError(
                 f"{args.scan}: no toolpath point over the deposit ({int(mask.sum())} deposit "

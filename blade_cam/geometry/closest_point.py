@@ -35,9 +35,16 @@ _PAIR_CHUNK = 1_500_000
 #: Triangles larger than this many median centroid radii get extra samples.
 _COVER_FACTOR = 1.5
 #: Nearest samples evaluated for every query before the ball query.
-_FIRST_K = 2
+_FIRST_K = 8
 #: Queries per ball-query chunk near the surface.
 _NEAR_CHUNK = 5_000
+#: Nearest samples of the bounded second pass.
+_SECOND_K = 32
+#: Queries per chunk of the first pass and of the bounded second pass.
+_QUERY_CHUNK = 20_000
+_BOUNDED_CHUNK = 4_000
+#: Above this many queries, they are processed in a spatially coherent order.
+_SORT_MIN = 4_096
 
 
 @dataclass(frozen=True)
@@ -289,7 +296,13 @@ class MeshQuery:
         self._pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     # ---- closest points -------------------------------------------------------------
-    def closest(self, points: np.ndarray, *, signed: bool = False) -> ClosestPoints:
+    def closest(
+        self,
+        points: np.ndarray,
+        *,
+        signed: bool = False,
+        hint_faces: np.ndarray | None = None,
+    ) -> ClosestPoints:
         """Exact closest point on the mesh surface for every query point.
 
         Parameters
@@ -300,6 +313,10 @@ class MeshQuery:
             Give ``distance`` the sign of the side of the surface (negative behind the
             outward normals, i.e. inside a closed outward-oriented mesh), decided with
             angle-weighted pseudo-normals at vertices and edges (Bærentzen & Aanæs 2005).
+        hint_faces : (k,) int, optional
+            A guess of each query's closest face (e.g. the answer of the previous ICP
+            iteration). It only seeds the upper bound of the search: the answer stays
+            exact whatever the hint, and a good hint makes the query faster.
 
         Returns
         -------
@@ -311,49 +328,48 @@ class MeshQuery:
         if not np.all(np.isfinite(P)):
             raise BladeCamInputError("points: query points contain NaN or inf")
         k_total = len(P)
+        hint = None
+        if hint_faces is not None:
+            hint = np.asarray(hint_faces)
+            if hint.shape != (k_total,) or not np.issubdtype(hint.dtype, np.integer):
+                raise BladeCamInputError(
+                    f"hint_faces: expected ({k_total},) integer face indices, got "
+                    f"{hint.shape} {hint.dtype}"
+                )
+            if hint.size and (hint.min() < 0 or hint.max() >= len(self.faces)):
+                raise BladeCamInputError(f"hint_faces: indices must lie in [0, {len(self.faces)})")
         best_d2 = np.full(k_total, np.inf)
         best_face = np.zeros(k_total, dtype=np.int64)
         best_bary = np.zeros((k_total, 3))
+        # Spatially coherent query order (leaf order of a KD-tree on the queries) makes the
+        # tree searches cache-friendly; results are scattered back by index.
+        if k_total > _SORT_MIN:
+            order = cKDTree(P, leafsize=32, balanced_tree=False, compact_nodes=False).indices
+            order = np.asarray(order, dtype=np.int64)
+        else:
+            order = np.arange(k_total)
+        if hint is not None:
+            self._update(P, order, hint.astype(np.int64)[order], best_d2, best_face, best_bary)
         n_samples = len(self._sample_face)
         kk = min(_FIRST_K, n_samples)
-        first_faces = np.empty((k_total, kk), dtype=np.int64)
         unresolved = []
-        chunk = max(1, _PAIR_CHUNK // kk)
-        for start in range(0, k_total, chunk):
-            idx = np.arange(start, min(start + chunk, k_total))
+        for start in range(0, k_total, _QUERY_CHUNK):
+            idx = order[start : start + _QUERY_CHUNK]
             sd, si = self._tree.query(P[idx], k=kk)
             sd = sd.reshape(len(idx), kk)
-            faces = self._sample_face[si.reshape(len(idx), kk)]
-            first_faces[idx] = faces
-            self._update(P, np.repeat(idx, kk), faces.ravel(), best_d2, best_face, best_bary)
+            si = si.reshape(len(idx), kk)
+            self._candidates(P, idx, self._sample_face[si], best_d2, best_face, best_bary)
             if kk < n_samples:
                 proven = np.sqrt(best_d2[idx]) <= sd[:, -1] - self._cover
                 unresolved.append(idx[~proven])
         rest = np.concatenate(unresolved) if unresolved else np.empty(0, np.int64)
         # Second pass: every triangle closer than the current best has a sample within
-        # best + cover, so a ball query gives a complete candidate set. Count first, then
-        # fetch the candidate lists in chunks of bounded total size; drop the candidates
-        # already evaluated and those whose centroid bound |q - c| - r_f exceeds the best.
+        # best + cover. A bounded k-nearest query finds all of them when it returns fewer
+        # than its k samples; the few queries it does not settle go to a ball query.
         if rest.size:
-            radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
-            for idx, rad in self._ball_chunks(P, rest, radius):
-                lists = self._tree.query_ball_point(P[idx], r=rad, return_sorted=False)
-                lengths = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-                if lengths.sum() == 0:
-                    continue
-                samples = np.fromiter(
-                    itertools.chain.from_iterable(lists), dtype=np.int64, count=lengths.sum()
-                )
-                q_rep = np.repeat(idx, lengths)
-                f_rep = self._sample_face[samples]
-                lower = (
-                    np.linalg.norm(P[q_rep] - self._centroid[f_rep], axis=1)
-                    - self._centroid_radius[f_rep]
-                )
-                keep = lower * np.abs(lower) < best_d2[q_rep]
-                keep &= ~np.any(first_faces[q_rep] == f_rep[:, None], axis=1)
-                if np.any(keep):
-                    self._update(P, q_rep[keep], f_rep[keep], best_d2, best_face, best_bary)
+            rest = self._bounded_pass(P, rest, best_d2, best_face, best_bary)
+        if rest.size:
+            self._ball_pass(P, rest, best_d2, best_face, best_bary)
         closest_pts = (
             best_bary[:, :1] * self._a[best_face]
             + best_bary[:, 1:2] * self._b[best_face]
@@ -365,6 +381,91 @@ class MeshQuery:
         return ClosestPoints(
             points=closest_pts, distance=distance, face=best_face, barycentric=best_bary
         )
+
+    def _lower_bound2(self, Q: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """Squared lower bound of the distance from ``Q[..., :]`` to triangles ``faces``.
+
+        With ``h`` the distance to the triangle's plane and ``rho`` the in-plane distance
+        from the projected query to the centroid, every point of the triangle is at least
+        ``sqrt(h² + max(rho - r, 0)²)`` away (``r``: centroid radius). Degenerate triangles
+        (zero normal) fall back to the bounding-sphere bound. A relative slack of 1e-9 keeps
+        rounding from ever discarding the true closest triangle.
+        """
+        dv = Q - self._centroid[faces]
+        cc2 = np.einsum("...i,...i->...", dv, dv)
+        h = np.einsum("...i,...i->...", dv, self._normals()[faces])
+        h2 = h * h
+        g = np.sqrt(np.maximum(cc2 - h2, 0.0)) - self._centroid_radius[faces]
+        np.maximum(g, 0.0, out=g)
+        return (h2 + g * g) * (1.0 - 1e-9)
+
+    def _candidates(self, P, idx, faces, best_d2, best_face, best_bary) -> None:
+        """Evaluate candidate faces ``faces[i, :]`` of queries ``idx[i]``, cheapest first.
+
+        The candidate with the smallest lower bound is evaluated first; the others only
+        where their lower bound beats the distance found.
+        """
+        lb2 = self._lower_bound2(P[idx, None, :], faces)
+        lb2 = np.where(lb2 < best_d2[idx, None], lb2, np.inf)
+        rows = np.arange(len(idx))
+        j = np.argmin(lb2, axis=1)
+        first = np.isfinite(lb2[rows, j])
+        self._update(P, idx[first], faces[rows, j][first], best_d2, best_face, best_bary)
+        lb2[rows, j] = np.inf
+        keep = lb2 < best_d2[idx, None]
+        r, c = np.nonzero(keep)
+        if r.size:
+            self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
+
+    def _bounded_pass(self, P, rest, best_d2, best_face, best_bary) -> np.ndarray:
+        """k-nearest samples within ``best + cover``; return the queries left unsettled."""
+        n_samples = len(self._sample_face)
+        kk = min(_SECOND_K, n_samples)
+        radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
+        sort = np.argsort(radius, kind="stable")
+        left = []
+        for start in range(0, rest.size, _BOUNDED_CHUNK):
+            sel = sort[start : start + _BOUNDED_CHUNK]
+            idx = rest[sel]
+            rad = radius[sel]
+            sd, si = self._tree.query(P[idx], k=kk, distance_upper_bound=float(rad.max()))
+            sd = sd.reshape(len(idx), kk)
+            si = si.reshape(len(idx), kk)
+            found = sd <= rad[:, None]
+            # Unfound slots point one past the end: map them to face 0 and mask them out.
+            faces = self._sample_face[np.minimum(si, n_samples - 1)]
+            lb2 = self._lower_bound2(P[idx, None, :], faces)
+            lb2[~found] = np.inf
+            self._candidates_masked(P, idx, faces, lb2, best_d2, best_face, best_bary)
+            if kk < n_samples:
+                left.append(idx[~(sd[:, -1] > rad)])
+        if not left:
+            return np.empty(0, np.int64)
+        left = np.concatenate(left)
+        return np.sort(left)
+
+    def _candidates_masked(self, P, idx, faces, lb2, best_d2, best_face, best_bary) -> None:
+        keep = lb2 < best_d2[idx, None]
+        r, c = np.nonzero(keep)
+        if r.size:
+            self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
+
+    def _ball_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
+        """Ball query of radius ``best + cover``: the complete candidate set."""
+        radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
+        for idx, rad in self._ball_chunks(P, rest, radius):
+            lists = self._tree.query_ball_point(P[idx], r=rad, return_sorted=False)
+            lengths = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
+            if lengths.sum() == 0:
+                continue
+            samples = np.fromiter(
+                itertools.chain.from_iterable(lists), dtype=np.int64, count=lengths.sum()
+            )
+            q_rep = np.repeat(idx, lengths)
+            f_rep = self._sample_face[samples]
+            keep = self._lower_bound2(P[q_rep], f_rep) < best_d2[q_rep]
+            if np.any(keep):
+                self._update(P, q_rep[keep], f_rep[keep], best_d2, best_face, best_bary)
 
     def _ball_chunks(self, P, rest, radius):
         """Chunks of queries whose ball-query candidate lists have a bounded total size.

@@ -6,17 +6,24 @@ from blade_cam.reconstruction.config import (
     ReconstructionLabel,
 )
 from blade_cam.reconstruction.pipeline import Reconstruction, reconstruct
-from blade_cam.reconstruction.refinement import RefinementConfig, RefinementResult, refine
+from blade_cam.reconstruction.refinement import (
+    FieldFitConfig,
+    RefinementConfig,
+    RefinementResult,
+    refine,
+    refine_field,
+)
 from blade_cam.reconstruction.separation import (
     Separation,
     SeparationConfig,
     separate,
     triangulate_flanks,
 )
-from blade_cam.reconstruction.stitching import StitchResult, stitch
+from blade_cam.reconstruction.stitching import StitchResult, extrapolate_field, stitch
 
 __all__ = [
     "METHODS",
+    "FieldFitConfig",
     "Reconstruction",
     "ReconstructionConfig",
     "ReconstructionLabel",
@@ -27,6 +34,8 @@ __all__ = [
     "StitchResult",
     "reconstruct",
     "refine",
+    "extrapolate_field",
+    "refine_field",
     "separate",
     "stitch",
     "triangulate_flanks",

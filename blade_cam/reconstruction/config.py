@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Literal
 
-from blade_cam.reconstruction.refinement import RefinementConfig
+from blade_cam.reconstruction.refinement import FieldFitConfig, RefinementConfig
 from blade_cam.reconstruction.separation import SeparationConfig
 from blade_cam.tolerances import RECONSTRUCTION
 
@@ -55,6 +55,16 @@ class ReconstructionConfig:
         Fraction of the span, from the root, whose scan points seed the rigid ICP.
     separation : SeparationConfig
     refinement : RefinementConfig
+    refine_model : {"field", "arap"}
+        Refinement (``method="refined"``): ``"field"`` fits a smooth deformation field
+        (span B-splines x section polynomials, :func:`~blade_cam.reconstruction.refinement.
+        refine_field`); ``"arap"`` fits the vertices with an ARAP prior
+        (:func:`~blade_cam.reconstruction.refinement.refine`) and continues the field into
+        the unsupported tip.
+    field_fit : FieldFitConfig
+        Options of the field fit.
+    deposit_rounds : int
+        Times the deposit is re-detected against the fitted field and the field refitted.
     refine_from : {"nominal", "stitched"}
         Start of the refinement: the rigidly aligned nominal (default; free of the
         matching's tangential drift) or the paper's stitched model.
@@ -74,12 +84,15 @@ class ReconstructionConfig:
     method: Literal["refined", "paper"] = "refined"
     span_axis: Literal["x", "y", "z"] | None = None
     match_points: int = 12000
-    refine_points: int = 120000
+    refine_points: int = 30000
     stitch_iterations: int = 10
     arap_matching: bool = True
     root_fraction: float = 0.15
     separation: SeparationConfig = field(default_factory=SeparationConfig)
     refinement: RefinementConfig = field(default_factory=RefinementConfig)
+    refine_model: Literal["field", "arap"] = "field"
+    field_fit: FieldFitConfig = field(default_factory=FieldFitConfig)
+    deposit_rounds: int = 1
     refine_from: Literal["nominal", "stitched"] = "nominal"
     support_erosion: int = 2
     band_mm: float = 15.0

@@ -28,7 +28,7 @@ from blade_cam.geometry.mesh_ops import face_areas, vertex_adjacency
 from blade_cam.geometry.rigid import apply_transform, invert_transform
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.config import METHODS, ReconstructionConfig, ReconstructionLabel
-from blade_cam.reconstruction.refinement import refine
+from blade_cam.reconstruction.refinement import refine, refine_field
 from blade_cam.reconstruction.separation import separate, triangulate_flanks
 from blade_cam.reconstruction.stitching import extrapolate_field, stitch
 from blade_cam.regions import Region
@@ -38,7 +38,7 @@ from blade_cam.registration.nonrigid_icp import knn_edges, subsample_points
 from blade_cam.registration.rigid_icp import rigid_icp
 from blade_cam.segmentation.nominal_regions import segment_nominal
 from blade_cam.segmentation.scan_segmentation import segment_scan
-from blade_cam.tolerances import RECONSTRUCTION
+from blade_cam.tolerances import IO, RECONSTRUCTION
 
 Progress = Callable[[str, float], None]
 
@@ -145,7 +145,7 @@ def _validate(nominal, scan) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray],
     diag = float(np.linalg.norm(np.ptp(V, axis=0)))
     if diag <= 0 or float(area.sum()) <= 1e-12 * diag**2:
         raise BladeCamInputError("nominal: degenerate mesh (zero surface area), not a surface")
-    P = as_points(scan, name="scan", min_count=RECONSTRUCTION.min_scan_points)
+    P = as_points(scan, name="scan", min_count=IO.min_scan_points)
     c = P - P.mean(axis=0)
     s = np.linalg.svd(c[:: max(1, len(c) // 20000)], compute_uv=False)
     if s[0] <= 0 or s[1] <= 1e-6 * s[0]:
@@ -188,8 +188,12 @@ def _span_coordinate(V, labels, frame) -> tuple[np.ndarray, float, float]:
     s = V @ axis
     airfoil = np.isin(
         labels,
-        [int(Region.SUCTION), int(Region.PRESSURE), int(Region.LEADING_EDGE),
-         int(Region.TRAILING_EDGE)],
+        [
+            int(Region.SUCTION),
+            int(Region.PRESSURE),
+            int(Region.LEADING_EDGE),
+            int(Region.TRAILING_EDGE),
+        ],
     )
     plat = labels == int(Region.PLATFORM)
     tip = labels == int(Region.TIP)
@@ -241,10 +245,10 @@ def _rigid(V, F, P, labels, frame, cfg: ReconstructionConfig, query: MeshQuery):
 def _segment_scan(Pn, V, F, labels):
     seg = segment_scan(Pn, nominal=(V, F, labels))
     keep = np.asarray(seg.keep, dtype=bool)
-    if keep.sum() < RECONSTRUCTION.min_scan_points:
+    if keep.sum() < IO.min_scan_points:
         raise RegistrationError(
             f"scan segmentation kept only {int(keep.sum())} suction/pressure-face points "
-            f"(expected >= {RECONSTRUCTION.min_scan_points})"
+            f"(expected >= {IO.min_scan_points})"
         )
     details = {
         "kept_points": int(keep.sum()),
@@ -324,12 +328,14 @@ def _stitch(V, F, sep, cfg):
     return res, details
 
 
-def deposit_mask(points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: float) -> np.ndarray:
+def deposit_mask(
+    points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: float, margin_mm: float = 2.5
+) -> np.ndarray:
     """Scan points on or next to the weld deposit (material outside the model).
 
     Points more than ``max(0.1 mm, 5 noise)`` outside the model that have many such
     neighbours (a deposit is a large connected excess, outliers are isolated) are the
-    deposit core; every point within 1.5 mm of the core is excluded, which also removes
+    deposit core; every point within ``margin_mm`` of the core is excluded, which removes
     the blend zone where the deposit thins out to nothing.
 
     Parameters
@@ -339,6 +345,8 @@ def deposit_mask(points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: f
         Signed distance to the current model (positive outside).
     noise_mm : float
         Scan noise estimate.
+    margin_mm : float
+        Exclusion distance around the deposit core (mm).
 
     Returns
     -------
@@ -353,7 +361,7 @@ def deposit_mask(points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: f
     core = outward[counts >= 10]
     if len(core) == 0:
         return out
-    d, _ = cKDTree(points[core]).query(points, distance_upper_bound=1.5)
+    d, _ = cKDTree(points[core]).query(points, distance_upper_bound=margin_mm)
     return np.isfinite(d)
 
 
@@ -366,32 +374,50 @@ def _refine(V, F, X, Pn, keep, inlier, frame, cfg):
     sd = MeshQuery(X, F).closest(Pn[cand], signed=True).distance
     dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
     idx = cand[~dep]
-    start = V if cfg.refine_from == "nominal" else X
-    axis = np.asarray(frame.span_axis, dtype=np.float64)
-    res = refine(V, F, start, Pn[idx], span_axis=axis, config=cfg.refinement)
-    # Vertices with scan support (eroded: the rim next to the deposit is unreliable); the
-    # others (damaged tip) continue the fitted deformation field smoothly.
-    used_pts = Pn[idx][res.used_points]
-    tree = cKDTree(used_pts)
-    spacing = float(np.median(tree.query(used_pts[:: max(1, len(used_pts) // 5000)], k=2)[0][:, 1]))
-    supported = tree.query(res.vertices, distance_upper_bound=3.0 * spacing)[0] < np.inf
-    adj = vertex_adjacency(F, len(V))
-    for _ in range(cfg.support_erosion):
-        supported &= np.asarray(adj @ (~supported).astype(np.float64)).ravel() == 0
-    Xr = res.vertices
-    if (~supported).any() and supported.sum() >= 3:
-        Xr = extrapolate_field(
-            V, F, supported, res.vertices[supported], band_mm=cfg.band_mm
+    if cfg.refine_model == "field":
+        res = refine_field(V, F, Pn[idx], frame=frame, config=cfg.field_fit)
+        # The deposit mask again against the fitted model (closer than the stitched one).
+        for _ in range(cfg.deposit_rounds):
+            sd = MeshQuery(res.vertices, F).closest(Pn[cand], signed=True).distance
+            dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
+            idx = cand[~dep]
+            res = refine_field(V, F, Pn[idx], frame=frame, config=cfg.field_fit)
+        Xr = res.vertices
+        used_pts = Pn[idx][res.used_points]
+        tree = cKDTree(used_pts)
+        spacing = float(
+            np.median(tree.query(used_pts[:: max(1, len(used_pts) // 5000)], k=2)[0][:, 1])
         )
+        supported = tree.query(Xr, distance_upper_bound=3.0 * spacing)[0] < np.inf
+        extrapolated = 0
+    else:
+        start = V if cfg.refine_from == "nominal" else X
+        axis = np.asarray(frame.span_axis, dtype=np.float64)
+        res = refine(V, F, start, Pn[idx], span_axis=axis, config=cfg.refinement)
+        # Vertices with scan support (eroded: the rim next to the deposit is unreliable);
+        # the others (damaged tip) continue the fitted deformation field smoothly.
+        used_pts = Pn[idx][res.used_points]
+        tree = cKDTree(used_pts)
+        spacing = float(
+            np.median(tree.query(used_pts[:: max(1, len(used_pts) // 5000)], k=2)[0][:, 1])
+        )
+        supported = tree.query(res.vertices, distance_upper_bound=3.0 * spacing)[0] < np.inf
+        adj = vertex_adjacency(F, len(V))
+        for _ in range(cfg.support_erosion):
+            supported &= np.asarray(adj @ (~supported).astype(np.float64)).ravel() == 0
+        Xr = res.vertices
+        if (~supported).any() and supported.sum() >= 3:
+            Xr = extrapolate_field(V, F, supported, res.vertices[supported], band_mm=cfg.band_mm)
+        extrapolated = int((~supported).sum())
     details = {
+        "model": cfg.refine_model,
         "points": len(idx),
         "deposit_points_excluded": int(dep.sum()),
-        "iterations": cfg.refinement.iterations,
         "residual_history_mm": [float(r) for r in res.residual_history],
         "used_points": int(res.used_points.sum()),
         "scanner_offset_mm": res.offset_mm,
         "supported_vertices": int(supported.sum()),
-        "extrapolated_vertices": int((~supported).sum()),
+        "extrapolated_vertices": extrapolated,
     }
     return (Xr, used_pts, supported), details
 
@@ -509,15 +535,25 @@ def reconstruct(
     keep, normals, inlier = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
     idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
     sep = run.run(
-        "separation", _separate_and_stitch_inputs, V, F, labels, frame, matched, Pn[idx],
-        query, cfg,
+        "separation",
+        _separate_and_stitch_inputs,
+        V,
+        F,
+        labels,
+        frame,
+        matched,
+        Pn[idx],
+        query,
+        cfg,
     )
     st = run.run("stitching", _stitch, V, F, sep, cfg)
     X = st.vertices
     support = Pn[idx]
     undamaged = sep.undamaged
     if cfg.method == "refined":
-        X, support, undamaged = run.run("refinement", _refine, V, F, X, Pn, keep, inlier, frame, cfg)
+        X, support, undamaged = run.run(
+            "refinement", _refine, V, F, X, Pn, keep, inlier, frame, cfg
+        )
     run.run("residual_check", _residual_check, X, F, support, cfg)
     out_labels, confidence = _labels_and_confidence(X, labels, undamaged, support)
     nominal_to_scan = invert_transform(T)

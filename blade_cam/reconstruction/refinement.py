@@ -119,9 +119,7 @@ def face_neighbourhoods(F: np.ndarray, n: int, *, width: int = 24) -> np.ndarray
         Candidate faces for a local closest-point update; column 0 is the face itself.
     """
     m = len(F)
-    inc = sp.csr_matrix(
-        (np.ones(3 * m), (F.ravel(), np.repeat(np.arange(m), 3))), shape=(n, m)
-    )
+    inc = sp.csr_matrix((np.ones(3 * m), (F.ravel(), np.repeat(np.arange(m), 3))), shape=(n, m))
     A = (inc.T @ inc).tocsr()
     A.setdiag(0)
     A.eliminate_zeros()
@@ -286,8 +284,9 @@ def refine(
         if cfg.estimate_offset:
             a = np.asarray(Dw.T @ np.ones(len(fu))).ravel()
             B = np.column_stack([a, B])
-            C = np.block([[np.array([[w.sum()]]), np.zeros((1, len(e)))],
-                          [np.zeros((len(e), 1)), C]])
+            C = np.block(
+                [[np.array([[w.sum()]]), np.zeros((1, len(e)))], [np.zeros((len(e), 1)), C]]
+            )
             e = np.concatenate([[float(w @ dvec)], e])
         Y = solve(B) if B.shape[1] else None
         schur = C - B.T @ Y if Y is not None else None
@@ -304,6 +303,271 @@ def refine(
                 if cfg.estimate_offset:
                     offset = float(g[0])
             X = y.reshape(n, 3)
+    cpts, _, face, _ = _local_closest(X, F, P, face, nbhd)
+    nrm = face_normals(X, F)[face]
+    r = np.einsum("kd,kd->k", nrm, P - cpts)
+    history.append(float(np.median(np.abs(r[used] - offset))))
+    return RefinementResult(
+        vertices=X,
+        residual_history=np.asarray(history),
+        used_points=used,
+        residuals=r,
+        offset_mm=float(offset),
+        support=np.bincount(F[face[used]].ravel(), minlength=n),
+    )
+
+
+@dataclass(frozen=True)
+class FieldFitConfig:
+    """Options of :func:`refine_field`.
+
+    Attributes
+    ----------
+    span_segments : int
+        Cubic B-spline segments along the span.
+    section_degree : int
+        Total degree of the polynomial in the chord/thickness coordinates.
+    iterations : int
+        Closest-point refreshes.
+    roughness : float
+        Weight of the second differences of the B-spline coefficients along the span,
+        relative to the data weight per coefficient (keeps segments without data smooth).
+    span_displacement : bool
+        Let the field move vertices along the span (False: span-wise motion is affine,
+        which absorbs the rigid alignment's residual error; blade sections deform in their
+        own plane and the flanks hardly fix span-wise sliding).
+    root_anchored : bool
+        The field vanishes on the platform (the root is not deformed) and a rigid motion
+        (6 unknowns) absorbs what the rigid alignment got wrong; otherwise the field
+        spans the whole part and the span-wise motion is affine.
+    trim_sigma, min_trim_mm, max_distance_mm, estimate_offset
+        As in :class:`RefinementConfig`.
+    """
+
+    span_segments: int = 8
+    section_degree: int = 2
+    iterations: int = 4
+    roughness: float = 1e-3
+    span_displacement: bool = False
+    root_anchored: bool = True
+    trim_sigma: float = 3.0
+    min_trim_mm: float = 0.02
+    max_distance_mm: float = 0.6
+    estimate_offset: bool = True
+
+
+def _bspline_basis(u: np.ndarray, segments: int) -> np.ndarray:
+    """Uniform cubic B-spline basis on [0, 1] with ``segments`` spans, (k, segments + 3)."""
+    x = np.clip(u, 0.0, 1.0) * segments
+    i = np.minimum(np.floor(x).astype(np.int64), segments - 1)
+    t = x - i
+    w = np.stack(
+        [
+            (1 - t) ** 3 / 6,
+            (3 * t**3 - 6 * t**2 + 4) / 6,
+            (-3 * t**3 + 3 * t**2 + 3 * t + 1) / 6,
+            t**3 / 6,
+        ],
+        axis=1,
+    )
+    out = np.zeros((len(u), segments + 3))
+    rows = np.arange(len(u))
+    for k in range(4):
+        out[rows, i + k] = w[:, k]
+    # Linear continuation outside [0, 1] keeps the field smooth beyond the data.
+    return out
+
+
+def deformation_basis(
+    V: np.ndarray,
+    *,
+    origin: np.ndarray,
+    span_axis: np.ndarray,
+    chord_axis: np.ndarray,
+    thickness_axis: np.ndarray,
+    span_segments: int,
+    section_degree: int,
+    root_level: float | None = None,
+) -> np.ndarray:
+    """Smooth deformation basis: B-splines along the span times section polynomials.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Rest positions.
+    origin, span_axis, chord_axis, thickness_axis : (3,) float
+        Blade frame.
+    span_segments, section_degree : int
+        See :class:`FieldFitConfig`.
+    root_level : float, optional
+        Span coordinate (from ``origin``) of the blade root: the splines start there with
+        zero value, slope and curvature (the three splines that do not vanish at the root
+        are dropped), so the field is exactly zero on the platform.
+
+    Returns
+    -------
+    (n, b) float
+        Basis functions at the points (the displacement is ``basis @ C``, ``C`` (b, 3)).
+    """
+    rel = V - origin
+    s, c, t = rel @ span_axis, rel @ chord_axis, rel @ thickness_axis
+    lo, hi = float(s.min()), float(s.max())
+    if root_level is not None:
+        lo = float(root_level)
+    bs = _bspline_basis((s - lo) / max(hi - lo, 1e-9), span_segments)
+    if root_level is not None:
+        bs = bs[:, 3:]
+    sc = max(float(np.abs(c).max()), 1e-9)
+    ct = np.column_stack([c / sc, t / sc])
+    poly = [np.ones(len(V))]
+    for d in range(1, section_degree + 1):
+        for a in range(d + 1):
+            poly.append(ct[:, 0] ** (d - a) * ct[:, 1] ** a)
+    P = np.column_stack(poly)
+    return (bs[:, :, None] * P[:, None, :]).reshape(len(V), -1)
+
+
+def refine_field(
+    rest_V: np.ndarray,
+    F: np.ndarray,
+    points: np.ndarray,
+    *,
+    frame,
+    config: FieldFitConfig | None = None,
+) -> RefinementResult:
+    """Fit a smooth deformation field of the nominal to scan points (point-to-plane).
+
+    The displacement of every vertex is ``u(v) = Phi(v) C``: cubic B-splines along the span
+    times a polynomial in the section's chord/thickness coordinates (bending, untwist and
+    camber change are such fields). ``C`` and one scanner offset along the normal are the
+    least-squares solution of the point-to-plane equations of all scan points (hundreds of
+    points per coefficient: the noise averages out), refreshed with the closest points a
+    few times; regions without data (the damaged tip) continue the field smoothly.
+
+    Parameters
+    ----------
+    rest_V : (n, 3) float
+        Nominal vertices (frame of ``points``).
+    F : (m, 3) int
+        Faces.
+    points : (k, 3) float
+        Scan points (deposit excluded).
+    frame : BladeFrame
+        Blade frame of the nominal (``origin``, ``span_axis``, ``chord_axis``,
+        ``thickness_axis``).
+    config : FieldFitConfig, optional
+
+    Returns
+    -------
+    RefinementResult
+    """
+    cfg = config or FieldFitConfig()
+    if cfg.iterations < 1 or cfg.span_segments < 1 or cfg.section_degree < 0:
+        raise BladeCamInputError(
+            "config: expected iterations >= 1, span_segments >= 1, section_degree >= 0"
+        )
+    V0, F = as_mesh(rest_V, F, name="rest")
+    P = as_points(points, name="points", min_count=3)
+    n, k = len(V0), len(P)
+    axes = [
+        np.asarray(getattr(frame, a), dtype=np.float64)
+        for a in ("span_axis", "chord_axis", "thickness_axis")
+    ]
+    axes = [a / np.linalg.norm(a) for a in axes]
+    root = getattr(frame, "root_level", None) if cfg.root_anchored else None
+    Phi = deformation_basis(
+        V0,
+        origin=np.asarray(frame.origin, dtype=np.float64),
+        span_axis=axes[0],
+        chord_axis=axes[1],
+        thickness_axis=axes[2],
+        span_segments=cfg.span_segments,
+        section_degree=cfg.section_degree,
+        root_level=root,
+    )
+    nb = Phi.shape[1]
+    # Unknown directions: chord/thickness always; span either full or affine only.
+    span = axes[0]
+    in_plane = [axes[1], axes[2]]
+    rel = V0 - V0.mean(axis=0)
+    scale = max(float(np.abs(rel).max()), 1e-9)
+    affine = np.column_stack([np.ones(n), rel / scale])
+    blocks = [(Phi, in_plane[0]), (Phi, in_plane[1])]
+    if cfg.span_displacement:
+        blocks.append((Phi, span))
+    elif root is None:
+        blocks.append((affine, span))
+    rigid_cols = None
+    if root is not None:
+        # Small rigid motion t + w x (v - c): u = J g with J (n, 3, 6).
+        J = np.zeros((n, 3, 6))
+        J[:, :, :3] = np.eye(3)
+        r_ = rel / scale
+        J[:, 0, 4], J[:, 0, 5] = r_[:, 2], -r_[:, 1]
+        J[:, 1, 3], J[:, 1, 5] = -r_[:, 2], r_[:, 0]
+        J[:, 2, 3], J[:, 2, 4] = r_[:, 1], -r_[:, 0]
+        rigid_cols = J
+    # Roughness (second differences of the spline coefficients along the span).
+    nspl = cfg.span_segments + 3 - (3 if root is not None else 0)
+    npoly = nb // nspl
+    D2 = np.diff(np.eye(nspl), n=2, axis=0)
+    R1 = np.kron(D2, np.eye(npoly))
+    X = V0.copy()
+    nbhd = face_neighbourhoods(F, n)
+    face = None
+    offset = 0.0
+    used = np.zeros(k, dtype=bool)
+    history: list[float] = []
+    for it in range(cfg.iterations):
+        if face is None:
+            q = MeshQuery(X, F).closest(P)
+            cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
+        else:
+            cpts, dist, face, bary = _local_closest(X, F, P, face, nbhd)
+        nrm = face_normals(X, F)[face]
+        r = np.einsum("kd,kd->k", nrm, cpts - P)
+        near = dist <= cfg.max_distance_mm
+        if near.sum() < 3:
+            raise BladeCamInputError("points: no scan point within max_distance_mm of the mesh")
+        med = np.median(r[near])
+        sigma = 1.4826 * np.median(np.abs(r[near] - med))
+        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm, cfg.max_distance_mm * 0.35**it)
+        used = near & (np.abs(r - med) <= trim)
+        history.append(float(np.median(np.abs(r[used] + offset))))
+        fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
+        # n_j . (B_j V0 + sum_blocks (B_j basis) c * dir) + delta = n_j . p_j
+        cols = []
+        for basis, direction in blocks:
+            Bb = np.einsum("kc,kcb->kb", bu, basis[F[fu]])
+            cols.append(Bb * (nu @ direction)[:, None])
+        if rigid_cols is not None:
+            Jb = np.einsum("kc,kcdg->kdg", bu, rigid_cols[F[fu]])
+            cols.append(np.einsum("kd,kdg->kg", nu, Jb))
+        if cfg.estimate_offset:
+            cols.append(np.ones((len(fu), 1)))
+        A = np.hstack(cols)
+        rhs = np.einsum("kd,kd->k", nu, pu - np.einsum("kc,kcd->kd", bu, V0[F[fu]]))
+        AtA = A.T @ A
+        Atb = A.T @ rhs
+        lam = cfg.roughness * np.trace(AtA) / max(AtA.shape[0], 1)
+        nfull = [b.shape[1] for b, _ in blocks]
+        start = 0
+        for size, (basis, _) in zip(nfull, blocks, strict=True):
+            if basis is Phi:
+                sl = slice(start, start + size)
+                AtA[sl, sl] += lam * (R1.T @ R1) + 1e-9 * lam * np.eye(size)
+            start += size
+        sol = np.linalg.lstsq(AtA, Atb, rcond=None)[0]
+        if cfg.estimate_offset:
+            offset = float(sol[-1])
+        disp = np.zeros((n, 3))
+        start = 0
+        for size, (basis, direction) in zip(nfull, blocks, strict=True):
+            disp += (basis @ sol[start : start + size])[:, None] * direction[None, :]
+            start += size
+        if rigid_cols is not None:
+            disp += np.einsum("ndg,g->nd", rigid_cols, sol[start : start + 6])
+        X = V0 + disp
     cpts, _, face, _ = _local_closest(X, F, P, face, nbhd)
     nrm = face_normals(X, F)[face]
     r = np.einsum("kd,kd->k", nrm, P - cpts)

@@ -295,6 +295,9 @@ def separate(
     not_und = (~undamaged).astype(np.float64)
     boundary = undamaged & (np.asarray(adj @ not_und).ravel() > 0)
     return Separation(
-        undamaged=undamaged, targets=targets, triangle=triangle, barycentric=bary,
+        undamaged=undamaged,
+        targets=targets,
+        triangle=triangle,
+        barycentric=bary,
         boundary=boundary,
     )

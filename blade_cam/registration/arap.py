@@ -82,6 +82,8 @@ class ArapSolver:
 
     Notes
     -----
+    The reduced Laplacian ``L_ff`` (+ ``μ I`` for a soft weight μ) is factored on first use
+    and cached per soft weight, so every later :meth:`solve` only back-substitutes.
     Exactly one of ``faces`` / ``edges`` is given. A connected component with no fixed
     vertex has a free translation; when no soft target removes it, one vertex per such
     component is pinned during the solve and the component is then moved back to its
@@ -310,13 +312,19 @@ class ArapSolver:
         return P + shift[comp]
 
     # -- Laplacian initial guess (paper 3.4, before Eq. 10) ----------------------------
-    def initial_guess(self, fixed_positions) -> np.ndarray:
+    def initial_guess(self, fixed_positions, *, rows: str = "all") -> np.ndarray:
         """Minimise ``||L q' − L q||²`` with the fixed vertices at ``fixed_positions``.
 
         Parameters
         ----------
         fixed_positions : (c, 3) float
             Positions of the ``fixed`` vertices (order of ``np.unique(fixed)``).
+        rows : {"all", "free"}
+            ``"all"``: every row of ``L`` counts (the paper's least-squares problem, a
+            bi-Laplacian system ``(LᵀL)_ff`` factored once on first use — about 16 s at
+            160k vertices). ``"free"``: only the free vertices' rows, which are then met
+            exactly (``L_ff q'_f = (L q)_f − L_fc q'_c``); it reuses the ARAP factor and is
+            much cheaper, but the transition at the fixed vertices is less smooth.
 
         Returns
         -------
@@ -325,20 +333,30 @@ class ArapSolver:
         """
         if self.fixed.size == 0:
             raise BladeCamInputError("fixed: the Laplacian initial guess needs fixed vertices")
+        if rows not in ("all", "free"):
+            raise BladeCamInputError(f"rows: expected 'all' or 'free', got {rows!r}")
         C = as_points(fixed_positions, name="fixed_positions")
         if C.shape != (self.fixed.size, 3):
             raise BladeCamInputError(
                 f"fixed_positions: expected shape ({self.fixed.size}, 3), got {C.shape}"
             )
+        Q = self.rest.copy()
+        Q[self.fixed] = C
+        L = self.laplacian
+        if rows == "free":
+            free, held, solve, coupling = self._factor(0.0)
+            if solve is not None:
+                delta = (L @ self.rest)[free]
+                Q[free] = solve(delta - coupling @ Q[held])
+            if held.size > self.fixed.size:  # pinned floating components: keep their shape
+                Q = self._recentre(Q, self._centroids(self.rest))
+            return Q
         if self._bilaplacian is None:
-            L = self.laplacian
             B = (L.T @ L).tocsr()
             free = np.setdiff1d(np.arange(self.n), self.fixed)
             solve = factor_spd(B[free][:, free].tocsc()) if len(free) else None
             self._bilaplacian = (B, free, solve, B[free][:, self.fixed].tocsr())
         B, free, solve, coupling = self._bilaplacian
-        Q = self.rest.copy()
-        Q[self.fixed] = C
         if solve is not None:
             target = (B @ self.rest)[free]
             Q[free] = solve(target - coupling @ C)
@@ -364,7 +382,7 @@ def arap_energy(rest, deformed, *, faces=None, edges=None, weights=None) -> floa
 
 
 def laplacian_initial_guess(
-    rest_V, *, fixed, fixed_positions, faces=None, edges=None, weights=None
+    rest_V, *, fixed, fixed_positions, faces=None, edges=None, weights=None, rows="all"
 ) -> np.ndarray:
     """Starting guess for stitching: ``argmin ||L q' − L q||²`` with fixed vertices (3.4).
 
@@ -378,13 +396,15 @@ def laplacian_initial_guess(
         Their positions (order of ``np.unique(fixed)``).
     faces, edges, weights
         Neighbourhood, as for :class:`ArapSolver`.
+    rows : {"all", "free"}
+        See :meth:`ArapSolver.initial_guess`.
 
     Returns
     -------
     (n, 3) float
     """
     solver = ArapSolver(rest_V, faces=faces, edges=edges, weights=weights, fixed=fixed)
-    return solver.initial_guess(fixed_positions)
+    return solver.initial_guess(fixed_positions, rows=rows)
 
 
 def _split_neighbourhood(edges_or_faces) -> dict:

@@ -53,6 +53,9 @@ class CoarseAlignment:
         Principal-frame candidates refined.
     scale_ratio : float
         Scan extent / nominal extent along the main principal axis.
+    runner_up_mm : float
+        Score of the best refined pose that differs from ``transform`` (inf if none): close
+        to ``score_mm`` means the alignment is ambiguous (a near-symmetric part).
     """
 
     transform: np.ndarray
@@ -60,6 +63,7 @@ class CoarseAlignment:
     inlier_fraction: float
     candidates_tried: int
     scale_ratio: float
+    runner_up_mm: float = float("inf")
 
 
 def surface_moments(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -305,6 +309,7 @@ def coarse_align(
         sample_points=None,
     )
     best = None
+    refined: list[tuple[float, np.ndarray]] = []
     for _, T0 in candidates[: tol.coarse_exact_candidates]:
         try:
             fit = rigid_icp(S, query, init=T0, config=refine)
@@ -313,6 +318,7 @@ def coarse_align(
         d = query.closest(apply_transform(fit.transform, S)).distance
         score = float(np.median(d))
         inliers = float(np.mean(d <= inlier_mm))
+        refined.append((score, fit.transform))
         if best is None or score < best[0]:
             best = (score, inliers, fit.transform)
     if best is None:
@@ -328,10 +334,12 @@ def coarse_align(
             f"(need {100 * tol.coarse_min_inlier_fraction:.0f}%); the scan does not overlap "
             "the nominal"
         )
+    others = [sc for sc, T2 in refined if not _same_pose(T, T2, S, tol_mm=0.5)]
     return CoarseAlignment(
         transform=T,
         score_mm=score,
         inlier_fraction=inliers,
         candidates_tried=tried,
         scale_ratio=ratio,
+        runner_up_mm=min(others) if others else float("inf"),
     )

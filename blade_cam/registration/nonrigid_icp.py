@@ -49,6 +49,11 @@ def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray
     -------
     callable
         ``solve(b)`` for ``b`` of shape (n,) or (n, r), returning an array of the same shape.
+
+    Raises
+    ------
+    RegistrationError
+        The matrix is not positive definite (cholespy backend).
     """
     if backend not in ("auto", "cholespy", "superlu"):
         raise BladeCamInputError(
@@ -59,13 +64,19 @@ def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray
         if _cholespy is None:
             raise BladeCamInputError("backend: 'cholespy' requested but cholespy is not installed")
         C = sp.tril(A, format="coo")
-        solver = _cholespy.CholeskySolverD(
-            n,
-            C.row.astype(np.int32),
-            C.col.astype(np.int32),
-            np.ascontiguousarray(C.data, dtype=np.float64),
-            _cholespy.MatrixType.COO,
-        )
+        try:
+            solver = _cholespy.CholeskySolverD(
+                n,
+                C.row.astype(np.int32),
+                C.col.astype(np.int32),
+                np.ascontiguousarray(C.data, dtype=np.float64),
+                _cholespy.MatrixType.COO,
+            )
+        except ValueError as exc:  # CHOLMOD: "Matrix is not positive definite!"
+            raise RegistrationError(
+                f"sparse system of size {n} is not positive definite ({exc}); "
+                "a part of the neighbour graph is unconstrained"
+            ) from None
 
         def solve(b: np.ndarray) -> np.ndarray:
             b = np.ascontiguousarray(b, dtype=np.float64)
@@ -492,4 +503,129 @@ def nonrigid_icp(
         residual_mm=residual,
         rejected=rejected,
         history=tuple(history),
+    )
+
+
+@dataclass(frozen=True)
+class SpanwiseFit:
+    """Result of :func:`spanwise_fit`.
+
+    Attributes
+    ----------
+    points : (k, 3) float
+        Template points moved by the fitted span-wise twist and bending.
+    twist_rad : (k,) float
+        Rotation of each point about the span axis (radians).
+    translation : (k, 3) float
+        Bending translation of each point (perpendicular to the span axis, mm).
+    coefficients : (3, degree) float
+        Polynomial coefficients of twist (rad) and the two bending components (mm) in the
+        span coordinate ``s`` (0 at the root end, 1 at the tip end of the nominal).
+    residual_mm : float
+        RMS point-to-plane distance of the kept points after the fit.
+    """
+
+    points: np.ndarray
+    twist_rad: np.ndarray
+    translation: np.ndarray
+    coefficients: np.ndarray
+    residual_mm: float
+
+
+def _rotate_about(axis: np.ndarray, angle: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rodrigues rotation of rows ``v`` (k, 3) about unit ``axis`` by ``angle`` (k,)."""
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    return v * c + np.cross(axis, v) * s + np.outer(v @ axis, axis) * (1.0 - c)
+
+
+def spanwise_fit(
+    points,
+    query,
+    *,
+    span_axis=(0.0, 0.0, 1.0),
+    centre=None,
+    degree: int = 4,
+    iterations: int = 10,
+    max_distance_mm: float = REGISTRATION.nonrigid_max_distance_mm,
+) -> SpanwiseFit:
+    """Fit a span-wise twist and bending of the template to the nominal (point-to-plane).
+
+    An extension before the non-rigid ICP (not in the paper): each cross-section of the
+    blade is moved rigidly, rotated about the span axis by ``θ(s)`` and translated across it
+    by ``t(s)``, with polynomials of degree ``degree`` in the span coordinate ``s`` that
+    vanish at the root. Closest-point matching only sees the normal part of a deformation;
+    this model also recovers the tangential motion that twist and bending give the leading
+    and trailing edges, which a point-wise field cannot.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        Template (scan points in the nominal frame).
+    query : MeshQuery or SampledSurfaceQuery
+        Closest-point query on the nominal (``vertices``/``faces`` exposed).
+    span_axis : (3,) float
+        Span (stacking) direction of the nominal, root → tip.
+    centre : (3,) float, optional
+        A point of the twist axis (default: the nominal vertices' mean).
+    degree : int
+        Polynomial degree (>= 1).
+    iterations : int
+        Gauss–Newton iterations.
+    max_distance_mm : float
+        Correspondences farther than this are ignored.
+
+    Returns
+    -------
+    SpanwiseFit
+    """
+    P = as_points(points, name="points", min_count=4)
+    a = np.asarray(span_axis, dtype=np.float64)
+    if a.shape != (3,) or not np.isfinite(a).all() or np.linalg.norm(a) == 0:
+        raise BladeCamInputError("span_axis: expected a finite non-zero (3,) vector")
+    if degree < 1:
+        raise BladeCamInputError(f"degree: expected >= 1, got {degree}")
+    if iterations < 1:
+        raise BladeCamInputError(f"iterations: expected >= 1, got {iterations}")
+    a = a / np.linalg.norm(a)
+    Vn = np.asarray(query.vertices, dtype=np.float64)
+    c = Vn.mean(axis=0) if centre is None else np.asarray(centre, dtype=np.float64)
+    if c.shape != (3,) or not np.isfinite(c).all():
+        raise BladeCamInputError("centre: expected a finite (3,) point")
+    e1 = np.cross(a, [1.0, 0.0, 0.0] if abs(a[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a, e1)
+    hv = Vn @ a
+    s = np.clip((P @ a - hv.min()) / max(np.ptp(hv), 1e-300), 0.0, None)
+    B = np.stack([s**k for k in range(1, degree + 1)], axis=1)  # zero at the root
+    normals = face_normals(Vn, np.asarray(query.faces, dtype=np.int64))
+    finder = sampled_query(query)
+    coef = np.zeros((3, degree))
+    rel = P - c
+
+    def moved(coef: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        theta = B @ coef[0]
+        trans = np.outer(B @ coef[1], e1) + np.outer(B @ coef[2], e2)
+        return c + _rotate_about(a, theta, rel) + trans, theta, trans
+
+    X, theta, trans = moved(coef)
+    residual = float("inf")
+    for _ in range(iterations):
+        cp = finder.closest(X)
+        keep = cp.distance <= max_distance_mm
+        if keep.sum() < 3 * degree:
+            raise RegistrationError(
+                f"span-wise fit: only {int(keep.sum())} correspondences within {max_distance_mm} mm"
+            )
+        n = normals[cp.face]
+        r = np.einsum("ij,ij->i", X - cp.points, n)
+        residual = float(np.sqrt(np.mean(r[keep] ** 2)))
+        dtheta = np.einsum("ij,ij->i", np.cross(a, X - c - trans), n)
+        J = np.hstack([B * dtheta[:, None], B * (n @ e1)[:, None], B * (n @ e2)[:, None]])
+        Jk, rk = J[keep], r[keep]
+        H = Jk.T @ Jk
+        H += np.eye(len(H)) * (1e-9 * np.trace(H) / len(H) + 1e-300)
+        coef = coef - np.linalg.solve(H, Jk.T @ rk).reshape(3, degree)
+        X, theta, trans = moved(coef)
+    return SpanwiseFit(
+        points=X, twist_rad=theta, translation=trans, coefficients=coef, residual_mm=residual
     )

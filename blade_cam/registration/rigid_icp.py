@@ -431,7 +431,9 @@ def rigid_icp(
     iteration = 0
     exact = query
     current_query = sampled_query(query) if config.fast_correspondences else query
-    frozen: np.ndarray | None = None  # kept-pair mask over the points in use, once frozen
+    # (selected points, kept pairs among them), once frozen; reset when the phase changes.
+    frozen: tuple[np.ndarray, np.ndarray] | None = None
+    was_root = False
     frozen_at = 0
 
     def to_exact() -> None:
@@ -453,7 +455,12 @@ def rigid_icp(
         in_root = root_fn_sub is not None and (
             config.root_only or iteration <= config.root_iterations
         )
-        if in_root:
+        if was_root and not in_root:
+            frozen = None  # the root phase ran out of iterations: unfreeze for all points
+        was_root = in_root
+        if frozen is not None:
+            sel = frozen[0]
+        elif in_root:
             sel = np.asarray(root_fn_sub(X), dtype=bool)
             if sel.sum() < _MIN_PAIRS:
                 in_root, sel = False, np.ones(len(S), dtype=bool)
@@ -461,8 +468,8 @@ def rigid_icp(
             sel = np.ones(len(S), dtype=bool)
         Xs = X[sel]
         cp = current_query.closest(Xs)
-        if frozen is not None and frozen.shape == (len(Xs),):
-            keep = frozen
+        if frozen is not None:
+            keep = frozen[1]
         else:
             keep = select_correspondences(
                 cp.distance,
@@ -503,12 +510,15 @@ def rigid_icp(
             frozen = None
             continue
         if frozen is None and moved < config.freeze_tolerance_mm:
-            frozen = keep
+            frozen = (sel, keep)
             frozen_at = len(history)
         elif frozen is not None and len(history) - frozen_at > config.stall_iterations:
             recent = history[-config.stall_iterations :]
             before_best = min(history[frozen_at - 1 : -config.stall_iterations])
             if min(recent) >= before_best * (1.0 - config.stall_relative):
+                if in_root and not config.root_only:
+                    root_fn_sub, frozen = None, None  # the root fit has settled
+                    continue
                 if current_query is not exact:
                     to_exact()
                     continue

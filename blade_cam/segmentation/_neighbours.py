@@ -1,4 +1,4 @@
-"""Neighbour lists of the segmentation layer as one sparse structure.
+"""Neighbour lists of the segmentation layer as one list of (point, neighbour) pairs.
 
 Both :func:`~blade_cam.segmentation.smoothness.smoothness` and
 :func:`~blade_cam.segmentation.region_growing.region_grow` accept neighbours in either of

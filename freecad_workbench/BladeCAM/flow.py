@@ -64,7 +64,7 @@ def import_nominal(doc, path: str, *, name: str = "Nominal"):
     """Add the nominal model file as a Mesh (see :func:`importers.import_nominal`)."""
     with transaction(doc, "Import nominal"):
         obj = importers.import_nominal(doc, path, name=name)
-    doc.recompute()
+    obj.recompute()  # this object only: a document recompute could re-run engine steps
     return obj
 
 
@@ -72,7 +72,7 @@ def import_scan(doc, path: str, *, name: str = "Scan"):
     """Add the scan file as Points (see :func:`importers.import_scan`)."""
     with transaction(doc, "Import scan"):
         obj = importers.import_scan(doc, path, name=name)
-    doc.recompute()
+    obj.recompute()
     return obj
 
 

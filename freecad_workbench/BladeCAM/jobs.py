@@ -12,10 +12,12 @@ import FreeCAD
 from . import engine as _engine
 from . import preferences
 
-__all__ = ["EngineError", "blade_cam", "busy", "current_engine", "log_error"]
+__all__ = ["HISTORY", "EngineError", "blade_cam", "busy", "current_engine", "log_error"]
 
 EngineError = _engine.EngineError
 _BUSY = {"running": False}
+#: Subcommand of every engine run of this session, in order (diagnostics, tests).
+HISTORY: list[str] = []
 
 
 def busy() -> bool:
@@ -96,6 +98,7 @@ def blade_cam(args: list[str], *, label: str) -> _engine.EngineResult:
             status.showMessage(f"BladeCAM {label}: {line.strip()}")
 
     _BUSY["running"] = True
+    HISTORY.append(str(args[0]) if args else "")
     if bar is not None:
         bar.start(f"BladeCAM: {label}...", 0)
     try:

@@ -55,6 +55,11 @@ def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
     if "ToolType" not in bit.PropertiesList:
         bit.addProperty("App::PropertyString", "ToolType", "Base", "legacy tool type")
         bit.ToolType = "BallEndMill"
+    # Bring both up to date now, object by object: left touched, the next document
+    # recompute would also recompute everything that links to them (an engine run).
+    for obj in (bit, tc):
+        obj.recompute()
+        obj.purgeTouched()
     return tc
 
 
@@ -71,4 +76,7 @@ def update_tool_controller(
     if feed_mm_per_min > 0:
         tc.HorizFeed = feed_mm_per_min / 60.0  # FreeCAD velocities are mm/s
         tc.VertFeed = feed_mm_per_min / 60.0
-    tc.recompute()
+    for obj in (tc.Tool, tc):
+        if obj is not None:
+            obj.recompute()
+            obj.purgeTouched()

@@ -94,6 +94,7 @@ def step_flow():
         panel.nominal.setText(os.path.join(CASE, "nominal.ply"))
         panel.scan.setText(os.path.join(CASE, "scan.ply"))
         panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-3axis"))
+        panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1")
         ticker = QtCore.QTimer()
         ticker.timeout.connect(_tick)
         ticker.start(100)

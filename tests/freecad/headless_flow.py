@@ -159,6 +159,13 @@ def _save_reopen():
     return info
 
 
+@check("engine_runs")
+def _engine_runs():
+    from BladeCAM import jobs
+
+    return list(jobs.HISTORY)
+
+
 @check("bad_input")
 def _bad_input():
     doc = FreeCAD.ActiveDocument
