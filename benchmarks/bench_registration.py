@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.closest_point import MeshQuery, interpolate
 from blade_cam.geometry.rigid import apply_transform
 from blade_cam.registration import (
     ArapSolver,
@@ -71,6 +71,7 @@ def main() -> None:
     )
 
     Pn = apply_transform(rig.transform, P)
+    truth = apply_transform(T, case.reference_vertices)  # deformed blade, nominal frame
     t = time.perf_counter()
     d = sampled_query(q).closest(Pn).distance
     kept = np.flatnonzero(d < 0.3)  # stand-in for the scan segmentation (not registration)
@@ -91,6 +92,10 @@ def main() -> None:
     )
 
     t = time.perf_counter()
+    spanwise = match_with_rigidity(template, edges, q, config=MatchConfig(spanwise_degree=3))
+    print(f"match with the span-wise pre-fit (degree 3): {time.perf_counter() - t:.2f} s")
+
+    t = time.perf_counter()
     match = match_with_rigidity(template, edges, q, config=MatchConfig())
     times["match (nricp + rigidity)"] = time.perf_counter() - t
     print(
@@ -98,6 +103,18 @@ def main() -> None:
         f"rigidity {match.rigidity_history}"
     )
     truth = apply_transform(T, case.reference_vertices)
+    # Correspondence error against the truth: the material point of each template point
+    # (closest point on the deformed reference, same face/barycentric on the nominal).
+    # (the deformed reference is moved into the estimated frame: the rigid fit is a choice)
+    ref = MeshQuery(apply_transform(rig.transform @ np.linalg.inv(T), truth), F).closest(template)
+    on_ref = ref.distance < 0.1
+    true_pos = interpolate(V, F, ref.face, ref.barycentric)
+    for name, res in (("paper loop", match), ("graph nodes", match_nodes), ("span-wise", spanwise)):
+        err = np.linalg.norm((res.points - true_pos)[on_ref], axis=1)
+        print(
+            f"  correspondence error ({name}): rms {np.sqrt(np.mean(err**2)):.4f} mm, "
+            f"p95 {np.percentile(err, 95):.4f} mm"
+        )
     move = np.linalg.norm(match.points - template, axis=1)
     print(
         f"match: median move {np.median(move):.4f} mm, max {move.max():.4f} mm; "

@@ -63,3 +63,21 @@ def rigid(R: np.ndarray, t) -> np.ndarray:
 def rotation_angle_deg(R: np.ndarray) -> float:
     """Angle of a rotation (degrees)."""
     return float(np.degrees(np.arccos(np.clip((np.trace(R) - 1) / 2, -1.0, 1.0))))
+
+
+def twisted_blade(theta_tip: float, n: int = 3000, seed: int = 0):
+    """Nominal blade-like mesh, samples ``P`` on it and the same samples twisted ``T``.
+
+    The twist is about the x (span) axis through the vertex mean, ``θ = θ_tip s²`` with the
+    span coordinate ``s = (x + 30) / 60`` (root at x = −30). Returns ``(V, F, P, T)``.
+    """
+    V, F = blade_like_mesh(4)
+    P = sample_surface(V, F, n, np.random.default_rng(seed))
+    c = V.mean(axis=0)
+    s = (P[:, 0] + 30.0) / 60.0
+    th = theta_tip * s**2
+    rel = P - c
+    T = P.copy()
+    T[:, 1] = c[1] + np.cos(th) * rel[:, 1] - np.sin(th) * rel[:, 2]
+    T[:, 2] = c[2] + np.sin(th) * rel[:, 1] + np.cos(th) * rel[:, 2]
+    return V, F, P, T

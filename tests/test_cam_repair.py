@@ -228,11 +228,10 @@ def test_run_repair_without_deposit_says_nothing_to_machine(tiny_case, tmp_path)
 
 @pytest.mark.slow
 def test_repair_command_end_to_end(tiny_case, tmp_path):
-    """``blade-cam repair NOMINAL SCAN -o OUT`` on a tiny case, reconstruction included.
+    """``blade-cam repair NOMINAL SCAN -o OUT`` with no options on a tiny case.
 
-    The gouge check is off here: the nominal finishing/tip passes of the tiny case still
-    put the ball up to 0.1 mm into the blade near the tip (the strategies' owner is on it);
-    with the check on, the command refuses the program, as it must.
+    Everything runs: reconstruction, strategies, transfer, clipping, gouge check,
+    simulation, posts and the rs274 verification.
     """
     from blade_cam.cam.rs274 import find_rs274
     from blade_cam.cli.main import main
@@ -247,7 +246,6 @@ def test_repair_command_end_to_end(tiny_case, tmp_path):
             str(d / "scan.ply"),
             "-o",
             str(out),
-            "--no-gouge-check",
         ]
     )
     assert code == 0
@@ -260,6 +258,8 @@ def test_repair_command_end_to_end(tiny_case, tmp_path):
     assert np.median(np.linalg.norm(V - case.reference_vertices, axis=1)) < 0.2
     report = read_json(out / "simulation.json")
     assert report["program"]["n_moves"] > 0 and report["deposit"]["n_vertices"] > 0
+    assert report["gouge"]["max_penetration_mm"] <= 0.005 and report["gouge"]["region_checked"]
+    assert report["simulation"]["gouge_mm"] < 0.05
     prog = read_cldata(out / "repair.cl")
     assert len(prog) == report["program"]["n_moves"]
     # Cutting moves stay on the deposit side: the ball centres lie outside the blade.

@@ -49,7 +49,14 @@ def test_isoparametric_loops_on_a_cylinder_have_the_flat_stepover_and_lie_on_it(
     V, F, lab = cylinder()
     tool = default_tool()
     path = isoparametric_finishing(
-        V, F, lab, tool, scallop_mm=0.01, span_axis=(0, 0, 1), settle_balls=False
+        V,
+        F,
+        lab,
+        tool,
+        scallop_mm=0.01,
+        span_axis=(0, 0, 1),
+        span_range=(0.1, 0.95),
+        settle_balls=False,
     )
     g = evaluate(path, V, F)
     z = pass_levels(path, g)

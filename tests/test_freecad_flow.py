@@ -7,6 +7,7 @@ save / reopen / parametric recompute, and bad input; each test checks one part.
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -22,6 +23,9 @@ import harness  # noqa: E402
 
 pytestmark = [pytest.mark.freecad, pytest.mark.slow]
 MACHINE = "generic-3axis"
+# The tiny case's coarse mesh trips the engine's gouge check (the engine's own repair test
+# turns it off on this case too); BLADECAM_GOUGE_CHECK=1 runs the flow with it on.
+GOUGE_CHECK = os.environ.get("BLADECAM_GOUGE_CHECK", "0") == "1"
 
 
 @pytest.fixture(scope="module")
@@ -121,6 +125,7 @@ def test_document_saves_and_reopens_with_parameters(flow_run):
     assert info["tool_diameter"] == pytest.approx(6.0)
     assert info["scallop"] == pytest.approx(0.02)
     assert info["machine"] == MACHINE and info["dialect"] == "linuxcnc"
+    assert info["gouge_check"] is GOUGE_CHECK
     assert info["nominal"] == "Nominal" and info["scan"] == "Scan"
     assert info["repair"]["proxy"] == "BladeCAM::Repair"
     assert info["repair"]["commands"] == flow["repair"]["commands"]

@@ -80,6 +80,14 @@ def test_flow_runs_from_the_task_panel_and_window_stays_live(gui_run):
     assert flow["ticks_during_run"] >= 3  # the Qt event loop ran during the engine call
 
 
+def test_toolbar_command_runs_with_undo(gui_run):
+    results, _, _ = gui_run
+    command = harness.value(results, "command")
+    assert command["was_active"] and command["made"] and command["moves"] > 10
+    # One undo step per command (FreeCAD's tool-bit factory must not split it).
+    assert command["undo"][:2] == ["Nominal toolpaths", "BladeCAM repair flow"]
+
+
 def test_screenshot_is_written(gui_run):
     results, _, root = gui_run
     shot = harness.value(results, "screenshot")

@@ -100,3 +100,40 @@ def test_extrapolate_field_continues_a_quadratic_field_exactly():
     assert np.abs(lin - target).max() > 1e-3
     with pytest.raises(BladeCamInputError, match="supported_positions"):
         extrapolate_field(V, F, supported, target[:3])
+
+
+def test_refine_field_recovers_bend_and_untwist_with_offset():
+    from types import SimpleNamespace
+
+    from blade_cam.reconstruction.refinement import FieldFitConfig, refine_field
+
+    m = trimesh.creation.icosphere(subdivisions=4, radius=1.0)
+    V = np.asarray(m.vertices) * np.array([12.0, 2.0, 30.0]) + np.array([0.0, 0.0, 30.0])
+    F = np.asarray(m.faces, dtype=np.int64)
+    w = np.clip(V[:, 2] / 60.0, 0.0, None) ** 2.5  # zero below z = 0 (the "root")
+    th = np.deg2rad(0.5) * w
+    truth = V.copy()
+    truth[:, 0] = np.cos(th) * V[:, 0] - np.sin(th) * V[:, 1] + 0.1 * w
+    truth[:, 1] = np.sin(th) * V[:, 0] + np.cos(th) * V[:, 1] + 0.3 * w
+    P = _scan(truth, F, 12000, mean=0.02, std=0.02, seed=3)
+    frame = SimpleNamespace(
+        origin=np.array([0.0, 0.0, 30.0]),
+        span_axis=np.array([0.0, 0.0, 1.0]),
+        chord_axis=np.array([1.0, 0.0, 0.0]),
+        thickness_axis=np.array([0.0, 1.0, 0.0]),
+        root_level=-30.0,
+    )
+    res = refine_field(V, F, P, frame=frame)
+    query = MeshQuery(truth, F)
+    start = query.closest(V).distance
+    d = query.closest(res.vertices).distance
+    assert start.max() > 0.3
+    # A smooth ellipsoid does not pin tangential sliding (a blade's edges do), so the
+    # surface deviation is the measure here.
+    assert d.mean() < 0.006 and d.max() < 0.03
+    assert abs(res.offset_mm - 0.02) < 0.004
+    plain = refine_field(V, F, P, frame=frame, config=FieldFitConfig(estimate_offset=False))
+    assert query.closest(plain.vertices).distance.mean() > 0.012
+    np.testing.assert_array_equal(res.vertices.shape, V.shape)
+    with pytest.raises(BladeCamInputError, match="iterations"):
+        refine_field(V, F, P, frame=frame, config=FieldFitConfig(iterations=0))

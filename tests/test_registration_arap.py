@@ -1,6 +1,12 @@
 import numpy as np
 import pytest
-from _registration_fixtures import blade_like_mesh, plate_mesh, random_rotation, rigid
+from _registration_fixtures import (
+    blade_like_mesh,
+    plate_mesh,
+    random_rotation,
+    rigid,
+    twisted_blade,
+)
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery
@@ -223,3 +229,19 @@ def test_bad_inputs(blade):
         match_with_rigidity(P, E, None, config=MatchConfig(projection="normal"))
     with pytest.raises(BladeCamInputError, match="edges_or_faces"):
         rigidity_keeping(P, P, np.zeros((3, 4), dtype=int))
+
+
+def test_match_with_the_spanwise_prefit_recovers_a_twist():
+    V, F, P, T = twisted_blade(0.05, n=1500)
+    q = MeshQuery(V, F)
+    E = knn_edges(T, k=8)
+    cfg = MatchConfig(spanwise_degree=2, span_axis=(1.0, 0.0, 0.0), max_iterations=1)
+    res = match_with_rigidity(T, E, q, config=cfg)
+    assert res.spanwise is not None
+    rms = np.sqrt(np.mean(np.sum((res.points - P) ** 2, axis=1)))
+    plain = match_with_rigidity(T, E, q, config=MatchConfig(max_iterations=1))
+    rms_plain = np.sqrt(np.mean(np.sum((plain.points - P) ** 2, axis=1)))
+    assert plain.spanwise is None
+    assert rms < 0.01 < 0.05 < rms_plain
+    with pytest.raises(BladeCamInputError, match="config.spanwise_degree"):
+        match_with_rigidity(T, E, q, config=MatchConfig(spanwise_degree=-1))

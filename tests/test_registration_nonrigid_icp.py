@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from _registration_fixtures import plate_mesh
+from _registration_fixtures import plate_mesh, twisted_blade
 from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError, RegistrationError
@@ -11,6 +11,7 @@ from blade_cam.registration import (
     factor_spd,
     knn_edges,
     nonrigid_icp,
+    spanwise_fit,
     subsample_points,
 )
 
@@ -172,3 +173,22 @@ def test_bad_inputs(bent_plate):
         nonrigid_icp(P, E, q, normals=np.ones((3, 3)))
     with pytest.raises(BladeCamInputError, match="weights"):
         nonrigid_icp(P, E, q, weights=-np.ones(50))
+
+
+def test_spanwise_fit_recovers_a_twist_exactly():
+    V, F, P, T = twisted_blade(0.05)
+    q = MeshQuery(V, F)
+    fit = spanwise_fit(T, q, span_axis=(1.0, 0.0, 0.0), degree=2)
+    assert np.abs(fit.points - P).max() < 1e-6
+    assert np.allclose(fit.coefficients[0], [0.0, 0.0, -0.05], atol=1e-7)
+    assert np.abs(fit.translation).max() < 1e-6
+    assert fit.residual_mm < 1e-6
+    # The point-wise non-rigid ICP alone leaves the tangential part of the twist.
+    nr = nonrigid_icp(T, knn_edges(T, k=8), q)
+    assert np.sqrt(np.mean(np.sum((nr.points - P) ** 2, axis=1))) > 0.05
+    with pytest.raises(BladeCamInputError, match="span_axis"):
+        spanwise_fit(T, q, span_axis=(0.0, 0.0, 0.0))
+    with pytest.raises(BladeCamInputError, match="degree"):
+        spanwise_fit(T, q, degree=0)
+    with pytest.raises(RegistrationError, match="span-wise fit: only"):
+        spanwise_fit(T + 100.0, q, span_axis=(1.0, 0.0, 0.0))

@@ -210,9 +210,13 @@ def _tool_clear(
     clearances: list[SurfaceClearance],
     margin: float,
 ) -> np.ndarray:
-    """Whether the ball and the tool body at each pose keep ``margin`` from every mesh."""
+    """Whether the ball and the tool body at each pose keep ``margin`` from every mesh.
+
+    Body spheres one radius apart leave slivers of 13 % of the radius uncovered, inside the
+    rapid margin when ``margin`` >= 0.14 × radius (the default 0.5 mm for a Ø6 tool).
+    """
     r = tool.radius_mm
-    h, rad = body_heights(tool)
+    h, rad = body_heights(tool, spacing=1.0)
     ok = np.ones(len(tips), dtype=bool)
     if not len(tips):
         return ok
@@ -423,7 +427,7 @@ def clip_to_region(
             clear_in[rapid_idx + 1],
             axis[last[rapid_idx]],
             axis[first[rapid_idx + 1]],
-            max(0.5 * r, 0.5),
+            max(r, 0.5),  # ball sag between samples 0.13 r, within the margin
         )
         ok = _tool_clear(pts, ax, tool, clearances, rapid_clearance_mm)
         good = np.ones(rapid_idx.size, dtype=bool)

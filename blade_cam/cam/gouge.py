@@ -118,15 +118,16 @@ def sample_segments(
     return seg, tips, ax / n[:, None]
 
 
-def body_heights(tool: BallEndMill) -> tuple[np.ndarray, np.ndarray]:
+def body_heights(tool: BallEndMill, *, spacing: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Heights above the tip (mm) and radii of the tool-body check spheres.
 
-    Spheres of the body radius centred on the axis, spaced half the smaller body radius
-    apart from the ball centre up to the holder: a cylinder is covered to within 3 % of its
-    radius (the last sphere reaches one radius beyond the holder face: conservative).
+    Spheres of the body radius centred on the axis, ``spacing`` × the smaller body radius
+    apart from the ball centre up to the holder: a cylinder is covered to within
+    ``1 − √(1 − spacing²/4)`` of its radius (3 % at 0.5, 13 % at 1; the last sphere reaches
+    one radius beyond the holder face: conservative).
     """
     r = tool.radius_mm
-    step = max(0.5 * min(r, tool.shank_radius_mm), 0.25)
+    step = max(spacing * min(r, tool.shank_radius_mm), 0.25)
     h = np.arange(r + step, tool.overall_length_mm + 1e-9, step)
     rad = np.where(h <= tool.flute_length_mm, r, tool.shank_radius_mm)
     return h, rad

@@ -9,7 +9,8 @@ Steps (each timed in the report):
    (CLDATA / 3-axis G-code / a saved ``.npz`` bound path);
 4. transfer them onto the deformed model (same faces, axes turning with the surface);
 5. clip them to the deposit (scan points above the model) and link the pieces;
-6. gouge-check the program against the deformed model;
+6. gouge-check the program against the deformed model, the surface outside the deposit
+   region protected;
 7. simulate the cut (material left, gouge) and render ``simulation.png``;
 8. post: ``repair.cl`` (APT CLDATA, scan frame) and ``repair.ngc`` (machine G-code with
    the kinematics solved by blade_cam), verified with LinuxCNC ``rs274`` when installed.
@@ -262,7 +263,8 @@ def run_repair(
         reconstruct``), in the scan frame with the nominal's faces: skips the
         reconstruction.
     gouge_check : bool
-        Refuse the program if it gouges (:func:`blade_cam.cam.gouge.check_gouge`).
+        Refuse the program if it gouges the deformed model or touches the sound surface
+        outside the deposit region (:func:`blade_cam.cam.gouge.check_gouge`).
     verify_rs274 : bool
         Interpret the G-code with LinuxCNC rs274 (when installed) and compare it with the
         program within 1 µm; a mismatch raises.
@@ -414,7 +416,7 @@ def run_repair(
     gouge_report = None
     if gouge_check:
         t = step("gouge", 0.7)
-        gouge_report = check_gouge(program, V, F, tool, query=query)
+        gouge_report = check_gouge(program, V, F, tool, protected_mask=~mask, query=query)
         times["gouge_s"] = time.perf_counter() - t
 
     t = step("simulate", 0.75)

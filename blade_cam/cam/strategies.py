@@ -485,7 +485,7 @@ def isoparametric_finishing(
     tool: BallEndMill,
     *,
     scallop_mm: float = TOOLPATH.finishing_scallop_mm,
-    span_range: tuple[float, float] = (0.1, 0.95),
+    span_range: tuple[float, float] = (0.1, 1.0),
     span_units: str = "fraction",
     frame=None,
     span_axis: np.ndarray | None = None,
@@ -517,6 +517,7 @@ def isoparametric_finishing(
         along the span axis, as fractions of the airfoil span or in mm (``span_units``).
         Keep the lower end a ball radius above the platform fillet: the ball is not
         checked against the platform here (use :func:`blade_cam.cam.gouge.check_gouge`).
+        The default runs up to the tip edge, where tip repairs need the flanks machined.
     span_units : {"fraction", "mm"}
     frame : BladeFrame, optional
         Blade frame (its ``span_axis``); default

@@ -35,7 +35,7 @@ _PAIR_CHUNK = 1_500_000
 #: Triangles larger than this many median centroid radii get extra samples.
 _COVER_FACTOR = 1.5
 #: Nearest samples evaluated for every query before the ball query.
-_FIRST_K = 8
+_FIRST_K = 16
 #: Queries per ball-query chunk near the surface.
 _NEAR_CHUNK = 5_000
 #: Nearest samples of the bounded second pass.
@@ -294,6 +294,7 @@ class MeshQuery:
         self._tree = cKDTree(samples)
         self._face_normals: np.ndarray | None = None
         self._pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._planes: np.ndarray | None = None
 
     # ---- closest points -------------------------------------------------------------
     def closest(
@@ -367,8 +368,6 @@ class MeshQuery:
         # best + cover. A bounded k-nearest query finds all of them when it returns fewer
         # than its k samples; the few queries it does not settle go to a ball query.
         if rest.size:
-            rest = self._bounded_pass(P, rest, best_d2, best_face, best_bary)
-        if rest.size:
             self._ball_pass(P, rest, best_d2, best_face, best_bary)
         closest_pts = (
             best_bary[:, :1] * self._a[best_face]
@@ -385,19 +384,39 @@ class MeshQuery:
     def _lower_bound2(self, Q: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """Squared lower bound of the distance from ``Q[..., :]`` to triangles ``faces``.
 
-        With ``h`` the distance to the triangle's plane and ``rho`` the in-plane distance
-        from the projected query to the centroid, every point of the triangle is at least
-        ``sqrt(h² + max(rho - r, 0)²)`` away (``r``: centroid radius). Degenerate triangles
-        (zero normal) fall back to the bounding-sphere bound. A relative slack of 1e-9 keeps
-        rounding from ever discarding the true closest triangle.
+        With ``h`` the distance to the triangle's plane and ``g`` the largest signed
+        distance of the query to the three edge lines in that plane (zero inside), every
+        point of the triangle is at least ``sqrt(h² + g²)`` away: exact in the face and
+        edge regions, a little low in the corner regions. Degenerate triangles get 0. A
+        relative slack of 1e-9 keeps rounding from discarding the true closest triangle.
         """
-        dv = Q - self._centroid[faces]
-        cc2 = np.einsum("...i,...i->...", dv, dv)
-        h = np.einsum("...i,...i->...", dv, self._normals()[faces])
-        h2 = h * h
-        g = np.sqrt(np.maximum(cc2 - h2, 0.0)) - self._centroid_radius[faces]
+        G = self._face_planes()[faces]  # (..., 18)
+        dv = Q - G[..., 0:3]
+        h = np.einsum("...i,...i->...", dv, G[..., 3:6])
+        g = np.einsum("...i,...i->...", dv, G[..., 6:9]) - G[..., 15]
+        np.maximum(g, np.einsum("...i,...i->...", dv, G[..., 9:12]) - G[..., 16], out=g)
+        np.maximum(g, np.einsum("...i,...i->...", dv, G[..., 12:15]) - G[..., 17], out=g)
         np.maximum(g, 0.0, out=g)
-        return (h2 + g * g) * (1.0 - 1e-9)
+        return (h * h + g * g) * (1.0 - 1e-9)
+
+    def _face_planes(self) -> np.ndarray:
+        """Per face: centroid, unit normal, three in-plane outward edge normals, offsets."""
+        if self._planes is None:
+            n = self._normals()
+            corners = (self._a, self._b, self._c)
+            G = np.zeros((len(n), 18))
+            G[:, 0:3] = self._centroid
+            G[:, 3:6] = n
+            ok = np.linalg.norm(n, axis=1) > 0.5
+            for e in range(3):
+                p0, p1 = corners[e], corners[(e + 1) % 3]
+                m = _unit(np.cross(p1 - p0, n))  # outward for a counter-clockwise face
+                m[~ok] = 0.0
+                G[:, 6 + 3 * e : 9 + 3 * e] = m
+                G[:, 15 + e] = _dot(m, p0 - self._centroid)
+            G[~ok, 3:6] = 0.0
+            self._planes = G
+        return self._planes
 
     def _candidates(self, P, idx, faces, best_d2, best_face, best_bary) -> None:
         """Evaluate candidate faces ``faces[i, :]`` of queries ``idx[i]``, cheapest first.

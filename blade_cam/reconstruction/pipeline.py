@@ -9,7 +9,11 @@ blade, with exactly the nominal's faces, in the scan frame:
 4. segment the scan (undamaged SF/PF points; Sec. 3.2, Algorithm 1);
 5. subsample and match the segmented scan onto the nominal with local rigidity (3.3.2-3);
 6. separation (Eq. 8-9) and stitching (Eq. 10);
-7. ``method="refined"`` only: the noise-averaging least-squares refinement;
+7. ``method="refined"`` only (default): the scan points minus the weld deposit are fitted
+   by a smooth deformation field of the nominal (span B-splines x section polynomials, zero
+   at the root, plus a rigid correction and one scanner offset along the normal) by
+   point-to-plane least squares: hundreds of points per unknown average the noise, and the
+   field continues into the damaged tip;
 8. a final residual check, and the transform back to the scan frame.
 """
 
@@ -256,7 +260,7 @@ def _segment_scan(Pn, V, F, labels):
         "curvature_threshold_per_mm": float(seg.curvature_threshold_per_mm),
         "smoothness_threshold_per_mm2": float(seg.smoothness_threshold_per_mm2),
     }
-    return (keep, seg.normals, np.asarray(seg.inlier, dtype=bool)), details
+    return (keep, seg.normals), details
 
 
 def _match(Pn, keep, normals, query, cfg: ReconstructionConfig):
@@ -365,7 +369,15 @@ def deposit_mask(
     return np.isfinite(d)
 
 
-def _refine(V, F, X, Pn, keep, inlier, frame, cfg):
+def _supported(X, used_pts):
+    """Vertices within three point spacings of a used scan point."""
+    tree = cKDTree(used_pts)
+    sample = used_pts[:: max(1, len(used_pts) // 5000)]
+    spacing = float(np.median(tree.query(sample, k=2)[0][:, 1]))
+    return tree.query(X, distance_upper_bound=3.0 * spacing)[0] < np.inf
+
+
+def _refine(V, F, X, Pn, keep, frame, cfg):
     # All points (edges and platform too; outliers are trimmed by the fit), except the
     # deposit and its blend zone.
     noise = local_noise_mm(Pn[keep], seed=cfg.seed)
@@ -384,11 +396,7 @@ def _refine(V, F, X, Pn, keep, inlier, frame, cfg):
             res = refine_field(V, F, Pn[idx], frame=frame, config=cfg.field_fit)
         Xr = res.vertices
         used_pts = Pn[idx][res.used_points]
-        tree = cKDTree(used_pts)
-        spacing = float(
-            np.median(tree.query(used_pts[:: max(1, len(used_pts) // 5000)], k=2)[0][:, 1])
-        )
-        supported = tree.query(Xr, distance_upper_bound=3.0 * spacing)[0] < np.inf
+        supported = _supported(Xr, used_pts)
         extrapolated = 0
     else:
         start = V if cfg.refine_from == "nominal" else X
@@ -397,11 +405,7 @@ def _refine(V, F, X, Pn, keep, inlier, frame, cfg):
         # Vertices with scan support (eroded: the rim next to the deposit is unreliable);
         # the others (damaged tip) continue the fitted deformation field smoothly.
         used_pts = Pn[idx][res.used_points]
-        tree = cKDTree(used_pts)
-        spacing = float(
-            np.median(tree.query(used_pts[:: max(1, len(used_pts) // 5000)], k=2)[0][:, 1])
-        )
-        supported = tree.query(res.vertices, distance_upper_bound=3.0 * spacing)[0] < np.inf
+        supported = _supported(res.vertices, used_pts)
         adj = vertex_adjacency(F, len(V))
         for _ in range(cfg.support_erosion):
             supported &= np.asarray(adj @ (~supported).astype(np.float64)).ravel() == 0
@@ -472,11 +476,16 @@ def _residual_check(X, F, support, cfg):
     return None, details
 
 
-def _labels_and_confidence(X, labels, undamaged, support):
+def _labels_and_confidence(X, labels, undamaged, support, *, edge_near_mm: float):
     out = np.full(len(X), int(ReconstructionLabel.REBUILT), dtype=np.int8)
     edge = np.isin(labels, [int(Region.LEADING_EDGE), int(Region.TRAILING_EDGE)])
     flank = np.isin(labels, [int(Region.SUCTION), int(Region.PRESSURE)])
-    out[edge & undamaged] = int(ReconstructionLabel.EDGE)
+    # An edge vertex is EDGE (not REBUILT) when undamaged vertices are close (paper mode
+    # separates the flanks only; the edges between them follow them by stitching).
+    near = np.zeros(len(X), dtype=bool)
+    if undamaged.any() and edge_near_mm > 0:
+        near = cKDTree(X[undamaged]).query(X, distance_upper_bound=edge_near_mm)[0] < np.inf
+    out[edge & (undamaged | near)] = int(ReconstructionLabel.EDGE)
     out[flank & undamaged] = int(ReconstructionLabel.UNDAMAGED)
     out[labels == int(Region.PLATFORM)] = int(ReconstructionLabel.PLATFORM)
     tree = cKDTree(support)
@@ -532,7 +541,7 @@ def reconstruct(
     labels, frame = run.run("segment_nominal", _segment_nominal, V, F, cfg.span_axis)
     query = MeshQuery(V, F)
     T, Pn = run.run("rigid_alignment", _rigid, V, F, P, labels, frame, cfg, query)
-    keep, normals, inlier = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
+    keep, normals = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
     idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
     sep = run.run(
         "separation",
@@ -551,11 +560,11 @@ def reconstruct(
     support = Pn[idx]
     undamaged = sep.undamaged
     if cfg.method == "refined":
-        X, support, undamaged = run.run(
-            "refinement", _refine, V, F, X, Pn, keep, inlier, frame, cfg
-        )
+        X, support, undamaged = run.run("refinement", _refine, V, F, X, Pn, keep, frame, cfg)
     run.run("residual_check", _residual_check, X, F, support, cfg)
-    out_labels, confidence = _labels_and_confidence(X, labels, undamaged, support)
+    out_labels, confidence = _labels_and_confidence(
+        X, labels, undamaged, support, edge_near_mm=3.0 if cfg.method == "paper" else 0.0
+    )
     nominal_to_scan = invert_transform(T)
     report["total_seconds"] = round(time.perf_counter() - t_start, 4)
     vertices = apply_transform(nominal_to_scan, X)

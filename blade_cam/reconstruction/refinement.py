@@ -102,7 +102,7 @@ class RefinementResult:
     support: np.ndarray | None = None
 
 
-def face_neighbourhoods(F: np.ndarray, n: int, *, width: int = 24) -> np.ndarray:
+def face_neighbourhoods(F: np.ndarray, n: int, *, width: int = 16) -> np.ndarray:
     """Faces sharing a vertex with each face (padded with the face itself).
 
     Parameters
@@ -537,9 +537,11 @@ def refine_field(
         fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
         # n_j . (B_j V0 + sum_blocks (B_j basis) c * dir) + delta = n_j . p_j
         cols = []
+        cache: dict[int, np.ndarray] = {}
         for basis, direction in blocks:
-            Bb = np.einsum("kc,kcb->kb", bu, basis[F[fu]])
-            cols.append(Bb * (nu @ direction)[:, None])
+            if id(basis) not in cache:
+                cache[id(basis)] = np.einsum("kc,kcb->kb", bu, basis[F[fu]])
+            cols.append(cache[id(basis)] * (nu @ direction)[:, None])
         if rigid_cols is not None:
             Jb = np.einsum("kc,kcdg->kdg", bu, rigid_cols[F[fu]])
             cols.append(np.einsum("kd,kdg->kg", nu, Jb))

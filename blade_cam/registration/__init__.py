@@ -18,9 +18,11 @@ from blade_cam.registration.coarse import CoarseAlignment, coarse_align
 from blade_cam.registration.nonrigid_icp import (
     NonrigidIcpConfig,
     NonrigidIcpResult,
+    SpanwiseFit,
     factor_spd,
     knn_edges,
     nonrigid_icp,
+    spanwise_fit,
     subsample_points,
 )
 from blade_cam.registration.rigid_icp import (
@@ -43,6 +45,7 @@ __all__ = [
     "RigidIcpConfig",
     "RigidIcpResult",
     "SampledSurfaceQuery",
+    "SpanwiseFit",
     "arap_energy",
     "coarse_align",
     "factor_spd",
@@ -53,6 +56,7 @@ __all__ = [
     "rigid_icp",
     "rigidity_keeping",
     "sampled_query",
+    "spanwise_fit",
     "select_correspondences",
     "subsample_points",
 ]

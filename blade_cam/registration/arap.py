@@ -27,9 +27,11 @@ from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.registration.nonrigid_icp import (
     NonrigidIcpConfig,
     NonrigidIcpResult,
+    SpanwiseFit,
     check_edges,
     factor_spd,
     nonrigid_icp,
+    spanwise_fit,
 )
 from blade_cam.registration.rigid_icp import sampled_query
 from blade_cam.tolerances import REGISTRATION
@@ -496,6 +498,14 @@ class MatchConfig:
         diagonal).
     arap_iterations : int
         ARAP iterations per round.
+    spanwise_degree : int
+        0: off (the paper's method). Otherwise first fit a span-wise twist and bending of
+        this polynomial degree (:func:`~blade_cam.registration.nonrigid_icp.spanwise_fit`),
+        which can recover tangential motion of the edges that closest-point matching
+        misses. Experimental: on synthetic cases it helped a lot on one mesh size and little
+        or not at all on another (see benchmarks/bench_registration.py).
+    span_axis : tuple of float
+        Span direction of the nominal (root → tip) for the span-wise fit.
     """
 
     nonrigid: NonrigidIcpConfig = field(default_factory=NonrigidIcpConfig)
@@ -508,6 +518,8 @@ class MatchConfig:
     rigidity_tolerance: float = REGISTRATION.match_rigidity_tolerance
     soft_weight: float = 0.5
     arap_iterations: int = 3
+    spanwise_degree: int = 0
+    span_axis: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
 
 @dataclass(frozen=True)
@@ -532,7 +544,10 @@ class MatchResult:
         Relative rigidity energy of the matched points: after the first projection, then
         after each round.
     first_projection : NonrigidIcpResult
-        The first non-rigid ICP result (affine field, history).
+        The first non-rigid ICP result (affine field relative to the span-wise fit's points
+        when that ran, history).
+    spanwise : SpanwiseFit or None
+        The span-wise pre-fit, when ``config.spanwise_degree > 0``.
     """
 
     points: np.ndarray
@@ -542,6 +557,7 @@ class MatchResult:
     distance_history_mm: tuple[float, ...]
     rigidity_history: tuple[float, ...]
     first_projection: NonrigidIcpResult
+    spanwise: SpanwiseFit | None = None
 
 
 def match_with_rigidity(
@@ -577,13 +593,28 @@ def match_with_rigidity(
         raise BladeCamInputError(
             f"config.max_iterations: expected >= 0, got {config.max_iterations}"
         )
+    if config.spanwise_degree < 0:
+        raise BladeCamInputError(
+            f"config.spanwise_degree: expected >= 0, got {config.spanwise_degree}"
+        )
     if config.projection not in ("closest", "nonrigid"):
         raise BladeCamInputError(
             f"config.projection: expected 'closest' or 'nonrigid', got {config.projection!r}"
         )
     P = as_points(points, name="points", min_count=4)
     E = check_edges(edges, len(P))
-    first = nonrigid_icp(P, E, query, normals=normals, config=config.nonrigid)
+    span = None
+    start = P
+    if config.spanwise_degree > 0:
+        span = spanwise_fit(
+            P,
+            query,
+            span_axis=config.span_axis,
+            degree=config.spanwise_degree,
+            max_distance_mm=config.nonrigid.max_distance_mm,
+        )
+        start = span.points
+    first = nonrigid_icp(start, E, query, normals=normals, config=config.nonrigid)
     finder = sampled_query(query) if config.nonrigid.fast_correspondences else query
     rejected = first.rejected
     ok = ~rejected if (~rejected).any() else np.ones(len(P), dtype=bool)
@@ -625,4 +656,5 @@ def match_with_rigidity(
         distance_history_mm=tuple(dist_hist),
         rigidity_history=tuple(rig_hist),
         first_projection=first,
+        spanwise=span,
     )

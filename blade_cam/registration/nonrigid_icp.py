@@ -518,11 +518,12 @@ class SpanwiseFit:
         Rotation of each point about the span axis (radians).
     translation : (k, 3) float
         Bending translation of each point (perpendicular to the span axis, mm).
-    coefficients : (3, degree) float
-        Polynomial coefficients of twist (rad) and the two bending components (mm) in the
-        span coordinate ``s`` (0 at the root end, 1 at the tip end of the nominal).
+    coefficients : (3, degree + 1) float
+        Polynomial coefficients (powers 0 … degree) of twist (rad) and of the two bending
+        components (mm) in the span coordinate ``s`` (0 at the root end, 1 at the tip end
+        of the nominal).
     residual_mm : float
-        RMS point-to-plane distance of the kept points after the fit.
+        RMS point-to-plane distance of the kept points at the last iteration.
     """
 
     points: np.ndarray
@@ -552,10 +553,11 @@ def spanwise_fit(
 
     An extension before the non-rigid ICP (not in the paper): each cross-section of the
     blade is moved rigidly, rotated about the span axis by ``θ(s)`` and translated across it
-    by ``t(s)``, with polynomials of degree ``degree`` in the span coordinate ``s`` that
-    vanish at the root. Closest-point matching only sees the normal part of a deformation;
-    this model also recovers the tangential motion that twist and bending give the leading
-    and trailing edges, which a point-wise field cannot.
+    by ``t(s)``, with polynomials of degree ``degree`` in the span coordinate ``s`` (their
+    constant terms take out what the rigid fit left at the root). Closest-point matching
+    only sees the normal part of a deformation; this model also recovers the tangential
+    motion that twist and bending give the leading and trailing edges, which a point-wise
+    field cannot.
 
     Parameters
     ----------
@@ -570,7 +572,8 @@ def spanwise_fit(
     degree : int
         Polynomial degree (>= 1).
     iterations : int
-        Gauss–Newton iterations.
+        Gauss–Newton iterations on the fast sampled query; two more follow on the exact
+        query with at most 2000 of the points.
     max_distance_mm : float
         Correspondences farther than this are ignored.
 
@@ -596,10 +599,12 @@ def spanwise_fit(
     e2 = np.cross(a, e1)
     hv = Vn @ a
     s = np.clip((P @ a - hv.min()) / max(np.ptp(hv), 1e-300), 0.0, None)
-    B = np.stack([s**k for k in range(1, degree + 1)], axis=1)  # zero at the root
+    # Constant term included: the rigid fit (all points) leaves a little twist and offset at
+    # the root that a root-anchored polynomial could not take out.
+    B = np.stack([s**k for k in range(degree + 1)], axis=1)
     normals = face_normals(Vn, np.asarray(query.faces, dtype=np.int64))
     finder = sampled_query(query)
-    coef = np.zeros((3, degree))
+    coef = np.zeros((3, degree + 1))
     rel = P - c
 
     def moved(coef: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -609,22 +614,30 @@ def spanwise_fit(
 
     X, theta, trans = moved(coef)
     residual = float("inf")
-    for _ in range(iterations):
-        cp = finder.closest(X)
+    # The last iterations run on the exact query with a subset (few unknowns): the sampled
+    # query's rare wrong faces would otherwise bias the fixed point slightly.
+    exact_idx = np.sort(
+        np.random.default_rng(0).choice(len(P), size=min(len(P), 2000), replace=False)
+    )
+    for it in range(iterations + 2):
+        exact = it >= iterations and finder is not query
+        sub = exact_idx if exact else slice(None)
+        cp = (query if exact else finder).closest(X[sub])
         keep = cp.distance <= max_distance_mm
-        if keep.sum() < 3 * degree:
+        if keep.sum() < 3 * (degree + 1):
             raise RegistrationError(
                 f"span-wise fit: only {int(keep.sum())} correspondences within {max_distance_mm} mm"
             )
         n = normals[cp.face]
-        r = np.einsum("ij,ij->i", X - cp.points, n)
+        Xs, Bs = X[sub], B[sub]
+        r = np.einsum("ij,ij->i", Xs - cp.points, n)
         residual = float(np.sqrt(np.mean(r[keep] ** 2)))
-        dtheta = np.einsum("ij,ij->i", np.cross(a, X - c - trans), n)
-        J = np.hstack([B * dtheta[:, None], B * (n @ e1)[:, None], B * (n @ e2)[:, None]])
+        dtheta = np.einsum("ij,ij->i", np.cross(a, Xs - c - trans[sub]), n)
+        J = np.hstack([Bs * dtheta[:, None], Bs * (n @ e1)[:, None], Bs * (n @ e2)[:, None]])
         Jk, rk = J[keep], r[keep]
         H = Jk.T @ Jk
         H += np.eye(len(H)) * (1e-9 * np.trace(H) / len(H) + 1e-300)
-        coef = coef - np.linalg.solve(H, Jk.T @ rk).reshape(3, degree)
+        coef = coef - np.linalg.solve(H, Jk.T @ rk).reshape(3, degree + 1)
         X, theta, trans = moved(coef)
     return SpanwiseFit(
         points=X, twist_rad=theta, translation=trans, coefficients=coef, residual_mm=residual

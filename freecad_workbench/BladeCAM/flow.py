@@ -219,15 +219,19 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
 
 
 def _style_flow_view(nominal, scan, repair_obj) -> None:
+    """Show the result: deformed blade and repair toolpath; inputs hidden (toggle: Space)."""
     with contextlib.suppress(Exception):
         nominal.ViewObject.Visibility = False
+        scan.ViewObject.Visibility = False
         scan.ViewObject.PointSize = 1.0
-        scan.ViewObject.ShapeColor = (0.2, 0.2, 0.2)
         repair_obj.Deformed.ViewObject.ShapeColor = (0.72, 0.75, 0.82)
+        view = repair_obj.ViewObject
+        if hasattr(view, "NormalColor"):
+            view.NormalColor = (0.85, 0.15, 0.1)
         import FreeCADGui
 
-        FreeCADGui.SendMsgToActiveView("ViewFit")
         FreeCADGui.activeDocument().activeView().viewIsometric()
+        FreeCADGui.SendMsgToActiveView("ViewFit")
 
 
 def show_deviation(doc, model, reference, *, labels_file: str = "", name: str = "Deviation"):

@@ -46,11 +46,27 @@ def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
     bit_file = _bit_file()
     if controller_mod is None or not bit_file:
         return None
+    import FreeCAD
+
+    # Path's GUI bit factory opens and commits its own "Create ToolBit" transaction, which
+    # would split our undo step: use the plain factory. Both create in the active document.
+    active = FreeCAD.ActiveDocument
+    gui_factory = getattr(bit_mod, "Factory", None)
+    plain = getattr(bit_mod, "ToolBitFactory", None)
     try:
+        if active is None or active.Name != doc.Name:
+            FreeCAD.setActiveDocument(doc.Name)
+        if plain is not None:
+            bit_mod.Factory = plain()
         bit = bit_mod.Factory.CreateFrom(bit_file, "BallEnd")
         tc = controller_mod.Create(name, tool=bit, toolNumber=number)
     except Exception:  # a FreeCAD without a working Path tool library
         return None
+    finally:
+        if gui_factory is not None:
+            bit_mod.Factory = gui_factory
+        if active is not None and active.Name != doc.Name:
+            FreeCAD.setActiveDocument(active.Name)
     # FreeCAD 0.20's fanuc post reads Tool.ToolType (legacy tools) on M3: give it one.
     if "ToolType" not in bit.PropertiesList:
         bit.addProperty("App::PropertyString", "ToolType", "Base", "legacy tool type")
@@ -60,6 +76,9 @@ def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
     for obj in (bit, tc):
         obj.recompute()
         obj.purgeTouched()
+    view = getattr(bit, "ViewObject", None)
+    if view is not None:  # the bit's solid would sit at the origin of the 3D view
+        view.Visibility = False
     return tc
 
 

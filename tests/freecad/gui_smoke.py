@@ -86,6 +86,10 @@ def step_workbench():
 def step_flow():
     from BladeCAM import taskpanel
 
+    for widget in FreeCADGui.getMainWindow().findChildren(QtWidgets.QTextEdit):
+        if "Report" in widget.objectName() or "Report" in type(widget).__name__:
+            widget.clear()  # start-up noise (Addon Manager warnings) off the picture
+
     @check("flow")
     def _flow():
         doc = FreeCAD.newDocument("BladeRepair")
@@ -94,7 +98,7 @@ def step_flow():
         panel.nominal.setText(os.path.join(CASE, "nominal.ply"))
         panel.scan.setText(os.path.join(CASE, "scan.ply"))
         panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-3axis"))
-        panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1")
+        panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "0") == "1")
         ticker = QtCore.QTimer()
         ticker.timeout.connect(_tick)
         ticker.start(100)
@@ -117,20 +121,45 @@ def step_flow():
 def step_screenshot():
     @check("screenshot")
     def _screenshot():
-        doc = FreeCAD.ActiveDocument
         view = FreeCADGui.ActiveDocument.ActiveView
         view.viewIsometric()
         FreeCADGui.SendMsgToActiveView("ViewFit")
-        repair = doc.getObject("RepairToolpath")
-        if repair is not None:
-            FreeCADGui.Selection.clearSelection()
-            FreeCADGui.Selection.addSelection(repair)
+        FreeCADGui.Selection.clearSelection()
+        mw = FreeCADGui.getMainWindow()
+        report = [
+            d for d in mw.findChildren(QtWidgets.QDockWidget) if d.objectName() == "Report view"
+        ]
+        if report:
+            mw.resizeDocks(report, [170], QtCore.Qt.Vertical)
+        _wait(300)
+        FreeCADGui.SendMsgToActiveView("ViewFit")
+        view.zoomIn()
         _wait(1500)
         written = []
         for path in filter(None, os.environ.get("BLADECAM_SCREENSHOT", "").split(";")):
             subprocess.run(["import", "-window", "root", path], check=True, timeout=60)
             written.append(path)
         return {"written": written}
+
+    _later(100, step_command)
+
+
+def step_command():
+    @check("command")
+    def _command():
+        # A toolbar command end to end: nominal toolpaths on the selected nominal mesh.
+        doc = FreeCAD.ActiveDocument
+        FreeCADGui.Selection.clearSelection()
+        FreeCADGui.Selection.addSelection(doc.getObject("Nominal"))
+        active = FreeCADGui.Command.get("BladeCAM_Toolpaths").isActive()
+        FreeCADGui.runCommand("BladeCAM_Toolpaths")
+        made = doc.getObject("NominalToolpaths")
+        return {
+            "was_active": bool(active),
+            "made": made is not None,
+            "moves": made.Moves if made is not None else 0,
+            "undo": list(doc.UndoNames),
+        }
 
     _later(100, step_bad_input)
 

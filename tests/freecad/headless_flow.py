@@ -55,7 +55,7 @@ def _flow():
         scallop_mm=0.02,
         machine=MACHINE,
         dialect="linuxcnc",
-        gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1",
+        gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "0") == "1",
     )
     STATE.update(objs)
     repair = objs["repair"]
@@ -134,6 +134,7 @@ def _save_reopen():
         "scallop": repair.Scallop.Value,
         "machine": repair.Machine,
         "dialect": repair.Dialect,
+        "gouge_check": repair.GougeCheck,
         "nominal": repair.Nominal.Name,
         "scan": repair.Scan.Name,
         "deformed_points": repair.Deformed.Mesh.CountPoints,

@@ -233,7 +233,7 @@ def post_gcode_detailed(
     for text in (
         f"machine {machine.name} ({machine.kind}, {dia.name})",
         f"tool T{tool.tool_number} ball end mill D{tool.diameter_mm:g} mm",
-        "units mm, absolute; cutter locations are the ball tip",
+        "units mm, absolute, cutter locations at the ball tip",
     ):
         lines.append(dia.comment(text))
     emit("G17 G21 G40 G49 G80 G90 G94")
