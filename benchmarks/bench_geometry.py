@@ -1,9 +1,19 @@
-"""Timing of the geometry layer on a synthetic blade (``python benchmarks/bench_geometry.py``).
+"""Timing of the geometry hot spots on the default synthetic case, with peers.
 
-MeshQuery.closest on ~30k-vertex blade mesh with 200k scan-like queries (0.05 mm noise) and
-with 20k far queries (5-20 mm off the surface); ray casting; point normals and quadric
-curvature on 200k points; blade frame. Times are CPU seconds of this process
+Run ``python benchmarks/bench_geometry.py``. Cases come from
+``blade_cam.synth.case.make_case(preset="paper", size="default", seed=0)`` (~29k vertices,
+57k faces, 200k scan points). Times are CPU seconds of this process
 (``time.process_time``), so they stay meaningful on a shared, loaded machine.
+
+One table, peers in the same run:
+
+- ``MeshQuery.closest`` (exact) vs ``trimesh.proximity.closest_point`` (rtree candidates,
+  exact per triangle) vs brute force over all triangles, on small query sets, with the
+  largest distance difference to brute force;
+- then the full-size cases for ``MeshQuery`` alone (trimesh per point extrapolated):
+  200k points within 0.05 mm of the deposited surface, the 200k scan against the reference
+  mesh, 20k points 5-20 mm away, the same queries warm-started with ``hint_faces``;
+- ``point_normals`` and ``point_mean_curvature`` on the 200k scan points.
 """
 
 from __future__ import annotations
@@ -11,16 +21,16 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import trimesh
 
 from blade_cam.geometry import (
     MeshQuery,
-    estimate_blade_frame,
+    closest_point_on_triangles,
     face_areas,
     point_mean_curvature,
     point_normals,
-    vertex_normals,
 )
-from blade_cam.synth.blade_cad import blade_mesh
+from blade_cam.synth.case import make_case
 
 
 def _sample_surface(V, F, n, rng):
@@ -32,47 +42,76 @@ def _sample_surface(V, F, n, rng):
     return np.einsum("kc,kcd->kd", bary, V[F[f]])
 
 
+def _brute(P, V, F):
+    tri = V[F]
+    out = np.empty(len(P))
+    for i, p in enumerate(P):
+        pts, _ = closest_point_on_triangles(
+            np.repeat(p[None], len(F), 0), tri[:, 0], tri[:, 1], tri[:, 2]
+        )
+        out[i] = np.sqrt(np.min(np.sum((pts - p) ** 2, axis=1)))
+    return out
+
+
+def _timed(fn):
+    t = time.process_time()
+    out = fn()
+    return time.process_time() - t, out
+
+
 def main() -> None:
     rng = np.random.default_rng(0)
-    bm = blade_mesh()
-    V, F = bm.vertices, bm.faces
-    print(f"mesh: {len(V)} vertices, {len(F)} faces")
-    t = time.process_time()
-    q = MeshQuery(V, F)
-    print(f"MeshQuery build: {time.process_time() - t:.2f} s")
-    P = _sample_surface(V, F, 200_000, rng) + rng.normal(scale=0.05, size=(200_000, 3))
-    t = time.process_time()
-    cp = q.closest(P)
-    print(
-        f"closest, 200k near queries: {time.process_time() - t:.2f} s "
-        f"(median distance {np.median(cp.distance):.4f} mm)"
-    )
-    t = time.process_time()
-    q.closest(P, signed=True)
-    print(f"closest signed, 200k: {time.process_time() - t:.2f} s")
+    case = make_case(preset="paper", size="default", seed=0)
+    F = case.nominal_faces
+    Vd, Vr, scan = case.deposited_vertices, case.reference_vertices, case.scan_points
+    print(f"mesh: {len(Vd)} vertices, {len(F)} faces; scan {len(scan)} points")
+    near = _sample_surface(Vd, F, 200_000, rng) + rng.normal(scale=0.05 / 3**0.5, size=(200_000, 3))
     d = rng.normal(size=(20_000, 3))
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    far = _sample_surface(V, F, 20_000, rng) + d * rng.uniform(5, 20, size=(20_000, 1))
-    t = time.process_time()
-    q.closest(far)
-    print(f"closest, 20k far queries (5-20 mm): {time.process_time() - t:.2f} s")
-    N = vertex_normals(V, F)
-    t = time.process_time()
-    h = q.ray_hits(V + 0.01 * N, -N, max_distance=10.0)
-    print(
-        f"ray_hits, {len(V)} inward rays up to 10 mm: {time.process_time() - t:.2f} s "
-        f"({h.hit.mean():.1%} hit)"
+    far = _sample_surface(Vd, F, 20_000, rng) + d * rng.uniform(5, 20, size=(20_000, 1))
+    build, q = _timed(lambda: MeshQuery(Vd, F))
+    qr = MeshQuery(Vr, F)
+    tm = trimesh.Trimesh(Vd, F, process=False)
+
+    rows = []
+    print("\n| case | queries | ours s | trimesh s | brute s | max abs diff to brute mm |")
+    print("|---|---:|---:|---:|---:|---:|")
+    for name, X in (("near 0.05 mm", near[:2000]), ("far 5-20 mm", far[:500])):
+        sub = X[:100]
+        t_brute, ref = _timed(lambda s=sub: _brute(s, Vd, F))
+        t_ours, cp = _timed(lambda x=X: q.closest(x))
+        t_tri, (_, dist_tri, _) = _timed(lambda x=X: trimesh.proximity.closest_point(tm, x))
+        diff = np.abs(cp.distance[:100] - ref).max()
+        rows.append((name, len(X), t_ours, t_tri))
+        print(
+            f"| {name} | {len(X)} | {t_ours:.3f} | {t_tri:.2f} | {t_brute * len(X) / 100:.1f}"
+            f" (extrap.) | ours {diff:.1e}, trimesh {np.abs(dist_tri[:100] - ref).max():.1e} |"
+        )
+    print(f"\nMeshQuery build: {build:.2f} s")
+    print("\n| full-size case | ours s | with hint_faces s | trimesh s (extrap.) |")
+    print("|---|---:|---:|---:|")
+    per_point = {name: t_tri / n for name, n, _, t_tri in rows}
+    full = (
+        ("200k near deposited surface", q, near, per_point["near 0.05 mm"]),
+        ("200k scan vs reference mesh", qr, scan, per_point["near 0.05 mm"]),
+        ("20k far 5-20 mm", q, far, per_point["far 5-20 mm"]),
     )
-    t = time.process_time()
-    n = point_normals(P, k=16)
-    print(f"point_normals 200k k=16: {time.process_time() - t:.2f} s")
-    for k in (60, 200):
-        t = time.process_time()
-        point_mean_curvature(P, n, k=k)
-        print(f"point_mean_curvature 200k k={k}: {time.process_time() - t:.2f} s")
-    t = time.process_time()
-    estimate_blade_frame(V, F)
-    print(f"estimate_blade_frame: {time.process_time() - t:.2f} s")
+    for name, query, X, tri_pp in full:
+        t1, cp = _timed(lambda qq=query, x=X: qq.closest(x))
+        t2, cp2 = _timed(lambda qq=query, x=X, h=cp.face: qq.closest(x, hint_faces=h))
+        if not np.array_equal(cp.distance, cp2.distance):
+            raise RuntimeError("hint_faces changed the distances")
+        print(f"| {name} | {t1:.2f} | {t2:.2f} | {tri_pp * len(X):.0f} |")
+    t, _ = _timed(lambda: q.closest(near, signed=True))
+    print(f"| 200k near, signed | {t:.2f} | | |")
+
+    print("\n| point cloud (200k scan points) | s |")
+    print("|---|---:|")
+    t, n = _timed(lambda: point_normals(scan, k=16))
+    print(f"| point_normals k=16 | {t:.2f} |")
+    for k in (60, 100, 200):
+        t, _ = _timed(lambda kk=k: point_mean_curvature(scan, n, k=kk))
+        print(f"| point_mean_curvature k={k} | {t:.2f} |")
 
 
 if __name__ == "__main__":

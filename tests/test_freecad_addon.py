@@ -51,7 +51,13 @@ def addon_run(tmp_path_factory):
     cq.Workplane().box(20.0, 10.0, 5.0).val().exportStep(str(root / "box.step"))
     (root / "not_a_mesh.ply").write_text("ply\nformat nonsense\n", encoding="utf-8")
     (root / "not_points.xyz").write_text("x y z\n1 2 3\nfour five six\n", encoding="utf-8")
+    case = root / "case"
+    case.mkdir()
+    sphere.export(case / "nominal.ply")
+    trimesh.PointCloud(points).export(case / "scan.ply")
+    (case / "case.json").write_text("{}", encoding="utf-8")
     env = {
+        "BLADECAM_CASE_JSON": str(case / "case.json"),
         "BLADECAM_STEP": str(root / "box.step"),
         "BLADECAM_NOT_MESH": str(root / "not_a_mesh.ply"),
         "BLADECAM_NOT_POINTS": str(root / "not_points.xyz"),
@@ -160,3 +166,14 @@ def test_bad_files_are_refused_with_their_name(addon_run):
         r"not_points\.xyz: cannot read the scan .*non-numeric line", bad["scan_not_points"]
     )
     assert bad["objects"] == []
+
+
+def test_case_json_opens_and_vertex_colours(addon_run):
+    results, _, _, sphere = addon_run
+    info = harness.value(results, "case_import_and_colours")
+    assert info["module"] == "BladeCAM.case_import"
+    assert info["objects"] == ["Nominal", "Scan"]
+    assert info["colours"] == len(sphere.vertices)
+    assert info["first"] == pytest.approx([0.0, 0.0, 1.0])  # 0 -> blue
+    assert info["last"][0] > 0.95 and info["last"][2] == 0.0  # near the max -> red
+    assert re.search(r"values: expected \d+ \(one per vertex\), got 1", info["wrong"])

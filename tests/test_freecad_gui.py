@@ -84,6 +84,7 @@ def test_toolbar_command_runs_with_undo(gui_run):
     results, _, _ = gui_run
     command = harness.value(results, "command")
     assert command["was_active"] and command["made"] and command["moves"] > 10
+    assert command["coloring"]  # the mesh view shows the per-vertex colours
     # One undo step per command (FreeCAD's tool-bit factory must not split it).
     assert command["undo"][:2] == ["Nominal toolpaths", "BladeCAM repair flow"]
 

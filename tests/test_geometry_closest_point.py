@@ -140,3 +140,37 @@ def test_ray_hits_match_brute_force_on_uneven_mesh():
     assert np.array_equal(np.isfinite(expected), h.hit)
     assert h.hit.sum() > 50
     np.testing.assert_allclose(h.t[h.hit], expected[h.hit], atol=1e-9)
+
+
+def test_hint_faces_keep_exact_answer():
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(7)
+    P = rng.uniform([-8, -8, -8], [38, 8, 8], size=(300, 3))
+    exact = _brute(P, V, F)
+    plain = q.closest(P)
+    # A good hint (the answer itself) and a bad one (random faces) give the same distances.
+    for hint in (plain.face, rng.integers(0, len(F), size=len(P))):
+        cp = q.closest(P, hint_faces=hint)
+        np.testing.assert_allclose(cp.distance, exact, atol=1e-9)
+        np.testing.assert_allclose(interpolate(V, F, cp.face, cp.barycentric), cp.points, atol=1e-9)
+    with pytest.raises(BladeCamInputError, match="hint_faces: expected"):
+        q.closest(P, hint_faces=plain.face[:5])
+    with pytest.raises(BladeCamInputError, match="hint_faces: expected"):
+        q.closest(P, hint_faces=plain.face.astype(float))
+    with pytest.raises(BladeCamInputError, match="hint_faces: indices"):
+        q.closest(P, hint_faces=np.full(len(P), len(F)))
+
+
+def test_many_queries_in_any_order():
+    """Above the sorting threshold the queries are reordered internally: results must not."""
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(8)
+    P = rng.uniform([-8, -8, -8], [38, 8, 8], size=(6000, 3))
+    cp = q.closest(P)
+    perm = rng.permutation(len(P))
+    cp2 = q.closest(P[perm])
+    np.testing.assert_array_equal(cp2.distance, cp.distance[perm])
+    sub = rng.choice(len(P), 200, replace=False)
+    np.testing.assert_allclose(cp.distance[sub], _brute(P[sub], V, F), atol=1e-9)

@@ -111,3 +111,13 @@ def test_bad_inputs():
         point_mean_curvature(P, np.zeros_like(P))
     with pytest.raises(BladeCamInputError, match="at least 6 points"):
         point_mean_curvature(P[:5], P[:5])
+
+
+def test_point_results_do_not_depend_on_input_order():
+    rng = np.random.default_rng(9)
+    P = _sphere_points(3000, 4.0, seed=5) + rng.normal(scale=0.01, size=(3000, 3))
+    perm = rng.permutation(len(P))
+    n = point_normals(P, k=16)
+    np.testing.assert_array_equal(point_normals(P[perm], k=16), n[perm])
+    H = point_mean_curvature(P, n, k=40)
+    np.testing.assert_array_equal(point_mean_curvature(P[perm], n[perm], k=40), H[perm])

@@ -35,14 +35,11 @@ _PAIR_CHUNK = 1_500_000
 #: Triangles larger than this many median centroid radii get extra samples.
 _COVER_FACTOR = 1.5
 #: Nearest samples evaluated for every query before the ball query.
-_FIRST_K = 16
+_FIRST_K = 2
 #: Queries per ball-query chunk near the surface.
 _NEAR_CHUNK = 5_000
-#: Nearest samples of the bounded second pass.
-_SECOND_K = 32
-#: Queries per chunk of the first pass and of the bounded second pass.
+#: Queries per chunk of the first pass.
 _QUERY_CHUNK = 20_000
-_BOUNDED_CHUNK = 4_000
 #: Above this many queries, they are processed in a spatially coherent order.
 _SORT_MIN = 4_096
 
@@ -436,39 +433,6 @@ class MeshQuery:
         if r.size:
             self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
 
-    def _bounded_pass(self, P, rest, best_d2, best_face, best_bary) -> np.ndarray:
-        """k-nearest samples within ``best + cover``; return the queries left unsettled."""
-        n_samples = len(self._sample_face)
-        kk = min(_SECOND_K, n_samples)
-        radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
-        sort = np.argsort(radius, kind="stable")
-        left = []
-        for start in range(0, rest.size, _BOUNDED_CHUNK):
-            sel = sort[start : start + _BOUNDED_CHUNK]
-            idx = rest[sel]
-            rad = radius[sel]
-            sd, si = self._tree.query(P[idx], k=kk, distance_upper_bound=float(rad.max()))
-            sd = sd.reshape(len(idx), kk)
-            si = si.reshape(len(idx), kk)
-            found = sd <= rad[:, None]
-            # Unfound slots point one past the end: map them to face 0 and mask them out.
-            faces = self._sample_face[np.minimum(si, n_samples - 1)]
-            lb2 = self._lower_bound2(P[idx, None, :], faces)
-            lb2[~found] = np.inf
-            self._candidates_masked(P, idx, faces, lb2, best_d2, best_face, best_bary)
-            if kk < n_samples:
-                left.append(idx[~(sd[:, -1] > rad)])
-        if not left:
-            return np.empty(0, np.int64)
-        left = np.concatenate(left)
-        return np.sort(left)
-
-    def _candidates_masked(self, P, idx, faces, lb2, best_d2, best_face, best_bary) -> None:
-        keep = lb2 < best_d2[idx, None]
-        r, c = np.nonzero(keep)
-        if r.size:
-            self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
-
     def _ball_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
         """Ball query of radius ``best + cover``: the complete candidate set."""
         radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
@@ -482,6 +446,13 @@ class MeshQuery:
             )
             q_rep = np.repeat(idx, lengths)
             f_rep = self._sample_face[samples]
+            # Cheap bounding-sphere test first, then the tight plane-and-edges bound.
+            lower = (
+                np.linalg.norm(P[q_rep] - self._centroid[f_rep], axis=1)
+                - self._centroid_radius[f_rep]
+            )
+            near = lower * np.abs(lower) < best_d2[q_rep]
+            q_rep, f_rep = q_rep[near], f_rep[near]
             keep = self._lower_bound2(P[q_rep], f_rep) < best_d2[q_rep]
             if np.any(keep):
                 self._update(P, q_rep[keep], f_rep[keep], best_d2, best_face, best_bary)

@@ -154,7 +154,14 @@ def step_command():
         active = FreeCADGui.Command.get("BladeCAM_Toolpaths").isActive()
         FreeCADGui.runCommand("BladeCAM_Toolpaths")
         made = doc.getObject("NominalToolpaths")
+        # Deviation-style vertex colours switch the mesh view to per-vertex colouring.
+        from BladeCAM import colours
+
+        deformed = doc.getObject("Deformed")
+        n = deformed.Mesh.CountPoints
+        colours.apply_vertex_colours(deformed, [i / n for i in range(n)])
         return {
+            "coloring": bool(getattr(deformed.ViewObject, "Coloring", False)),
             "was_active": bool(active),
             "made": made is not None,
             "moves": made.Moves if made is not None else 0,

@@ -163,3 +163,30 @@ def _bad_files():
             out[key] = f"{type(exc).__name__}: {exc}"
     out["objects"] = [o.Name for o in doc.Objects]
     return out
+
+
+@check("case_import_and_colours")
+def _case_import_and_colours():
+    # File > Open of a case.json (Init.py's importer), then deviation colours on a mesh.
+    import importlib
+
+    from BladeCAM import colours
+
+    module = importlib.import_module(FreeCAD.getImportType("json")[-1])
+    doc = module.open(os.environ["BLADECAM_CASE_JSON"])
+    nominal = doc.getObject("Nominal")
+    n = nominal.Mesh.CountPoints
+    colours.apply_vertex_colours(nominal, [i / n for i in range(n)], vmax=1.0)
+    try:
+        colours.apply_vertex_colours(nominal, [0.0])
+        wrong = ""
+    except ValueError as exc:
+        wrong = str(exc)
+    return {
+        "module": module.__name__,
+        "objects": sorted(o.Name for o in doc.Objects),
+        "colours": len(nominal.VertexColors),
+        "first": list(nominal.VertexColors[0])[:3],
+        "last": list(nominal.VertexColors[-1])[:3],
+        "wrong": wrong,
+    }
