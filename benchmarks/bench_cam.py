@@ -47,15 +47,15 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args(argv)
 
-    from blade_cam.cam.clipping import clip_to_region, deposit_mask
+    from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
     from blade_cam.cam.gouge import check_gouge
     from blade_cam.cam.machines import default_setup, get_machine
     from blade_cam.cam.posts.cldata import write_cldata
     from blade_cam.cam.posts.gcode import post_gcode_detailed
     from blade_cam.cam.program import ClProgram
-    from blade_cam.cam.repair import deposit_excess, join_paths, nominal_toolpaths
+    from blade_cam.cam.repair import nominal_toolpaths
     from blade_cam.cam.simulation import simulate
-    from blade_cam.cam.toolpath import BoundToolpath, PathGeometry, evaluate
+    from blade_cam.cam.toolpath import BoundToolpath, PathGeometry, concatenate_toolpaths, evaluate
     from blade_cam.cam.tools import default_tool
     from blade_cam.cam.transfer import transfer
     from blade_cam.errors import BladeCamError
@@ -91,7 +91,7 @@ def main(argv=None) -> int:
         "strategies_s", nominal_toolpaths, V_nom, F, tool, labels=case.labels, scallop_mm=0.002
     )
     reps = int(np.ceil(args.points / len(base)))
-    path = join_paths([base] * reps) if reps > 1 else base
+    path = concatenate_toolpaths([base] * reps) if reps > 1 else base
     if len(path) > args.points:
         n = args.points
         path = BoundToolpath(
@@ -112,7 +112,9 @@ def main(argv=None) -> int:
     geo = _timed("transfer_s", transfer, path, V, F)
     query = MeshQuery(V, F)
     mask = _timed("deposit_mask_s", deposit_mask, P, V, F, query=query)
-    excess = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
+    excess = np.maximum(
+        deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query), 0.0
+    )
     deposited_V = V + excess[:, None] * vertex_normals(V, F)
     program = _timed(
         "clip_s", clip_to_region, geo, path, mask, V, F, tool, deposited_V=deposited_V, query=query

@@ -5,10 +5,10 @@ import argparse
 import numpy as np
 import pytest
 
+from blade_cam.cam.clipping import deposit_excess
 from blade_cam.cam.import_paths import read_cldata
 from blade_cam.cam.program import Motion
-from blade_cam.cam.repair import deposit_excess, join_paths
-from blade_cam.cam.toolpath import bind, evaluate, save_toolpath
+from blade_cam.cam.toolpath import bind, concatenate_toolpaths, evaluate, save_toolpath
 from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.cli import cmd_repair, cmd_toolpaths, cmd_transfer
 from blade_cam.errors import BladeCamInputError
@@ -52,15 +52,15 @@ def test_join_paths_renumbers_passes_and_keeps_order():
     V, F = box()
     tool = default_tool()
     a, b = top_path(V, F, tool, passes=2), top_path(V, F, tool, passes=3)
-    j = join_paths([a, b])
+    j = concatenate_toolpaths([a, b])
     assert len(j) == len(a) + len(b) and j.n_passes == 5
     np.testing.assert_array_equal(np.unique(j.pass_id), np.arange(5))
     np.testing.assert_array_equal(j.face[len(a) :], b.face)
     other = BallEndMill(diameter_mm=4.0, flute_length_mm=8.0, shank_diameter_mm=4.0)
     with pytest.raises(BladeCamInputError, match=r"paths\[1\]: uses another tool"):
-        join_paths([a, top_path(V, F, other)])
+        concatenate_toolpaths([a, top_path(V, F, other)])
     with pytest.raises(BladeCamInputError, match="no toolpath"):
-        join_paths([])
+        concatenate_toolpaths([])
 
 
 def test_deposit_excess_measures_height_above_the_model():

@@ -35,6 +35,50 @@ from blade_cam.tolerances import TOOLPATH
 __all__ = ["deposit_mask", "clip_to_region", "region_value", "clearance_sphere"]
 
 
+def deposit_excess(
+    scan_points: np.ndarray,
+    V: np.ndarray,
+    F: np.ndarray,
+    *,
+    max_distance_mm: float = TOOLPATH.deposit_search_mm,
+    query: MeshQuery | None = None,
+) -> np.ndarray:
+    """Height of the scan above the model at each vertex.
+
+    Each scan point is projected onto the model (signed distance, positive outside); a
+    vertex's excess is the barycentric-weighted mean height of the scan points whose closest
+    point lies on one of its faces (0 where none does).
+
+    Parameters
+    ----------
+    scan_points : (k, 3) float
+        Scan of the deposited blade, in the model's frame.
+    V : (n, 3) float
+        Model vertices.
+    F : (m, 3) int
+        Its faces.
+    max_distance_mm : float
+        Scan points farther than this from the model are ignored.
+    query : MeshQuery, optional
+        Precomputed query of ``(V, F)``.
+
+    Returns
+    -------
+    (n,) float
+        Signed mean height (mm); negative where the scan lies inside the model.
+    """
+    q = MeshQuery(V, F) if query is None else query
+    cp = q.closest(np.asarray(scan_points, dtype=np.float64), signed=True)
+    keep = np.abs(cp.distance) <= max_distance_mm
+    n = len(V)
+    corners = F[cp.face[keep]].ravel()
+    w = cp.barycentric[keep].ravel()
+    h = np.repeat(cp.distance[keep], 3)
+    sum_w = np.bincount(corners, weights=w, minlength=n)
+    sum_h = np.bincount(corners, weights=w * h, minlength=n)
+    return np.where(sum_w > 0, sum_h / np.where(sum_w > 0, sum_w, 1.0), 0.0)
+
+
 def deposit_mask(
     scan_points: np.ndarray,
     V: np.ndarray,
@@ -85,18 +129,9 @@ def deposit_mask(
             raise BladeCamInputError(f"{name}: expected a positive length, got {value}")
     if not (np.isfinite(blend_margin_mm) and blend_margin_mm >= 0):
         raise BladeCamInputError(f"blend_margin_mm: expected a length >= 0, got {blend_margin_mm}")
-    q = MeshQuery(V, F) if query is None else query
-    cp = q.closest(P, signed=True)
-    keep = np.abs(cp.distance) <= max_distance_mm
-    n = len(V)
-    corners = F[cp.face[keep]].ravel()
-    w = cp.barycentric[keep].ravel()
-    h = np.repeat(cp.distance[keep], 3)
-    sum_w = np.bincount(corners, weights=w, minlength=n)
-    sum_h = np.bincount(corners, weights=w * h, minlength=n)
-    excess = np.where(sum_w > 0, sum_h / np.where(sum_w > 0, sum_w, 1.0), 0.0)
+    excess = deposit_excess(P, V, F, max_distance_mm=max_distance_mm, query=query)
     seeds = np.flatnonzero(excess > excess_tolerance_mm)
-    mask = np.zeros(n, dtype=bool)
+    mask = np.zeros(len(V), dtype=bool)
     if seeds.size == 0:
         return mask
     mask[seeds] = True

@@ -31,7 +31,7 @@ import numpy as np
 from blade_cam.cam.kinematics import fit_axes_to_machine
 from blade_cam.cam.machines import Machine, Setup, default_setup, get_machine
 from blade_cam.cam.program import ClProgram
-from blade_cam.cam.toolpath import BoundToolpath, MeshFingerprint
+from blade_cam.cam.toolpath import BoundToolpath, concatenate_toolpaths
 from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.errors import BladeCamInputError
 
@@ -39,8 +39,6 @@ __all__ = [
     "DEFAULT_STRATEGIES",
     "STRATEGIES",
     "RepairResult",
-    "deposit_excess",
-    "join_paths",
     "nominal_toolpaths",
     "run_repair",
 ]
@@ -79,50 +77,6 @@ class RepairResult:
     setup: Setup
     deposit_mask: np.ndarray
     report: dict = field(repr=False)
-
-
-def join_paths(paths: Sequence[BoundToolpath], *, name: str = "") -> BoundToolpath:
-    """Concatenate bound toolpaths of one mesh and one tool; pass ids are kept distinct.
-
-    Parameters
-    ----------
-    paths : sequence of BoundToolpath
-        Bound on the same topology with the same tool.
-    name : str
-        Name of the result (default the names joined with ``+``).
-
-    Returns
-    -------
-    BoundToolpath
-    """
-    paths = [p for p in paths if len(p)]
-    if not paths:
-        raise BladeCamInputError("paths: no toolpath with points to join")
-    first = paths[0]
-    for i, p in enumerate(paths[1:], start=1):
-        if p.tool != first.tool:
-            raise BladeCamInputError(f"paths[{i}]: uses another tool than paths[0]")
-        if p.topology is not None and first.topology is not None and p.topology != first.topology:
-            raise BladeCamInputError(f"paths[{i}]: bound on another mesh topology")
-    pass_ids, base = [], 0
-    for p in paths:
-        # Keep the order of passes, renumber them base, base + 1, ...
-        runs = np.concatenate([[0], np.cumsum(np.diff(p.pass_id) != 0)])
-        pass_ids.append(runs + base)
-        base += int(runs[-1]) + 1
-    topo: MeshFingerprint | None = first.topology
-    return BoundToolpath(
-        face=np.concatenate([p.face for p in paths]),
-        barycentric=np.concatenate([p.barycentric for p in paths]),
-        axis_local=np.concatenate([p.axis_local for p in paths]),
-        motion=np.concatenate([p.motion for p in paths]),
-        feed_mm_per_min=np.concatenate([p.feed_mm_per_min for p in paths]),
-        pass_id=np.concatenate(pass_ids),
-        tool=first.tool,
-        name=name or "+".join(p.name for p in paths if p.name),
-        offset_mm=np.concatenate([p.offset_mm for p in paths]),
-        topology=topo,
-    )
 
 
 def nominal_toolpaths(
@@ -178,28 +132,9 @@ def nominal_toolpaths(
             paths.append(strat.isoparametric_finishing(V, F, labels, tool, **kw))
         else:
             paths.append(strat.tip_finishing(V, F, labels, tool, **kw))
-    return join_paths(paths, name="+".join(s for s in STRATEGIES if s in strategies))
-
-
-def deposit_excess(scan_points, V, F, *, max_distance_mm: float, query=None) -> np.ndarray:
-    """Height of the scan above the model per vertex (mm, 0 where no scan point projects).
-
-    The barycentric-weighted mean signed distance of the scan points whose closest point
-    lies on a face of the vertex (the height :func:`blade_cam.cam.clipping.deposit_mask`
-    thresholds), clipped at 0 below.
-    """
-    from blade_cam.geometry.closest_point import MeshQuery
-
-    q = MeshQuery(V, F) if query is None else query
-    cp = q.closest(np.asarray(scan_points, dtype=np.float64), signed=True)
-    keep = np.abs(cp.distance) <= max_distance_mm
-    corners = F[cp.face[keep]].ravel()
-    w = cp.barycentric[keep].ravel()
-    h = np.repeat(cp.distance[keep], 3)
-    n = len(V)
-    sw = np.bincount(corners, weights=w, minlength=n)
-    sh = np.bincount(corners, weights=w * h, minlength=n)
-    return np.maximum(np.where(sw > 0, sh / np.where(sw > 0, sw, 1.0), 0.0), 0.0)
+    return concatenate_toolpaths(
+        paths, name="+".join(s for s in STRATEGIES if s in strategies), V=V, F=F
+    )
 
 
 def _load_nominal_paths(source, V, F, tool, max_distance_mm):
@@ -290,7 +225,7 @@ def run_repair(
     MachineLimitError
         The program does not fit the machine.
     """
-    from blade_cam.cam.clipping import clip_to_region, deposit_mask
+    from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
     from blade_cam.cam.gouge import check_gouge
     from blade_cam.cam.posts.cldata import write_cldata
     from blade_cam.cam.posts.gcode import post_gcode_detailed
@@ -369,7 +304,9 @@ def run_repair(
             f"{TOOLPATH.excess_tolerance_mm} mm): nothing to machine; the deformed model is "
             f"in {files['deformed']}"
         )
-    excess = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
+    excess = np.maximum(
+        deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query), 0.0
+    )
     deposited_V = V + excess[:, None] * vertex_normals(V, F)
     times["deposit_s"] = time.perf_counter() - t
 

@@ -67,8 +67,9 @@ def run(args: argparse.Namespace) -> int:
     V, F = read_mesh(args.deformed)
     geo = transfer(path, V, F)
     if args.clip:
-        from blade_cam.cam.clipping import clip_to_region, deposit_mask
-        from blade_cam.cam.repair import deposit_excess
+        import numpy as np
+
+        from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
         from blade_cam.geometry.closest_point import MeshQuery
         from blade_cam.geometry.mesh_ops import vertex_normals
         from blade_cam.tolerances import TOOLPATH
@@ -76,7 +77,9 @@ def run(args: argparse.Namespace) -> int:
         P = read_points(args.scan)
         query = MeshQuery(V, F)
         mask = deposit_mask(P, V, F, query=query)
-        excess = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
+        excess = np.maximum(
+            deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query), 0.0
+        )
         deposited = V + excess[:, None] * vertex_normals(V, F)
         program = clip_to_region(
             geo, path, mask, V, F, path.tool, deposited_V=deposited, query=query

@@ -40,6 +40,9 @@ _FIRST_K = 2
 _NEAR_CHUNK = 5_000
 #: Queries per chunk of the first pass.
 _QUERY_CHUNK = 20_000
+#: Largest group of queries in one dual-tree search of the second pass.
+_PAIR_GROUP = 50_000
+_USE_PAIRS = True
 #: Above this many queries, they are processed in a spatially coherent order.
 _SORT_MIN = 4_096
 
@@ -288,6 +291,9 @@ class MeshQuery:
         samples, sample_face, cover = _face_samples(tri, centroid, radius)
         self._sample_face = sample_face
         self._cover = cover
+        # Covering radius of each sample: a level-s subdivision has s² samples of r / s.
+        per_face = np.bincount(sample_face, minlength=len(F))
+        self._sample_cover = radius[sample_face] / np.sqrt(per_face[sample_face])
         self._tree = cKDTree(samples)
         self._face_normals: np.ndarray | None = None
         self._pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -365,7 +371,10 @@ class MeshQuery:
         # best + cover. A bounded k-nearest query finds all of them when it returns fewer
         # than its k samples; the few queries it does not settle go to a ball query.
         if rest.size:
-            self._ball_pass(P, rest, best_d2, best_face, best_bary)
+            if _USE_PAIRS:
+                self._pair_pass(P, rest, best_d2, best_face, best_bary)
+            else:
+                self._ball_pass(P, rest, best_d2, best_face, best_bary)
         closest_pts = (
             best_bary[:, :1] * self._a[best_face]
             + best_bary[:, 1:2] * self._b[best_face]
@@ -432,6 +441,39 @@ class MeshQuery:
         r, c = np.nonzero(keep)
         if r.size:
             self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
+
+    def _pair_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
+        """All samples within ``best + cover`` of each query: the complete candidate set.
+
+        Queries are grouped by search radius; each group is matched against the sample
+        tree in one dual-tree search (``cKDTree.sparse_distance_matrix``, arrays rather
+        than per-query lists). A pair survives if the sample's own covering radius cannot
+        rule its face out, then if the tight plane-and-edges bound cannot; only the
+        survivors get the exact point-triangle distance.
+        """
+        radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
+        order = np.argsort(radius, kind="stable")
+        rest, radius = rest[order], radius[order]
+        start = 0
+        while start < rest.size:
+            # Expected samples per query grow like (radius / cover)² on a surface.
+            ratio = float(radius[min(start + _PAIR_GROUP - 1, rest.size - 1)]) / self._cover
+            size = int(min(_PAIR_GROUP, max(64, _PAIR_CHUNK // (16.0 * ratio * ratio))))
+            idx = rest[start : start + size]
+            rad = radius[start : start + size]
+            start += size
+            qtree = cKDTree(P[idx], leafsize=16)
+            M = qtree.sparse_distance_matrix(self._tree, float(rad.max()), output_type="ndarray")
+            i, j, v = M["i"], M["j"], M["v"]
+            keep = (v <= rad[i]) & (v - self._sample_cover[j] < np.sqrt(best_d2[idx[i]]))
+            i, j = i[keep], j[keep]
+            q_rep, f_rep = idx[i], self._sample_face[j]
+            keep = self._lower_bound2(P[q_rep], f_rep) < best_d2[q_rep]
+            if not np.any(keep):
+                continue
+            q_rep, f_rep = q_rep[keep], f_rep[keep]
+            srt = np.argsort(q_rep, kind="stable")
+            self._update(P, q_rep[srt], f_rep[srt], best_d2, best_face, best_bary)
 
     def _ball_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
         """Ball query of radius ``best + cover``: the complete candidate set."""
