@@ -273,6 +273,12 @@ class ToolpathTolerances:
     blend_margin_mm: float = 2.0
     #: Scan points farther than this from the model are not deposit (fixtures, outliers) (mm).
     deposit_search_mm: float = 10.0
+    #: A scan point whose height above the model differs from the median height of its
+    #: neighbours by more than this is an outlier, not deposit (mm). Weld beads are smooth
+    #: over a few neighbours; scanner outliers (LE/TE glints) are isolated.
+    deposit_outlier_mm: float = 0.1
+    #: Neighbours (scan points) of that median.
+    deposit_outlier_neighbours: int = 12
     #: Retract distance along the tool axis between clipped pieces (mm).
     clearance_mm: float = 5.0
     #: Length of the lead-in / lead-out lines along the surface normal (mm).

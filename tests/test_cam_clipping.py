@@ -5,7 +5,7 @@ import time
 import numpy as np
 import pytest
 
-from blade_cam.cam.clipping import clip_to_region, deposit_mask, geodesic_distance
+from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask, geodesic_distance
 from blade_cam.cam.gouge import BoundedDistance, check_gouge, sample_segments
 from blade_cam.cam.program import Motion
 from blade_cam.cam.toolpath import bind, evaluate
@@ -81,6 +81,21 @@ def test_deposit_mask_finds_the_bump_and_grows_by_the_margin():
         no_margin.sum() < mask.sum()
         and not no_margin[top & (np.max(np.abs(V[:, :2]), axis=1) > 5.5)].any()
     )
+
+
+def test_isolated_scanner_outliers_are_not_deposit():
+    V, F = box()
+    rng = np.random.default_rng(3)
+    P = np.column_stack(
+        [rng.uniform(-19, 19, 20000), rng.uniform(-14, 14, 20000), np.full(20000, 5.0)]
+    )
+    P[:, 2] += rng.normal(0, 0.005, len(P))
+    glints = rng.choice(len(P), 200, replace=False)  # 1 % outliers, 0.5-3 mm off
+    P[glints, 2] += rng.uniform(0.5, 3.0, len(glints))
+    assert not deposit_mask(P, V, F).any()
+    raw = deposit_excess(P, V, F, outlier_mm=np.inf)
+    assert raw.max() > 0.3  # without the filter the glints would read as deposit
+    assert np.abs(deposit_excess(P, V, F)).max() < 0.05
 
 
 def test_deposit_mask_is_empty_without_deposit_and_checks_input():

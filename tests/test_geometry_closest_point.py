@@ -174,3 +174,24 @@ def test_many_queries_in_any_order():
     np.testing.assert_array_equal(cp2.distance, cp.distance[perm])
     sub = rng.choice(len(P), 200, replace=False)
     np.testing.assert_allclose(cp.distance[sub], _brute(P[sub], V, F), atol=1e-9)
+
+
+@pytest.mark.parametrize("use_libigl", [False, True])
+def test_numpy_and_libigl_paths_exact(monkeypatch, use_libigl):
+    """Both search paths (NumPy sample tree; libigl's AABB tree when installed) are exact."""
+    import blade_cam.geometry.closest_point as cp_mod
+
+    if use_libigl and cp_mod._libigl() is None:
+        pytest.skip("libigl (igl) is not installed")
+    monkeypatch.setattr(cp_mod, "_USE_LIBIGL", use_libigl)
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(11)
+    P = np.r_[
+        rng.uniform([-8, -8, -8], [38, 8, 8], size=(300, 3)),
+        V[::9] + rng.normal(scale=1e-3, size=V[::9].shape),
+    ]
+    cp = q.closest(P, signed=True)
+    np.testing.assert_allclose(np.abs(cp.distance), _brute(P, V, F), atol=1e-9)
+    np.testing.assert_allclose(interpolate(V, F, cp.face, cp.barycentric), cp.points, atol=1e-9)
+    assert (q._aabb is not None) == use_libigl

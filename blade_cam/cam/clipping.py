@@ -21,6 +21,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
 
 from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
@@ -32,7 +33,7 @@ from blade_cam.geometry.mesh_ops import edges
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.tolerances import TOOLPATH
 
-__all__ = ["deposit_mask", "clip_to_region", "region_value", "clearance_sphere"]
+__all__ = ["deposit_excess", "deposit_mask", "clip_to_region", "region_value", "clearance_sphere"]
 
 
 def deposit_excess(
@@ -41,13 +42,16 @@ def deposit_excess(
     F: np.ndarray,
     *,
     max_distance_mm: float = TOOLPATH.deposit_search_mm,
+    outlier_mm: float = TOOLPATH.deposit_outlier_mm,
     query: MeshQuery | None = None,
 ) -> np.ndarray:
     """Height of the scan above the model at each vertex.
 
-    Each scan point is projected onto the model (signed distance, positive outside); a
-    vertex's excess is the barycentric-weighted mean height of the scan points whose closest
-    point lies on one of its faces (0 where none does).
+    Each scan point is projected onto the model (signed distance, positive outside). Points
+    whose height differs from the median height of their nearest scan neighbours by more
+    than ``outlier_mm`` are isolated scanner outliers and are dropped. A vertex's excess is
+    the barycentric-weighted mean height of the remaining points whose closest point lies on
+    one of its faces (0 where none does).
 
     Parameters
     ----------
@@ -59,6 +63,8 @@ def deposit_excess(
         Its faces.
     max_distance_mm : float
         Scan points farther than this from the model are ignored.
+    outlier_mm : float
+        Largest height difference from the neighbourhood median (``inf`` keeps all).
     query : MeshQuery, optional
         Precomputed query of ``(V, F)``.
 
@@ -67,9 +73,16 @@ def deposit_excess(
     (n,) float
         Signed mean height (mm); negative where the scan lies inside the model.
     """
+    P = np.asarray(scan_points, dtype=np.float64)
     q = MeshQuery(V, F) if query is None else query
-    cp = q.closest(np.asarray(scan_points, dtype=np.float64), signed=True)
+    cp = q.closest(P, signed=True)
     keep = np.abs(cp.distance) <= max_distance_mm
+    if np.isfinite(outlier_mm) and keep.sum() > TOOLPATH.deposit_outlier_neighbours:
+        idx = np.flatnonzero(keep)
+        k = TOOLPATH.deposit_outlier_neighbours + 1
+        _, nbr = cKDTree(P[idx]).query(P[idx], k=k)
+        local = np.median(cp.distance[idx][nbr], axis=1)
+        keep[idx] = np.abs(cp.distance[idx] - local) <= outlier_mm
     n = len(V)
     corners = F[cp.face[keep]].ravel()
     w = cp.barycentric[keep].ravel()

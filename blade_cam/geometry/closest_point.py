@@ -38,11 +38,10 @@ _COVER_FACTOR = 1.5
 _FIRST_K = 2
 #: Queries per ball-query chunk near the surface.
 _NEAR_CHUNK = 5_000
+#: Use libigl's AABB tree (C++) for closest points when the ``igl`` package is installed.
+_USE_LIBIGL = True
 #: Queries per chunk of the first pass.
 _QUERY_CHUNK = 20_000
-#: Largest group of queries in one dual-tree search of the second pass.
-_PAIR_GROUP = 50_000
-_USE_PAIRS = True
 #: Above this many queries, they are processed in a spatially coherent order.
 _SORT_MIN = 4_096
 
@@ -92,6 +91,26 @@ class RayHits:
     barycentric: np.ndarray
     t: np.ndarray
     points: np.ndarray
+
+
+_IGL_MODULE: list = []
+
+
+def _libigl():
+    """The ``igl`` module (libigl's wheel) if it is installed, else ``None``."""
+    if not _IGL_MODULE:
+        try:
+            import igl
+        except ImportError:
+            igl = None
+        _IGL_MODULE.append(igl)
+    return _IGL_MODULE[0]
+
+
+def _coherent_order(P: np.ndarray) -> np.ndarray:
+    """A spatially coherent order of the points: the leaf order of a KD-tree on them."""
+    tree = cKDTree(P, leafsize=32, balanced_tree=False, compact_nodes=False)
+    return np.asarray(tree.indices, dtype=np.int64)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -291,13 +310,11 @@ class MeshQuery:
         samples, sample_face, cover = _face_samples(tri, centroid, radius)
         self._sample_face = sample_face
         self._cover = cover
-        # Covering radius of each sample: a level-s subdivision has s² samples of r / s.
-        per_face = np.bincount(sample_face, minlength=len(F))
-        self._sample_cover = radius[sample_face] / np.sqrt(per_face[sample_face])
         self._tree = cKDTree(samples)
         self._face_normals: np.ndarray | None = None
         self._pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._planes: np.ndarray | None = None
+        self._aabb = None
 
     # ---- closest points -------------------------------------------------------------
     def closest(
@@ -342,14 +359,65 @@ class MeshQuery:
                 )
             if hint.size and (hint.min() < 0 or hint.max() >= len(self.faces)):
                 raise BladeCamInputError(f"hint_faces: indices must lie in [0, {len(self.faces)})")
+        aabb = self._aabb_tree()
+        if aabb is not None and k_total:
+            best_face, best_bary, best_d2 = self._closest_aabb(aabb, P)
+        else:
+            best_face, best_bary, best_d2 = self._closest_numpy(P, hint)
+        closest_pts = (
+            best_bary[:, :1] * self._a[best_face]
+            + best_bary[:, 1:2] * self._b[best_face]
+            + best_bary[:, 2:] * self._c[best_face]
+        )
+        distance = np.sqrt(best_d2)
+        if signed:
+            distance = distance * self._side(P, closest_pts, best_face, best_bary)
+        return ClosestPoints(
+            points=closest_pts, distance=distance, face=best_face, barycentric=best_bary
+        )
+
+    def _aabb_tree(self):
+        """The mesh's libigl AABB tree, built on first use; ``None`` without libigl."""
+        if not _USE_LIBIGL:
+            return None
+        if self._aabb is None:
+            igl = _libigl()
+            if igl is None:
+                return None
+            tree = igl.AABB()
+            tree.init(self.vertices, self.faces)
+            self._aabb = tree
+        return self._aabb
+
+    def _closest_aabb(self, aabb, P):
+        """Closest face from libigl's AABB tree, then our exact point-triangle evaluation.
+
+        Re-evaluating the face libigl picked gives the same barycentric conventions as the
+        NumPy path (exact zeros outside the Voronoi region), which the sign test needs.
+        """
+        # A spatially coherent query order makes the tree walk cache-friendly (~2x).
+        order = _coherent_order(P) if len(P) > _SORT_MIN else None
+        Q = P if order is None else P[order]
+        _, found, _ = aabb.squared_distance(self.vertices, self.faces, Q)
+        face = np.empty(len(P), dtype=np.int64)
+        if order is None:
+            face[:] = found
+        else:
+            face[order] = found
+        pts, bary = closest_point_on_triangles(P, self._a[face], self._b[face], self._c[face])
+        d2 = np.sum((P - pts) ** 2, axis=1)
+        return face, bary, d2
+
+    def _closest_numpy(self, P, hint):
+        """Sample-tree search in NumPy/SciPy (see the module docstring)."""
+        k_total = len(P)
         best_d2 = np.full(k_total, np.inf)
         best_face = np.zeros(k_total, dtype=np.int64)
         best_bary = np.zeros((k_total, 3))
         # Spatially coherent query order (leaf order of a KD-tree on the queries) makes the
         # tree searches cache-friendly; results are scattered back by index.
         if k_total > _SORT_MIN:
-            order = cKDTree(P, leafsize=32, balanced_tree=False, compact_nodes=False).indices
-            order = np.asarray(order, dtype=np.int64)
+            order = _coherent_order(P)
         else:
             order = np.arange(k_total)
         if hint is not None:
@@ -371,21 +439,8 @@ class MeshQuery:
         # best + cover. A bounded k-nearest query finds all of them when it returns fewer
         # than its k samples; the few queries it does not settle go to a ball query.
         if rest.size:
-            if _USE_PAIRS:
-                self._pair_pass(P, rest, best_d2, best_face, best_bary)
-            else:
-                self._ball_pass(P, rest, best_d2, best_face, best_bary)
-        closest_pts = (
-            best_bary[:, :1] * self._a[best_face]
-            + best_bary[:, 1:2] * self._b[best_face]
-            + best_bary[:, 2:] * self._c[best_face]
-        )
-        distance = np.sqrt(best_d2)
-        if signed:
-            distance = distance * self._side(P, closest_pts, best_face, best_bary)
-        return ClosestPoints(
-            points=closest_pts, distance=distance, face=best_face, barycentric=best_bary
-        )
+            self._ball_pass(P, rest, best_d2, best_face, best_bary)
+        return best_face, best_bary, best_d2
 
     def _lower_bound2(self, Q: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """Squared lower bound of the distance from ``Q[..., :]`` to triangles ``faces``.
@@ -441,39 +496,6 @@ class MeshQuery:
         r, c = np.nonzero(keep)
         if r.size:
             self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
-
-    def _pair_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
-        """All samples within ``best + cover`` of each query: the complete candidate set.
-
-        Queries are grouped by search radius; each group is matched against the sample
-        tree in one dual-tree search (``cKDTree.sparse_distance_matrix``, arrays rather
-        than per-query lists). A pair survives if the sample's own covering radius cannot
-        rule its face out, then if the tight plane-and-edges bound cannot; only the
-        survivors get the exact point-triangle distance.
-        """
-        radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
-        order = np.argsort(radius, kind="stable")
-        rest, radius = rest[order], radius[order]
-        start = 0
-        while start < rest.size:
-            # Expected samples per query grow like (radius / cover)² on a surface.
-            ratio = float(radius[min(start + _PAIR_GROUP - 1, rest.size - 1)]) / self._cover
-            size = int(min(_PAIR_GROUP, max(64, _PAIR_CHUNK // (16.0 * ratio * ratio))))
-            idx = rest[start : start + size]
-            rad = radius[start : start + size]
-            start += size
-            qtree = cKDTree(P[idx], leafsize=16)
-            M = qtree.sparse_distance_matrix(self._tree, float(rad.max()), output_type="ndarray")
-            i, j, v = M["i"], M["j"], M["v"]
-            keep = (v <= rad[i]) & (v - self._sample_cover[j] < np.sqrt(best_d2[idx[i]]))
-            i, j = i[keep], j[keep]
-            q_rep, f_rep = idx[i], self._sample_face[j]
-            keep = self._lower_bound2(P[q_rep], f_rep) < best_d2[q_rep]
-            if not np.any(keep):
-                continue
-            q_rep, f_rep = q_rep[keep], f_rep[keep]
-            srt = np.argsort(q_rep, kind="stable")
-            self._update(P, q_rep[srt], f_rep[srt], best_d2, best_face, best_bary)
 
     def _ball_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
         """Ball query of radius ``best + cover``: the complete candidate set."""

@@ -336,6 +336,9 @@ class FieldFitConfig:
         Let the field move vertices along the span (False: span-wise motion is affine,
         which absorbs the rigid alignment's residual error; blade sections deform in their
         own plane and the flanks hardly fix span-wise sliding).
+    thickness_ridge : float
+        Ridge weight (relative to ``roughness``) on the section terms of degree >= 2 that
+        vary through the thickness.
     root_anchored : bool
         The field vanishes on the platform (the root is not deformed) and a rigid motion
         (6 unknowns) absorbs what the rigid alignment got wrong; otherwise the field
@@ -350,6 +353,7 @@ class FieldFitConfig:
     roughness: float = 1e-3
     span_displacement: bool = False
     root_anchored: bool = True
+    thickness_ridge: float = 0.0
     trim_sigma: float = 3.0
     min_trim_mm: float = 0.02
     max_distance_mm: float = 0.6
@@ -511,6 +515,16 @@ def refine_field(
     nspl = cfg.span_segments + 3 - (3 if root is not None else 0)
     npoly = nb // nspl
     D2 = np.diff(np.eye(nspl), n=2, axis=0)
+    # Section terms of degree >= 2 that vary through the thickness (c t, t^2, ...): a thin
+    # blade's displacement varies across its thickness only by the section's rotation.
+    t_high = np.array(
+        [0.0]
+        + [
+            1.0 if (a >= 1 and d >= 2) else 0.0
+            for d in range(1, cfg.section_degree + 1)
+            for a in range(d + 1)
+        ]
+    )
     R1 = np.kron(D2, np.eye(npoly))
     X = V0.copy()
     nbhd = face_neighbourhoods(F, n)
@@ -558,6 +572,8 @@ def refine_field(
             if basis is Phi:
                 sl = slice(start, start + size)
                 AtA[sl, sl] += lam * (R1.T @ R1) + 1e-9 * lam * np.eye(size)
+                if cfg.thickness_ridge > 0:
+                    AtA[sl, sl] += cfg.thickness_ridge * lam * np.diag(np.tile(t_high, nspl))
             start += size
         sol = np.linalg.lstsq(AtA, Atb, rcond=None)[0]
         if cfg.estimate_offset:
