@@ -28,9 +28,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--preset", choices=PRESETS, default="paper", help="case preset")
     p.add_argument("--size", choices=SIZES, default="default", help="case size")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument(
-        "--machine", default="generic-5axis-ac-trt", help="machine name or JSON file"
-    )
+    p.add_argument("--machine", default="generic-5axis-ac-trt", help="machine name or JSON file")
     return p
 
 
@@ -92,7 +90,39 @@ def run(args: argparse.Namespace) -> int:
             vmax=vmax if name == "nominal" else None,
         )
     print(table)
-    print(f"\nfiles in {out}/: case/, repair/ (deformed.ply, repair.cl, repair.ngc, "
-          f"simulation.json, simulation.png), deviation_*.png, deviation.json")
+    cam = _simulate_against_truth(result, deformed, case, out)
+    print("\nsimulated machining against the true deformed blade (mm):")
+    for key, value in cam.items():
+        print(f"  {key:<38s}{value:8.4f}")
+    print(
+        f"\nfiles in {out}/: case/, repair/ (deformed.ply, repair.cl, repair.ngc, "
+        f"simulation.json, simulation.png), deviation_*.png, deviation.json"
+    )
     print(f"done in {time.perf_counter() - t0:.1f} s")
     return 0
+
+
+def _simulate_against_truth(result, deformed, case, out: Path) -> dict:
+    """Machine the true deposit with the repair program; measure against the truth."""
+    from blade_cam.cam.simulation import simulate
+    from blade_cam.io import write_json
+
+    sim = simulate(
+        result.program,
+        deformed,
+        case.nominal_faces,
+        deposited_V=case.deposited_vertices,
+        truth_V=case.reference_vertices,
+        region_mask=result.deposit_mask,
+        png_path=out / "simulation_truth.png",
+    )
+    cam = {
+        "scallop height": sim.scallop_mm,
+        "material left in the repaired region": sim.max_remaining_mm,
+        "deposit left uncut": sim.uncut_deposit_mm,
+        "gouge into the true deformed blade": sim.gouge_truth_mm,
+        "RMS machined vs true surface": sim.truth_rms_mm,
+        "interface step": sim.interface_step_mm,
+    }
+    write_json(out / "simulation_truth.json", cam)
+    return cam

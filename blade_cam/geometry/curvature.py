@@ -206,7 +206,8 @@ def point_mean_curvature(
     for start in range(0, len(P), batch):
         sl = order[start : start + batch]
         _, nb = tree.query(P[sl], k=kk, workers=workers)
-        X = P[nb] - P[sl, None, :]  # (b, k, 3)
+        X = P[nb]  # (b, k, 3)
+        X -= P[sl, None, :]
         frame = np.stack([t1[sl], t2[sl], N[sl]], axis=2)  # columns t1, t2, n
         local = X @ frame  # (b, k, 3): u, v, w
         u, v, w = local[..., 0], local[..., 1], local[..., 2]

@@ -353,7 +353,7 @@ class FieldFitConfig:
     roughness: float = 1e-3
     span_displacement: bool = False
     root_anchored: bool = True
-    thickness_ridge: float = 0.0
+    thickness_ridge: float = 1000.0
     trim_sigma: float = 3.0
     min_trim_mm: float = 0.02
     max_distance_mm: float = 0.6
