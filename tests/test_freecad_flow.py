@@ -22,10 +22,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "freecad"))
 import harness  # noqa: E402
 
 pytestmark = [pytest.mark.freecad, pytest.mark.slow]
-MACHINE = "generic-3axis"
-# The tiny case's coarse mesh trips the engine's gouge check (the engine's own repair test
-# turns it off on this case too); BLADECAM_GOUGE_CHECK=1 runs the flow with it on.
-GOUGE_CHECK = os.environ.get("BLADECAM_GOUGE_CHECK", "0") == "1"
+MACHINE = "generic-5axis-ac-trt"
+# The flow runs with the engine's gouge check on; BLADECAM_GOUGE_CHECK=0 turns it off for
+# debugging a case whose coarse mesh trips it.
+GOUGE_CHECK = os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1"
 
 
 @pytest.fixture(scope="module")
@@ -138,7 +138,16 @@ def test_document_saves_and_reopens_with_parameters(flow_run):
     def body(path):
         return [line for line in Path(path).read_text().splitlines() if "Output Time" not in line]
 
-    assert body(info["reexport"]) == body(exported)
+    # FreeCAD stores Path values in the document with finite precision, so a reloaded
+    # tilt angle may differ in the post's last printed digit: compare word by word.
+    again, first = body(info["reexport"]), body(exported)
+    assert len(again) == len(first)
+    for a, b in zip(again, first, strict=True):
+        wa, wb = a.split(), b.split()
+        assert [w[0] for w in wa] == [w[0] for w in wb], (a, b)
+        for x, y in zip(wa, wb, strict=True):
+            if x != y:
+                assert x[0] in "XYZABCF" and abs(float(x[1:]) - float(y[1:])) <= 0.0011, (a, b)
     recompute = info["recompute"]
     assert recompute["moves_after"] == recompute["moves_before"]
     assert "Invalid" not in recompute["state"]

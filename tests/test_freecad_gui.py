@@ -52,7 +52,7 @@ def gui_run(tmp_path_factory):
         "BLADECAM_WORK": str(root / "work"),
         "BLADECAM_BAD_SCAN": str(root / "bad_scan.ply"),
         "BLADECAM_SCREENSHOT": ";".join(shots),
-        "BLADECAM_MACHINE": "generic-3axis",
+        "BLADECAM_MACHINE": "generic-5axis-ac-trt",
     }
     (root / "work").mkdir()
     results, proc = harness.run_script("gui_smoke.py", root, env, gui=True, timeout=1200)

@@ -185,6 +185,10 @@ def test_numpy_and_libigl_paths_exact(monkeypatch, use_libigl):
         pytest.skip("libigl (igl) is not installed")
     monkeypatch.setattr(cp_mod, "_USE_LIBIGL", use_libigl)
     V, F = _mixed_mesh()
+    # Add a collinear (zero-area) and a point-like triangle near the sphere.
+    n = len(V)
+    V = np.r_[V, [[6.0, 0, 0], [7.0, 0, 0], [8.0, 0, 0], [0, 6.5, 0]]]
+    F = np.r_[F, [[n, n + 1, n + 2], [n + 3, n + 3, n + 3]]]
     q = MeshQuery(V, F)
     rng = np.random.default_rng(11)
     P = np.r_[

@@ -226,7 +226,7 @@ def run_repair(
         The program does not fit the machine.
     """
     from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
-    from blade_cam.cam.gouge import check_gouge
+    from blade_cam.cam.gouge import check_gouge, settle
     from blade_cam.cam.posts.cldata import write_cldata
     from blade_cam.cam.posts.gcode import post_gcode_detailed
     from blade_cam.cam.rs274 import Rs274Error, check_rs274, find_rs274, run_rs274
@@ -324,6 +324,9 @@ def run_repair(
     times["toolpaths_s"] = time.perf_counter() - t
 
     t = step("transfer", 0.6)
+    # The balls were settled on the nominal's facets; settle them again on the deformed
+    # model's own facets (a local push-out, contacts unchanged) before transferring.
+    nominal = settle(nominal, V, F)
     geometry = transfer(nominal, V, F)
     times["transfer_s"] = time.perf_counter() - t
 

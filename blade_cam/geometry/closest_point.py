@@ -1,21 +1,30 @@
 """Exact closest points on a triangle mesh and ray casting, for many queries at once.
 
-:class:`MeshQuery` precomputes a KD-tree over sample points on the triangles: each
-triangle's centroid, plus a regular grid of sub-triangle centroids on triangles much larger
-than the median, so that every point of every triangle lies within one covering radius
-``cover`` of a sample of that triangle. A closest-point query
+:meth:`MeshQuery.closest` has two search paths with the same exact answer:
 
-1. evaluates the exact point-triangle distance (Ericson, *Real-Time Collision Detection*,
-   5.1.5) to the triangles of the nearest samples, giving an upper bound ``d``;
-2. if the distance of the last sample minus ``cover`` does not already prove ``d`` optimal,
-   collects every sample within ``d + cover`` (any closer triangle has one), drops the
-   triangles whose bounding sphere is farther than ``d``, and evaluates the rest.
+- **libigl** (when the optional ``igl`` wheel, libigl 2.6, is installed): its C++ AABB
+  tree picks each query's closest triangle; our exact point-triangle routine then
+  re-evaluates that triangle, so barycentric conventions (exact zeros outside the face
+  region, used by the sign test) are the same on both paths.
+- **NumPy/SciPy** otherwise: a KD-tree over sample points on the triangles (each
+  triangle's centroid, plus a grid of sub-triangle centroids on triangles much larger than
+  the median), so that every point of every triangle lies within one covering radius
+  ``cover`` of a sample of that triangle. A query
 
-The answer is therefore exact, not an approximation. Ray casting marches each ray in
-intervals of ``2 cover`` with the same covering argument and Möller–Trumbore tests.
-Measured (``benchmarks/bench_geometry.py``, 28.7k-vertex blade, CPU time on a shared
-machine): 200k queries within 0.05 mm of the surface 2.7 s, 20k queries 5–20 mm away
-3.5 s, 28.7k rays of up to 10 mm 1.7 s.
+  1. evaluates the exact point-triangle distance (Ericson, *Real-Time Collision
+     Detection*, 5.1.5) to the triangles of its nearest samples, cheapest lower bound
+     first, giving an upper bound ``d`` (or starts from ``hint_faces``);
+  2. if the distance of the last sample minus ``cover`` does not already prove ``d``
+     optimal, collects every sample within ``d + cover`` (any closer triangle has one),
+     drops the triangles whose bounding sphere, then whose plane-and-edges lower bound,
+     is farther than ``d``, and evaluates the rest.
+
+Queries are processed in a spatially coherent order (leaf order of a KD-tree on them),
+which makes both trees' walks cache-friendly. Ray casting marches each ray in intervals of
+``2 cover`` with the same covering argument and Möller–Trumbore tests.
+Measured (``benchmarks/bench_geometry.py``, 28.7k-vertex blade, CPU seconds on a shared
+2-core machine): 200k queries within 0.05 mm of the surface 0.4 s with libigl, 1.9 s
+without; 20k queries 5–20 mm away 0.3 s / 2.5 s; 28.7k rays of up to 10 mm 1.0 s.
 """
 
 from __future__ import annotations
@@ -40,6 +49,8 @@ _FIRST_K = 2
 _NEAR_CHUNK = 5_000
 #: Use libigl's AABB tree (C++) for closest points when the ``igl`` package is installed.
 _USE_LIBIGL = True
+#: Barycentric coordinates this small count as zero in the sign test.
+_BARY_ZERO = 1e-12
 #: Queries per chunk of the first pass.
 _QUERY_CHUNK = 20_000
 #: Above this many queries, they are processed in a spatially coherent order.
@@ -420,12 +431,16 @@ class MeshQuery:
             order = _coherent_order(P)
         else:
             order = np.arange(k_total)
+        skip = np.zeros(0, np.int64)
         if hint is not None:
             self._update(P, order, hint.astype(np.int64)[order], best_d2, best_face, best_bary)
+            # A hint already near its query goes straight to the complete ball pass.
+            near = best_d2[order] <= (2.0 * self._cover) ** 2
+            skip, order = order[near], order[~near]
         n_samples = len(self._sample_face)
         kk = min(_FIRST_K, n_samples)
-        unresolved = []
-        for start in range(0, k_total, _QUERY_CHUNK):
+        unresolved = [skip]
+        for start in range(0, order.size, _QUERY_CHUNK):
             idx = order[start : start + _QUERY_CHUNK]
             sd, si = self._tree.query(P[idx], k=kk)
             sd = sd.reshape(len(idx), kk)
@@ -434,10 +449,9 @@ class MeshQuery:
             if kk < n_samples:
                 proven = np.sqrt(best_d2[idx]) <= sd[:, -1] - self._cover
                 unresolved.append(idx[~proven])
-        rest = np.concatenate(unresolved) if unresolved else np.empty(0, np.int64)
+        rest = np.concatenate(unresolved)
         # Second pass: every triangle closer than the current best has a sample within
-        # best + cover. A bounded k-nearest query finds all of them when it returns fewer
-        # than its k samples; the few queries it does not settle go to a ball query.
+        # best + cover, so a ball query of that radius gives a complete candidate set.
         if rest.size:
             self._ball_pass(P, rest, best_d2, best_face, best_bary)
         return best_face, best_bary, best_d2
@@ -614,7 +628,11 @@ class MeshQuery:
 
     def _side(self, P, closest_pts, face, bary) -> np.ndarray:
         vn, edge_normal, fn = self._pseudo_normals()
-        zero = bary == 0.0
+        # Coordinates within rounding of zero count as zero: a closest point on an edge
+        # or corner, evaluated from either adjacent face, then gets the same
+        # pseudo-normal (inside a face, ~1e-17 from an edge, the edge normal has the
+        # face normal's sign anyway).
+        zero = np.abs(bary) <= _BARY_ZERO
         nz = zero.sum(axis=1)
         normal = fn[face].copy()
         on_edge = nz == 1

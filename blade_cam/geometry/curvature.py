@@ -181,7 +181,9 @@ def point_mean_curvature(
         Unit normals (e.g. from :func:`point_normals`) that fix the sign.
     k : int, optional
         Neighbourhood size, counting the point itself (at least 6). The KD-tree query
-        dominates the time (200k points: ~3 s CPU at k = 60, ~9 s at k = 200).
+        dominates the time (200k scan points, CPU: ~1.5 s of ~2.6 s at k = 60, ~2.4 s of
+        ~4 s at k = 100, ~5 s of ~8 s at k = 200; ``workers=-1`` shortens the wall time
+        of the query, not its CPU time).
     workers : int, optional
         Threads for the KD-tree queries (``-1``: all cores).
 

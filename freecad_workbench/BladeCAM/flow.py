@@ -9,7 +9,7 @@ Example (FreeCAD Python console or macro)::
 
     import BladeCAM.flow as flow
     doc = App.newDocument("Repair")
-    objs = flow.run_flow(doc, "case/nominal.ply", "case/scan.ply", machine="generic-3axis")
+    objs = flow.run_flow(doc, "case/nominal.ply", "case/scan.ply", machine="generic-5axis-ac-trt")
     flow.export_gcode([objs["repair"]], "/tmp/repair.ngc", post="linuxcnc")
 """
 

@@ -97,8 +97,8 @@ def step_flow():
         FreeCADGui.Control.showDialog(panel)
         panel.nominal.setText(os.path.join(CASE, "nominal.ply"))
         panel.scan.setText(os.path.join(CASE, "scan.ply"))
-        panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-3axis"))
-        panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "0") == "1")
+        panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt"))
+        panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1")
         ticker = QtCore.QTimer()
         ticker.timeout.connect(_tick)
         ticker.start(100)
@@ -185,7 +185,7 @@ def step_bad_input():
             (os.path.join(CASE, "nominal.ply"), os.environ["BLADECAM_BAD_SCAN"]),
         ):
             try:
-                flow.run_flow(doc, nominal, scan, machine="generic-3axis")
+                flow.run_flow(doc, nominal, scan, machine="generic-5axis-ac-trt")
             except Exception as exc:  # what the GUI command does with it
                 commands.report_failure(exc)
                 messages.append(str(exc))

@@ -20,7 +20,7 @@ from BladeCAM import features, flow, preferences  # noqa: E402
 
 CASE = os.environ["BLADECAM_CASE"]
 WORK = os.environ["BLADECAM_WORK"]
-MACHINE = os.environ.get("BLADECAM_MACHINE", "generic-3axis")
+MACHINE = os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt")
 preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
 STATE = {}
 
@@ -55,7 +55,7 @@ def _flow():
         scallop_mm=0.02,
         machine=MACHINE,
         dialect="linuxcnc",
-        gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "0") == "1",
+        gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1",
     )
     STATE.update(objs)
     repair = objs["repair"]
