@@ -199,3 +199,28 @@ def test_numpy_and_libigl_paths_exact(monkeypatch, use_libigl):
     np.testing.assert_allclose(np.abs(cp.distance), _brute(P, V, F), atol=1e-9)
     np.testing.assert_allclose(interpolate(V, F, cp.face, cp.barycentric), cp.points, atol=1e-9)
     assert (q._aabb is not None) == use_libigl
+
+
+def test_sign_on_sharp_edge_ignores_rounding_in_barycentrics():
+    """A closest point on a sharp ridge, reached from either face, gets the edge normal.
+
+    The ridge is 20° sharp (like a trailing edge), so a query outside, in the edge's region
+    but beyond one face's plane, is behind that face's own normal: only the edge
+    pseudo-normal gives the right sign, even when rounding leaves ~1e-17 instead of an
+    exact zero in the barycentric coordinate of the corner off the edge.
+    """
+    s, c = np.sin(np.radians(10.0)), np.cos(np.radians(10.0))
+    V = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.5, -s, -c], [0.5, s, -c]])
+    F = np.array([[0, 2, 1], [0, 1, 3]])  # outward normals away from the wedge's inside
+    q = MeshQuery(V, F)
+    n = q._normals()
+    assert n[0, 1] < 0 < n[1, 1] and n[0, 2] > 0 and n[1, 2] > 0
+    d = 0.9 * n[1] + 0.1 * n[0]
+    P = np.array([[0.5, 0, 0]]) + 0.1 * d / np.linalg.norm(d)
+    assert np.dot(P[0] - [0.5, 0, 0], n[0]) < 0  # behind face 0's plane
+    cp = q.closest(P, signed=True)
+    assert cp.distance[0] > 0
+    np.testing.assert_allclose(cp.points, [[0.5, 0, 0]], atol=1e-12)
+    for face, bary in ((0, [0.5, 1e-17, 0.5]), (1, [0.5, 0.5, 1e-17])):
+        side = q._side(P, cp.points, np.array([face]), np.array([bary]))
+        assert side[0] == 1.0

@@ -29,6 +29,7 @@ without; 20k queries 5–20 mm away 0.3 s / 2.5 s; 28.7k rays of up to 10 mm 1.0
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass
 
@@ -104,18 +105,14 @@ class RayHits:
     points: np.ndarray
 
 
-_IGL_MODULE: list = []
-
-
+@functools.cache
 def _libigl():
     """The ``igl`` module (libigl's wheel) if it is installed, else ``None``."""
-    if not _IGL_MODULE:
-        try:
-            import igl
-        except ImportError:
-            igl = None
-        _IGL_MODULE.append(igl)
-    return _IGL_MODULE[0]
+    try:
+        import igl
+    except ImportError:
+        return None
+    return igl
 
 
 def _coherent_order(P: np.ndarray) -> np.ndarray:
@@ -347,8 +344,9 @@ class MeshQuery:
             angle-weighted pseudo-normals at vertices and edges (Bærentzen & Aanæs 2005).
         hint_faces : (k,) int, optional
             A guess of each query's closest face (e.g. the answer of the previous ICP
-            iteration). It only seeds the upper bound of the search: the answer stays
-            exact whatever the hint, and a good hint makes the query faster.
+            iteration). It only seeds the upper bound of the NumPy search: the answer
+            stays exact whatever the hint, and a good hint makes the query faster. The
+            libigl path does not need it.
 
         Returns
         -------

@@ -16,6 +16,14 @@ many scan points around it, so zero-mean noise averages out, and the unsupported
 tip follows the ARAP continuation of the fitted surface. Closest points are refreshed a few
 times (one factorisation of the ``3n x 3n`` SPD matrix each, registration's ``factor_spd``);
 the ARAP local/global iterations in between reuse the factorisation.
+
+:func:`refine_field` (the default of ``method="refined"``) fits instead a smooth deformation
+*field* of the nominal, ``u(v) = Phi(v) C`` (cubic B-splines along the span, zero on the
+platform, times polynomials in the section's chord/thickness coordinates) plus a small rigid
+correction and the scanner offset: a few hundred unknowns from tens of thousands of points.
+A vertex-wise ARAP prior resists the shear of a growing bend or untwist and lets the mesh
+slide along the flanks; the field represents them exactly and continues them into the
+damaged tip, where ARAP would freeze the last rotation.
 """
 
 from __future__ import annotations
@@ -348,7 +356,7 @@ class FieldFitConfig:
     """
 
     span_segments: int = 8
-    section_degree: int = 2
+    section_degree: int = 3
     iterations: int = 4
     roughness: float = 1e-3
     span_displacement: bool = False
