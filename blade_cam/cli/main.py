@@ -22,9 +22,16 @@ COMMAND_MODULES = (
 )
 
 
+class _OneLineErrorParser(argparse.ArgumentParser):
+    """Argument parser whose usage errors are one line (and exit code 2)."""
+
+    def error(self, message: str):  # noqa: D102 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Build the argument parser with every subcommand registered."""
-    parser = argparse.ArgumentParser(
+    parser = _OneLineErrorParser(
         prog="blade-cam",
         description="Adaptive repair CAM for aero-engine blades: build the deformed blade "
         "from its nominal model and a scan, transfer and clip toolpaths, post G-code.",
