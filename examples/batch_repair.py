@@ -23,6 +23,7 @@ SCAN_SUFFIXES = (".ply", ".xyz", ".txt", ".csv", ".npy")
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Repair every scan of the folder; return the number of failures."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("nominal", type=Path)
     ap.add_argument("scans", type=Path)

@@ -139,3 +139,13 @@ def test_large_part_rounding_stays_below_1um(tmp_path):
     posted = write_gcode(path, program, machine)
     check = check_rs274(run_rs274(path), posted, program)
     assert check.ok, check.message
+
+
+def test_rs274_takes_a_path_relative_to_the_caller(tmp_path, monkeypatch):
+    if find_rs274() is None:
+        pytest.skip("rs274 (linuxcnc-uspace) is not installed")
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "sub" / "b.ngc").write_text("G21 G90\nG0 X1 Y2 Z3\nG1 X2 F100\nM30\n")
+    monkeypatch.chdir(tmp_path)
+    r = run_rs274("sub/b.ngc")
+    assert r.ok and len(r.moves) == 2

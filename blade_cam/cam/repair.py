@@ -236,6 +236,7 @@ def run_repair(
     from blade_cam.geometry.mesh_ops import vertex_normals
     from blade_cam.io import (
         as_mesh,
+        atomic_output,
         read_mesh,
         read_points,
         write_json,
@@ -375,18 +376,23 @@ def run_repair(
         coolant=coolant,
         comment=f"blade_cam repair of {Path(nominal_path).name}",
     )
-    write_text_atomic(files["gcode"], posted.text)
     times["post_s"] = time.perf_counter() - t
 
+    # The G-code is verified under its temporary name and published only if it passes.
     rs274_report: dict = {"checked": False}
-    if verify_rs274 and find_rs274() is not None:
-        t = step("rs274", 0.95)
-        check = check_rs274(run_rs274(files["gcode"]), posted, program)
-        rs274_report = {"checked": True, **check.to_dict()}
-        times["rs274_s"] = time.perf_counter() - t
-        if not check.ok:
-            raise Rs274Error(f"{files['gcode']}: rs274 verification failed: {check.message}")
-    elif verify_rs274:
+    with atomic_output(files["gcode"]) as tmp_gcode:
+        tmp_gcode.write_text(posted.text, encoding="utf-8")
+        if verify_rs274 and find_rs274() is not None:
+            t = step("rs274", 0.95)
+            check = check_rs274(run_rs274(tmp_gcode), posted, program)
+            rs274_report = {"checked": True, **check.to_dict()}
+            times["rs274_s"] = time.perf_counter() - t
+            if not check.ok:
+                raise Rs274Error(
+                    f"{files['gcode']}: rs274 verification failed, G-code not written: "
+                    f"{check.message}"
+                )
+    if verify_rs274 and find_rs274() is None:
         rs274_report["reason"] = "rs274 (LinuxCNC) is not installed"
 
     times["total_s"] = time.perf_counter() - t_all

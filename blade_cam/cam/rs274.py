@@ -123,6 +123,7 @@ def run_rs274(path, *, tool_table=None, ini_file=None, timeout_s: float = 300.0)
     path = Path(path)
     if not path.is_file():
         raise BladeCamInputError(f"{path}: G-code file not found")
+    path = path.resolve()  # rs274 runs in a scratch folder
     with tempfile.TemporaryDirectory(prefix="blade_cam_rs274_") as tmp:
         cmd = [exe]
         if tool_table is None:
