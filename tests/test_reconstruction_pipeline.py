@@ -144,7 +144,8 @@ def test_bad_config_is_rejected(case):
 
 
 def test_residual_check_rejects_a_model_that_does_not_fit():
-    from blade_cam.reconstruction.pipeline import _residual_check, local_noise_mm
+    from blade_cam.reconstruction.deposit import local_noise_mm
+    from blade_cam.reconstruction.pipeline import _residual_check
 
     rng = np.random.default_rng(0)
     x, y = np.meshgrid(np.linspace(0, 20, 60), np.linspace(0, 20, 60))

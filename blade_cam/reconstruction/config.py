@@ -7,6 +7,7 @@ from enum import IntEnum
 from typing import Literal
 
 from blade_cam.reconstruction.refinement import FieldFitConfig, RefinementConfig
+from blade_cam.reconstruction.section_field import SectionFieldConfig
 from blade_cam.reconstruction.separation import SeparationConfig
 from blade_cam.tolerances import RECONSTRUCTION
 
@@ -55,14 +56,20 @@ class ReconstructionConfig:
         Fraction of the span, from the root, whose scan points seed the rigid ICP.
     separation : SeparationConfig
     refinement : RefinementConfig
-    refine_model : {"field", "arap"}
-        Refinement (``method="refined"``): ``"field"`` fits a smooth deformation field
+    refine_model : {"section", "field", "arap"}
+        Refinement (``method="refined"``): ``"section"`` (default) fits a section-rigid
+        field — each span section moves rigidly in its own plane plus a camber bow, no
+        thickness change, plus one scanner offset
+        (:func:`~blade_cam.reconstruction.section_field.fit_section_field`); ``"field"``
+        fits a smooth deformation field
         (span B-splines x section polynomials, :func:`~blade_cam.reconstruction.refinement.
         refine_field`); ``"arap"`` fits the vertices with an ARAP prior
         (:func:`~blade_cam.reconstruction.refinement.refine`) and continues the field into
         the unsupported tip.
     field_fit : FieldFitConfig
         Options of the field fit.
+    section_fit : SectionFieldConfig
+        Options of the section-field fit.
     deposit_rounds : int
         Times the deposit is re-detected against the fitted field and the field refitted.
     refine_from : {"nominal", "stitched"}
@@ -90,8 +97,9 @@ class ReconstructionConfig:
     root_fraction: float = 0.15
     separation: SeparationConfig = field(default_factory=SeparationConfig)
     refinement: RefinementConfig = field(default_factory=RefinementConfig)
-    refine_model: Literal["field", "arap"] = "field"
+    refine_model: Literal["section", "field", "arap"] = "section"
     field_fit: FieldFitConfig = field(default_factory=FieldFitConfig)
+    section_fit: SectionFieldConfig = field(default_factory=SectionFieldConfig)
     deposit_rounds: int = 1
     refine_from: Literal["nominal", "stitched"] = "nominal"
     support_erosion: int = 2

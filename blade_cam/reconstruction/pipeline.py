@@ -32,7 +32,9 @@ from blade_cam.geometry.mesh_ops import face_areas, vertex_adjacency
 from blade_cam.geometry.rigid import apply_transform, invert_transform
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.config import METHODS, ReconstructionConfig, ReconstructionLabel
+from blade_cam.reconstruction.deposit import deposit_mask, local_noise_mm
 from blade_cam.reconstruction.refinement import refine, refine_field
+from blade_cam.reconstruction.section_field import fit_section_field
 from blade_cam.reconstruction.separation import separate, triangulate_flanks
 from blade_cam.reconstruction.stitching import extrapolate_field, stitch
 from blade_cam.regions import Region
@@ -332,43 +334,6 @@ def _stitch(V, F, sep, cfg):
     return res, details
 
 
-def deposit_mask(
-    points: np.ndarray, signed_distance: np.ndarray, *, noise_mm: float, margin_mm: float = 2.5
-) -> np.ndarray:
-    """Scan points on or next to the weld deposit (material outside the model).
-
-    Points more than ``max(0.1 mm, 5 noise)`` outside the model that have many such
-    neighbours (a deposit is a large connected excess, outliers are isolated) are the
-    deposit core; every point within ``margin_mm`` of the core is excluded, which removes
-    the blend zone where the deposit thins out to nothing.
-
-    Parameters
-    ----------
-    points : (k, 3) float
-    signed_distance : (k,) float
-        Signed distance to the current model (positive outside).
-    noise_mm : float
-        Scan noise estimate.
-    margin_mm : float
-        Exclusion distance around the deposit core (mm).
-
-    Returns
-    -------
-    (k,) bool
-    """
-    out = np.zeros(len(points), dtype=bool)
-    outward = np.flatnonzero(signed_distance > max(0.1, 5.0 * noise_mm))
-    if len(outward) < 10:
-        return out
-    tree = cKDTree(points[outward])
-    counts = np.asarray(tree.query_ball_point(points[outward], r=1.0, return_length=True))
-    core = outward[counts >= 10]
-    if len(core) == 0:
-        return out
-    d, _ = cKDTree(points[core]).query(points, distance_upper_bound=margin_mm)
-    return np.isfinite(d)
-
-
 def _supported(X, used_pts):
     """Vertices within three point spacings of a used scan point."""
     tree = cKDTree(used_pts)
@@ -377,16 +342,41 @@ def _supported(X, used_pts):
     return tree.query(X, distance_upper_bound=3.0 * spacing)[0] < np.inf
 
 
+@dataclass(frozen=True)
+class _SectionFit:
+    """The parts of a section-field fit the report reads (as the other refinements)."""
+
+    residual_history: list
+    used_points: np.ndarray
+    offset_mm: float
+
+
 def _refine(V, F, X, Pn, keep, frame, cfg):
     # All points (edges and platform too; outliers are trimmed by the fit), except the
     # deposit and its blend zone.
     noise = local_noise_mm(Pn[keep], seed=cfg.seed)
-    cand = np.arange(len(Pn))
-    cand = cand[subsample_points(Pn[cand], cfg.refine_points, seed=cfg.seed + 1)]
-    sd = MeshQuery(X, F).closest(Pn[cand], signed=True).distance
-    dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
-    idx = cand[~dep]
-    if cfg.refine_model == "field":
+    if cfg.refine_model != "section":
+        cand = np.arange(len(Pn))
+        cand = cand[subsample_points(Pn[cand], cfg.refine_points, seed=cfg.seed + 1)]
+        sd = MeshQuery(X, F).closest(Pn[cand], signed=True).distance
+        dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
+        idx = cand[~dep]
+    if cfg.refine_model == "section":
+        sec = cfg.section_fit
+        cand = subsample_points(Pn, min(sec.points, len(Pn)), seed=sec.seed)
+        fit_points = Pn[cand]
+        X_cur = X
+        for _ in range(max(sec.deposit_rounds, 1)):
+            sd = MeshQuery(X_cur, F).closest(fit_points, signed=True).distance
+            dep = deposit_mask(fit_points, sd, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
+            X_cur, fit = fit_section_field(V, F, fit_points[~dep], frame=frame, config=sec)
+        idx = cand[~dep]
+        Xr = X_cur
+        used_pts = Pn[idx][fit["used_points"]]
+        supported = _supported(Xr, used_pts)
+        extrapolated = 0
+        res = _SectionFit(fit["residual_history_mm"], fit["used_points"], fit["offset_mm"])
+    elif cfg.refine_model == "field":
         res = refine_field(V, F, Pn[idx], frame=frame, config=cfg.field_fit)
         # The deposit mask again against the fitted model (closer than the stitched one).
         for _ in range(cfg.deposit_rounds):
@@ -424,35 +414,6 @@ def _refine(V, F, X, Pn, keep, frame, cfg):
         "extrapolated_vertices": extrapolated,
     }
     return (Xr, used_pts, supported), details
-
-
-def local_noise_mm(points: np.ndarray, *, samples: int = 2000, k: int = 24, seed: int = 0) -> float:
-    """Scan noise estimated from local plane fits (median RMS off-plane distance).
-
-    Parameters
-    ----------
-    points : (p, 3) float
-        Scan points of smooth surfaces.
-    samples : int
-        Points at which a plane is fitted to the ``k`` nearest neighbours.
-    k : int
-        Neighbours per fit.
-    seed : int
-
-    Returns
-    -------
-    float
-        Noise standard deviation along the normal (mm).
-    """
-    P = np.asarray(points, dtype=np.float64)
-    if len(P) <= k:
-        return 0.0
-    rng = np.random.default_rng(seed)
-    at = P[rng.choice(len(P), size=min(samples, len(P)), replace=False)]
-    _, nb = cKDTree(P).query(at, k=k)
-    X = P[nb] - P[nb].mean(axis=1, keepdims=True)
-    lam = np.linalg.eigvalsh(np.einsum("kni,knj->kij", X, X) / k)[:, 0]
-    return float(np.sqrt(np.median(np.maximum(lam, 0.0)) * k / (k - 3)))
 
 
 def _residual_check(X, F, support, cfg):

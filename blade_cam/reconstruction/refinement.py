@@ -141,7 +141,7 @@ def face_neighbourhoods(F: np.ndarray, n: int, *, width: int = 16) -> np.ndarray
     return out
 
 
-def _local_closest(
+def local_closest(
     X: np.ndarray, F: np.ndarray, P: np.ndarray, face: np.ndarray, nbhd: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Closest point among the faces around each point's previous face."""
@@ -262,7 +262,7 @@ def refine(
             q = MeshQuery(X, F).closest(P)
             cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
         else:
-            cpts, dist, face, bary = _local_closest(X, F, P, face, nbhd)
+            cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
         nrm = face_normals(X, F)[face]
         r = np.einsum("kd,kd->k", nrm, cpts - P)
         near = dist <= cfg.max_distance_mm
@@ -311,7 +311,7 @@ def refine(
                 if cfg.estimate_offset:
                     offset = float(g[0])
             X = y.reshape(n, 3)
-    cpts, _, face, _ = _local_closest(X, F, P, face, nbhd)
+    cpts, _, face, _ = local_closest(X, F, P, face, nbhd)
     nrm = face_normals(X, F)[face]
     r = np.einsum("kd,kd->k", nrm, P - cpts)
     history.append(float(np.median(np.abs(r[used] - offset))))
@@ -545,7 +545,7 @@ def refine_field(
             q = MeshQuery(X, F).closest(P)
             cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
         else:
-            cpts, dist, face, bary = _local_closest(X, F, P, face, nbhd)
+            cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
         nrm = face_normals(X, F)[face]
         r = np.einsum("kd,kd->k", nrm, cpts - P)
         near = dist <= cfg.max_distance_mm
@@ -594,7 +594,7 @@ def refine_field(
         if rigid_cols is not None:
             disp += np.einsum("ndg,g->nd", rigid_cols, sol[start : start + 6])
         X = V0 + disp
-    cpts, _, face, _ = _local_closest(X, F, P, face, nbhd)
+    cpts, _, face, _ = local_closest(X, F, P, face, nbhd)
     nrm = face_normals(X, F)[face]
     r = np.einsum("kd,kd->k", nrm, P - cpts)
     history.append(float(np.median(np.abs(r[used] - offset))))

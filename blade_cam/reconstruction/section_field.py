@@ -1,0 +1,257 @@
+"""Section-rigid deformation field: the default refinement of the reconstruction.
+
+Why a new field. The current refinement (``refine_field``) lets the in-plane displacement
+be any quadratic polynomial in the section's chord *and thickness* coordinates. The blade
+is thin, so the term ``u = a t chord`` (and ``a t c chord``, ...) moves the suction and
+pressure faces in opposite chord directions: tangential on both flanks, zero at the edges
+(where ``t ~ 0``), i.e. invisible to point-to-plane data. Those near-null modes are what
+gives the 0.14 mm vertex (correspondence) error on the flanks at mid span while the surface
+deviation is 0.05 mm. Blade deformations (untwist, bending, camber change) move a section
+in its own plane as a nearly rigid body plus a bow along the camber direction that does
+not depend on the thickness coordinate. This module fits exactly that:
+
+    u(v) = sum_k B_k(s) [ a_k e_c + b_k e_t + theta_k (c e_t - t e_c)
+                          + alpha_k c e_c + beta_k c^2 e_c + gamma_k c^2 e_t + eta_k c^3 e_t ]
+           + (small rigid motion) ,
+
+``B_k`` cubic B-splines along the span that vanish with value, slope and curvature at the
+root (platform exact), ``(c, t)`` chord / thickness coordinates (scaled), ``e_c, e_t``
+the chord and thickness axes; plus one scanner offset along the normal. No term changes
+the thickness (both flanks move together), so a biased noise mean is taken for the offset,
+not for a thicker blade, and the damaged tip follows the smooth span-wise continuation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.blade_frame import BladeFrame
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.mesh_ops import face_normals
+from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.reconstruction.refinement import (
+    deformation_basis,
+    face_neighbourhoods,
+    local_closest,
+)
+
+
+@dataclass(frozen=True)
+class SectionFieldConfig:
+    """Options of :func:`fit_section_field`.
+
+    Attributes
+    ----------
+    span_segments : int
+        Cubic B-spline segments along the span (root to tip).
+    iterations : int
+        Closest-point refreshes (one small dense least-squares solve each).
+    points : int
+        Scan points used (voxel subsample of the scan).
+    roughness : float
+        Weight of the finite differences of the spline coefficients along the span,
+        relative to the mean data weight per coefficient.
+    roughness_order : int
+        Order of those differences (2: the extrapolation into the tip is linear in the
+        coefficients, 3: quadratic).
+    trim_sigma : float
+        Points whose residual exceeds this many robust standard deviations get weight 0.
+    min_trim_mm, max_distance_mm : float
+        Floor of the trimming distance; points farther than ``max_distance_mm`` from the
+        current model are ignored (also the first iteration's trimming distance, shrunk
+        by 0.35 per iteration).
+    deposit_margin_mm : float
+        Scan points within this distance of the detected deposit are not fitted.
+    deposit_rounds : int
+        Times the deposit is detected against the current model and the field refitted.
+    edge_weight : float
+        Extra weight of points whose normal lies along the chord (LE/TE), 0 for none.
+    seed : int
+    """
+
+    span_segments: int = 12
+    iterations: int = 8
+    points: int = 40000
+    roughness: float = 1e-2
+    roughness_order: int = 3
+    trim_sigma: float = 3.0
+    min_trim_mm: float = 0.02
+    max_distance_mm: float = 1.5
+    deposit_margin_mm: float = 1.0
+    deposit_rounds: int = 2
+    edge_weight: float = 0.0
+    seed: int = 0
+
+
+def section_field_basis(V: np.ndarray, frame: BladeFrame, *, span_segments: int) -> np.ndarray:
+    """Displacement basis of section-rigid motion plus camber bow.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Nominal vertices (frame of ``frame``).
+    frame : BladeFrame
+        Blade frame (``origin``, axes, ``root_level``).
+    span_segments : int
+
+    Returns
+    -------
+    (n, 3, b) float
+        Displacement of every vertex per unknown (``u = basis @ coef``).
+    """
+    o = np.asarray(frame.origin, dtype=np.float64)
+    es, ec, et = (
+        np.asarray(getattr(frame, a), dtype=np.float64)
+        for a in ("span_axis", "chord_axis", "thickness_axis")
+    )
+    es, ec, et = es / np.linalg.norm(es), ec / np.linalg.norm(ec), et / np.linalg.norm(et)
+    Bs = deformation_basis(
+        V,
+        origin=o,
+        span_axis=es,
+        chord_axis=ec,
+        thickness_axis=et,
+        span_segments=span_segments,
+        section_degree=0,
+        root_level=frame.root_level,
+    )  # (n, k)
+    rel = V - o
+    sc = max(float(np.abs(rel @ ec).max()), 1e-9)
+    c, t = rel @ ec / sc, rel @ et / sc
+    one = np.ones(len(V))
+    # (n, 3) displacement modes of one section
+    modes = [
+        one[:, None] * ec,
+        one[:, None] * et,
+        c[:, None] * et - t[:, None] * ec,  # rotation about the span axis
+        c[:, None] * ec,  # chord stretch
+        (c**2)[:, None] * ec,
+        (c**2)[:, None] * et,  # camber bow
+        (c**3)[:, None] * et,
+    ]
+    M = np.stack(modes, axis=2)  # (n, 3, 7)
+    return (M[:, :, None, :] * Bs[:, None, :, None]).reshape(len(V), 3, -1)
+
+
+def _rigid_basis(V: np.ndarray) -> np.ndarray:
+    """Small rigid motion ``t + w x (v - centre)`` as (n, 3, 6)."""
+    r = V - V.mean(axis=0)
+    r = r / max(float(np.abs(r).max()), 1e-9)
+    J = np.zeros((len(V), 3, 6))
+    J[:, :, :3] = np.eye(3)
+    J[:, 0, 4], J[:, 0, 5] = r[:, 2], -r[:, 1]
+    J[:, 1, 3], J[:, 1, 5] = -r[:, 2], r[:, 0]
+    J[:, 2, 3], J[:, 2, 4] = r[:, 1], -r[:, 0]
+    return J
+
+
+def fit_section_field(
+    nominal_V: np.ndarray,
+    nominal_F: np.ndarray,
+    points: np.ndarray,
+    *,
+    frame: BladeFrame,
+    config: SectionFieldConfig | None = None,
+) -> tuple[np.ndarray, dict]:
+    """Fit the section-rigid + camber field of the nominal to scan points (point-to-plane).
+
+    Parameters
+    ----------
+    nominal_V : (n, 3) float
+        Nominal vertices, same frame as ``points``.
+    nominal_F : (m, 3) int
+    points : (k, 3) float
+        Scan points without the deposit (outliers are trimmed).
+    frame : BladeFrame
+    config : SectionFieldConfig, optional
+
+    Returns
+    -------
+    vertices : (n, 3) float
+        Deformed nominal.
+    details : dict
+        ``offset_mm`` (scanner offset along the normal), ``residual_history_mm``,
+        ``used_points`` ((k,) bool: points used in the last iteration).
+    """
+    cfg = config or SectionFieldConfig()
+    if cfg.iterations < 1 or cfg.span_segments < 1:
+        raise BladeCamInputError("config: expected iterations >= 1 and span_segments >= 1")
+    V0, F = as_mesh(nominal_V, nominal_F, name="nominal")
+    P = as_points(points, name="points", min_count=100)
+    n = len(V0)
+    Phi = section_field_basis(V0, frame, span_segments=cfg.span_segments)
+    G = np.concatenate([Phi, _rigid_basis(V0)], axis=2)  # (n, 3, b)
+    G2 = G.reshape(3 * n, -1)
+    nb_field = Phi.shape[2]
+    nspl = deformation_basis(
+        V0[:1],
+        origin=np.asarray(frame.origin, dtype=np.float64),
+        span_axis=np.asarray(frame.span_axis, dtype=np.float64),
+        chord_axis=np.asarray(frame.chord_axis, dtype=np.float64),
+        thickness_axis=np.asarray(frame.thickness_axis, dtype=np.float64),
+        span_segments=cfg.span_segments,
+        section_degree=0,
+        root_level=frame.root_level,
+    ).shape[1]
+    nmodes = nb_field // nspl
+    D2 = np.diff(np.eye(nspl), n=cfg.roughness_order, axis=0)
+    R = np.zeros((nb_field + 7, nb_field + 7))
+    R[:nb_field, :nb_field] = np.kron(D2.T @ D2, np.eye(nmodes))
+    X = V0.copy()
+    nbhd = face_neighbourhoods(F, n)
+    face = None
+    history: list[float] = []
+    offset = 0.0
+    used = np.zeros(len(P), dtype=bool)
+    for it in range(cfg.iterations):
+        if face is None:
+            q = MeshQuery(X, F).closest(P)
+            cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
+        else:
+            cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
+        nrm = face_normals(X, F)[face]
+        r = np.einsum("kd,kd->k", nrm, cpts - P)
+        near = dist <= cfg.max_distance_mm
+        if near.sum() < 100:
+            raise BladeCamInputError("points: fewer than 100 scan points near the model")
+        med = np.median(r[near])
+        sigma = 1.4826 * np.median(np.abs(r[near] - med))
+        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm, cfg.max_distance_mm * 0.35**it)
+        used = near & (np.abs(r - med) <= trim)
+        history.append(float(np.median(np.abs(r[used] + offset))))
+        fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
+        # n . (B (V0 + G c)) + delta = n . p
+        # Point-to-plane rows W[j, 3 v + d] = b_jv n_jd; A = W G (sparse x dense).
+        W = sp.csr_matrix(
+            (
+                (bu[:, :, None] * nu[:, None, :]).ravel(),
+                (
+                    np.repeat(np.arange(len(fu)), 9),
+                    (3 * F[fu][:, :, None] + np.arange(3)).ravel(),
+                ),
+            ),
+            shape=(len(fu), 3 * n),
+        )
+        A = np.concatenate([W @ G2, np.ones((len(fu), 1))], axis=1)
+        if cfg.edge_weight > 0:
+            ec = np.asarray(frame.chord_axis, dtype=np.float64)
+            wgt = np.sqrt(1.0 + cfg.edge_weight * (nu @ (ec / np.linalg.norm(ec))) ** 2)
+            A = A * wgt[:, None]
+        A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
+        rhs = np.einsum("kd,kd->k", nu, pu - np.einsum("kc,kcd->kd", bu, V0[F[fu]]))
+        if cfg.edge_weight > 0:
+            rhs = rhs * wgt
+        AtA = A.T @ A
+        lam = cfg.roughness * np.trace(AtA) / AtA.shape[0]
+        sol = np.linalg.solve(AtA + lam * R + 1e-12 * lam * np.eye(len(AtA)), A.T @ rhs)
+        offset = float(sol[-1])
+        X = V0 + (G2 @ sol[:-1]).reshape(n, 3)
+    return X, {
+        "offset_mm": offset,
+        "residual_history_mm": history,
+        "used_points": used,
+    }
