@@ -53,13 +53,15 @@ def test_refined_reconstruction_is_accurate(case, result):
     ).to_dict()
     sd, ve = rep["surface_deviation"], rep["vertex_error"]
     # The best-fit nominal is about 0.08 mm mean / 0.49 mm max off (surface); measured on
-    # this case: 0.0035 / 0.038 mm surface deviation, 0.015 / 0.078 mm vertex error.
+    # this case (section field): 0.0018 / 0.046 mm surface deviation, 0.0065 / 0.046 mm
+    # vertex error. The bars are the paper's Table 1 (0.02 mean / 0.06 max) and the
+    # correspondence bar of the CAM transfer (0.08 mm).
     assert base["surface_deviation"]["all"]["max_mm"] > 0.3
-    assert sd["all"]["mean_mm"] <= 0.008
-    assert sd["all"]["max_mm"] <= 0.08
-    assert sd["damaged"]["max_mm"] <= 0.08
-    assert ve["all"]["mean_mm"] <= 0.03
-    assert ve["all"]["max_mm"] <= 0.15
+    assert sd["all"]["mean_mm"] <= 0.005
+    assert sd["all"]["max_mm"] <= 0.06
+    assert sd["damaged"]["max_mm"] <= 0.06
+    assert ve["all"]["mean_mm"] <= 0.012
+    assert ve["all"]["max_mm"] <= 0.08
     # Scanner offset (paper noise mean 0.02 mm) recovered, not taken for thickness.
     assert abs(rec.report["refinement"]["scanner_offset_mm"] - 0.02) < 0.006
     # Labels, confidence, report, progress.

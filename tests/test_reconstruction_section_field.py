@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.blade_frame import estimate_blade_frame
+from blade_cam.geometry.mesh_ops import vertex_normals
+from blade_cam.reconstruction.section_field import (
+    SectionFieldConfig,
+    fit_section_field,
+    section_field_basis,
+)
+from blade_cam.synth.case import make_case
+
+
+@pytest.fixture(scope="module")
+def blade():
+    c = make_case("clean", seed=0, size="tiny")
+    return (
+        c.nominal_vertices,
+        c.nominal_faces,
+        estimate_blade_frame(c.nominal_vertices, c.nominal_faces),
+    )
+
+
+def _surface_samples(V, F, n, rng):
+    tri = V[F]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    face = rng.choice(len(F), n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    bary = np.column_stack([1 - s, s * (1 - r2), s * r2])
+    return np.einsum("kc,kcd->kd", bary, tri[face])
+
+
+def test_basis_is_zero_on_the_platform(blade):
+    V, F, frame = blade
+    B = section_field_basis(V, frame, span_segments=6)
+    root = (V - frame.origin) @ frame.span_axis <= frame.root_level + 1e-9
+    assert root.any()
+    np.testing.assert_array_equal(B[root], 0.0)
+
+
+def test_a_random_field_of_the_model_is_recovered_with_the_scanner_offset(blade):
+    V, F, frame = blade
+    rng = np.random.default_rng(0)
+    B = section_field_basis(V, frame, span_segments=6)
+    coef = rng.normal(0, 1, B.shape[2]) * 0.4
+    X_true = V + B @ coef
+    offset = 0.02
+    P = _surface_samples(X_true, F, 40000, rng)
+    # A uniform scanner offset along the normal (both flanks outward): not a thicker blade.
+    from blade_cam.geometry.closest_point import MeshQuery
+
+    cp = MeshQuery(X_true, F).closest(P)
+    n = vertex_normals(X_true, F)[F[cp.face]]
+    n = np.einsum("kc,kcd->kd", cp.barycentric, n)
+    P = P + offset * n / np.linalg.norm(n, axis=1, keepdims=True)
+    cfg = SectionFieldConfig(span_segments=6, roughness=1e-6, iterations=6)
+    X, info = fit_section_field(V, F, P, frame=frame, config=cfg)
+    assert abs(info["offset_mm"] - offset) < 2e-3
+    err = np.linalg.norm(X - X_true, axis=1)
+    moved = np.linalg.norm(X_true - V, axis=1).max()
+    assert moved > 0.2
+    # Random coefficients excite modes that are tangential on the flanks (chord shift and
+    # stretch), seen only at the edges: recovered to a few per cent (measured 1.3 % mean,
+    # 7 % max of a 0.52 mm motion); physical deformations are recovered far better
+    # (test_reconstruction_pipeline).
+    assert err.mean() < 0.02 * moved and err.max() < 0.1 * moved
+    assert info["used_points"].dtype == bool and info["used_points"].mean() > 0.9
+
+
+def test_bad_config_is_refused(blade):
+    V, F, frame = blade
+    with pytest.raises(BladeCamInputError, match="iterations >= 1"):
+        fit_section_field(V, F, V, frame=frame, config=SectionFieldConfig(iterations=0))
