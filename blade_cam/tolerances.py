@@ -279,6 +279,9 @@ class ToolpathTolerances:
     deposit_outlier_mm: float = 0.1
     #: Neighbours (scan points) of that median.
     deposit_outlier_neighbours: int = 12
+    #: A connected patch of excess smaller than this is a cluster of scanner glints, not a
+    #: weld deposit (mm²).
+    deposit_min_area_mm2: float = 4.0
     #: Retract distance along the tool axis between clipped pieces (mm).
     clearance_mm: float = 5.0
     #: Length of the lead-in / lead-out lines along the surface normal (mm).

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import dijkstra
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
@@ -100,14 +100,17 @@ def deposit_mask(
     excess_tolerance_mm: float = TOOLPATH.excess_tolerance_mm,
     blend_margin_mm: float = TOOLPATH.blend_margin_mm,
     max_distance_mm: float = TOOLPATH.deposit_search_mm,
+    min_area_mm2: float = TOOLPATH.deposit_min_area_mm2,
     query: MeshQuery | None = None,
 ) -> np.ndarray:
     """Vertices of the model covered by deposit, grown by a blend margin.
 
     Each scan point is projected onto the model (signed distance, positive outside); a
     vertex's excess is the barycentric-weighted mean height of the scan points whose closest
-    point lies on one of its faces. Vertices whose excess exceeds ``excess_tolerance_mm``
-    seed the region, which then grows by ``blend_margin_mm`` of geodesic distance along the
+    point lies on one of its faces (:func:`deposit_excess`), counted from the median height
+    of all scanned vertices (the scanner's offset). Vertices whose excess exceeds
+    ``excess_tolerance_mm`` (and four robust standard deviations of the heights) seed the
+    region, which then grows by ``blend_margin_mm`` of geodesic distance along the
     mesh edges (Dijkstra).
 
     Parameters
@@ -124,6 +127,8 @@ def deposit_mask(
         Growth of the region into the undamaged surface, >= 0.
     max_distance_mm : float
         Scan points farther than this from the model (fixtures, outliers) are ignored.
+    min_area_mm2 : float
+        Connected patches of seed vertices with less area are dropped (glint clusters).
     query : MeshQuery, optional
         Precomputed query of ``(V, F)``.
 
@@ -143,7 +148,17 @@ def deposit_mask(
     if not (np.isfinite(blend_margin_mm) and blend_margin_mm >= 0):
         raise BladeCamInputError(f"blend_margin_mm: expected a length >= 0, got {blend_margin_mm}")
     excess = deposit_excess(P, V, F, max_distance_mm=max_distance_mm, query=query)
-    seeds = np.flatnonzero(excess > excess_tolerance_mm)
+    # A scanner reads the whole surface a little high or low (the paper's noise has a
+    # 0.02 mm mean): heights count from the median height of the scanned vertices, and the
+    # threshold is at least four robust standard deviations of the per-vertex height.
+    scanned = excess != 0.0
+    offset, spread = 0.0, 0.0
+    if scanned.sum() >= 10:
+        offset = float(np.median(excess[scanned]))
+        spread = 1.4826 * float(np.median(np.abs(excess[scanned] - offset)))
+    seeds = _large_patches(
+        V, F, excess - offset > max(excess_tolerance_mm, 4.0 * spread), min_area_mm2
+    )
     mask = np.zeros(len(V), dtype=bool)
     if seeds.size == 0:
         return mask
@@ -152,6 +167,22 @@ def deposit_mask(
         dist = geodesic_distance(V, F, seeds, limit_mm=blend_margin_mm)
         mask |= dist <= blend_margin_mm
     return mask
+
+
+def _large_patches(V: np.ndarray, F: np.ndarray, seed: np.ndarray, min_area_mm2: float):
+    """Indices of the seed vertices in connected patches of at least ``min_area_mm2``."""
+    if not seed.any():
+        return np.flatnonzero(seed)
+    inside = seed[F].all(axis=1)
+    faces = F[inside]
+    n = len(V)
+    pair = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
+    graph = csr_matrix((np.ones(len(pair)), (pair[:, 0], pair[:, 1])), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    tri = V[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    comp_area = np.bincount(comp[faces[:, 0]], weights=area, minlength=n)
+    return np.flatnonzero(seed & (comp_area[comp] >= min_area_mm2))
 
 
 def geodesic_distance(

@@ -305,8 +305,15 @@ def run_repair(
             f"{TOOLPATH.excess_tolerance_mm} mm): nothing to machine; the deformed model is "
             f"in {files['deformed']}"
         )
-    excess = np.maximum(
-        deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query), 0.0
+    # The deposit as the scan shows it, inside the machining region only (outside it the
+    # excess is scanner noise and glints).
+    excess = np.where(
+        mask,
+        np.maximum(
+            deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query),
+            0.0,
+        ),
+        0.0,
     )
     deposited_V = V + excess[:, None] * vertex_normals(V, F)
     times["deposit_s"] = time.perf_counter() - t
