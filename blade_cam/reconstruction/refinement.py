@@ -400,6 +400,8 @@ def deformation_basis(
     span_segments: int,
     section_degree: int,
     root_level: float | None = None,
+    span_top: float | None = None,
+    chord_scale: float | None = None,
 ) -> np.ndarray:
     """Smooth deformation basis: B-splines along the span times section polynomials.
 
@@ -415,6 +417,9 @@ def deformation_basis(
         Span coordinate (from ``origin``) of the blade root: the splines start there with
         zero value, slope and curvature (the three splines that do not vanish at the root
         are dropped), so the field is exactly zero on the platform.
+    span_top, chord_scale : float, optional
+        Span coordinate of the tip and the chord normalisation; default from ``V`` itself.
+        Pass those of the rest mesh to evaluate the same basis at other points.
 
     Returns
     -------
@@ -423,13 +428,13 @@ def deformation_basis(
     """
     rel = V - origin
     s, c, t = rel @ span_axis, rel @ chord_axis, rel @ thickness_axis
-    lo, hi = float(s.min()), float(s.max())
+    lo, hi = float(s.min()), float(s.max()) if span_top is None else float(span_top)
     if root_level is not None:
         lo = float(root_level)
     bs = _bspline_basis((s - lo) / max(hi - lo, 1e-9), span_segments)
     if root_level is not None:
         bs = bs[:, 3:]
-    sc = max(float(np.abs(c).max()), 1e-9)
+    sc = max(float(np.abs(c).max()), 1e-9) if chord_scale is None else float(chord_scale)
     ct = np.column_stack([c / sc, t / sc])
     poly = [np.ones(len(V))]
     for d in range(1, section_degree + 1):

@@ -26,7 +26,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.blade_frame import BladeFrame
@@ -87,22 +86,58 @@ class SectionFieldConfig:
     seed: int = 0
 
 
-def section_field_basis(V: np.ndarray, frame: BladeFrame, *, span_segments: int) -> np.ndarray:
+@dataclass(frozen=True)
+class _BasisScales:
+    """Normalisations of the basis, taken from the rest mesh.
+
+    With them the same basis can be evaluated at any point of the nominal surface.
+    """
+
+    span_top: float
+    chord_scale: float
+    centre: np.ndarray
+    size: float
+
+    @classmethod
+    def of(cls, V: np.ndarray, frame: BladeFrame) -> _BasisScales:
+        """Scales of the rest vertices ``V`` in ``frame``."""
+        rel = V - np.asarray(frame.origin, dtype=np.float64)
+        es = np.asarray(frame.span_axis, dtype=np.float64)
+        ec = np.asarray(frame.chord_axis, dtype=np.float64)
+        r = V - V.mean(axis=0)
+        return cls(
+            span_top=float((rel @ (es / np.linalg.norm(es))).max()),
+            chord_scale=max(float(np.abs(rel @ (ec / np.linalg.norm(ec))).max()), 1e-9),
+            centre=V.mean(axis=0),
+            size=max(float(np.abs(r).max()), 1e-9),
+        )
+
+
+def section_field_basis(
+    V: np.ndarray,
+    frame: BladeFrame,
+    *,
+    span_segments: int,
+    scales: _BasisScales | None = None,
+) -> np.ndarray:
     """Displacement basis of section-rigid motion plus camber bow.
 
     Parameters
     ----------
     V : (n, 3) float
-        Nominal vertices (frame of ``frame``).
+        Points of the nominal (frame of ``frame``): its vertices, or any surface points.
     frame : BladeFrame
         Blade frame (``origin``, axes, ``root_level``).
     span_segments : int
+    scales : optional
+        Normalisations from the rest mesh; default from ``V`` itself.
 
     Returns
     -------
     (n, 3, b) float
-        Displacement of every vertex per unknown (``u = basis @ coef``).
+        Displacement of every point per unknown (``u = basis @ coef``).
     """
+    sc_ = scales or _BasisScales.of(V, frame)
     o = np.asarray(frame.origin, dtype=np.float64)
     es, ec, et = (
         np.asarray(getattr(frame, a), dtype=np.float64)
@@ -118,10 +153,11 @@ def section_field_basis(V: np.ndarray, frame: BladeFrame, *, span_segments: int)
         span_segments=span_segments,
         section_degree=0,
         root_level=frame.root_level,
+        span_top=sc_.span_top,
+        chord_scale=sc_.chord_scale,
     )  # (n, k)
     rel = V - o
-    sc = max(float(np.abs(rel @ ec).max()), 1e-9)
-    c, t = rel @ ec / sc, rel @ et / sc
+    c, t = rel @ ec / sc_.chord_scale, rel @ et / sc_.chord_scale
     one = np.ones(len(V))
     # (n, 3) displacement modes of one section
     modes = [
@@ -137,16 +173,21 @@ def section_field_basis(V: np.ndarray, frame: BladeFrame, *, span_segments: int)
     return (M[:, :, None, :] * Bs[:, None, :, None]).reshape(len(V), 3, -1)
 
 
-def _rigid_basis(V: np.ndarray) -> np.ndarray:
+def _rigid_basis(V: np.ndarray, scales: _BasisScales) -> np.ndarray:
     """Small rigid motion ``t + w x (v - centre)`` as (n, 3, 6)."""
-    r = V - V.mean(axis=0)
-    r = r / max(float(np.abs(r).max()), 1e-9)
+    r = (V - scales.centre) / scales.size
     J = np.zeros((len(V), 3, 6))
     J[:, :, :3] = np.eye(3)
     J[:, 0, 4], J[:, 0, 5] = r[:, 2], -r[:, 1]
     J[:, 1, 3], J[:, 1, 5] = -r[:, 2], r[:, 0]
     J[:, 2, 3], J[:, 2, 4] = r[:, 1], -r[:, 0]
     return J
+
+
+def _full_basis(points: np.ndarray, frame: BladeFrame, span_segments: int, scales) -> np.ndarray:
+    """Section field and small rigid motion at ``points``: (k, 3, b + 6)."""
+    Phi = section_field_basis(points, frame, span_segments=span_segments, scales=scales)
+    return np.concatenate([Phi, _rigid_basis(points, scales)], axis=2)
 
 
 def fit_section_field(
@@ -183,10 +224,10 @@ def fit_section_field(
     V0, F = as_mesh(nominal_V, nominal_F, name="nominal")
     P = as_points(points, name="points", min_count=100)
     n = len(V0)
-    Phi = section_field_basis(V0, frame, span_segments=cfg.span_segments)
-    G = np.concatenate([Phi, _rigid_basis(V0)], axis=2)  # (n, 3, b)
+    scales = _BasisScales.of(V0, frame)
+    G = _full_basis(V0, frame, cfg.span_segments, scales)  # (n, 3, b)
     G2 = G.reshape(3 * n, -1)
-    nb_field = Phi.shape[2]
+    nb_field = G.shape[2] - 6
     nspl = deformation_basis(
         V0[:1],
         origin=np.asarray(frame.origin, dtype=np.float64),
@@ -224,25 +265,20 @@ def fit_section_field(
         used = near & (np.abs(r - med) <= trim)
         history.append(float(np.median(np.abs(r[used] + offset))))
         fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
-        # n . (B (V0 + G c)) + delta = n . p
-        # Point-to-plane rows W[j, 3 v + d] = b_jv n_jd; A = W G (sparse x dense).
-        W = sp.csr_matrix(
-            (
-                (bu[:, :, None] * nu[:, None, :]).ravel(),
-                (
-                    np.repeat(np.arange(len(fu)), 9),
-                    (3 * F[fu][:, :, None] + np.arange(3)).ravel(),
-                ),
-            ),
-            shape=(len(fu), 3 * n),
-        )
-        A = np.concatenate([W @ G2, np.ones((len(fu), 1))], axis=1)
+        # The model at a scan point: its nominal surface point q0 (barycentric on the rest
+        # mesh) moved by the smooth field evaluated there, q0 + G(q0) c; point-to-plane:
+        # n . G(q0) c + delta = n . (p - q0). The field is evaluated at q0 itself, not
+        # interpolated from the vertices, so long triangles (CAD tessellations) do not
+        # flatten the deformation.
+        q0 = np.einsum("kc,kcd->kd", bu, V0[F[fu]])
+        Gq = _full_basis(q0, frame, cfg.span_segments, scales)
+        A = np.concatenate([np.einsum("kd,kdb->kb", nu, Gq), np.ones((len(fu), 1))], axis=1)
         if cfg.edge_weight > 0:
             ec = np.asarray(frame.chord_axis, dtype=np.float64)
             wgt = np.sqrt(1.0 + cfg.edge_weight * (nu @ (ec / np.linalg.norm(ec))) ** 2)
             A = A * wgt[:, None]
         A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
-        rhs = np.einsum("kd,kd->k", nu, pu - np.einsum("kc,kcd->kd", bu, V0[F[fu]]))
+        rhs = np.einsum("kd,kd->k", nu, pu - q0)
         if cfg.edge_weight > 0:
             rhs = rhs * wgt
         AtA = A.T @ A
