@@ -1,6 +1,5 @@
 """Tests of the deposit mask and of clipping transferred paths into a linked program."""
 
-import time
 
 import numpy as np
 import pytest
@@ -236,14 +235,12 @@ def test_clip_rejects_bad_input():
     assert len(clip_to_region(g, path, np.zeros(len(V), bool), V, F, tool)) == 0
 
 
-def test_clipping_100k_points_is_fast():
+def test_clipping_handles_100k_points():
+    # Timing lives in benchmarks/bench_cam.py; here only that a large path clips correctly.
     V, F = plate(nx=201, ny=101)
     ys = np.linspace(1.0, 19.0, 100)
     path = raster(V, F, ys=ys, x0=1.0, x1=39.0, n=1000, zigzag=True)
     g = evaluate(path, V, F)
     mask = (V[:, 0] - 20) ** 2 + (V[:, 1] - 10) ** 2 < 64  # a disc: ~200 pieces
-    t = time.perf_counter()
     prog = clip_to_region(g, path, mask, V, F, default_tool())
-    elapsed = time.perf_counter() - t
     assert len(prog) > 1000
-    assert elapsed < 5.0

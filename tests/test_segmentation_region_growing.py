@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -71,16 +69,14 @@ def test_region_grow_plate_kept_bump_rejected():
     assert set(np.unique(labels)) == {-1, 0}
 
 
-def test_region_grow_200k_points_is_fast():
+def test_region_grow_handles_200k_points():
+    # Timing lives in benchmarks/bench_segmentation.py.
     rng = np.random.default_rng(3)
     pts = rng.random((200_000, 3)) * [100, 100, 0.1]
     _, nb = cKDTree(pts).query(pts, 12, workers=2)
     c = rng.normal(scale=0.005, size=len(pts))
-    t0 = time.perf_counter()
     s = smoothness(c, nb)
     labels = region_grow(c, s, nb, curvature_threshold=0.015, smoothness_threshold=1e-3)
-    elapsed = time.perf_counter() - t0
-    assert elapsed < 5.0
     assert (labels >= 0).mean() > 0.9
 
 
