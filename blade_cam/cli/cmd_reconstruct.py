@@ -46,9 +46,9 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--step-tolerance",
         type=float,
-        default=0.05,
+        default=0.01,
         metavar="MM",
-        help="chordal tolerance of the STEP tessellation (mm, default 0.05)",
+        help="chordal tolerance of the STEP tessellation (mm, default 0.01)",
     )
     p.add_argument(
         "--match-points",

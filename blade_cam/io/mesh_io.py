@@ -29,8 +29,8 @@ def _existing_file(path: str | os.PathLike) -> Path:
 def read_mesh(
     path: str | os.PathLike,
     *,
-    step_tolerance_mm: float = 0.05,
-    step_angular_tolerance: float = 0.3,
+    step_tolerance_mm: float = 0.01,
+    step_angular_tolerance: float = 0.1,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Read a triangle mesh.
 
