@@ -1,6 +1,5 @@
 """Tests of the deposit mask and of clipping transferred paths into a linked program."""
 
-
 import numpy as np
 import pytest
 

@@ -1,6 +1,5 @@
 """Tests of toolpath transfer onto a deformed mesh of the same topology."""
 
-
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
