@@ -166,6 +166,79 @@ def local_closest(
     return out_pts, dist, out_face, out_bary
 
 
+def trimmed_matches(
+    X: np.ndarray,
+    F: np.ndarray,
+    P: np.ndarray,
+    face: np.ndarray | None,
+    nbhd: np.ndarray,
+    *,
+    iteration: int,
+    max_distance_mm: float,
+    trim_sigma: float,
+    min_trim_mm: float,
+    offset: float,
+    min_points: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+    """Closest points of the scan on the current model, with annealed robust trimming.
+
+    The first call searches the whole mesh, later ones only the faces around each point's
+    previous face (``local_closest``). Points farther than ``max_distance_mm`` are ignored;
+    the others are kept when their point-to-plane residual is within ``trim`` of the
+    median, ``trim = max(trim_sigma · robust sigma, min_trim_mm, max_distance_mm ·
+    0.35^iteration)`` — wide while the model is still far (a start at the nominal is up to
+    the deformation away), down to ``trim_sigma`` robust sigmas.
+
+    Parameters
+    ----------
+    X : (n, 3) float
+        Current model.
+    F : (m, 3) int
+    P : (k, 3) float
+        Scan points.
+    face : (k,) int or None
+        Previous closest faces (None: search the whole mesh).
+    nbhd : (m, w) int
+        Faces around each face (:func:`face_neighbourhoods`).
+    iteration : int
+        Outer iteration (anneals the trimming).
+    max_distance_mm, trim_sigma, min_trim_mm : float
+    offset : float
+        Current scanner offset (reported residual is ``|r + offset|``).
+    min_points : int
+        Fewest points within ``max_distance_mm`` accepted.
+
+    Returns
+    -------
+    face : (k,) int
+    barycentric : (k, 3) float
+    normal : (k, 3) float
+        Normals of the closest faces.
+    used : (k,) bool
+        Points kept.
+    median_residual_mm : float
+        Median absolute residual of the kept points.
+    """
+    if face is None:
+        q = MeshQuery(X, F).closest(P)
+        cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
+    else:
+        cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
+    nrm = face_normals(X, F)[face]
+    r = np.einsum("kd,kd->k", nrm, cpts - P)
+    near = dist <= max_distance_mm
+    if near.sum() < min_points:
+        raise BladeCamInputError(
+            f"points: no scan point within max_distance_mm = {max_distance_mm} mm of the "
+            f"model to fit ({int(near.sum())} found, at least {min_points} needed)"
+        )
+    med = np.median(r[near])
+    sigma = 1.4826 * np.median(np.abs(r[near] - med))
+    trim = max(trim_sigma * sigma, min_trim_mm, max_distance_mm * 0.35**iteration)
+    used = near & (np.abs(r - med) <= trim)
+    return face, bary, nrm, used, float(np.median(np.abs(r[used] + offset)))
+
+
 def refine(
     rest_V: np.ndarray,
     F: np.ndarray,
@@ -258,25 +331,20 @@ def refine(
     face = None
     offset = 0.0
     for it in range(cfg.iterations):
-        if face is None:
-            q = MeshQuery(X, F).closest(P)
-            cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
-        else:
-            cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
-        nrm = face_normals(X, F)[face]
-        r = np.einsum("kd,kd->k", nrm, cpts - P)
-        near = dist <= cfg.max_distance_mm
-        if near.sum() < 3:
-            raise BladeCamInputError(
-                "points: no scan point within max_distance_mm of the mesh to refine"
-            )
-        med = np.median(r[near])
-        sigma = 1.4826 * np.median(np.abs(r[near] - med))
-        # Annealed trimming: wide while the model is still far (a start at the nominal is
-        # up to the deformation away), down to trim_sigma robust sigmas.
-        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm, cfg.max_distance_mm * 0.35**it)
-        used = near & (np.abs(r - med) <= trim)
-        history.append(float(np.median(np.abs(r[used] + offset))))
+        face, bary, nrm, used, residual = trimmed_matches(
+            X,
+            F,
+            P,
+            face,
+            nbhd,
+            iteration=it,
+            max_distance_mm=cfg.max_distance_mm,
+            trim_sigma=cfg.trim_sigma,
+            min_trim_mm=cfg.min_trim_mm,
+            offset=offset,
+            min_points=3,
+        )
+        history.append(residual)
         w = prior[used]
         fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
         # Data rows: D[j, 3 v + d] = b_jv n_jd (point-to-plane).
@@ -546,21 +614,20 @@ def refine_field(
     used = np.zeros(k, dtype=bool)
     history: list[float] = []
     for it in range(cfg.iterations):
-        if face is None:
-            q = MeshQuery(X, F).closest(P)
-            cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
-        else:
-            cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
-        nrm = face_normals(X, F)[face]
-        r = np.einsum("kd,kd->k", nrm, cpts - P)
-        near = dist <= cfg.max_distance_mm
-        if near.sum() < 3:
-            raise BladeCamInputError("points: no scan point within max_distance_mm of the mesh")
-        med = np.median(r[near])
-        sigma = 1.4826 * np.median(np.abs(r[near] - med))
-        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm, cfg.max_distance_mm * 0.35**it)
-        used = near & (np.abs(r - med) <= trim)
-        history.append(float(np.median(np.abs(r[used] + offset))))
+        face, bary, nrm, used, residual = trimmed_matches(
+            X,
+            F,
+            P,
+            face,
+            nbhd,
+            iteration=it,
+            max_distance_mm=cfg.max_distance_mm,
+            trim_sigma=cfg.trim_sigma,
+            min_trim_mm=cfg.min_trim_mm,
+            offset=offset,
+            min_points=3,
+        )
+        history.append(residual)
         fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
         # n_j . (B_j V0 + sum_blocks (B_j basis) c * dir) + delta = n_j . p_j
         cols = []

@@ -29,13 +29,11 @@ import numpy as np
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.blade_frame import BladeFrame
-from blade_cam.geometry.closest_point import MeshQuery
-from blade_cam.geometry.mesh_ops import face_normals
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.refinement import (
     deformation_basis,
     face_neighbourhoods,
-    local_closest,
+    trimmed_matches,
 )
 
 
@@ -249,21 +247,20 @@ def fit_section_field(
     offset = 0.0
     used = np.zeros(len(P), dtype=bool)
     for it in range(cfg.iterations):
-        if face is None:
-            q = MeshQuery(X, F).closest(P)
-            cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
-        else:
-            cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
-        nrm = face_normals(X, F)[face]
-        r = np.einsum("kd,kd->k", nrm, cpts - P)
-        near = dist <= cfg.max_distance_mm
-        if near.sum() < 100:
-            raise BladeCamInputError("points: fewer than 100 scan points near the model")
-        med = np.median(r[near])
-        sigma = 1.4826 * np.median(np.abs(r[near] - med))
-        trim = max(cfg.trim_sigma * sigma, cfg.min_trim_mm, cfg.max_distance_mm * 0.35**it)
-        used = near & (np.abs(r - med) <= trim)
-        history.append(float(np.median(np.abs(r[used] + offset))))
+        face, bary, nrm, used, residual = trimmed_matches(
+            X,
+            F,
+            P,
+            face,
+            nbhd,
+            iteration=it,
+            max_distance_mm=cfg.max_distance_mm,
+            trim_sigma=cfg.trim_sigma,
+            min_trim_mm=cfg.min_trim_mm,
+            offset=offset,
+            min_points=100,
+        )
+        history.append(residual)
         fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
         # The model at a scan point: its nominal surface point q0 (barycentric on the rest
         # mesh) moved by the smooth field evaluated there, q0 + G(q0) c; point-to-plane:
