@@ -29,7 +29,7 @@ from blade_cam.cam.toolpath import BoundToolpath, PathGeometry
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery, interpolate
-from blade_cam.geometry.mesh_ops import edges
+from blade_cam.geometry.mesh_ops import edges, face_areas
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.tolerances import TOOLPATH
 
@@ -179,9 +179,7 @@ def _large_patches(V: np.ndarray, F: np.ndarray, seed: np.ndarray, min_area_mm2:
     pair = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
     graph = csr_matrix((np.ones(len(pair)), (pair[:, 0], pair[:, 1])), shape=(n, n))
     _, comp = connected_components(graph, directed=False)
-    tri = V[faces]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    comp_area = np.bincount(comp[faces[:, 0]], weights=area, minlength=n)
+    comp_area = np.bincount(comp[faces[:, 0]], weights=face_areas(V, faces), minlength=n)
     return np.flatnonzero(seed & (comp_area[comp] >= min_area_mm2))
 
 
