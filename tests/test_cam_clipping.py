@@ -243,3 +243,22 @@ def test_clipping_handles_100k_points():
     mask = (V[:, 0] - 20) ** 2 + (V[:, 1] - 10) ** 2 < 64  # a disc: ~200 pieces
     prog = clip_to_region(g, path, mask, V, F, default_tool())
     assert len(prog) > 1000
+
+
+def test_a_small_cluster_of_glints_is_not_deposit_but_a_weld_patch_is():
+    V, F = box()
+    rng = np.random.default_rng(4)
+    P = np.column_stack(
+        [rng.uniform(-19, 19, 40000), rng.uniform(-14, 14, 40000), np.full(40000, 5.0)]
+    )
+    glints = (np.abs(P[:, 0] - 10) < 0.4) & (np.abs(P[:, 1] - 5) < 0.4)  # 0.64 mm²
+    weld = (np.abs(P[:, 0] + 8) < 3) & (np.abs(P[:, 1] + 4) < 3)  # 36 mm²
+    P[glints | weld, 2] += 0.5
+    mask = deposit_mask(P, V, F, blend_margin_mm=0.0)
+    top = V[:, 2] > 4.99
+    near_glints = top & (np.abs(V[:, 0] - 10) < 1.0) & (np.abs(V[:, 1] - 5) < 1.0)
+    in_weld = top & (np.abs(V[:, 0] + 8) < 2.5) & (np.abs(V[:, 1] + 4) < 2.5)
+    assert not mask[near_glints].any()
+    assert mask[in_weld].all()
+    # With no area floor the glints would seed a region.
+    assert deposit_mask(P, V, F, blend_margin_mm=0.0, min_area_mm2=0.0)[near_glints].any()
