@@ -27,6 +27,12 @@ class IoTolerances:
 
     #: Fewest scan points any reconstruction accepts.
     min_scan_points: int = 200
+    #: Absolute chordal tolerance of STEP tessellation (mm): the synthetic blade's STEP then
+    #: lies within 0.005 mm of its exact mesh (0.036 mm at 0.01: BRepMesh checks the
+    #: deflection at samples only).
+    step_tolerance_mm: float = 0.005
+    #: Angular tolerance of STEP tessellation (radians).
+    step_angular_tolerance: float = 0.1
 
 
 GEOMETRY = GeometryTolerances()
@@ -267,6 +273,9 @@ class ToolpathTolerances:
     roughing_stock_mm: float = 1.5
     #: Roughing: scallop target of the roughing loops (mm).
     roughing_scallop_mm: float = 0.05
+    #: Roughing clip: a lifted (roughing) ball is kept where it comes within this of the
+    #: scanned deposit; keep it below the allowance so that sound surface is not re-cut (mm).
+    roughing_clip_margin_mm: float = 0.05
     #: A scan point standing this far above the model counts as deposit (mm).
     excess_tolerance_mm: float = 0.05
     #: The deposit region grows by this distance along the mesh into sound surface (mm).

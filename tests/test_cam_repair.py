@@ -367,3 +367,42 @@ def test_run_repair_with_imported_cldata(tiny_case, tmp_path):
     assert (tmp_path / "out" / "repair.ngc").read_text().startswith("%\nO1000")
     if rep["rs274"]["checked"]:
         assert rep["rs274"]["ok"]
+
+
+def test_repair_on_a_3axis_machine_posts_one_verified_program_per_setup(tiny_case, tmp_path):
+    """``blade-cam repair --machine generic-3axis``: two set-ups, each its own G-code."""
+    from blade_cam.cam.rs274 import find_rs274, run_rs274
+    from blade_cam.cli.main import main
+    from blade_cam.io import read_json
+
+    case, d = tiny_case
+    out = tmp_path / "out3"
+    args = [str(d / "nominal.ply"), str(d / "scan.ply"), "-o", str(out)]
+    args += ["--machine", "generic-3axis", "--deformed", str(d / "reference.ply")]
+    assert main(["repair", *args]) == 0
+    assert not (out / "repair.ngc").exists() and (out / "repair.cl").is_file()
+    report = read_json(out / "simulation.json")
+    assert [e["number"] for e in report["setups"]] == [1, 2]
+    T1, T2 = (np.asarray(e["scan_to_machine"]) for e in report["setups"])
+    # Set-up 2 is set-up 1 turned 180 deg about machine X (the span axis).
+    flip = T2 @ np.linalg.inv(T1)
+    np.testing.assert_allclose(flip[:3, :3], np.diag([1.0, -1.0, -1.0]), atol=1e-9)
+    whole = read_cldata(out / "repair.cl")
+    assert len(whole) == sum(e["n_moves"] for e in report["setups"])
+    for e, T in zip(report["setups"], (T1, T2), strict=True):
+        n = e["number"]
+        text = (out / f"repair_setup{n}.ngc").read_text()
+        assert f"(set-up {n} of 2: " in text
+        row = " ".join(f"{v:.6f}" for v in T[0, :3])
+        assert row in text
+        prog = read_cldata(out / f"repair_setup{n}.cl")
+        assert len(prog) == e["n_moves"]
+        # CLDATA in the set-up's machine frame: the tool is vertical.
+        np.testing.assert_allclose(prog.axis, np.tile([0, 0, 1.0], (len(prog), 1)), atol=1e-9)
+        assert e["gouge"]["max_penetration_mm"] <= 0.005 and e["gouge"]["region_checked"]
+        if find_rs274() is not None:
+            assert e["rs274"]["checked"] and e["rs274"]["ok"]
+            assert e["rs274"]["max_tip_error_mm"] < 1e-3
+            assert run_rs274(out / f"repair_setup{n}.ngc").ok
+    assert report["simulation"]["gouge_mm"] < 0.05
+    assert 0.0 <= report["program"]["air_cut_fraction"] < 1.0

@@ -181,6 +181,7 @@ def test_roughing_layers_stack_offsets_outside_in():
         span_axis=(0, 0, 1),
         span_range=(0.4, 0.6),
         settle_balls=False,
+        tip=False,
     )
     offsets = np.unique(path.offset_mm)
     np.testing.assert_allclose(offsets, [0.1, 0.5, 0.9, 1.3])
@@ -191,6 +192,24 @@ def test_roughing_layers_stack_offsets_outside_in():
         sel = path.offset_mm == o
         assert np.all(np.abs(rad[sel] - (10.0 + o)) < 0.01)
     assert path.n_passes == len(np.unique(path.pass_id))
+    # With the tip: each layer also runs the tip passes over the cap, at the same offsets.
+    with_tip = roughing_layers(
+        V,
+        F,
+        lab,
+        default_tool(),
+        depth_of_cut_mm=0.4,
+        allowance_mm=0.1,
+        stock_mm=1.0,
+        span_axis=(0, 0, 1),
+        span_range=(0.4, 0.6),
+        settle_balls=False,
+    )
+    np.testing.assert_allclose(np.unique(with_tip.offset_mm), offsets)
+    cap = evaluate(with_tip, V, F).contact[:, 2] > 20.0 - 1e-9
+    assert np.any(cap) and with_tip.n_passes > path.n_passes
+    for o in offsets:  # every layer has its cap passes
+        assert np.any(cap & (with_tip.offset_mm == o))
     with pytest.raises(BladeCamInputError, match="stock_mm: expected more than allowance_mm"):
         roughing_layers(
             V, F, lab, default_tool(), allowance_mm=1.0, stock_mm=0.5, span_axis=(0, 0, 1)

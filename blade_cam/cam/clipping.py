@@ -14,6 +14,11 @@ the region and links the pieces into a :class:`~blade_cam.cam.program.ClProgram`
   great circle on the sphere and comes back in the same way;
 * two pieces whose ends are closer than ``max_link_mm`` are joined by a direct feed move
   when that move stays in the region and does not gouge.
+
+Roughing layers (points lifted above the surface by ``offset_mm``) are clipped to the
+deposit height as well: :func:`deposit_engagement` keeps a lifted ball only where it comes
+within a small margin of the deposited surface (the scan), so a layer cuts only where the
+deposit stands above its offset surface and layers with nothing to cut disappear.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
+from blade_cam.cam.gouge import BoundedDistance, SurfaceClearance, body_heights, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import BoundToolpath, PathGeometry
 from blade_cam.cam.tools import BallEndMill
@@ -33,7 +38,14 @@ from blade_cam.geometry.mesh_ops import edges, face_areas
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.tolerances import TOOLPATH
 
-__all__ = ["deposit_excess", "deposit_mask", "clip_to_region", "region_value", "clearance_sphere"]
+__all__ = [
+    "clearance_sphere",
+    "clip_to_region",
+    "deposit_engagement",
+    "deposit_excess",
+    "deposit_mask",
+    "region_value",
+]
 
 
 def deposit_excess(
@@ -213,6 +225,60 @@ def geodesic_distance(
     return dijkstra(G, directed=False, indices=np.asarray(sources), min_only=True, limit=limit_mm)
 
 
+def deposit_engagement(
+    geometry: PathGeometry,
+    path: BoundToolpath,
+    deposited_V: np.ndarray,
+    F: np.ndarray,
+    tool: BallEndMill,
+    *,
+    margin_mm: float = TOOLPATH.roughing_clip_margin_mm,
+) -> np.ndarray:
+    """Which points of a path have material to cut: lifted balls must reach the deposit.
+
+    A point whose ``offset_mm`` exceeds ``margin_mm`` (a roughing layer above the target)
+    is kept where its ball centre is closer than ``r + margin_mm`` to the deposited surface
+    (signed: a centre inside the deposit counts), i.e. where the deposit stands above the
+    layer's offset surface minus the margin somewhere under the ball. Each kept run grows by
+    one point along its pass, so the moves into and out of the deposit are cut whole. Points
+    within ``margin_mm`` of the target (finishing) are always kept.
+
+    Parameters
+    ----------
+    geometry : PathGeometry
+        The path evaluated on the target model.
+    path : BoundToolpath
+        The bound path (``offset_mm``, ``pass_id``).
+    deposited_V : (n, 3) float
+        The surface before machining (target + deposit along the normals), the path's faces.
+    F : (m, 3) int
+    tool : BallEndMill
+    margin_mm : float
+        Safety margin (mm), >= 0; keep it below the roughing allowance.
+
+    Returns
+    -------
+    (k,) bool
+        True where the point is to be cut.
+    """
+    if not (np.isfinite(margin_mm) and margin_mm >= 0):
+        raise BladeCamInputError(f"margin_mm: expected a length >= 0, got {margin_mm}")
+    dep, F = as_mesh(deposited_V, F, name="deposited surface")
+    k = len(path)
+    keep = np.ones(k, dtype=bool)
+    lifted = np.asarray(path.offset_mm) > margin_mm
+    if not np.any(lifted):
+        return keep
+    reach = tool.radius_mm + margin_mm
+    d = BoundedDistance(dep, F).nearest(geometry.centre[lifted], reach).distance
+    keep[lifted] = d < reach
+    same = np.r_[False, path.pass_id[1:] == path.pass_id[:-1]]  # point i follows i-1
+    grown = keep.copy()
+    grown[1:] |= keep[:-1] & same[1:]
+    grown[:-1] |= keep[1:] & same[1:]
+    return grown
+
+
 def region_value(path: BoundToolpath, vertex_mask: np.ndarray, F: np.ndarray) -> np.ndarray:
     """Vertex mask interpolated at the path's contact points.
 
@@ -354,6 +420,9 @@ def clip_to_region(
     max_link_mm: float | None = None,
     rapid_clearance_mm: float = TOOLPATH.rapid_clearance_mm,
     gouge_tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
+    roughing_margin_mm: float | None = TOOLPATH.roughing_clip_margin_mm,
+    point_mask: np.ndarray | None = None,
+    retract_direction: np.ndarray | None = None,
     name: str | None = None,
     query: MeshQuery | None = None,
 ) -> ClProgram:
@@ -381,7 +450,7 @@ def clip_to_region(
         Length of the lead-in / lead-out lines along the surface normal.
     deposited_V : (n, 3) float, optional
         The deposited surface (same faces, e.g. a reconstruction of the scan): rapids keep
-        clear of it too.
+        clear of it too, and roughing points are clipped to it (``roughing_margin_mm``).
     mask_threshold : float
         Inside threshold of the interpolated mask, in (0, 1].
     max_link_mm : float, optional
@@ -391,6 +460,16 @@ def clip_to_region(
         Distance the ball and body keep from the part on a direct rapid link.
     gouge_tolerance_mm : float
         Penetration allowed on a direct feed link.
+    roughing_margin_mm : float or None
+        With ``deposited_V``: points lifted more than this above the target (roughing
+        layers) are kept only where their ball comes within this of the deposited surface
+        (:func:`deposit_engagement`); ``None`` keeps every layer over the whole region.
+    point_mask : (k,) bool, optional
+        Further restricts the points that may be cut (e.g. those of one machine set-up).
+    retract_direction : (3,) float, optional
+        Fixed tool axis (a 3-axis set-up's spindle): a link that cannot go direct rises
+        along it to the plane ``clearance_mm`` above the part (and deposit), crosses it and
+        comes down, instead of going round the clearance sphere.
     name : str, optional
         Program name; default the path's name.
     query : MeshQuery, optional
@@ -444,6 +523,17 @@ def clip_to_region(
 
     value = region_value(path, mask, F)
     inside = value >= mask_threshold - 1e-12
+    if point_mask is not None:
+        pm = np.asarray(point_mask)
+        if pm.shape != (len(path),):
+            raise BladeCamInputError(
+                f"point_mask: expected ({len(path)},) one value per path point, got {pm.shape}"
+            )
+        inside &= pm.astype(bool)
+    if dep is not None and roughing_margin_mm is not None and np.any(inside):
+        inside &= deposit_engagement(
+            geometry, path, dep, F, tool, margin_mm=float(roughing_margin_mm)
+        )
     pieces = _pieces(path, inside, geometry.contact)
     empty = ClProgram(
         tip=np.zeros((0, 3)),
@@ -476,8 +566,15 @@ def clip_to_region(
             seg, pts, ax = sample_segments(
                 tip[e[cand]], tip[s[cand]], axis[e[cand]], axis[s[cand]], 0.25 * r
             )
-            cp = clearances[0].distance.nearest(pts + r * ax, r + 1.0)
-            ok_gouge = cp.distance >= r - gouge_tolerance_mm
+            # A link between roughing points keeps above their layer (the allowance).
+            lift = np.minimum(path.offset_mm[e[cand]], path.offset_mm[s[cand]])
+            if roughing_margin_mm is not None:
+                lift = np.where(lift > roughing_margin_mm, lift, 0.0)
+            else:
+                lift = np.zeros_like(lift)
+            lift = np.maximum(lift, 0.0)[seg]
+            cp = clearances[0].distance.nearest(pts + r * ax, r + lift + 1.0)
+            ok_gouge = cp.distance >= r + lift - gouge_tolerance_mm
             touching = cp.distance <= r + gouge_tolerance_mm
             val = np.zeros(len(pts))
             found = cp.face >= 0
@@ -513,6 +610,15 @@ def clip_to_region(
 
     all_pts = V if dep is None else np.vstack([V, dep])
     sph_c, sph_r = clearance_sphere(all_pts, margin_mm=clearance_mm + r)
+    up = None
+    if retract_direction is not None:
+        up = np.asarray(retract_direction, dtype=np.float64)
+        if up.shape != (3,) or not np.all(np.isfinite(up)) or np.linalg.norm(up) < 1e-12:
+            raise BladeCamInputError(
+                f"retract_direction: expected a non-zero (3,) vector, got {retract_direction!r}"
+            )
+        up = up / np.linalg.norm(up)
+        plane = float((all_pts @ up).max()) + clearance_mm
     max_angle = 2.0 * np.arccos(max(0.0, 1.0 - 0.5 * clearance_mm / sph_r))
 
     plunge = tool.plunge_feed_mm_per_min
@@ -549,7 +655,12 @@ def clip_to_region(
         if j + 1 == len(pieces):
             break
         nf = pieces[j + 1][0]
-        if not direct_ok[j]:
+        if not direct_ok[j] and up is not None:
+            # Up to the retract plane along the spindle, across, and down.
+            p1 = clear_out[j] + max(0.0, plane - clear_out[j] @ up) * up
+            p2 = clear_in[j + 1] + max(0.0, plane - clear_in[j + 1] @ up) * up
+            emit(np.vstack([p1, p2]), up, Motion.RAPID, 0.0)
+        elif not direct_ok[j]:
             p1 = _exit_sphere(clear_out[j], axis[fl], sph_c, sph_r)
             p2 = _exit_sphere(clear_in[j + 1], axis[nf], sph_c, sph_r)
             u1 = (p1 - sph_c) / np.linalg.norm(p1 - sph_c)

@@ -16,6 +16,9 @@ positive C about +Z (see :mod:`blade_cam.cam.kinematics`).
 
 A :class:`Setup` is the rigid transform from the workpiece (scan) frame to the machine
 frame at zero rotary angles; :func:`default_setup` computes one from the blade geometry.
+A 3-axis machine cannot reach both sides of a blade with a vertical tool:
+:func:`machine_setups` gives it a second set-up, the part turned 180° about its stacking
+(span) axis, and :mod:`blade_cam.cam.setups` splits the moves between the two.
 """
 
 from __future__ import annotations
@@ -36,8 +39,10 @@ __all__ = [
     "Setup",
     "builtin_machine_names",
     "default_setup",
+    "flipped_setup",
     "get_machine",
     "load_machine",
+    "machine_setups",
     "n_joints",
 ]
 
@@ -105,6 +110,10 @@ class Machine:
     fixture_height_mm : float
         Distance from the C table surface (or the 4th-axis chuck face) to the blade's root
         end in the default set-up (mm).
+    vertical_reach_deg : float
+        ``"xyz"`` only: a set-up takes a move whose programmed tool axis is within this
+        angle of its spindle (+Z), the vertical ball cutting with its side up to its
+        equator at 90° (degrees, in (0, 90]).
     """
 
     name: str
@@ -121,6 +130,7 @@ class Machine:
     c_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.0)
     safe_z_mm: float = 250.0
     fixture_height_mm: float = 30.0
+    vertical_reach_deg: float = 90.0
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -150,6 +160,12 @@ class Machine:
             if not math.isfinite(v):
                 raise BladeCamInputError(f"{attr}: expected a finite number, got {v}")
             object.__setattr__(self, attr, v)
+        reach = float(self.vertical_reach_deg)
+        if not 0.0 < reach <= 90.0:
+            raise BladeCamInputError(
+                f"vertical_reach_deg: expected an angle in (0, 90] degrees, got {reach}"
+            )
+        object.__setattr__(self, "vertical_reach_deg", reach)
         lo, hi = self.z_limits_mm
         if not lo <= self.safe_z_mm <= hi:
             raise BladeCamInputError(
@@ -201,6 +217,7 @@ class Machine:
             "c_offset_mm": list(self.c_offset_mm),
             "safe_z_mm": self.safe_z_mm,
             "fixture_height_mm": self.fixture_height_mm,
+            "vertical_reach_deg": self.vertical_reach_deg,
             "description": self.description,
         }
 
@@ -325,9 +342,12 @@ class Setup:
     workpiece_to_machine : (4, 4) float
         Rigid transform from the workpiece (scan) frame to the machine frame at zero rotary
         angles (for table machines: the table's own frame).
+    label : str
+        What the set-up is, for reports and G-code comments.
     """
 
     workpiece_to_machine: np.ndarray
+    label: str = ""
 
     def __post_init__(self) -> None:
         T = np.asarray(self.workpiece_to_machine, dtype=np.float64)
@@ -345,6 +365,7 @@ class Setup:
         T = T.copy()
         T.setflags(write=False)
         object.__setattr__(self, "workpiece_to_machine", T)
+        object.__setattr__(self, "label", str(self.label))
 
     @classmethod
     def identity(cls) -> Setup:
@@ -423,3 +444,70 @@ def default_setup(machine: Machine, vertices, faces, *, frame=None) -> Setup:
     T[:3, :3] = R
     T[:3, 3] = target - R @ anchor
     return Setup(T)
+
+
+def flipped_setup(setup: Setup, vertices, *, axis_machine=(1.0, 0.0, 0.0), label="") -> Setup:
+    """The same placement with the part turned 180° about a machine-frame line.
+
+    The line runs along ``axis_machine`` through the centre of the part's bounding box in
+    the machine frame, so the part stays where it was, upside down.
+
+    Parameters
+    ----------
+    setup : Setup
+    vertices : (n, 3) float
+        Part in the workpiece frame.
+    axis_machine : (3,) float
+        Direction of the turning line in the machine frame (default X, the span axis of the
+        3-axis default set-up).
+    label : str
+
+    Returns
+    -------
+    Setup
+    """
+    from blade_cam.geometry.rigid import rotation_about_axis
+
+    u = np.asarray(_vec3(axis_machine, name="axis_machine"))
+    if np.linalg.norm(u) < 1e-12:
+        raise BladeCamInputError("axis_machine: expected a non-zero direction")
+    T = setup.workpiece_to_machine
+    P = np.asarray(vertices, dtype=np.float64) @ T[:3, :3].T + T[:3, 3]
+    c = 0.5 * (P.min(axis=0) + P.max(axis=0))
+    flip = np.eye(4)
+    flip[:3, :3] = rotation_about_axis(u / np.linalg.norm(u), math.pi)
+    flip[:3, 3] = c - flip[:3, :3] @ c
+    return Setup(flip @ T, label=label)
+
+
+def machine_setups(machine: Machine, vertices, faces, *, frame=None) -> tuple[Setup, ...]:
+    """The set-ups a machine needs to reach the whole blade with its tool axes.
+
+    - ``"xyz"``: two, :func:`default_setup` (set-up 1: span along X, suction side up) and
+      set-up 2, the part turned 180° about the span axis (X through the part's centre),
+      which brings the other side of the blade under the spindle.
+    - ``"xyza"``, ``"xyzac-trt"``: one, :func:`default_setup`.
+
+    Parameters
+    ----------
+    machine : Machine
+    vertices : (n, 3) float
+        Blade in the workpiece (scan) frame.
+    faces : (m, 3) int
+    frame : BladeFrame, optional
+
+    Returns
+    -------
+    tuple of Setup
+    """
+    first = default_setup(machine, vertices, faces, frame=frame)
+    if machine.kind != "xyz":
+        return (first,)
+    one = Setup(first.workpiece_to_machine, label="span along X, as placed")
+    two = flipped_setup(
+        one,
+        vertices,
+        axis_machine=(1.0, 0.0, 0.0),
+        label="part turned 180 deg about the span axis (machine X)",
+    )
+    return (one, two)

@@ -15,6 +15,14 @@ Steps (each timed in the report):
 8. post: ``repair.cl`` (APT CLDATA, scan frame) and ``repair.ngc`` (machine G-code with
    the kinematics solved by blade_cam), verified with LinuxCNC ``rs274`` when installed.
 
+A 3-axis machine gets two set-ups (:func:`blade_cam.cam.machines.machine_setups`: the part
+as placed and turned 180° about its span axis); each toolpath point goes to the set-up
+whose vertical tool reaches its axis (:mod:`blade_cam.cam.setups`), and each set-up is
+clipped, gouge-checked and posted on its own: ``repair_setup1.ngc`` / ``.cl``,
+``repair_setup2.ngc`` / ``.cl`` (CLDATA in that set-up's machine frame; the transform is
+in the header comments and in ``simulation.json`` under ``setups``). ``repair.cl`` then
+holds all set-ups in the scan frame and there is no ``repair.ngc``.
+
 Every output file is written atomically into ``outdir``: ``deformed.ply``,
 ``repair.cl``, ``repair.ngc``, ``simulation.json``, ``simulation.png``.
 """
@@ -29,7 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from blade_cam.cam.kinematics import fit_axes_to_machine
-from blade_cam.cam.machines import Machine, Setup, default_setup, get_machine
+from blade_cam.cam.machines import Machine, Setup, get_machine, machine_setups
 from blade_cam.cam.program import ClProgram
 from blade_cam.cam.toolpath import BoundToolpath, concatenate_toolpaths
 from blade_cam.cam.tools import BallEndMill, default_tool
@@ -58,16 +66,22 @@ class RepairResult:
     ----------
     outdir : Path
     files : dict of str to Path
-        ``deformed``, ``cldata``, ``gcode``, ``report``, ``png``.
+        ``deformed``, ``cldata``, ``gcode``, ``report``, ``png``; on a 3-axis machine
+        ``gcode`` is replaced by ``gcode_setup1``, ``gcode_setup2`` and there are
+        ``cldata_setup1``, ``cldata_setup2`` (``cldata`` then holds all set-ups, scan frame).
     program : ClProgram
-        The clipped repair program, scan frame.
+        The clipped repair program (all set-ups one after the other), scan frame.
     machine : Machine
     setup : Setup
-        Scan frame to machine frame.
+        Scan frame to machine frame (the first set-up).
     deposit_mask : (n,) bool
         Vertices of the deformed model to machine.
     report : dict
         Everything written to ``simulation.json``.
+    setups : tuple of Setup
+        Every set-up that has moves (one except on 3-axis machines).
+    programs : tuple of ClProgram
+        The program of each set-up, scan frame.
     """
 
     outdir: Path
@@ -77,6 +91,8 @@ class RepairResult:
     setup: Setup
     deposit_mask: np.ndarray
     report: dict = field(repr=False)
+    setups: tuple = ()
+    programs: tuple = ()
 
 
 def nominal_toolpaths(
@@ -225,12 +241,13 @@ def run_repair(
     MachineLimitError
         The program does not fit the machine.
     """
-    from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
+    from blade_cam.cam.clipping import deposit_excess, deposit_mask
     from blade_cam.cam.gouge import check_gouge, settle
     from blade_cam.cam.posts.cldata import write_cldata
     from blade_cam.cam.posts.gcode import post_gcode_detailed
+    from blade_cam.cam.program import concatenate as concat_programs
     from blade_cam.cam.rs274 import Rs274Error, check_rs274, find_rs274, run_rs274
-    from blade_cam.cam.simulation import simulate
+    from blade_cam.cam.simulation import air_cut, simulate
     from blade_cam.cam.transfer import transfer
     from blade_cam.geometry.closest_point import MeshQuery
     from blade_cam.geometry.mesh_ops import vertex_normals
@@ -339,70 +356,109 @@ def run_repair(
     times["transfer_s"] = time.perf_counter() - t
 
     t = step("clip", 0.65)
-    program = clip_to_region(
-        geometry,
-        nominal,
-        mask,
-        V,
-        F,
-        tool,
-        deposited_V=deposited_V,
-        query=query,
-        name="blade_cam repair",
-    )
-    if len(program) == 0:
+    setups = machine_setups(mach, V, F)
+    planned = _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups)
+    if not planned:
         raise BladeCamInputError(
             "toolpaths: no nominal toolpath point lies in the deposit region "
             f"({int(mask.sum())} vertices); program the region ({source}) or use other "
             "strategies"
         )
-    setup = default_setup(mach, V, F)
-    # 3- and 4-axis machines: tilt each tool about its ball centre into a reachable axis.
-    program = fit_axes_to_machine(program, mach, setup)
+    multi = len(setups) > 1
+    if multi:
+        for number, _, _ in planned:
+            files[f"cldata_setup{number}"] = out / f"repair_setup{number}.cl"
+            files[f"gcode_setup{number}"] = out / f"repair_setup{number}.ngc"
+        del files["gcode"]
     times["clip_s"] = time.perf_counter() - t
 
-    gouge_report = None
+    gouge_reports = None
     if gouge_check:
         t = step("gouge", 0.7)
-        gouge_report = check_gouge(program, V, F, tool, protected_mask=~mask, query=query)
+        gouge_reports = [
+            check_gouge(prog, V, F, tool, protected_mask=~mask, query=query)
+            for _, _, prog in planned
+        ]
         times["gouge_s"] = time.perf_counter() - t
 
+    program = (
+        planned[0][2]
+        if not multi
+        else concat_programs(
+            [prog for _, _, prog in planned], name="blade_cam repair (all set-ups)"
+        )
+    )
     t = step("simulate", 0.75)
     sim = simulate(
         program, V, F, tool, deposited_V=deposited_V, region_mask=mask, png_path=files["png"]
     )
+    air = air_cut(program, deposited_V, F)
     times["simulate_s"] = time.perf_counter() - t
 
     t = step("post", 0.9)
     write_text_atomic(files["cldata"], write_cldata(program))
-    posted = post_gcode_detailed(
-        program,
-        mach,
-        setup=setup,
-        program_number=program_number,
-        coolant=coolant,
-        comment=f"blade_cam repair of {Path(nominal_path).name}",
-    )
+    posts = []
+    for number, setup, prog in planned:
+        notes = _setup_notes(number, len(planned), setup) if multi else ()
+        posted = post_gcode_detailed(
+            prog,
+            mach,
+            setup=setup,
+            program_number=program_number + (number - 1 if multi else 0),
+            coolant=coolant,
+            comment=f"blade_cam repair of {Path(nominal_path).name}",
+            header_comments=notes,
+        )
+        if multi:
+            write_text_atomic(
+                files[f"cldata_setup{number}"],
+                write_cldata(prog.transformed(setup.workpiece_to_machine), comments=notes),
+            )
+        posts.append(posted)
     times["post_s"] = time.perf_counter() - t
 
-    # The G-code is verified under its temporary name and published only if it passes.
-    rs274_report: dict = {"checked": False}
-    with atomic_output(files["gcode"]) as tmp_gcode:
-        tmp_gcode.write_text(posted.text, encoding="utf-8")
-        if verify_rs274 and find_rs274() is not None:
-            t = step("rs274", 0.95)
-            check = check_rs274(run_rs274(tmp_gcode), posted, program)
-            rs274_report = {"checked": True, **check.to_dict()}
-            times["rs274_s"] = time.perf_counter() - t
-            if not check.ok:
-                raise Rs274Error(
-                    f"{files['gcode']}: rs274 verification failed, G-code not written: "
-                    f"{check.message}"
-                )
-    if verify_rs274 and find_rs274() is None:
-        rs274_report["reason"] = "rs274 (LinuxCNC) is not installed"
+    # Each G-code is verified under its temporary name and published only if it passes.
+    rs274_reports = []
+    have_rs274 = verify_rs274 and find_rs274() is not None
+    if have_rs274:
+        step("rs274", 0.95)
+    t = time.perf_counter()
+    for (number, _, prog), posted in zip(planned, posts, strict=True):
+        target = files[f"gcode_setup{number}"] if multi else files["gcode"]
+        rep: dict = {"checked": False}
+        with atomic_output(target) as tmp_gcode:
+            tmp_gcode.write_text(posted.text, encoding="utf-8")
+            if have_rs274:
+                check = check_rs274(run_rs274(tmp_gcode), posted, prog)
+                rep = {"checked": True, **check.to_dict()}
+                if not check.ok:
+                    raise Rs274Error(
+                        f"{target}: rs274 verification failed, G-code not written: {check.message}"
+                    )
+        if verify_rs274 and not have_rs274:
+            rep["reason"] = "rs274 (LinuxCNC) is not installed"
+        rs274_reports.append(rep)
+    if have_rs274:
+        times["rs274_s"] = time.perf_counter() - t
 
     times["total_s"] = time.perf_counter() - t_all
+    setup_entries = [
+        {
+            "number": number,
+            "label": setup.label,
+            "scan_to_machine": setup.workpiece_to_machine.tolist(),
+            "n_moves": int(len(prog)),
+            "n_feed_moves": int(np.count_nonzero(prog.motion == 1)),
+            "gouge": None if gouge_reports is None else gouge_reports[j].to_dict(),
+            "gcode": _gcode_summary(mach, posted),
+            "rs274": rs274_reports[j],
+            "files": {
+                "cldata": str(files.get(f"cldata_setup{number}", files["cldata"])),
+                "gcode": str(files.get(f"gcode_setup{number}", files.get("gcode"))),
+            },
+        }
+        for j, ((number, setup, prog), posted) in enumerate(zip(planned, posts, strict=True))
+    ]
     report = {
         "inputs": {"nominal": str(nominal_path), "scan": str(scan_path)},
         "mesh": {"n_vertices": int(len(V)), "n_faces": int(len(F)), "n_scan_points": int(len(P))},
@@ -421,18 +477,16 @@ def run_repair(
             "n_moves": int(len(program)),
             "n_feed_moves": int(np.count_nonzero(program.motion == 1)),
             "tool": tool.to_dict(),
+            "feed_length_mm": air.feed_length_mm,
+            "air_cut_fraction": air.air_fraction,
         },
-        "gouge": None if gouge_report is None else gouge_report.to_dict(),
+        "gouge": None if gouge_reports is None else _worst_gouge(gouge_reports),
         "simulation": sim.to_dict(),
         "machine": mach.to_dict(),
-        "setup": {"scan_to_machine": setup.workpiece_to_machine.tolist()},
-        "gcode": {
-            "dialect": mach.dialect,
-            "n_motion_lines": int(posted.joints.shape[0]),
-            "joint_min": np.nanmin(posted.joints, axis=0).tolist(),
-            "joint_max": np.nanmax(posted.joints, axis=0).tolist(),
-        },
-        "rs274": rs274_report,
+        "setup": {"scan_to_machine": planned[0][1].workpiece_to_machine.tolist()},
+        "setups": setup_entries,
+        "gcode": setup_entries[0]["gcode"] if not multi else _merge_gcode(setup_entries),
+        "rs274": rs274_reports[0] if not multi else _merge_rs274(rs274_reports),
         "seconds": times,
         "files": {k: str(v) for k, v in files.items()},
     }
@@ -443,7 +497,125 @@ def run_repair(
         files=files,
         program=program,
         machine=mach,
-        setup=setup,
+        setup=planned[0][1],
         deposit_mask=mask,
         report=report,
+        setups=tuple(setup for _, setup, _ in planned),
+        programs=tuple(prog for _, _, prog in planned),
     )
+
+
+def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups):
+    """Clip the transferred path once per set-up: ``[(number, setup, program), ...]``.
+
+    One set-up (4- and 5-axis machines): the whole region, then
+    :func:`~blade_cam.cam.kinematics.fit_axes_to_machine`. Several (3-axis): each point goes
+    to the set-up that reaches its tool axis (:func:`~blade_cam.cam.setups.assign_setups`),
+    whose vertical tool it is clipped with; set-ups with nothing to cut are left out.
+    """
+    from blade_cam.cam.clipping import clip_to_region, region_value
+    from blade_cam.cam.setups import (
+        assign_setups,
+        clear_columns,
+        spindle_direction,
+        vertical_geometry,
+    )
+    from blade_cam.tolerances import TOOLPATH
+
+    common = {"deposited_V": deposited_V, "query": query}
+    if len(setups) == 1:
+        prog = clip_to_region(
+            geometry, nominal, mask, V, F, tool, name="blade_cam repair", **common
+        )
+        if len(prog) == 0:
+            return []
+        # 3- and 4-axis machines: tilt each tool about its ball centre into a reachable axis.
+        return [(1, setups[0], fit_axes_to_machine(prog, mach, setups[0]))]
+    inside = region_value(nominal, mask, F) >= TOOLPATH.mask_threshold - 1e-12
+    which = assign_setups(
+        geometry.axis,
+        setups,
+        mach,
+        tool,
+        pass_id=nominal.pass_id,
+        candidates=inside,
+        contact=geometry.contact,
+        clear=clear_columns(geometry.centre, setups, V, F, tool, candidates=inside),
+    )
+    planned = []
+    for j, setup in enumerate(setups):
+        if not np.any(which == j):
+            continue
+        prog = clip_to_region(
+            vertical_geometry(geometry, setup, tool),
+            nominal,
+            mask,
+            V,
+            F,
+            tool,
+            point_mask=which == j,
+            retract_direction=spindle_direction(setup),
+            name=f"blade_cam repair set-up {j + 1}",
+            **common,
+        )
+        if len(prog):
+            planned.append((j + 1, setup, fit_axes_to_machine(prog, mach, setup)))
+    return planned
+
+
+def _setup_notes(number: int, count: int, setup: Setup) -> tuple[str, ...]:
+    """Header comment lines documenting a set-up and its transform."""
+    T = setup.workpiece_to_machine
+    rows = [" ".join(f"{v:.6f}" for v in T[i, :3]) + f" | {T[i, 3]:.6f}" for i in range(3)]
+    return (
+        f"set-up {number} of {count}: {setup.label}",
+        "scan frame to this set-up's machine frame x' = R x + t, rows R | t:",
+        *rows,
+    )
+
+
+def _gcode_summary(mach: Machine, posted) -> dict:
+    return {
+        "dialect": mach.dialect,
+        "n_motion_lines": int(posted.joints.shape[0]),
+        "joint_min": np.nanmin(posted.joints, axis=0).tolist(),
+        "joint_max": np.nanmax(posted.joints, axis=0).tolist(),
+    }
+
+
+def _merge_gcode(entries: list[dict]) -> dict:
+    g = [e["gcode"] for e in entries]
+    return {
+        "dialect": g[0]["dialect"],
+        "n_motion_lines": int(sum(x["n_motion_lines"] for x in g)),
+        "joint_min": np.min([x["joint_min"] for x in g], axis=0).tolist(),
+        "joint_max": np.max([x["joint_max"] for x in g], axis=0).tolist(),
+        "n_programs": len(g),
+    }
+
+
+def _merge_rs274(reports: list[dict]) -> dict:
+    if not all(r.get("checked") for r in reports):
+        return {k: v for k, v in reports[0].items() if k in ("checked", "reason")}
+    return {
+        "checked": True,
+        "ok": all(r["ok"] for r in reports),
+        "n_moves": int(sum(r["n_moves"] for r in reports)),
+        "max_tip_error_mm": max(r["max_tip_error_mm"] for r in reports),
+        "n_programs": len(reports),
+    }
+
+
+def _worst_gouge(reports) -> dict:
+    if len(reports) == 1:
+        return reports[0].to_dict()
+    d = [r.to_dict() for r in reports]
+    return {
+        "moves_checked": int(sum(x["moves_checked"] for x in d)),
+        "samples_checked": int(sum(x["samples_checked"] for x in d)),
+        "min_clearance_mm": min(x["min_clearance_mm"] for x in d),
+        "max_penetration_mm": max(x["max_penetration_mm"] for x in d),
+        "min_rapid_clearance_mm": min(x["min_rapid_clearance_mm"] for x in d),
+        "min_body_clearance_mm": min(x["min_body_clearance_mm"] for x in d),
+        "region_checked": all(x["region_checked"] for x in d),
+    }

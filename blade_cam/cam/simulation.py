@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from blade_cam.cam.gouge import BoundedDistance, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
@@ -28,7 +29,7 @@ from blade_cam.geometry.mesh_ops import edges, vertex_normals
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.tolerances import TOOLPATH
 
-__all__ = ["SimulationReport", "simulate", "ball_centres"]
+__all__ = ["AirCutReport", "SimulationReport", "air_cut", "ball_centres", "simulate"]
 
 #: Largest number of (sample, ball) pairs evaluated at once.
 _PAIR_CHUNK = 4_000_000
@@ -333,3 +334,83 @@ def simulate(
             png_path, Vs, Fs, remaining, title="material left after machining", unit="mm"
         )
     return report
+
+
+@dataclass(frozen=True)
+class AirCutReport:
+    """Feed travel of a program and the part of it that removes no material (mm).
+
+    Attributes
+    ----------
+    feed_length_mm : float
+        Tip travel of the feed moves.
+    air_length_mm : float
+        Feed travel along which the ball stays out of the stock (cuts less than
+        ``chip_mm`` deep into the surface before machining).
+    air_fraction : float
+        ``air_length_mm / feed_length_mm`` (0 without feed moves).
+    """
+
+    feed_length_mm: float
+    air_length_mm: float
+    air_fraction: float
+
+    def to_dict(self) -> dict:
+        """Plain-dict form."""
+        return dict(self.__dict__)
+
+
+def air_cut(
+    program: ClProgram,
+    stock_V: np.ndarray,
+    F: np.ndarray,
+    *,
+    chip_mm: float = 0.01,
+    step_fraction: float = TOOLPATH.gouge_sample_fraction,
+) -> AirCutReport:
+    """Measure how much of a program's feed travel cuts air.
+
+    Every feed move is sampled (:func:`blade_cam.cam.gouge.sample_segments`); a sample
+    cuts air when its ball centre is at least ``r − chip_mm`` from the stock surface
+    (signed, outside). The stock is the part before any machining, so a layer running
+    where an earlier layer has already cut is not counted as air.
+
+    Parameters
+    ----------
+    program : ClProgram
+        Moves in the frame of ``stock_V``.
+    stock_V : (n, 3) float
+        Surface before machining (e.g. the deformed model plus the scanned deposit).
+    F : (m, 3) int
+    chip_mm : float
+        Thinnest cut that counts as cutting (mm), > 0.
+    step_fraction : float
+        Sample spacing along the moves as a fraction of the tool radius, in (0, 1].
+
+    Returns
+    -------
+    AirCutReport
+    """
+    if not isinstance(program, ClProgram):
+        raise BladeCamInputError(f"program: expected a ClProgram, got {type(program).__name__}")
+    V, F = as_mesh(stock_V, F, name="stock")
+    if not (np.isfinite(chip_mm) and chip_mm > 0):
+        raise BladeCamInputError(f"chip_mm: expected a positive length, got {chip_mm}")
+    if not (np.isfinite(step_fraction) and 0 < step_fraction <= 1):
+        raise BladeCamInputError(f"step_fraction: expected a value in (0, 1], got {step_fraction}")
+    r = program.tool.radius_mm
+    feed = np.flatnonzero(program.motion[1:] == Motion.FEED) + 1
+    if feed.size == 0:
+        return AirCutReport(0.0, 0.0, 0.0)
+    tip, axis = program.tip, program.axis
+    length = np.linalg.norm(tip[feed] - tip[feed - 1], axis=1)
+    seg, st, sa = sample_segments(
+        tip[feed - 1], tip[feed], axis[feed - 1], axis[feed], step_fraction * r
+    )
+    d = BoundedDistance(V, F).nearest(st + r * sa, r).distance
+    cutting = np.zeros(feed.size)
+    np.add.at(cutting, seg, (d < r - chip_mm).astype(np.float64))
+    share = cutting / np.bincount(seg, minlength=feed.size)
+    total = float(length.sum())
+    air = float(np.sum(length * (1.0 - share)))
+    return AirCutReport(total, air, air / total if total > 0 else 0.0)

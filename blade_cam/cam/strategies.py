@@ -15,8 +15,10 @@ blade surface), computed by slicing the mesh with planes normal to the span axis
   and optionally by ``lead_deg`` in the feed direction.
 * :func:`tip_finishing` — zig-zag passes across the tip top surface, sections normal to the
   chord, tool axis along the span.
-* :func:`roughing_layers` — the finishing loops lifted by ``allowance + k · depth_of_cut``
-  along the normal, outermost layer first, removing the deposit down to the allowance.
+* :func:`roughing_layers` — the finishing loops (and the tip passes) lifted by
+  ``allowance + k · depth_of_cut`` along the normal, outermost layer first, removing the
+  deposit down to the allowance; :func:`blade_cam.cam.clipping.clip_to_region` keeps each
+  layer only where the scanned deposit stands above it.
 """
 
 from __future__ import annotations
@@ -27,7 +29,12 @@ import numpy as np
 
 from blade_cam.cam.gouge import settle
 from blade_cam.cam.program import Motion
-from blade_cam.cam.toolpath import BoundToolpath, MeshFingerprint, face_frames
+from blade_cam.cam.toolpath import (
+    BoundToolpath,
+    MeshFingerprint,
+    concatenate_toolpaths,
+    face_frames,
+)
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import interpolate
@@ -716,6 +723,7 @@ def roughing_layers(
     allowance_mm: float = TOOLPATH.roughing_allowance_mm,
     stock_mm: float = TOOLPATH.roughing_stock_mm,
     scallop_mm: float = TOOLPATH.roughing_scallop_mm,
+    tip: bool = True,
     name: str = "roughing_layers",
     **finishing_options,
 ) -> BoundToolpath:
@@ -723,9 +731,11 @@ def roughing_layers(
 
     Layers at offsets ``allowance_mm + k · depth_of_cut_mm`` (k = 0 … K, the last one at or
     above ``stock_mm``) along the surface normal, the outermost first, each a copy of the
-    :func:`isoparametric_finishing` loops for ``scallop_mm`` bound to the same faces with
-    ``offset_mm`` set. Layers above the actual deposit cut air; clip them with the deposit
-    region.
+    :func:`isoparametric_finishing` loops (followed by the :func:`tip_finishing` passes when
+    ``tip`` and the labels have a tip cap) for ``scallop_mm`` bound to the same faces with
+    ``offset_mm`` set. Layers above the actual deposit cut air: clipping with the deposited
+    surface (:func:`blade_cam.cam.clipping.clip_to_region` with ``deposited_V``) keeps a
+    layer only where the deposit stands above it and drops the layers with nothing to cut.
 
     Parameters
     ----------
@@ -739,9 +749,13 @@ def roughing_layers(
         Largest deposit height to remove (above the nominal surface), > allowance.
     scallop_mm : float
         Scallop target of the roughing loops.
+    tip : bool
+        Also rough the tip cap (skipped when no vertex is labelled TIP).
     name : str
     **finishing_options
-        Passed to :func:`isoparametric_finishing` (``span_range``, ``tilt_deg``, …).
+        Passed to :func:`isoparametric_finishing` (``span_range``, ``tilt_deg``, …);
+        ``frame``, ``span_axis``, ``max_passes`` and ``settle_balls`` also to
+        :func:`tip_finishing`.
 
     Returns
     -------
@@ -759,6 +773,11 @@ def roughing_layers(
     base = isoparametric_finishing(
         V, F, labels, tool, scallop_mm=scallop_mm, name=name, **finishing_options
     )
+    if tip and np.any(np.asarray(labels) == int(Region.TIP)):
+        shared = ("frame", "span_axis", "max_passes", "settle_balls")
+        opts = {key: finishing_options[key] for key in shared if key in finishing_options}
+        cap = tip_finishing(V, F, labels, tool, scallop_mm=scallop_mm, name=name, **opts)
+        base = concatenate_toolpaths([base, cap], name=name, V=V, F=F)
     n_layers = int(np.ceil((stock_mm - allowance_mm) / doc - 1e-9)) + 1
     offsets = allowance_mm + doc * np.arange(n_layers)[::-1]
     n_loops = int(base.pass_id.max()) + 1

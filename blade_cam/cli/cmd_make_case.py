@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from blade_cam.synth.case import PRESETS, SIZES
+from blade_cam.synth.blade_cad import PLATFORM_MODES
+from blade_cam.synth.case import PRESETS, ROOTS, SIZES
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -34,6 +35,18 @@ def register(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="use the NASA Rotor 37 sections in FOLDER instead of the parametric blade",
     )
+    p.add_argument(
+        "--root",
+        choices=ROOTS,
+        default=None,
+        help="add a root under the platform (fir_tree: 3-lobe fir-tree, not scanned)",
+    )
+    p.add_argument(
+        "--platform",
+        choices=PLATFORM_MODES,
+        default="fused",
+        help="platform fused with the airfoil (one shell) or a separate closed shell",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -44,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        ``outdir``, ``preset``, ``seed``, ``size``, ``rotor37``.
+        ``outdir``, ``preset``, ``seed``, ``size``, ``rotor37``, ``root``, ``platform``.
 
     Returns
     -------
@@ -56,7 +69,14 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.geometry.rigid import apply_transform
     from blade_cam.synth.case import make_case, write_case
 
-    case = make_case(args.preset, seed=args.seed, size=args.size, rotor37=args.rotor37)
+    case = make_case(
+        args.preset,
+        seed=args.seed,
+        size=args.size,
+        rotor37=args.rotor37,
+        root=getattr(args, "root", None),
+        platform=getattr(args, "platform", "fused"),
+    )
     out = write_case(case, args.outdir)
     ref = apply_transform(case.scan_to_blade, case.reference_vertices)
     dist = np.linalg.norm(ref - case.nominal_vertices, axis=1)

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from blade_cam.tolerances import IO
+
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``reconstruct`` subcommand.
@@ -46,9 +48,10 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--step-tolerance",
         type=float,
-        default=0.01,
+        default=IO.step_tolerance_mm,
         metavar="MM",
-        help="chordal tolerance of the STEP tessellation (mm, default 0.01)",
+        help=f"absolute chordal tolerance of the STEP tessellation (mm, default "
+        f"{IO.step_tolerance_mm})",
     )
     p.add_argument(
         "--match-points",

@@ -26,7 +26,10 @@ def register(subparsers) -> argparse.ArgumentParser:
         description="Reconstruct the deformed blade from NOMINAL and SCAN, transfer the "
         "nominal toolpaths onto it, clip them to the weld deposit, check for gouges, "
         "simulate the cut and post the program. Writes deformed.ply, repair.cl, "
-        "repair.ngc, simulation.json and simulation.png to OUTDIR.",
+        "repair.ngc, simulation.json and simulation.png to OUTDIR. On a 3-axis machine "
+        "the part needs two set-ups (turned 180 deg about its span axis): each is checked "
+        "and posted on its own as repair_setup1.ngc/.cl and repair_setup2.ngc/.cl "
+        "(repair.cl then holds both in the scan frame).",
     )
     p.add_argument("nominal", metavar="NOMINAL", help="nominal model (PLY, OBJ, STL, STEP)")
     p.add_argument("scan", metavar="SCAN", help="scan points of the welded blade")
@@ -117,6 +120,9 @@ def run(args: argparse.Namespace) -> int:
         f"simulation: material left max {sim['max_remaining_mm']:.3f} mm, scallop "
         f"{sim['scallop_mm']:.3f} mm, gouge {sim['gouge_mm']:.4f} mm"
     )
+    if len(rep["setups"]) > 1:
+        for e in rep["setups"]:
+            print(f"set-up {e['number']} ({e['label']}): {e['n_moves']} moves")
     r = rep["rs274"]
     if r.get("checked"):
         print(f"rs274: ok, {r['n_moves']} moves, largest tip error {r['max_tip_error_mm']:.2e} mm")

@@ -31,6 +31,8 @@ _LEVELS = 60
 _PLATFORM_RATIO = 4.0
 #: ... provided the airfoil sections between 30 % and 70 % of the length vary less than this.
 _STEADY_RATIO = 2.5
+#: Fewest levels (fraction of all) of the airfoil part beyond a platform.
+_AIRFOIL_MIN_FRACTION = 0.4
 #: End faces refine the axis only if they are planar: mean resultant of their normals.
 _PLANAR_RESULTANT = 0.999
 
@@ -267,14 +269,15 @@ def _planar_directions(normals: np.ndarray, areas: np.ndarray, *, count: int = 3
     return out
 
 
-def _refine_with_caps(axis, lo, hi, normals, areas, centroid_coord, *, root_only):
-    """Area-weighted mean of the normals nearly parallel to ``axis`` near the ends."""
+def _refine_with_caps(axis, lo, hi, normals, areas, centroid_coord, *, root_limit):
+    """Area-weighted mean of the normals nearly parallel to ``axis`` near the ends.
+
+    The root end reaches up to ``root_limit`` (just beyond the platform top, or a quarter
+    of the length without a platform); the tip end is the last 10 % of the length.
+    """
     length = hi - lo
     aligned = np.abs(normals @ axis) > 0.95
-    near_end = (centroid_coord < lo + 0.25 * length) | (centroid_coord > hi - 0.1 * length)
-    sel = aligned & near_end
-    if root_only:
-        sel &= centroid_coord < lo + 0.25 * length
+    sel = aligned & ((centroid_coord < root_limit) | (centroid_coord > hi - 0.1 * length))
     if areas[sel].sum() <= 0:
         return axis
     signed = normals[sel] * np.sign(normals[sel] @ axis)[:, None]
@@ -282,6 +285,39 @@ def _refine_with_caps(axis, lo, hi, normals, areas, centroid_coord, *, root_only
     if np.linalg.norm(mean) < _PLANAR_RESULTANT:  # curved end faces: keep the axis
         return axis
     return _unit(mean[None])[0]
+
+
+def _platform_jump(A: np.ndarray) -> tuple[float, int]:
+    """Platform at the start of an area profile: (jump ratio, index of its last level).
+
+    The platform is the largest section in the first half; it ends at the first level
+    beyond it whose area falls below half of it. The airfoil is the rest (at least
+    ``_AIRFOIL_MIN_FRACTION`` of the levels): the jump is the platform area over the
+    airfoil's median area between 25 % and 75 % of its length, and 0 when that part is
+    not steady (varies more than ``_STEADY_RATIO``) or the area does not drop abruptly
+    to it, i.e. when the profile does not look like a platform followed by an airfoil.
+    Anything before the platform (a fir-tree root, a shank) is ignored.
+    """
+    n = len(A)
+    half = A[: n // 2]
+    ip = int(np.argmax(half))
+    plat = A[ip]
+    below = np.flatnonzero(A[ip:] < 0.5 * plat)
+    if plat <= 0 or len(below) == 0:
+        return 0.0, ip
+    edge = ip + int(below[0])  # first airfoil level
+    rest = A[edge:]
+    if len(rest) < _AIRFOIL_MIN_FRACTION * n:
+        return 0.0, edge - 1
+    middle = rest[int(0.25 * len(rest)) : int(0.75 * len(rest))]
+    level = max(float(np.median(middle)), 1e-300)
+    steady = middle.max() <= _STEADY_RATIO * max(middle.min(), 1e-300)
+    # a platform ends abruptly: the first level past it is already airfoil-sized (a
+    # section that thins gradually, e.g. along the thickness, does not)
+    abrupt = A[edge] <= _STEADY_RATIO * level
+    if not (steady and abrupt):
+        return 0.0, edge - 1
+    return float(plat / level), edge - 1
 
 
 def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
@@ -328,7 +364,9 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
             "vertices: degenerate blade mesh (its points lie on a line or in a plane)"
         )
 
-    candidates = [evecs[:, i] for i in range(3)] + _planar_directions(normals, areas)
+    # planar directions first: exact for CAD-like meshes, where the principal axes tilt
+    # (a root or a platform off the stacking axis pulls them)
+    candidates = _planar_directions(normals, areas) + [evecs[:, i] for i in range(3)]
     # Drop near-duplicate directions.
     unique: list[np.ndarray] = []
     for c in candidates:
@@ -340,24 +378,23 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
     for axis in unique:
         coord = V[used_idx] @ axis
         lo, hi = coord.min(), coord.max()
-        _, A = _profile(V, F, normals, axis, lo, hi)
-        n_end = _LEVELS // 5
-        mid = np.median(A[int(0.3 * _LEVELS) : int(0.7 * _LEVELS)])
-        scale = max(mid, 1e-12 * extent**2)
-        jump_lo = A[:n_end].max() / scale
-        jump_hi = A[-n_end:].max() / scale
+        levels, A = _profile(V, F, normals, axis, lo, hi)
+        jump_lo, top_lo = _platform_jump(A)
+        jump_hi, top_hi = _platform_jump(A[::-1])
         # Along the span the section area stays non-zero and varies monotonically (taper);
         # along the chord or the thickness it rises and falls and vanishes at the edges.
         # Score in [0, 1]: (smaller end / peak) * (larger end / peak), ends at 10 % / 90 %.
         i10, i90 = int(0.1 * _LEVELS), int(0.9 * _LEVELS) - 1
         peak = max(A[i10 : i90 + 1].max(), 1e-300)
         monotone = A[i10] * A[i90] / peak**2
-        middle = A[int(0.3 * _LEVELS) : int(0.7 * _LEVELS)]
-        steady = middle.max() <= _STEADY_RATIO * max(middle.min(), 1e-300)
+        step = (hi - lo) / _LEVELS
         entry = {
             "axis": axis,
-            "jump": max(jump_lo, jump_hi) if steady else 0.0,
+            "jump": max(jump_lo, jump_hi),
             "root_low": jump_lo >= jump_hi,
+            # coordinate (along +axis) just beyond the platform, towards the airfoil
+            "beyond": float(levels[top_lo] + step) if jump_lo >= jump_hi else None,
+            "beyond_hi": float(levels[_LEVELS - 1 - top_hi] - step),
             "monotone": monotone,
         }
         candidates_scored.append(entry)
@@ -365,7 +402,10 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
     if platform_entries:
         chosen = max(platform_entries, key=lambda e: e["jump"])
         has_platform = True
-        span = chosen["axis"] if chosen["root_low"] else -chosen["axis"]
+        if chosen["root_low"]:
+            span, beyond = chosen["axis"], chosen["beyond"]
+        else:
+            span, beyond = -chosen["axis"], -chosen["beyond_hi"]
     else:
         chosen = max(candidates_scored, key=lambda e: e["monotone"])
         has_platform = False
@@ -373,12 +413,13 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
 
     coord = V @ span
     lo, hi = coord[used_idx].min(), coord[used_idx].max()
-    span = _refine_with_caps(span, lo, hi, normals, areas, centroids @ span, root_only=has_platform)
+    limit = beyond if has_platform else lo + 0.25 * (hi - lo)
+    span = _refine_with_caps(span, lo, hi, normals, areas, centroids @ span, root_limit=limit)
     coord = V @ span
     lo, hi = coord[used_idx].min(), coord[used_idx].max()
 
     if has_platform:
-        root_abs = _platform_top(span, lo, hi, normals, areas, centroids @ span)
+        root_abs = _platform_top(span, lo, hi, normals, areas, centroids @ span, beyond)
     else:
         # Root = the end with the larger cross-section (blades thin towards the tip).
         area_lo = abs(_section_area_at(V, F, normals, span, lo + 0.15 * (hi - lo)))
@@ -409,15 +450,27 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
     )
 
 
-def _platform_top(span, lo, hi, normals, areas, centroid_coord) -> float:
-    """Span coordinate of the platform top: the up-facing flat faces near the root."""
+def _platform_top(span, lo, hi, normals, areas, centroid_coord, beyond) -> float:
+    """Span coordinate of the platform top: the up-facing flat faces near the root.
+
+    Up-facing faces below ``beyond`` (just past the platform in the area profile) are
+    grouped by level; the platform top is the highest group carrying at least a fifth of
+    their area (a root below the platform, or a shell ending inside it, has lower
+    up-facing faces).
+    """
     length = hi - lo
-    up = (normals @ span > 0.95) & (centroid_coord < lo + 0.35 * length)
+    up = (normals @ span > 0.95) & (centroid_coord < beyond + 0.02 * length)
     if areas[up].sum() <= 0:
         return float(lo)
-    order = np.argsort(centroid_coord[up])
-    cum = np.cumsum(areas[up][order])
-    return float(centroid_coord[up][order][np.searchsorted(cum, 0.5 * cum[-1])])
+    c, a = centroid_coord[up], areas[up]
+    order = np.argsort(c)
+    c, a = c[order], a[order]
+    group = np.concatenate([[0], np.cumsum(np.diff(c) > 1e-3 * length)])
+    g_area = np.bincount(group, weights=a)
+    best = int(np.flatnonzero(g_area >= 0.2 * a.sum()).max())
+    members = group == best
+    cum = np.cumsum(a[members])
+    return float(c[members][np.searchsorted(cum, 0.5 * cum[-1])])
 
 
 def _in_plane_basis(span: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

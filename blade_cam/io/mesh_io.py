@@ -10,6 +10,7 @@ import numpy as np
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import atomic_output
 from blade_cam.io.validation import as_mesh
+from blade_cam.tolerances import IO
 
 MESH_READ_SUFFIXES = (".ply", ".obj", ".stl", ".step", ".stp")
 MESH_WRITE_SUFFIXES = (".ply", ".obj", ".stl")
@@ -29,8 +30,8 @@ def _existing_file(path: str | os.PathLike) -> Path:
 def read_mesh(
     path: str | os.PathLike,
     *,
-    step_tolerance_mm: float = 0.01,
-    step_angular_tolerance: float = 0.1,
+    step_tolerance_mm: float | None = None,
+    step_angular_tolerance: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Read a triangle mesh.
 
@@ -42,10 +43,12 @@ def read_mesh(
     ----------
     path : path-like
         ``.ply``, ``.obj``, ``.stl``, ``.step`` or ``.stp`` file, in mm.
-    step_tolerance_mm : float
-        Chordal tolerance of the STEP tessellation.
-    step_angular_tolerance : float
-        Angular tolerance (radians) of the STEP tessellation.
+    step_tolerance_mm : float, optional
+        Absolute chordal tolerance of the STEP tessellation (default
+        ``tolerances.IO.step_tolerance_mm``, 0.005 mm).
+    step_angular_tolerance : float, optional
+        Angular tolerance (radians) of the STEP tessellation (default
+        ``tolerances.IO.step_angular_tolerance``).
 
     Returns
     -------
@@ -67,7 +70,15 @@ def read_mesh(
         if suffix == ".obj":
             vertices, faces = _read_obj(p)
         elif suffix in (".step", ".stp"):
-            vertices, faces = _read_step(p, step_tolerance_mm, step_angular_tolerance)
+            tol = IO.step_tolerance_mm if step_tolerance_mm is None else step_tolerance_mm
+            ang = step_angular_tolerance
+            ang = IO.step_angular_tolerance if ang is None else ang
+            if not (tol > 0 and ang > 0):
+                raise BladeCamInputError(
+                    f"step_tolerance_mm, step_angular_tolerance: expected positive values, "
+                    f"got {tol}, {ang}"
+                )
+            vertices, faces = _read_step(p, tol, ang)
         else:
             vertices, faces = _read_with_trimesh(p, weld=suffix == ".stl")
     except BladeCamInputError:
@@ -143,7 +154,7 @@ def tessellate_shape(
     shape : cadquery.Shape
         Solid, shell or compound.
     tolerance_mm : float
-        Chordal tolerance.
+        Absolute chordal tolerance (largest distance of a triangle from the surface), mm.
     angular_tolerance : float
         Angular tolerance in radians.
 
@@ -152,6 +163,14 @@ def tessellate_shape(
     vertices : (n, 3) float64 ndarray
     faces : (m, 3) int64 ndarray
     """
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.BRepTools import BRepTools
+
+    # CadQuery's own ``tessellate`` meshes with a *relative* deflection (the tolerance
+    # times each edge's size: 0.1-0.2 mm off a 60 mm blade at "0.01"); mesh with an
+    # absolute chordal tolerance first, which ``tessellate`` then reuses.
+    BRepTools.Clean_s(shape.wrapped)
+    BRepMesh_IncrementalMesh(shape.wrapped, tolerance_mm, False, angular_tolerance, True)
     verts, tris = shape.tessellate(tolerance_mm, angular_tolerance)
     vertices = np.array([v.toTuple() for v in verts], dtype=np.float64).reshape(-1, 3)
     faces = np.asarray(tris, dtype=np.int64).reshape(-1, 3)

@@ -366,10 +366,15 @@ def _refine(V, F, X, Pn, keep, frame, cfg):
         cand = subsample_points(Pn, min(sec.points, len(Pn)), seed=sec.seed)
         fit_points = Pn[cand]
         X_cur = X
-        for _ in range(max(sec.deposit_rounds, 1)):
+        rounds = max(sec.deposit_rounds, 1)
+        for r in range(rounds):
             sd = MeshQuery(X_cur, F).closest(fit_points, signed=True).distance
             dep = deposit_mask(fit_points, sd, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
-            X_cur, fit = fit_section_field(V, F, fit_points[~dep], frame=frame, config=sec)
+            pts = fit_points[~dep]
+            if r < rounds - 1 and len(pts) > sec.search_points:
+                # the rounds before the last only locate the deposit: a subsample will do
+                pts = pts[subsample_points(pts, sec.search_points, seed=sec.seed)]
+            X_cur, fit = fit_section_field(V, F, pts, frame=frame, config=sec)
         idx = cand[~dep]
         Xr = X_cur
         used_pts = Pn[idx][fit["used_points"]]

@@ -171,7 +171,6 @@ def trimmed_matches(
     F: np.ndarray,
     P: np.ndarray,
     face: np.ndarray | None,
-    nbhd: np.ndarray,
     *,
     iteration: int,
     max_distance_mm: float,
@@ -182,8 +181,8 @@ def trimmed_matches(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Closest points of the scan on the current model, with annealed robust trimming.
 
-    The first call searches the whole mesh, later ones only the faces around each point's
-    previous face (``local_closest``). Points farther than ``max_distance_mm`` are ignored;
+    Exact closest points on the whole mesh (libigl's AABB tree; the previous faces seed
+    the NumPy fallback). Points farther than ``max_distance_mm`` are ignored;
     the others are kept when their point-to-plane residual is within ``trim`` of the
     median, ``trim = max(trim_sigma · robust sigma, min_trim_mm, max_distance_mm ·
     0.35^iteration)`` — wide while the model is still far (a start at the nominal is up to
@@ -197,9 +196,7 @@ def trimmed_matches(
     P : (k, 3) float
         Scan points.
     face : (k,) int or None
-        Previous closest faces (None: search the whole mesh).
-    nbhd : (m, w) int
-        Faces around each face (:func:`face_neighbourhoods`).
+        Previous closest faces (a hint only; the answer is exact either way).
     iteration : int
         Outer iteration (anneals the trimming).
     max_distance_mm, trim_sigma, min_trim_mm : float
@@ -219,11 +216,8 @@ def trimmed_matches(
     median_residual_mm : float
         Median absolute residual of the kept points.
     """
-    if face is None:
-        q = MeshQuery(X, F).closest(P)
-        cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
-    else:
-        cpts, dist, face, bary = local_closest(X, F, P, face, nbhd)
+    q = MeshQuery(X, F).closest(P, hint_faces=face)
+    cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
     nrm = face_normals(X, F)[face]
     r = np.einsum("kd,kd->k", nrm, cpts - P)
     near = dist <= max_distance_mm
@@ -336,7 +330,6 @@ def refine(
             F,
             P,
             face,
-            nbhd,
             iteration=it,
             max_distance_mm=cfg.max_distance_mm,
             trim_sigma=cfg.trim_sigma,
@@ -619,7 +612,6 @@ def refine_field(
             F,
             P,
             face,
-            nbhd,
             iteration=it,
             max_distance_mm=cfg.max_distance_mm,
             trim_sigma=cfg.trim_sigma,

@@ -32,7 +32,6 @@ from blade_cam.geometry.blade_frame import BladeFrame
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.refinement import (
     deformation_basis,
-    face_neighbourhoods,
     trimmed_matches,
 )
 
@@ -48,7 +47,10 @@ class SectionFieldConfig:
     iterations : int
         Closest-point refreshes (one small dense least-squares solve each).
     points : int
-        Scan points used (voxel subsample of the scan).
+        Scan points used (voxel subsample of the scan): all of a usual scan, since the
+        noise of the extrapolated tip falls with the number of points on the flanks.
+    search_points : int
+        Points of the fits that only locate the deposit (every round but the last).
     roughness : float
         Weight of the finite differences of the spline coefficients along the span,
         relative to the mean data weight per coefficient.
@@ -72,7 +74,8 @@ class SectionFieldConfig:
 
     span_segments: int = 12
     iterations: int = 8
-    points: int = 40000
+    points: int = 200000
+    search_points: int = 40000
     roughness: float = 1e-2
     roughness_order: int = 3
     trim_sigma: float = 3.0
@@ -111,6 +114,52 @@ class _BasisScales:
         )
 
 
+def _section_factors(
+    V: np.ndarray, frame: BladeFrame, *, span_segments: int, scales: _BasisScales
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two factors of the section basis: span splines and in-plane modes.
+
+    Returns
+    -------
+    splines : (n, k) float
+        Cubic B-splines along the span, zero with two derivatives at the root.
+    modes : (n, 3, 7) float
+        Displacement modes of one section at each point (chord and thickness translation,
+        rotation about the span axis, chord stretch, camber bow terms).
+    """
+    o = np.asarray(frame.origin, dtype=np.float64)
+    es, ec, et = (
+        np.asarray(getattr(frame, a), dtype=np.float64)
+        for a in ("span_axis", "chord_axis", "thickness_axis")
+    )
+    es, ec, et = es / np.linalg.norm(es), ec / np.linalg.norm(ec), et / np.linalg.norm(et)
+    splines = deformation_basis(
+        V,
+        origin=o,
+        span_axis=es,
+        chord_axis=ec,
+        thickness_axis=et,
+        span_segments=span_segments,
+        section_degree=0,
+        root_level=frame.root_level,
+        span_top=scales.span_top,
+        chord_scale=scales.chord_scale,
+    )
+    rel = V - o
+    c, t = rel @ ec / scales.chord_scale, rel @ et / scales.chord_scale
+    one = np.ones(len(V))
+    modes = [
+        one[:, None] * ec,
+        one[:, None] * et,
+        c[:, None] * et - t[:, None] * ec,  # rotation about the span axis
+        c[:, None] * ec,  # chord stretch
+        (c**2)[:, None] * ec,
+        (c**2)[:, None] * et,  # camber bow
+        (c**3)[:, None] * et,
+    ]
+    return splines, np.stack(modes, axis=2)
+
+
 def section_field_basis(
     V: np.ndarray,
     frame: BladeFrame,
@@ -133,42 +182,28 @@ def section_field_basis(
     Returns
     -------
     (n, 3, b) float
-        Displacement of every point per unknown (``u = basis @ coef``).
+        Displacement of every point per unknown (``u = basis @ coef``); unknown
+        ``7 * spline + mode``.
     """
-    sc_ = scales or _BasisScales.of(V, frame)
-    o = np.asarray(frame.origin, dtype=np.float64)
-    es, ec, et = (
-        np.asarray(getattr(frame, a), dtype=np.float64)
-        for a in ("span_axis", "chord_axis", "thickness_axis")
+    Bs, M = _section_factors(
+        V, frame, span_segments=span_segments, scales=scales or _BasisScales.of(V, frame)
     )
-    es, ec, et = es / np.linalg.norm(es), ec / np.linalg.norm(ec), et / np.linalg.norm(et)
-    Bs = deformation_basis(
-        V,
-        origin=o,
-        span_axis=es,
-        chord_axis=ec,
-        thickness_axis=et,
-        span_segments=span_segments,
-        section_degree=0,
-        root_level=frame.root_level,
-        span_top=sc_.span_top,
-        chord_scale=sc_.chord_scale,
-    )  # (n, k)
-    rel = V - o
-    c, t = rel @ ec / sc_.chord_scale, rel @ et / sc_.chord_scale
-    one = np.ones(len(V))
-    # (n, 3) displacement modes of one section
-    modes = [
-        one[:, None] * ec,
-        one[:, None] * et,
-        c[:, None] * et - t[:, None] * ec,  # rotation about the span axis
-        c[:, None] * ec,  # chord stretch
-        (c**2)[:, None] * ec,
-        (c**2)[:, None] * et,  # camber bow
-        (c**3)[:, None] * et,
-    ]
-    M = np.stack(modes, axis=2)  # (n, 3, 7)
     return (M[:, :, None, :] * Bs[:, None, :, None]).reshape(len(V), 3, -1)
+
+
+def _normal_rows(
+    points: np.ndarray, normals: np.ndarray, frame: BladeFrame, span_segments: int, scales
+) -> np.ndarray:
+    """Point-to-plane rows ``n . basis`` of the full basis at ``points``: (k, b + 6).
+
+    Built from the factors (``(n . mode) x spline``), never the (k, 3, b) tensor: a
+    200k-point fit stays a few hundred MB and a fraction of a second.
+    """
+    Bs, M = _section_factors(points, frame, span_segments=span_segments, scales=scales)
+    nM = np.einsum("kd,kdj->kj", normals, M)
+    field = (Bs[:, :, None] * nM[:, None, :]).reshape(len(points), -1)
+    rigid = np.einsum("kd,kdb->kb", normals, _rigid_basis(points, scales))
+    return np.concatenate([field, rigid], axis=1)
 
 
 def _rigid_basis(V: np.ndarray, scales: _BasisScales) -> np.ndarray:
@@ -186,6 +221,53 @@ def _full_basis(points: np.ndarray, frame: BladeFrame, span_segments: int, scale
     """Section field and small rigid motion at ``points``: (k, 3, b + 6)."""
     Phi = section_field_basis(points, frame, span_segments=span_segments, scales=scales)
     return np.concatenate([Phi, _rigid_basis(points, scales)], axis=2)
+
+
+def _normal_equations(
+    q0: np.ndarray,
+    normals: np.ndarray,
+    rhs: np.ndarray,
+    weights: np.ndarray | None,
+    frame: BladeFrame,
+    span_segments: int,
+    scales: _BasisScales,
+    chunk: int = 16384,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``A^T A`` and ``A^T b`` of the point-to-plane rows ``[n . basis(q0), 1]``.
+
+    Accumulated over chunks of points: the rows of a 200k-point scan are never held at
+    once (fresh large arrays cost more in page faults here than the products themselves).
+
+    Parameters
+    ----------
+    q0 : (k, 3) float
+        Nominal surface points of the matches.
+    normals : (k, 3) float
+    rhs : (k,) float
+    weights : (k,) float or None
+        Row weights.
+
+    Returns
+    -------
+    AtA : (b + 7, b + 7) float
+    Atb : (b + 7,) float
+    """
+    AtA = None
+    Atb = None
+    for s in range(0, len(q0), chunk):
+        sl = slice(s, s + chunk)
+        A = _normal_rows(q0[sl], normals[sl], frame, span_segments, scales)
+        A = np.concatenate([A, np.ones((len(A), 1))], axis=1)
+        b = rhs[sl]
+        if weights is not None:
+            A, b = A * weights[sl, None], b * weights[sl]
+        A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
+        if AtA is None:
+            AtA, Atb = A.T @ A, A.T @ b
+        else:
+            AtA += A.T @ A
+            Atb += A.T @ b
+    return AtA, Atb
 
 
 def fit_section_field(
@@ -241,7 +323,6 @@ def fit_section_field(
     R = np.zeros((nb_field + 7, nb_field + 7))
     R[:nb_field, :nb_field] = np.kron(D2.T @ D2, np.eye(nmodes))
     X = V0.copy()
-    nbhd = face_neighbourhoods(F, n)
     face = None
     history: list[float] = []
     offset = 0.0
@@ -252,7 +333,6 @@ def fit_section_field(
             F,
             P,
             face,
-            nbhd,
             iteration=it,
             max_distance_mm=cfg.max_distance_mm,
             trim_sigma=cfg.trim_sigma,
@@ -268,19 +348,14 @@ def fit_section_field(
         # interpolated from the vertices, so long triangles (CAD tessellations) do not
         # flatten the deformation.
         q0 = np.einsum("kc,kcd->kd", bu, V0[F[fu]])
-        Gq = _full_basis(q0, frame, cfg.span_segments, scales)
-        A = np.concatenate([np.einsum("kd,kdb->kb", nu, Gq), np.ones((len(fu), 1))], axis=1)
+        rhs = np.einsum("kd,kd->k", nu, pu - q0)
+        wgt = None
         if cfg.edge_weight > 0:
             ec = np.asarray(frame.chord_axis, dtype=np.float64)
             wgt = np.sqrt(1.0 + cfg.edge_weight * (nu @ (ec / np.linalg.norm(ec))) ** 2)
-            A = A * wgt[:, None]
-        A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
-        rhs = np.einsum("kd,kd->k", nu, pu - q0)
-        if cfg.edge_weight > 0:
-            rhs = rhs * wgt
-        AtA = A.T @ A
+        AtA, Atb = _normal_equations(q0, nu, rhs, wgt, frame, cfg.span_segments, scales)
         lam = cfg.roughness * np.trace(AtA) / AtA.shape[0]
-        sol = np.linalg.solve(AtA + lam * R + 1e-12 * lam * np.eye(len(AtA)), A.T @ rhs)
+        sol = np.linalg.solve(AtA + lam * R + 1e-12 * lam * np.eye(len(AtA)), Atb)
         offset = float(sol[-1])
         X = V0 + (G2 @ sol[:-1]).reshape(n, 3)
     return X, {

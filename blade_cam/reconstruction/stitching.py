@@ -63,6 +63,25 @@ def _check_fixed(n: int, fixed_idx, fixed_positions) -> tuple[np.ndarray, np.nda
     return idx, pos
 
 
+def _pin_free_components(V, F, idx, pos) -> tuple[np.ndarray, np.ndarray]:
+    """Hold at rest every connected shell of the mesh without a fixed vertex.
+
+    A nominal exported body by body (separate platform, root) has shells the scan does
+    not constrain; left free, the ARAP system is singular on them.
+    """
+    count, comp = connected_components(vertex_adjacency(F, len(V)), directed=False)
+    if count == 1:
+        return idx, pos
+    held = np.zeros(count, dtype=bool)
+    held[comp[idx]] = True
+    used = np.zeros(len(V), dtype=bool)
+    used[F.ravel()] = True
+    extra = np.flatnonzero(~held[comp] & used)
+    if len(extra) == 0:
+        return idx, pos
+    return np.concatenate([idx, extra]), np.vstack([pos, V[extra]])
+
+
 def stitch(
     nominal_V: np.ndarray,
     nominal_F: np.ndarray,
@@ -106,6 +125,7 @@ def stitch(
         raise BladeCamInputError(f"iterations: expected >= 0, got {iterations}")
     if len(idx) == 0:
         raise BladeCamInputError("fixed_idx: at least one fixed vertex is needed to stitch")
+    idx, pos = _pin_free_components(V, F, idx, pos)
     order = np.argsort(idx)
     idx, pos = idx[order], pos[order]
     out = V.copy()

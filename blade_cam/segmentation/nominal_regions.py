@@ -6,11 +6,12 @@ trailing edge, large mean curvature). This module does that on the clean nominal
 the cotangent mean curvature and the blade frame:
 
 1. **caps** — vertices all of whose triangles face within ``nominal_cap_angle_deg`` of the
-   span axis, grouped in connected patches. Patches in the first third of the span are
-   platform, in the last third tip cap; every vertex on or below the plane of the
-   platform's top patch is platform too (its sides, underside and the airfoil's root
+   span axis, grouped in connected patches. Patches below the first third of the airfoil
+   (the frame's root and tip levels) are platform, beyond its last third tip cap; every
+   vertex on or below the plane of the platform's top patch is platform too (its sides,
+   underside, a fir-tree root, shells ending inside the platform and the airfoil's root
    ring), every vertex strictly beyond the tip patch's plane is tip (the tip rim stays
-   airfoil, as in the synthetic cases);
+   airfoil, as in the synthetic cases). Nothing assumes one connected shell;
 2. **sections** — the airfoil vertices are cut into up to ``nominal_sections`` slabs along
    the span; in each slab the local chord direction is the principal axis of the vertices
    (this follows the twist of the blade, not only the frame's mid-span chord axis);
@@ -123,7 +124,7 @@ def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmenta
     cap = (wall_count == 0) & used
 
     labels = np.full(n, -1, dtype=np.int8)
-    airfoil = _label_caps(labels, V, normals, s, ns, cap, adjacency, up)
+    airfoil = _label_caps(labels, V, normals, s, ns, cap, adjacency, up, _span_range(frame, s))
     if airfoil.sum() < 10:
         raise BladeCamInputError("nominal mesh: no airfoil surface found between root and tip")
     _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency)
@@ -139,6 +140,19 @@ def _root_sign(frame: BladeFrame) -> float:
     return -1.0 if float(frame.root_side) > 0 else 1.0
 
 
+def _span_range(frame, s: np.ndarray) -> tuple[float, float]:
+    """Root and tip span coordinates (along root -> tip) of the airfoil.
+
+    From the frame's ``root_level`` / ``tip_level`` when it has them (the platform top and
+    the tip: a root or shank below the platform does not count), else the mesh extent.
+    """
+    root = getattr(frame, "root_level", None)
+    tip = getattr(frame, "tip_level", None)
+    if root is None or tip is None or not tip > root or _root_sign(frame) < 0:
+        return float(s.min()), float(s.max())
+    return float(root), float(tip)
+
+
 def _components(mask: np.ndarray, adjacency: sp.csr_matrix) -> tuple[int, np.ndarray]:
     """Connected components of the vertices in ``mask`` (label -1 outside)."""
     idx = np.flatnonzero(mask)
@@ -150,16 +164,18 @@ def _components(mask: np.ndarray, adjacency: sp.csr_matrix) -> tuple[int, np.nda
     return count, comp
 
 
-def _label_caps(labels, V, normals, s, ns, cap, adjacency, up) -> np.ndarray:
+def _label_caps(labels, V, normals, s, ns, cap, adjacency, up, span_range) -> np.ndarray:
     """Label platform and tip cap in place; return the mask of airfoil vertices.
 
-    A cap patch in the first (last) third of the span is platform (tip cap). The platform's
-    top face is the largest root patch facing the tip; every vertex on or below its plane
-    (the platform's sides, underside and the airfoil's root ring) is platform. Vertices
+    A cap patch below the first third of the airfoil (``span_range``: root and tip span
+    coordinates) is platform, one beyond its last third tip cap. The platform's top face
+    is the root patch facing the tip nearest the root level (the largest without a frame
+    level); every vertex on or below its plane (the platform's sides, underside, a root
+    below it, shells ending inside it, and the airfoil's root ring) is platform. Vertices
     strictly beyond the plane of the largest tip patch are tip (the tip rim stays airfoil).
     """
     count, comp = _components(cap, adjacency)
-    s_lo, s_hi = s.min(), s.max()
+    s_lo, s_hi = span_range
     length = s_hi - s_lo
     tol = _PLANE_TOLERANCE * length
     if count == 0:
@@ -173,7 +189,10 @@ def _label_caps(labels, V, normals, s, ns, cap, adjacency, up) -> np.ndarray:
     labels[np.isin(comp, tip) & cap] = Region.TIP
     top = root[facing[root] > 0]
     if len(top):
-        c, normal = _patch_plane(V, normals, comp == top[np.argmax(sizes[top])], up)
+        # nearest the root level; among patches as near (within 2 % of the span), the largest
+        gap = np.abs(mean_s[top] - s_lo)
+        near = top[gap <= gap.min() + 0.02 * length]
+        c, normal = _patch_plane(V, normals, comp == near[np.argmax(sizes[near])], up)
         labels[((V - c) @ normal < tol) & (labels < 0)] = Region.PLATFORM
     out = tip[facing[tip] > 0]
     if len(out):

@@ -23,6 +23,7 @@ from blade_cam.synth.case import (
 )
 from blade_cam.synth.damage import DamageParams, DepositResult, apply_damage_and_deposit
 from blade_cam.synth.deformation import DeformationParams, deform
+from blade_cam.synth.fir_tree import FirTreeDesign, fir_tree_mesh
 from blade_cam.synth.rotor37 import load_rotor37_sections, rotor37_mesh, rotor37_solid
 from blade_cam.synth.scanner import NOISE_PROFILES, ScanParams, ScanResult, simulate_scan
 
@@ -35,6 +36,7 @@ __all__ = [
     "DamageParams",
     "DeformationParams",
     "DepositResult",
+    "FirTreeDesign",
     "LoopLayout",
     "MeshResolution",
     "RepairCase",
@@ -48,6 +50,7 @@ __all__ = [
     "chord_stations",
     "deform",
     "export_step",
+    "fir_tree_mesh",
     "load_rotor37_sections",
     "make_case",
     "preset_parameters",

@@ -27,6 +27,7 @@ from blade_cam.synth.airfoil import (
     polygon_area,
     polygon_centroid,
 )
+from blade_cam.synth.fir_tree import FirTreeDesign, fir_tree_mesh
 from blade_cam.tolerances import SYNTH
 
 #: Face parts of a :class:`BladeMesh`.
@@ -34,6 +35,17 @@ PART_PLATFORM = 0
 PART_PLATFORM_BOTTOM = 1
 PART_WALL = 2
 PART_CAP = 3
+#: Faces inside another shell (``platform="separate"``): airfoil below the platform top,
+#: its bottom cap, the platform top under the airfoil. Never seen by the scanner.
+PART_HIDDEN = 4
+#: Fir-tree root faces (held by the fixture, never seen by the scanner).
+PART_ROOT = 5
+#: Parts the scanner sees.
+VISIBLE_PARTS = (PART_PLATFORM, PART_WALL, PART_CAP)
+#: Platform variants: fused with the airfoil (one shell) or a separate closed shell.
+PLATFORM_MODES = ("fused", "separate")
+#: Depth the airfoil shell reaches into a separate platform (mm).
+SEPARATE_EMBED_MM = 1.0
 
 
 @dataclass(frozen=True)
@@ -501,7 +513,11 @@ class Platform:
 
 
 def blade_mesh(
-    design: BladeDesign | None = None, *, resolution: MeshResolution | None = None
+    design: BladeDesign | None = None,
+    *,
+    resolution: MeshResolution | None = None,
+    platform: str = "fused",
+    root: FirTreeDesign | None = None,
 ) -> BladeMesh:
     """Structured, closed, outward-oriented triangle mesh of blade + platform.
 
@@ -509,6 +525,10 @@ def blade_mesh(
     ----------
     design : BladeDesign, optional
     resolution : MeshResolution, optional
+    platform : {"fused", "separate"}
+        See :func:`assemble_blade_mesh`.
+    root : FirTreeDesign, optional
+        Fir-tree root under the platform (its own closed shell).
 
     Returns
     -------
@@ -524,7 +544,7 @@ def blade_mesh(
     layout = res.layout
     levels = ring_levels(design.span_mm, res)
     loops, fracs, chords = zip(*(section_loop(design, z, layout) for z in levels), strict=True)
-    platform = Platform(
+    plat = Platform(
         (0.0, 0.0), design.platform_length_mm, design.platform_width_mm, design.platform_height_mm
     )
     return assemble_blade_mesh(
@@ -532,8 +552,10 @@ def blade_mesh(
         np.asarray(fracs),
         np.asarray(chords),
         layout=layout,
-        platform=platform,
+        platform=plat,
         resolution=res,
+        platform_mode=platform,
+        root=root,
     )
 
 
@@ -546,6 +568,8 @@ def assemble_blade_mesh(
     platform: Platform,
     resolution: MeshResolution,
     suction_upper: bool = True,
+    platform_mode: str = "fused",
+    root: FirTreeDesign | None = None,
 ) -> BladeMesh:
     """Closed blade mesh from a stack of section loops: wall, tip cap, platform.
 
@@ -564,24 +588,54 @@ def assemble_blade_mesh(
         Uses ``cap_rows``, ``platform_rings`` and ``platform_side_rings``.
     suction_upper : bool
         Whether the layout's upper side is the suction side (SF).
+    platform_mode : {"fused", "separate"}
+        ``"fused"``: one shell, the airfoil wall meets the platform top along the root
+        ring. ``"separate"``: the airfoil is its own closed shell reaching
+        ``SEPARATE_EMBED_MM`` into the platform (closed by a bottom cap) and the platform
+        is a closed box (its top face runs under the airfoil): two intersecting shells,
+        as CAD exports body by body. The faces inside the other shell are ``PART_HIDDEN``.
+    root : FirTreeDesign, optional
+        A fir-tree root under the platform, its own closed shell reaching
+        ``root.overlap_mm`` into the platform (faces ``PART_ROOT``).
 
     Returns
     -------
     BladeMesh
+        Vertices in this order: airfoil wall rings, tip cap, then (label ``PLATFORM``,
+        chord fraction NaN) the airfoil bottom cap (separate), the platform, the root.
     """
+    if platform_mode not in PLATFORM_MODES:
+        raise BladeCamInputError(
+            f"platform: unknown value {platform_mode!r} (expected one of "
+            f"{', '.join(PLATFORM_MODES)})"
+        )
     res = resolution
     n = layout.n_points
-    n_rings = len(rings)
-    wall_v = np.asarray(rings, dtype=np.float64).reshape(-1, 3)
-    ring_idx = np.arange(n_rings * n).reshape(n_rings, n)
-    faces_wall = np.vstack([strip(ring_idx[j], ring_idx[j + 1]) for j in range(n_rings - 1)])
-    chord_frac = np.asarray(chord_fraction, dtype=np.float64).reshape(-1)
-    chords = np.asarray(chord_mm, dtype=np.float64)
-    chord_len = np.repeat(chords, n)
-    ring = np.repeat(np.arange(n_rings), n)
     top_z = platform.top_z_mm
-    if not np.allclose(wall_v[ring_idx[0], 2], top_z, atol=1e-9):
+    rings = np.asarray(rings, dtype=np.float64)
+    if not np.allclose(rings[0, :, 2], top_z, atol=1e-9):
         raise BladeCamInputError("rings: the root ring must lie in the platform top plane")
+    separate = platform_mode == "separate"
+    chord_frac = np.asarray(chord_fraction, dtype=np.float64)
+    chords = np.asarray(chord_mm, dtype=np.float64)
+    if separate:  # the airfoil continues straight into the platform
+        embed = min(SEPARATE_EMBED_MM, 0.5 * platform.height_mm)
+        below = rings[:1].copy()
+        below[..., 2] = top_z - embed
+        rings = np.concatenate([below, rings])
+        chord_frac = np.concatenate([chord_frac[:1], chord_frac])
+        chords = np.concatenate([chords[:1], chords])
+    n_rings = len(rings)
+    n_below = 1 if separate else 0  # rings below the platform top
+    wall_v = rings.reshape(-1, 3)
+    ring_idx = np.arange(n_rings * n).reshape(n_rings, n)
+    faces_wall = np.vstack(
+        [strip(ring_idx[j], ring_idx[j + 1]) for j in range(n_below, n_rings - 1)]
+    )
+    faces_inner = [strip(ring_idx[j], ring_idx[j + 1]) for j in range(n_below)]
+    chord_frac = chord_frac.reshape(-1)
+    chord_len = np.repeat(chords, n)
+    ring = np.repeat(np.arange(n_rings) - n_below, n)
 
     # tip cap
     top = ring_idx[-1]
@@ -592,10 +646,16 @@ def assemble_blade_mesh(
     chord_len = np.concatenate([chord_len, np.full(len(cap_pts), chords[-1])])
     ring = np.concatenate([ring, np.full(len(cap_pts), -1)])
     count = len(wall_v) + len(cap_pts)
+    if separate:  # bottom cap of the airfoil shell, facing -z
+        pts, f_bot, _ = cap_fill(ring_idx[0], wall_v[ring_idx[0]], layout, res.cap_rows, count)
+        verts.append(pts)
+        count += len(pts)
+        faces_inner.append(f_bot[:, ::-1])
 
     # platform top O-grid
     centre = np.asarray(platform.centre_xy_mm, dtype=np.float64)
-    root2 = wall_v[ring_idx[0], :2] - centre
+    root_loop = ring_idx[n_below]
+    root2 = wall_v[root_loop, :2] - centre
     if polygon_area(root2) <= 0:
         raise BladeCamInputError("rings: the root section is not counter-clockwise")
     half = np.array([platform.length_mm, platform.width_mm]) / 2
@@ -611,7 +671,17 @@ def assemble_blade_mesh(
         )
     grid = grid + centre
     k = res.platform_rings
-    top_idx = np.vstack([ring_idx[0], count + np.arange(k * n).reshape(k, n)])
+    if separate:  # the platform's own copy of the root loop, and the top under the airfoil
+        first = count + np.arange(n)
+        verts.append(np.column_stack([grid[0], np.full(n, top_z)]))
+        count += n
+        pts, f_top, _ = cap_fill(first, verts[-1], layout, res.cap_rows, count)
+        verts.append(pts)
+        count += len(pts)
+        faces_inner.append(f_top)
+    else:
+        first = root_loop
+    top_idx = np.vstack([first, count + np.arange(k * n).reshape(k, n)])
     verts.append(np.column_stack([grid[1:].reshape(-1, 2), np.full(k * n, top_z)]))
     count += k * n
     faces_plat = [np.vstack([strip(top_idx[i + 1], top_idx[i]) for i in range(k)])]
@@ -639,6 +709,24 @@ def assemble_blade_mesh(
     verts.append(bcap_pts)
     count += len(bcap_pts)
     faces_bottom.append(bcap_faces[:, ::-1])
+    faces_root = np.zeros((0, 3), dtype=np.int64)
+    if root is not None:
+        if root.length_mm > platform.length_mm or 2 * root.max_half_width_mm() > (
+            platform.width_mm
+        ):
+            raise BladeCamInputError(
+                "root: the fir-tree must fit under the platform (length_mm <= platform "
+                "length, width <= platform width)"
+            )
+        rv, rf = fir_tree_mesh(
+            root,
+            underside_z_mm=bottom_z,
+            centre_xy_mm=tuple(centre),
+            step_mm=1.5 * res.ring_coarse_mm,
+        )
+        verts.append(rv)
+        faces_root = rf + count
+        count += len(rv)
 
     vertices = np.vstack(verts)
     n_plat = len(vertices) - len(wall_v) - len(cap_pts)
@@ -647,16 +735,21 @@ def assemble_blade_mesh(
     ring = np.concatenate([ring, np.full(n_plat, -1)])
     fp = np.vstack(faces_plat)
     fb = np.vstack(faces_bottom)
-    faces = np.vstack([faces_wall, faces_cap, fp, fb]).astype(np.int64)
+    fi = np.vstack(faces_inner) if faces_inner else np.zeros((0, 3), dtype=np.int64)
+    faces = np.vstack([faces_wall, faces_cap, fp, fb, fi, faces_root]).astype(np.int64)
     face_part = np.concatenate(
         [
             np.full(len(faces_wall), PART_WALL),
             np.full(len(faces_cap), PART_CAP),
             np.full(len(fp), PART_PLATFORM),
             np.full(len(fb), PART_PLATFORM_BOTTOM),
+            np.full(len(fi), PART_HIDDEN),
+            np.full(len(faces_root), PART_ROOT),
         ]
     ).astype(np.int8)
-    labels = _labels(layout, n_rings, len(cap_pts), n_plat, chord_frac, chord_len, suction_upper)
+    labels = _labels(
+        layout, n_rings, len(cap_pts), n_plat, chord_frac, chord_len, suction_upper, n_below + 1
+    )
     rim = np.zeros(len(vertices), dtype=bool)
     rim[top] = True
     # local tip height over each vertex's chord station (for the damage line)
@@ -679,7 +772,9 @@ def assemble_blade_mesh(
     )
 
 
-def _labels(layout, n_rings, n_cap, n_plat, chord_frac, chord_mm, suction_upper) -> np.ndarray:
+def _labels(
+    layout, n_rings, n_cap, n_plat, chord_frac, chord_mm, suction_upper, n_platform_rings=1
+) -> np.ndarray:
     n = layout.n_points
     upper, lower = (
         (Region.SUCTION, Region.PRESSURE) if suction_upper else (Region.PRESSURE, Region.SUCTION)
@@ -692,14 +787,19 @@ def _labels(layout, n_rings, n_cap, n_plat, chord_frac, chord_mm, suction_upper)
     dist_te = (1.0 - chord_frac[:nw]) * chord_mm[:nw]
     side[dist_le <= SYNTH.le_band_mm] = int(Region.LEADING_EDGE)
     side[dist_te <= SYNTH.te_band_mm] = int(Region.TRAILING_EDGE)
-    side[:n] = int(Region.PLATFORM)
+    side[: n * n_platform_rings] = int(Region.PLATFORM)
     return np.concatenate(
         [side, np.full(n_cap, int(Region.TIP)), np.full(n_plat, int(Region.PLATFORM))]
     ).astype(np.int8)
 
 
 def blade_solid(
-    design: BladeDesign | None = None, *, n_sections: int = 7, points_per_section: int = 121
+    design: BladeDesign | None = None,
+    *,
+    n_sections: int = 7,
+    points_per_section: int = 121,
+    platform: str = "fused",
+    root: FirTreeDesign | None = None,
 ):
     """CadQuery solid of the blade lofted through spline sections and fused to the platform.
 
@@ -710,11 +810,17 @@ def blade_solid(
         Sections from just inside the platform (z = -1 mm) to the tip.
     points_per_section : int
         Approximate number of points each closed periodic spline interpolates.
+    platform : {"fused", "separate"}
+        ``"separate"``: return the airfoil, the platform box (and the root) as separate,
+        overlapping solids in one compound, not fused.
+    root : FirTreeDesign, optional
+        Fir-tree root under the platform (fused with it unless ``platform="separate"``).
 
     Returns
     -------
-    cadquery.Solid
-        Valid solid (``isValid()``), mm.
+    cadquery.Solid or cadquery.Compound
+        Valid solid (``isValid()``), mm; a compound of valid solids for
+        ``platform="separate"``.
 
     Raises
     ------
@@ -741,7 +847,24 @@ def blade_solid(
             -design.platform_height_mm,
         ),
     )
-    solid = blade.fuse(box).clean()
+    if platform not in PLATFORM_MODES:
+        raise BladeCamInputError(
+            f"platform: unknown value {platform!r} (expected one of {', '.join(PLATFORM_MODES)})"
+        )
+    parts = [blade, box]
+    if root is not None:
+        from blade_cam.synth.fir_tree import fir_tree_solid
+
+        parts.append(fir_tree_solid(root, underside_z_mm=-design.platform_height_mm))
+    if platform == "separate":
+        compound = cq.Compound.makeCompound(parts)
+        if not all(p.isValid() for p in parts):
+            raise BladeCamInputError("design: a solid of the separate bodies is not valid")
+        return compound
+    solid = parts[0]
+    for part in parts[1:]:
+        solid = solid.fuse(part)
+    solid = solid.clean()
     if isinstance(solid, cq.Compound):
         solids = solid.Solids()
         if len(solids) != 1:

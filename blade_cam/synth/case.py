@@ -21,7 +21,8 @@ from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.rigid import apply_transform, invert_transform, random_rigid_transform
 from blade_cam.regions import REGION_NAMES
 from blade_cam.synth.blade_cad import (
-    PART_PLATFORM_BOTTOM,
+    PLATFORM_MODES,
+    VISIBLE_PARTS,
     BladeDesign,
     BladeMesh,
     MeshResolution,
@@ -31,10 +32,13 @@ from blade_cam.synth.blade_cad import (
 )
 from blade_cam.synth.damage import DamageParams, apply_damage_and_deposit
 from blade_cam.synth.deformation import DeformationParams, deform
+from blade_cam.synth.fir_tree import FirTreeDesign
 from blade_cam.synth.scanner import ScanParams, simulate_scan
 
 PRESETS = ("paper", "clean", "hard")
 SIZES = ("default", "small", "tiny")
+#: Root variants of the nominal (None: no root, the platform underside is the fixture face).
+ROOTS = ("fir_tree",)
 
 #: Mesh resolution and scan size of each case size.
 SIZE_SPECS: dict[str, tuple[MeshResolution, int]] = {
@@ -195,19 +199,38 @@ class RepairCase:
         return invert_transform(self.scan_to_blade)
 
 
-def _nominal_geometry(size: str, rotor37) -> tuple[BladeMesh, float, dict]:
+def _nominal_geometry(
+    size: str, rotor37, *, root: str | None, platform: str
+) -> tuple[BladeMesh, float, dict]:
     res, _ = SIZE_SPECS[size]
+    variants = {}
+    if root is not None:
+        variants["root"] = {"kind": root, **_root_design(BladeDesign()).to_dict()}
+    if platform != "fused":
+        variants["platform_mode"] = platform
     if rotor37 is not None:
+        if variants:
+            raise BladeCamInputError(
+                "rotor37: the root and platform variants are only built for the parametric "
+                "blade (leave root=None, platform='fused')"
+            )
         from blade_cam.synth.rotor37 import rotor37_mesh
 
         mesh, span, info = rotor37_mesh(rotor37, resolution=res)
         return mesh, span, {"geometry": "rotor37", **info}
     design = BladeDesign()
-    return (
-        blade_mesh(design, resolution=res),
-        design.span_mm,
-        {"geometry": "naca", "design": design.to_dict()},
+    mesh = blade_mesh(
+        design,
+        resolution=res,
+        platform=platform,
+        root=None if root is None else _root_design(design),
     )
+    return mesh, design.span_mm, {"geometry": "naca", "design": design.to_dict(), **variants}
+
+
+def _root_design(design: BladeDesign) -> FirTreeDesign:
+    """Fir-tree root of a parametric blade: 3 lobes, 2 mm shorter than the platform."""
+    return FirTreeDesign(length_mm=design.platform_length_mm - 4.0)
 
 
 def make_case(
@@ -216,6 +239,8 @@ def make_case(
     seed: int = 0,
     size: str = "default",
     rotor37: str | os.PathLike | None = None,
+    root: str | None = None,
+    platform: str = "fused",
 ) -> RepairCase:
     """Build a synthetic repair case.
 
@@ -230,6 +255,14 @@ def make_case(
     rotor37 : path-like, optional
         Folder with the NASA Rotor 37 sections; the nominal blade is then Rotor 37 (z is
         its radius) instead of the parametric NACA blade.
+    root : {None, "fir_tree"}
+        ``"fir_tree"``: a 3-lobe fir-tree root under the platform, extruded along the
+        axial (x) direction, as its own closed shell reaching into the platform. It sits
+        in the fixture: not scanned, not deformed, labelled platform.
+    platform : {"fused", "separate"}
+        ``"separate"``: the platform is its own closed shell and the airfoil shell ends
+        1 mm inside it (two intersecting shells, as CAD exports often are). The default
+        (fused, no root) cases are unchanged bit for bit.
 
     Returns
     -------
@@ -238,14 +271,17 @@ def make_case(
     Raises
     ------
     BladeCamInputError
-        Unknown preset or size, bad seed, missing Rotor 37 folder.
+        Unknown preset, size, root or platform, bad seed, missing Rotor 37 folder.
     """
     _check_choice("preset", preset, PRESETS)
     _check_choice("size", size, SIZES)
+    if root is not None:
+        _check_choice("root", root, ROOTS)
+    _check_choice("platform", platform, PLATFORM_MODES)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise BladeCamInputError(f"seed: expected a non-negative integer, got {seed!r}")
     rng = np.random.default_rng(int(seed))
-    mesh, span, geometry = _nominal_geometry(size, rotor37)
+    mesh, span, geometry = _nominal_geometry(size, rotor37, root=root, platform=platform)
     def_params, dmg_params, scan_kw = preset_parameters(preset)
     if "tip_chord_mm" in geometry:
         # same edge displacements as on the 26 mm-chord parametric blade: the untwist scales
@@ -288,7 +324,7 @@ def make_case(
     scan = simulate_scan(
         deposited_s,
         mesh.faces,
-        visible=mesh.face_part != PART_PLATFORM_BOTTOM,
+        visible=np.isin(mesh.face_part, VISIBLE_PARTS),
         labels=mesh.labels,
         params=scan_params,
         rng=rng,
@@ -398,7 +434,14 @@ def _case_solid(parameters: dict):
         from blade_cam.synth.rotor37 import rotor37_solid
 
         return rotor37_solid(parameters["rotor37_folder"])
-    return blade_solid(BladeDesign(**parameters["design"]))
+    root = parameters.get("root")
+    return blade_solid(
+        BladeDesign(**parameters["design"]),
+        platform=parameters.get("platform_mode", "fused"),
+        root=None
+        if root is None
+        else FirTreeDesign(**{k: v for k, v in root.items() if k != "kind"}),
+    )
 
 
 def write_case(case: RepairCase, outdir: str | os.PathLike) -> Path:

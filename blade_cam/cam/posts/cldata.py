@@ -3,6 +3,7 @@
 Written statements::
 
     PARTNO/<name>
+    $$ <comment>               (optional header comments, e.g. the set-up transform)
     UNITS/MM
     MULTAX/ON
     CUTTER/<diameter>,<corner radius>
@@ -42,12 +43,14 @@ def _partno(name: str) -> str:
     return text or "BLADE_CAM"
 
 
-def write_cldata(program: ClProgram) -> str:
+def write_cldata(program: ClProgram, *, comments=()) -> str:
     """APT CLDATA text of a program (workpiece frame, mm).
 
     Parameters
     ----------
     program : ClProgram
+    comments : sequence of str
+        Header comment lines (``$$ ...`` after ``PARTNO``; readers skip them).
 
     Returns
     -------
@@ -59,6 +62,7 @@ def write_cldata(program: ClProgram) -> str:
     dl, da = CLDATA_LENGTH_DECIMALS, CLDATA_AXIS_DECIMALS
     lines = [
         f"PARTNO/{_partno(program.name)}",
+        *(f"$$ {' '.join(str(c).split())}" for c in comments),
         "UNITS/MM",
         "MULTAX/ON",
         f"CUTTER/{_num(tool.diameter_mm, dl)},{_num(tool.radius_mm, dl)}",

@@ -97,6 +97,7 @@ def post_gcode_detailed(
     coolant: bool = False,
     line_numbers: bool | None = None,
     dialect: str | None = None,
+    header_comments=(),
 ) -> PostedProgram:
     """Post a program and keep the joint values of every motion line.
 
@@ -118,6 +119,8 @@ def post_gcode_detailed(
         Write ``N`` words; default per dialect (Fanuc yes, LinuxCNC no).
     dialect : {"linuxcnc", "fanuc"}, optional
         Override the machine's dialect.
+    header_comments : sequence of str
+        Extra comment lines after the standard header (e.g. the set-up transform).
 
     Returns
     -------
@@ -234,8 +237,10 @@ def post_gcode_detailed(
         f"machine {machine.name} ({machine.kind}, {dia.name})",
         f"tool T{tool.tool_number} ball end mill D{tool.diameter_mm:g} mm",
         "units mm, absolute, cutter locations at the ball tip",
+        *header_comments,
     ):
-        lines.append(dia.comment(text))
+        if dia.comment(text):
+            lines.append(dia.comment(text))
     emit("G17 G21 G40 G49 G80 G90 G94")
     if dia.blend_tolerance_mm is not None:
         emit(f"G64 P{dia.blend_tolerance_mm:g}")
