@@ -13,8 +13,13 @@ Accuracy against the case's reference (deformed, undamaged) blade in the scan fr
 :func:`blade_cam.inspection.deviation_report`; then the time of the default pipeline versus
 the scan size. Prints markdown tables.
 
+Then, blade_cam refined on other nominals of the same blade (the STEP tessellated by
+CadQuery: an irregular CAD triangulation with its own topology; a fir-tree root and a
+separate platform shell), more seeds, and optionally NASA Rotor 37.
+
 Usage: ``python benchmarks/bench_reconstruction.py [--size default|small|tiny]
-[--sweep 50000,200000,1000000] [--no-amberg]``
+[--sweep 50000,200000,1000000] [--no-amberg] [--seeds 1,2,3] [--rotor37 DIR]
+[--no-variants]``
 """
 
 from __future__ import annotations
@@ -105,6 +110,67 @@ def run_blade_cam(case, P, cfg):
     return rec.vertices, time.perf_counter() - t, rec
 
 
+def score_surface(case, V: np.ndarray, F: np.ndarray) -> dict:
+    """Surface deviation of a model with its own topology (both directions) to the truth."""
+    to_truth = MeshQuery(case.reference_vertices, case.nominal_faces).closest(V).distance
+    to_model = MeshQuery(V, F).closest(case.reference_vertices).distance
+    return {
+        "surf_max": float(to_truth.max()),
+        "surf_mean": float(to_truth.mean()),
+        "back_max": float(to_model.max()),
+        "back_mean": float(to_model.mean()),
+    }
+
+
+def variants(args) -> None:
+    """blade_cam refined on other nominals and seeds: one row each."""
+    import tempfile
+    from pathlib import Path
+
+    from blade_cam.io import read_mesh
+    from blade_cam.synth.case import write_case
+
+    print("\n## Other nominals and seeds (blade_cam refined, default config, paper noise)\n")
+    print(
+        "| nominal | vertices | scan points | surface max (mm) | surface mean (mm) "
+        "| truth->model max (mm) | vertex max (mm) | seconds |\n|---|---|---|---|---|---|---|---|"
+    )
+
+    def row(name, case, V, F, sec, vertex_max):
+        s = score_surface(case, V, F)
+        vm = f"{vertex_max:.3f}" if vertex_max is not None else "n/a (own topology)"
+        print(
+            f"| {name} | {len(V)} | {len(case.scan_points)} | {s['surf_max']:.3f} | "
+            f"{s['surf_mean']:.4f} | {s['back_max']:.3f} | {vm} | {sec:.1f} |",
+            flush=True,
+        )
+
+    case = make_case("paper", seed=args.seed, size=args.size)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_case(case, Path(tmp) / "case")
+        V, F = read_mesh(Path(tmp) / "case" / "nominal.step")
+    t = time.perf_counter()
+    rec = reconstruct((V, F), case.scan_points)
+    row(
+        "STEP, CadQuery tessellation (irregular)",
+        case,
+        rec.vertices,
+        F,
+        time.perf_counter() - t,
+        None,
+    )
+    for label, kw in (
+        ("fir-tree root + separate platform shell", dict(root="fir_tree", platform="separate")),
+        *((f"structured, seed {sd}", dict(seed=sd)) for sd in args.seeds),
+        *((("NASA Rotor 37", dict(rotor37=args.rotor37)),) if args.rotor37 else ()),
+    ):
+        kw = {"seed": args.seed, "size": args.size, **kw}
+        c = make_case("paper", **kw)
+        V, t, _ = run_blade_cam(c, c.scan_points, ReconstructionConfig())
+        vm = score(c, V)["vert_max"]
+        row(label, c, V, c.nominal_faces, t, vm)
+
+
 def table(rows: list[tuple[str, dict, float]]) -> str:
     head = (
         "| method | surface max (mm) | surface mean (mm) | damaged max (mm) | damaged mean (mm) "
@@ -127,7 +193,13 @@ def main() -> None:
     ap.add_argument("--no-amberg", action="store_true")
     ap.add_argument("--amberg-steps", type=int, default=4)
     ap.add_argument("--arap-model", action="store_true", help="also the ARAP-vertex refinement")
+    ap.add_argument(
+        "--seeds", default="1,2,3", help="more seeds of the structured case (variants table)"
+    )
+    ap.add_argument("--rotor37", default=None, help="Rotor 37 sections folder (variants table)")
+    ap.add_argument("--no-variants", action="store_true", help="skip the variants table")
     args = ap.parse_args()
+    args.seeds = [int(x) for x in args.seeds.split(",") if x]
 
     case = make_case("paper", seed=args.seed, size=args.size)
     P = case.scan_points
@@ -181,6 +253,8 @@ def main() -> None:
             s = score(case, V)
             rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             print(f"| {n} | {t:.1f} | {s['surf_max']:.3f} | {s['surf_mean']:.4f} | {rss:.0f} |")
+    if not args.no_variants:
+        variants(args)
 
 
 if __name__ == "__main__":

@@ -86,6 +86,9 @@ def test_flow_creates_the_expected_objects(flow_run):
     assert repair["proxy"] == "BladeCAM::Repair" and repair["moves"] > 10
     assert repair["g1"] > 0 and repair["tc"]["diameter"] == pytest.approx(6.0)
     assert Path(flow["gcode"]).is_file() and Path(flow["simulation"]).is_file()
+    # One program on a 5-axis machine: no set-up Paths (3-axis: test_freecad_setups.py).
+    assert Path(flow["gcode"]).name == "repair.ngc" and flow["gcode_files"] == [flow["gcode"]]
+    assert flow["setup_paths"] == flow["returned_setups"] == flow["setups_text"] == []
 
 
 def test_step_commands_reconstruct_toolpaths_transfer_deviation(flow_run):

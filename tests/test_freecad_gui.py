@@ -78,6 +78,9 @@ def test_flow_runs_from_the_task_panel_and_window_stays_live(gui_run):
     assert flow["objects"]["RepairToolpath"] == "Path::FeaturePython"
     assert flow["moves"] > 10
     assert flow["ticks_during_run"] >= 3  # the Qt event loop ran during the engine call
+    # 5-axis: one program, named in the panel (3-axis set-ups: test_freecad_setups.py).
+    assert flow["status"] == f"done: {flow['moves']} moves, G-code repair.ngc"
+    assert flow["hint"].startswith("5-axis: one set-up")
 
 
 def test_toolbar_command_runs_with_undo(gui_run):

@@ -6,9 +6,9 @@ its results into FreeCAD objects: Mesh (nominal, deformed), Points (scan) and Pa
 toolpath, exportable by FreeCAD's post-processors).
 
 Pure-Python modules usable without FreeCAD: :mod:`BladeCAM.cldata`, :mod:`BladeCAM.engine`,
-:mod:`BladeCAM.preferences`, :mod:`BladeCAM.colours`. FreeCAD-side: :mod:`BladeCAM.flow`
-(console/macro API), :mod:`BladeCAM.features`, :mod:`BladeCAM.importers`,
-:mod:`BladeCAM.commands` (GUI).
+:mod:`BladeCAM.preferences`, :mod:`BladeCAM.colours`, :mod:`BladeCAM.setups` (3-axis
+set-ups). FreeCAD-side: :mod:`BladeCAM.flow` (console/macro API), :mod:`BladeCAM.features`,
+:mod:`BladeCAM.importers`, :mod:`BladeCAM.commands` (GUI).
 """
 
 __version__ = "0.1.0"

@@ -251,7 +251,10 @@ class ExportGcode(_Command):
     NAME = "BladeCAM_ExportGcode"
     ICON = "ExportGcode"
     MENU_TEXT = "Export G-code"
-    TOOLTIP = "Post the selected Path objects with FreeCAD's post-processor (preference Post)"
+    TOOLTIP = (
+        "Post the selected Path objects with FreeCAD's post-processor (preference Post); "
+        "a 3-axis repair gives one file per set-up"
+    )
 
     def run(self):
         from PySide2 import QtWidgets
@@ -271,8 +274,15 @@ class ExportGcode(_Command):
         name, _ = QtWidgets.QFileDialog.getSaveFileName(
             FreeCADGui.getMainWindow(), "Export G-code", "repair.ngc", "G-code (*.ngc *.nc *.tap)"
         )
-        if name:
-            flow.export_gcode(paths, name, post=str(preferences.load()["Post"]))
+        if not name:
+            return
+        post = str(preferences.load()["Post"])
+        if len(paths) == 1 and list(getattr(paths[0], "SetupPaths", []) or []):
+            # 3-axis repair: one file per set-up (the part is turned in between).
+            for written in flow.export_setups(paths[0], name, post=post):
+                FreeCAD.Console.PrintMessage(f"BladeCAM: wrote {written}\n")
+        else:
+            flow.export_gcode(paths, name, post=post)
 
 
 class RunFlow(_Command):

@@ -8,7 +8,13 @@
   clipped to the weld deposit (``blade-cam transfer --clip``).
 - :class:`Repair` (``Path::FeaturePython``): the whole ``blade-cam repair`` (reconstruct,
   transfer, clip, gouge check, simulate, post) with its deformed model in a linked
-  ``Mesh::Feature``, the engine's G-code and simulation.
+  ``Mesh::Feature``, the engine's G-code and simulation. On a 3-axis machine the engine
+  machines the blade in set-ups (set-up 2: the part turned 180 deg about the span axis);
+  each set-up gets its own ``Path::Feature`` (*Repair setup N*, listed in ``SetupPaths``):
+  its Path is the set-up's CLDATA in **that set-up's machine frame** (so FreeCAD's posts
+  write the coordinates the operator zeroes the machine on, as the engine's
+  ``repair_setup<N>.ngc``), and its Placement is the inverse set-up transform, so it shows
+  on the blade in the document (FreeCAD's posts ignore the Placement).
 
 Every Path object gets its ``Path`` from the engine's CLDATA and a FreeCAD ToolController,
 so FreeCAD's own posts (linuxcnc, fanuc, grbl) export it. Parameters are properties with
@@ -26,6 +32,7 @@ import tempfile
 import FreeCAD
 
 from . import cldata, jobs, preferences, toolcontroller
+from . import setups as _setups
 from .importers import WorkbenchInputError, engine_file
 
 __all__ = [
@@ -46,6 +53,7 @@ __all__ = [
     "make_toolpaths",
     "make_transfer",
     "output_folder",
+    "setup_lines",
     "summarise",
 ]
 
@@ -256,9 +264,10 @@ def compute_repair(
     Returns
     -------
     dict
-        ``folder``, ``mesh`` (deformed.ply), ``cldata`` (repair.cl), ``gcode`` (repair.ngc),
-        ``simulation_file``, ``simulation_png`` ("" when absent), ``report`` (dict),
-        ``seconds``, ``ignored_options`` (list of str).
+        ``folder``, ``mesh`` (deformed.ply), ``cldata`` (repair.cl), ``gcode`` (repair.ngc,
+        "" on a 3-axis machine), ``simulation_file``, ``simulation_png`` ("" when absent),
+        ``report`` (dict), ``setups`` (list of :class:`BladeCAM.setups.SetupInfo`, empty
+        when the engine wrote one program), ``seconds``, ``ignored_options`` (list of str).
 
     Raises
     ------
@@ -292,7 +301,27 @@ def compute_repair(
     for key in ("gcode", "simulation_file", "simulation_png"):
         if not os.path.isfile(files[key]):
             files[key] = ""
-    files["report"] = _read_json(files["simulation_file"]) if files["simulation_file"] else {}
+    report = _read_json(files["simulation_file"]) if files["simulation_file"] else {}
+    files["report"] = report
+    files["setups"] = _setups.read_setups(report, folder)
+    written = report.get("files")
+    if files["gcode"] and (
+        files["setups"] or (isinstance(written, dict) and "gcode" not in written)
+    ):
+        # Left over from an earlier run in the same folder (e.g. on a 5-axis machine).
+        FreeCAD.Console.PrintWarning(
+            f"BladeCAM: {files['gcode']} is from an earlier run, not used: this run wrote "
+            + (
+                ", ".join(os.path.basename(s.gcode) for s in files["setups"] if s.gcode)
+                or "no repair.ngc"
+            )
+            + "\n"
+        )
+        files["gcode"] = ""
+    if written and not files["setups"] and any(str(k).startswith("gcode_setup") for k in written):
+        raise jobs.EngineError(
+            f"blade-cam: error: {files['simulation_file']}: set-up files listed but not found"
+        )
     files["seconds"] = result.seconds
     files["ignored_options"] = ignored
     return files
@@ -480,8 +509,33 @@ _REPAIR_PROPS = [
         "App::PropertyFile",
         "GcodeFile",
         "Results",
-        "G-code posted by the engine for the machine (its own kinematics)",
+        "G-code posted by the engine for the machine (its own kinematics); empty when the "
+        "engine wrote one program per set-up (3-axis): see GcodeFiles and SetupPaths",
         "",
+        True,
+    ),
+    (
+        "App::PropertyStringList",
+        "GcodeFiles",
+        "Results",
+        "Every G-code file of the run, one per set-up (3-axis) or repair.ngc",
+        [],
+        True,
+    ),
+    (
+        "App::PropertyStringList",
+        "Setups",
+        "Results",
+        "The set-ups in words, with their files and move counts (empty: one set-up)",
+        [],
+        True,
+    ),
+    (
+        "App::PropertyLinkList",
+        "SetupPaths",
+        "Results",
+        "One Path per set-up (3-axis machines), in its machine frame, placed on the blade",
+        None,
         True,
     ),
     ("App::PropertyFile", "SimulationFile", "Results", "Simulation report (JSON)", "", True),
@@ -639,7 +693,8 @@ class ViewProvider:
         obj = getattr(self, "Object", None)
         if obj is None or getattr(getattr(obj, "Proxy", None), "Type", "") != Repair.TYPE:
             return []
-        return [obj.Deformed] if obj.Deformed is not None else []
+        kids = [obj.Deformed] if obj.Deformed is not None else []
+        return kids + [o for o in getattr(obj, "SetupPaths", []) if o is not None]
 
     def __getstate__(self):
         return {"icon_name": self.icon_name}
@@ -716,10 +771,202 @@ def apply_repair(obj, files: dict) -> None:
         obj.Deformed.Mesh = mesh
         if "SourceFile" in obj.Deformed.PropertiesList:
             obj.Deformed.SourceFile = files["mesh"]
+        # A result, not an input: left touched, FreeCAD would run this object (the engine)
+        # a second time in the same recompute.
+        obj.Deformed.purgeTouched()
     obj.GcodeFile = files["gcode"]
+    infos = list(files.get("setups") or [])
+    gcodes = [s.gcode for s in infos] if infos else [files["gcode"]]
+    obj.GcodeFiles = [g for g in gcodes if g]
     obj.SimulationFile = files["simulation_file"]
     obj.SimulationImage = files["simulation_png"]
     obj.Summary = summarise(files["report"])
+    sync_setup_paths(obj, infos)
+
+
+# ---- set-up paths (3-axis machines: one program per set-up) ----
+
+#: Dynamic properties of a set-up ``Path::Feature`` (same tuple layout as the proxies').
+_SETUP_PROPS = [
+    (
+        "App::PropertyLink",
+        "ToolController",
+        "Path",
+        "Tool controller (tool number, spindle, feeds) the posts emit first",
+        None,
+        False,
+    ),
+    (
+        "App::PropertyEnumeration",
+        "CoolantMode",
+        "Path",
+        "Coolant the posts switch on (from CLDATA COOLNT)",
+        ["None", "Flood", "Mist"],
+        False,
+    ),
+    ("App::PropertyInteger", "SetupNumber", "Set-up", "Set-up number (machining order)", 0, True),
+    ("App::PropertyString", "SetupDescription", "Set-up", "The set-up in words", "", True),
+    (
+        "App::PropertyMatrix",
+        "ScanToMachine",
+        "Set-up",
+        "Scan frame to this set-up's machine frame (x' = R x + t); the Placement is its "
+        "inverse, so the path shows on the blade",
+        None,
+        True,
+    ),
+    (
+        "App::PropertyString",
+        "Frame",
+        "Set-up",
+        "Frame of the Path coordinates (what FreeCAD's posts write)",
+        "",
+        True,
+    ),
+    (
+        "App::PropertyFile",
+        "GcodeFile",
+        "Results",
+        "G-code of this set-up posted by the engine (verified with rs274)",
+        "",
+        True,
+    ),
+    (
+        "App::PropertyFile",
+        "CldataFile",
+        "Results",
+        "This set-up's APT CLDATA (its machine frame)",
+        "",
+        True,
+    ),
+    ("App::PropertyInteger", "Moves", "Results", "Number of moves of this set-up", 0, True),
+]
+#: Feed colours of set-ups 1, 2, ... in the 3D view (rapids keep the Path red).
+_SETUP_COLOURS = [(0.0, 0.55, 0.15), (0.1, 0.35, 0.9), (0.8, 0.5, 0.0), (0.6, 0.1, 0.7)]
+#: Repair objects whose set-up objects must be added or removed once the recompute is over:
+#: ``(document name, object name) -> [SetupInfo]``.
+_PENDING: dict[tuple[str, str], list] = {}
+_OBSERVER: list = []
+
+
+def setup_lines(obj) -> list[str]:
+    """The set-ups of a Repair object in words (its ``Setups``), one line each."""
+    return list(getattr(obj, "Setups", []) or [])
+
+
+def _setup_label(parent, number: int) -> str:
+    base = "Repair" if parent.Label == "RepairToolpath" else parent.Label
+    return f"{base} setup {number}"
+
+
+def _matrix(T):
+    return FreeCAD.Matrix(*[float(v) for row in T for v in row])
+
+
+def _fill_setup(path_obj, info, parent, first) -> None:
+    """Set a set-up Path::Feature from its SetupInfo (Path in its machine frame)."""
+    _add_properties(path_obj, _SETUP_PROPS)
+    program = cldata.read_cldata(info.cldata)
+    path_obj.ToolController = parent.ToolController
+    tool_change = parent.ToolController is None
+    commands = cldata.to_commands(program, rotary=parent.Rotary, tool_change=tool_change)
+    path_obj.Path = cldata.to_path(commands)
+    path_obj.Placement = FreeCAD.Placement(_matrix(_setups.invert_rigid(info.scan_to_machine)))
+    path_obj.setEditorMode("Placement", 1)
+    path_obj.ScanToMachine = _matrix(info.scan_to_machine)
+    path_obj.SetupNumber = int(info.number)
+    path_obj.SetupDescription = _setups.describe(info, first)
+    path_obj.Frame = (
+        f"machine frame of set-up {info.number} (the Placement shows it on the blade; "
+        "FreeCAD's posts write these coordinates)"
+    )
+    path_obj.Label = _setup_label(parent, info.number)
+    path_obj.GcodeFile = info.gcode
+    path_obj.CldataFile = info.cldata
+    path_obj.Moves = len(program.moves)
+    path_obj.CoolantMode = _coolant_mode(program)
+
+
+def _observer():
+    """Document observer finishing deferred set-up changes after a recompute."""
+
+    class _AfterRecompute:
+        def slotRecomputedDocument(self, doc):
+            for key in [k for k in _PENDING if k[0] == doc.Name]:
+                infos = _PENDING.pop(key)
+                obj = doc.getObject(key[1])
+                if obj is None:
+                    continue
+                try:  # the document still reads Recomputing here: do not defer again
+                    sync_setup_paths(obj, infos, defer=False)
+                    obj.purgeTouched()
+                except Exception as exc:  # an observer must not raise into FreeCAD
+                    jobs.log_error(f"BladeCAM: {obj.Label}: set-up paths not updated: {exc}")
+
+    if not _OBSERVER:
+        _OBSERVER.append(_AfterRecompute())
+        FreeCAD.addDocumentObserver(_OBSERVER[0])
+    return _OBSERVER[0]
+
+
+def sync_setup_paths(obj, infos, *, defer: bool | None = None) -> list:
+    """Make ``obj.SetupPaths`` one up-to-date Path::Feature per set-up in ``infos``.
+
+    Objects are reused in order, added or removed as the set-up count changes. Adding or
+    removing objects inside a document recompute is unsafe in FreeCAD, so during one the
+    existing objects are updated and the rest is done right after it (document observer).
+
+    Parameters
+    ----------
+    obj : Repair object
+    infos : list of SetupInfo
+        Empty for a one-program run (4/5-axis): any set-up objects are removed.
+    defer : bool, optional
+        Leave adding / removing objects for after the recompute; default: while the
+        document recomputes.
+
+    Returns
+    -------
+    list
+        The set-up objects (may still be short during a recompute).
+    """
+    doc = obj.Document
+    paths = [o for o in (getattr(obj, "SetupPaths", None) or []) if o is not None]
+    first = infos[0] if infos else None
+    if defer is None:
+        defer = bool(getattr(doc, "Recomputing", False))
+    if len(paths) != len(infos) and defer:
+        _observer()
+        _PENDING[(doc.Name, obj.Name)] = list(infos)
+        for path_obj, info in zip(paths, infos, strict=False):
+            _fill_setup(path_obj, info, obj, first)
+            path_obj.purgeTouched()
+        return paths
+    changed = len(paths) != len(infos)
+    while len(paths) > len(infos):
+        doc.removeObject(paths.pop().Name)
+    while len(paths) < len(infos):
+        number = infos[len(paths)].number
+        path_obj = doc.addObject("Path::Feature", f"{obj.Name}Setup{number}")
+        _add_properties(path_obj, _SETUP_PROPS)
+        if FreeCAD.GuiUp and path_obj.ViewObject is not None:
+            colour = _SETUP_COLOURS[len(paths) % len(_SETUP_COLOURS)]
+            if hasattr(path_obj.ViewObject, "NormalColor"):
+                path_obj.ViewObject.NormalColor = colour
+        paths.append(path_obj)
+    for path_obj, info in zip(paths, infos, strict=True):
+        _fill_setup(path_obj, info, obj, first)
+    obj.SetupPaths = paths
+    obj.Setups = [
+        _setups.summary_line(info, first, moves=p.Moves)
+        for p, info in zip(paths, infos, strict=True)
+    ]
+    if changed and FreeCAD.GuiUp and obj.ViewObject is not None:
+        # The set-up paths show the same moves: the all-set-ups path would hide them.
+        obj.ViewObject.Visibility = not infos
+    for path_obj in paths:
+        path_obj.purgeTouched()
+    return paths
 
 
 def _tool_setup(program) -> dict:

@@ -11,6 +11,12 @@ Example (FreeCAD Python console or macro)::
     doc = App.newDocument("Repair")
     objs = flow.run_flow(doc, "case/nominal.ply", "case/scan.ply", machine="generic-5axis-ac-trt")
     flow.export_gcode([objs["repair"]], "/tmp/repair.ngc", post="linuxcnc")
+
+On a 3-axis machine (``machine="generic-3axis"``) the engine machines the blade in two
+set-ups; ``objs["setups"]`` holds one Path per set-up (*Repair setup 1*, *Repair setup 2*)
+and :func:`export_setups` posts each to its own file::
+
+    flow.export_setups(objs["repair"], "/tmp/repair.ngc")  # repair_setup1.ngc, ...
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ __all__ = [
     "EngineError",
     "WorkbenchInputError",
     "export_gcode",
+    "export_setups",
     "import_nominal",
     "import_scan",
     "post_module",
@@ -164,11 +171,18 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
 
 
 def _report_repair(obj) -> None:
+    lines = features.setup_lines(obj)
+    if lines:
+        where = f"{len(lines)} set-ups (one G-code per set-up, the part turned in between)"
+    else:
+        where = f"G-code {obj.GcodeFile or '(none)'}"
     FreeCAD.Console.PrintMessage(
-        f"BladeCAM: {obj.Label}: {obj.Moves} moves, G-code {obj.GcodeFile or '(none)'}"
+        f"BladeCAM: {obj.Label}: {obj.Moves} moves, {where}"
         + (f"; {obj.Summary}" if obj.Summary else "")
         + "\n"
     )
+    for line in lines:
+        FreeCAD.Console.PrintMessage(f"BladeCAM:   {line}\n")
 
 
 def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
@@ -176,7 +190,8 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
 
     The engine runs once (``blade-cam repair``) on the files themselves; the document gets
     ``Nominal`` (Mesh), ``Scan`` (Points), ``Deformed`` (Mesh) and ``RepairToolpath``
-    (Path) only when it succeeded.
+    (Path) only when it succeeded; on a 3-axis machine also one Path per set-up
+    (*Repair setup N*, see :mod:`BladeCAM.features`).
 
     Parameters
     ----------
@@ -190,7 +205,8 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
     Returns
     -------
     dict
-        ``nominal``, ``scan``, ``deformed``, ``repair`` objects.
+        ``nominal``, ``scan``, ``deformed``, ``repair`` objects and ``setups`` (list of
+        the set-up Paths, empty for a one-program machine).
     """
     nominal_file = importers._check_file(
         nominal_path, importers.STEP_SUFFIXES + importers.MESH_SUFFIXES, "nominal model"
@@ -215,7 +231,13 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
     _report_repair(obj)
     if FreeCAD.GuiUp:
         _style_flow_view(nominal, scan, obj)
-    return {"nominal": nominal, "scan": scan, "deformed": obj.Deformed, "repair": obj}
+    return {
+        "nominal": nominal,
+        "scan": scan,
+        "deformed": obj.Deformed,
+        "repair": obj,
+        "setups": list(obj.SetupPaths),
+    }
 
 
 def _style_flow_view(nominal, scan, repair_obj) -> None:
@@ -288,6 +310,56 @@ def post_module(name: str):
     raise WorkbenchInputError(f"post {name!r}: FreeCAD's {name}_post module not found")
 
 
+def _warn_setups(objects) -> None:
+    """Warn when an export mixes frames a 3-axis operator must keep apart."""
+    for obj in objects:
+        kids = list(getattr(obj, "SetupPaths", []) or [])
+        if kids:
+            FreeCAD.Console.PrintWarning(
+                f"BladeCAM: {obj.Label} holds all {len(kids)} set-ups in the scan frame with "
+                "A/B tilts; for the 3-axis machine export "
+                + ", ".join(repr(k.Label) for k in kids)
+                + " (export_setups)\n"
+            )
+    numbers = {getattr(o, "SetupNumber", 0) for o in objects} - {0}
+    if len(numbers) > 1:
+        FreeCAD.Console.PrintWarning(
+            "BladeCAM: one file with several set-ups: each set-up is in its own machine "
+            "frame and the part is turned in between; export them one by one\n"
+        )
+
+
+def export_setups(repair_obj, path: str, *, post: str = "linuxcnc", args: str = "") -> list:
+    """Export each set-up Path of a Repair object to its own file.
+
+    Parameters
+    ----------
+    repair_obj : Repair object
+        With ``SetupPaths`` (3-axis machine); without, the object itself goes to ``path``.
+    path : str
+        File name; set-up N goes to ``<stem>_setup<N><suffix>`` (``repair.ngc`` ->
+        ``repair_setup1.ngc``).
+    post, args
+        As :func:`export_gcode`.
+
+    Returns
+    -------
+    list of str
+        The files written.
+    """
+    kids = list(getattr(repair_obj, "SetupPaths", []) or [])
+    if not kids:
+        export_gcode([repair_obj], path, post=post, args=args)
+        return [path]
+    stem, suffix = os.path.splitext(path)
+    written = []
+    for kid in kids:
+        target = f"{stem}_setup{kid.SetupNumber}{suffix or '.ngc'}"
+        export_gcode([kid], target, post=post, args=args)
+        written.append(target)
+    return written
+
+
 def export_gcode(objects, path: str = "-", *, post: str = "linuxcnc", args: str = "") -> str:
     """Export Path objects through a FreeCAD post-processor.
 
@@ -308,6 +380,7 @@ def export_gcode(objects, path: str = "-", *, post: str = "linuxcnc", args: str 
     objects = list(objects)
     if not objects or not all(hasattr(o, "Path") for o in objects):
         raise WorkbenchInputError("export G-code: select one or more Path objects")
+    _warn_setups(objects)
     module = post_module(post)
     ordered = []
     for obj in objects:  # tool controllers go first, as in a Path Job

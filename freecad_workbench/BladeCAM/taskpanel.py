@@ -1,4 +1,8 @@
-"""Task panel of the whole repair flow: files, tool, machine, output folder."""
+"""Task panel of the whole repair flow: files, tool, machine, output folder.
+
+After a run the panel lists what the engine wrote: one program, or on a 3-axis machine one
+line per set-up (its words, G-code and CLDATA files, move count).
+"""
 
 from __future__ import annotations
 
@@ -8,9 +12,31 @@ from PySide2 import QtWidgets
 from . import flow, jobs, preferences
 from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES
 
-__all__ = ["FlowTaskPanel", "MACHINES"]
+__all__ = ["FlowTaskPanel", "MACHINES", "machine_hint", "result_text"]
 
 MACHINES = ["generic-5axis-ac-trt", "generic-4axis-a", "generic-3axis"]
+_HINTS = {
+    "generic-3axis": "3-axis: two set-ups, one G-code each (set-up 2: the part turned "
+    "180 deg about the span axis)",
+    "generic-4axis-a": "4-axis: one set-up, one G-code (repair.ngc)",
+    "generic-5axis-ac-trt": "5-axis: one set-up, one G-code (repair.ngc)",
+}
+
+
+def machine_hint(machine: str) -> str:
+    """What the engine writes for a machine name ("" for a machine file: not known here)."""
+    return _HINTS.get(machine.strip(), "")
+
+
+def result_text(repair_obj) -> str:
+    """The panel's summary of a finished run: moves and the set-ups or the one G-code."""
+    import os
+
+    lines = list(getattr(repair_obj, "Setups", []) or [])
+    if not lines:
+        gcode = os.path.basename(repair_obj.GcodeFile) if repair_obj.GcodeFile else "(none)"
+        return f"done: {repair_obj.Moves} moves, G-code {gcode}"
+    return "\n".join([f"done: {repair_obj.Moves} moves in {len(lines)} set-ups", *lines])
 
 
 class FlowTaskPanel:
@@ -44,6 +70,10 @@ class FlowTaskPanel:
         self.machine.setEditText(str(prefs["Machine"]) or MACHINES[0])
         self.machine.setToolTip("Machine name or machine JSON file for blade-cam --machine")
         layout.addRow("Machine", self.machine)
+        self.hint = QtWidgets.QLabel(machine_hint(self.machine.currentText()))
+        self.hint.setWordWrap(True)
+        self.machine.editTextChanged.connect(lambda text: self.hint.setText(machine_hint(text)))
+        layout.addRow("", self.hint)
         self.dialect = QtWidgets.QComboBox()
         self.dialect.addItems(["linuxcnc", "fanuc"])
         self.dialect.setCurrentText(str(prefs["Dialect"]))
@@ -107,7 +137,7 @@ class FlowTaskPanel:
             report_failure(exc)
             self.status.setText(str(exc))
             return None
-        self.status.setText(f"done: {objs['repair'].Moves} moves")
+        self.status.setText(result_text(objs["repair"]))
         return objs
 
     def accept(self):

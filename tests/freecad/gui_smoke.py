@@ -103,6 +103,15 @@ def step_flow():
         ticker.timeout.connect(_tick)
         ticker.start(100)
         TICKS["n"] = 0
+        texts = {}
+        run = panel.run
+
+        def run_and_read():  # the panel's widgets are gone once accept() closes it
+            objs = run()
+            texts.update(status=panel.status.text(), hint=panel.hint.text())
+            return objs
+
+        panel.run = run_and_read
         accepted = panel.accept()
         ticker.stop()
         objs = {o.Name: o.TypeId for o in doc.Objects}
@@ -113,6 +122,8 @@ def step_flow():
             "objects": objs,
             "moves": repair.Moves if repair else 0,
             "dialog_closed": FreeCADGui.Control.activeDialog() is False,
+            "status": texts.get("status", ""),
+            "hint": texts.get("hint", ""),
         }
 
     _later(300, step_screenshot)
