@@ -406,3 +406,30 @@ def test_repair_on_a_3axis_machine_posts_one_verified_program_per_setup(tiny_cas
             assert run_rs274(out / f"repair_setup{n}.ngc").ok
     assert report["simulation"]["gouge_mm"] < 0.05
     assert 0.0 <= report["program"]["air_cut_fraction"] < 1.0
+
+
+def test_repair_on_a_4axis_machine_keeps_the_axes_in_the_a_plane(tiny_case, tmp_path, capsys):
+    """``blade-cam repair --machine generic-4axis-a``: verified, tool axes normal to A."""
+    from blade_cam.cam.gouge import check_gouge
+    from blade_cam.cam.rs274 import find_rs274
+    from blade_cam.cli.main import main
+    from blade_cam.io import read_json, read_mesh
+
+    case, d = tiny_case
+    out = tmp_path / "out4"
+    args = [str(d / "nominal.ply"), str(d / "scan.ply"), "-o", str(out)]
+    args += ["--machine", "generic-4axis-a", "--deformed", str(d / "reference.ply")]
+    assert main(["repair", *args]) == 0
+    assert "4-axis: " in capsys.readouterr().out
+    report = read_json(out / "simulation.json")
+    four = report["four_axis"]
+    assert four["n_candidates"] > 0 and four["n_uncut"] + four["n_tilted"] <= four["n_candidates"]
+    T = np.asarray(report["setup"]["scan_to_machine"])
+    prog = read_cldata(out / "repair.cl")
+    # Every tool axis lies in the plane normal to the A axis (machine X).
+    np.testing.assert_allclose(prog.axis @ T[0, :3], 0.0, atol=1e-9)
+    V, F = read_mesh(d / "reference.ply")
+    assert check_gouge(prog, V, F).min_body_clearance_mm >= -0.005
+    if find_rs274() is not None:
+        assert report["rs274"]["checked"] and report["rs274"]["ok"]
+        assert report["rs274"]["max_tip_error_mm"] < 1e-3

@@ -423,6 +423,7 @@ def clip_to_region(
     roughing_margin_mm: float | None = TOOLPATH.roughing_clip_margin_mm,
     point_mask: np.ndarray | None = None,
     retract_direction: np.ndarray | None = None,
+    max_link_turn_deg: float | None = None,
     name: str | None = None,
     query: MeshQuery | None = None,
 ) -> ClProgram:
@@ -470,6 +471,9 @@ def clip_to_region(
         Fixed tool axis (a 3-axis set-up's spindle): a link that cannot go direct rises
         along it to the plane ``clearance_mm`` above the part (and deposit), crosses it and
         comes down, instead of going round the clearance sphere.
+    max_link_turn_deg : float, optional
+        A rapid link whose tool axis turns by more than this (degrees) never goes direct
+        (a 4-axis machine turning A by up to 180° between two pieces); default no limit.
     name : str, optional
         Program name; default the path's name.
     query : MeshQuery, optional
@@ -606,6 +610,9 @@ def clip_to_region(
         ok = _tool_clear(pts, ax, tool, clearances, rapid_clearance_mm)
         good = np.ones(rapid_idx.size, dtype=bool)
         np.logical_and.at(good, seg, ok)
+        if max_link_turn_deg is not None:
+            cos_turn = np.einsum("ij,ij->i", axis[last[rapid_idx]], axis[first[rapid_idx + 1]])
+            good &= cos_turn >= np.cos(np.radians(float(max_link_turn_deg)))
         direct_ok[rapid_idx[good]] = True
 
     all_pts = V if dep is None else np.vstack([V, dep])

@@ -309,7 +309,10 @@ def fit_axes_to_machine(program, machine: Machine, setup=None):
     - ``"xyzac-trt"``: the program is returned unchanged.
 
     The tool body (flutes, shank) sits elsewhere afterwards: run
-    :func:`blade_cam.cam.gouge.check_gouge` on the result.
+    :func:`blade_cam.cam.gouge.check_gouge` on the result. On a 4-axis machine the bare
+    projection can lay the flutes on the tip cap or the shank against the part; use
+    :func:`blade_cam.cam.fouraxis.fourth_axis_geometry` before clipping (it tilts the axes
+    within the A plane until the tool clears) and this function only for the links.
 
     Parameters
     ----------

@@ -57,6 +57,10 @@ DEFAULT_STRATEGIES = ("finishing", "tip")
 
 Progress = Callable[[str, float], None]
 
+#: 4-axis machines: a rapid between two pieces whose tool axes differ by more than this
+#: goes round the clearance sphere instead of straight (degrees).
+_FOUR_AXIS_LINK_TURN_DEG = 30.0
+
 
 @dataclass(frozen=True, eq=False)
 class RepairResult:
@@ -357,7 +361,15 @@ def run_repair(
 
     t = step("clip", 0.65)
     setups = machine_setups(mach, V, F)
-    planned = _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups)
+    planned, four_axis = _clip_per_setup(
+        geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups
+    )
+    if not planned and four_axis is not None and four_axis["n_uncut"]:
+        raise BladeCamInputError(
+            f"machine {mach.name!r}: no point of the deposit region can be cut with a tool "
+            f"axis the A axis can hold without the tool body touching the part "
+            f"({four_axis['n_uncut']} points tried); use a 5-axis machine"
+        )
     if not planned:
         raise BladeCamInputError(
             "toolpaths: no nominal toolpath point lies in the deposit region "
@@ -481,6 +493,7 @@ def run_repair(
             "air_cut_fraction": air.air_fraction,
         },
         "gouge": None if gouge_reports is None else _worst_gouge(gouge_reports),
+        **({} if four_axis is None else {"four_axis": four_axis}),
         "simulation": sim.to_dict(),
         "machine": mach.to_dict(),
         "setup": {"scan_to_machine": planned[0][1].workpiece_to_machine.tolist()},
@@ -506,14 +519,19 @@ def run_repair(
 
 
 def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups):
-    """Clip the transferred path once per set-up: ``[(number, setup, program), ...]``.
+    """Clip the transferred path once per set-up: ``([(number, setup, program), ...], notes)``.
 
-    One set-up (4- and 5-axis machines): the whole region, then
-    :func:`~blade_cam.cam.kinematics.fit_axes_to_machine`. Several (3-axis): each point goes
-    to the set-up that reaches its tool axis (:func:`~blade_cam.cam.setups.assign_setups`),
-    whose vertical tool it is clipped with; set-ups with nothing to cut are left out.
+    One set-up (5-axis machines): the whole region, then
+    :func:`~blade_cam.cam.kinematics.fit_axes_to_machine`. A 4-axis machine: the axes are
+    first put in the plane A can turn and tilted within it until the tool body clears
+    (:func:`~blade_cam.cam.fouraxis.fourth_axis_geometry`); the points no tilt clears are
+    left out, and ``notes`` is its summary (``None`` otherwise). Several set-ups (3-axis):
+    each point goes to the set-up that reaches its tool axis
+    (:func:`~blade_cam.cam.setups.assign_setups`), whose vertical tool it is clipped with;
+    set-ups with nothing to cut are left out.
     """
     from blade_cam.cam.clipping import clip_to_region, region_value
+    from blade_cam.cam.fouraxis import fourth_axis_geometry
     from blade_cam.cam.setups import (
         assign_setups,
         clear_columns,
@@ -523,15 +541,38 @@ def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mac
     from blade_cam.tolerances import TOOLPATH
 
     common = {"deposited_V": deposited_V, "query": query}
+    inside = region_value(nominal, mask, F) >= TOOLPATH.mask_threshold - 1e-12
+    if len(setups) == 1 and mach.kind == "xyza":
+        # The tool axes in the plane A can turn, tilted within it where the tool body would
+        # touch; points no tilt clears are left uncut. Leads and links are then computed
+        # for these axes.
+        fit = fourth_axis_geometry(
+            geometry, setups[0], tool, V, F, pass_id=nominal.pass_id, candidates=inside
+        )
+        prog = clip_to_region(
+            fit.geometry,
+            nominal,
+            mask,
+            V,
+            F,
+            tool,
+            point_mask=fit.keep,
+            max_link_turn_deg=_FOUR_AXIS_LINK_TURN_DEG,
+            name="blade_cam repair",
+            **common,
+        )
+        report = fit.to_dict(geometry.contact)
+        if len(prog) == 0:
+            return [], report
+        return [(1, setups[0], fit_axes_to_machine(prog, mach, setups[0]))], report
     if len(setups) == 1:
         prog = clip_to_region(
             geometry, nominal, mask, V, F, tool, name="blade_cam repair", **common
         )
         if len(prog) == 0:
-            return []
-        # 3- and 4-axis machines: tilt each tool about its ball centre into a reachable axis.
-        return [(1, setups[0], fit_axes_to_machine(prog, mach, setups[0]))]
-    inside = region_value(nominal, mask, F) >= TOOLPATH.mask_threshold - 1e-12
+            return [], None
+        # 5-axis machines: the program as it is (fit_axes_to_machine leaves it unchanged).
+        return [(1, setups[0], fit_axes_to_machine(prog, mach, setups[0]))], None
     which = assign_setups(
         geometry.axis,
         setups,
@@ -560,7 +601,7 @@ def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mac
         )
         if len(prog):
             planned.append((j + 1, setup, fit_axes_to_machine(prog, mach, setup)))
-    return planned
+    return planned, None
 
 
 def _setup_notes(number: int, count: int, setup: Setup) -> tuple[str, ...]:

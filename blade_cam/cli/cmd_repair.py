@@ -29,7 +29,10 @@ def register(subparsers) -> argparse.ArgumentParser:
         "repair.ngc, simulation.json and simulation.png to OUTDIR. On a 3-axis machine "
         "the part needs two set-ups (turned 180 deg about its span axis): each is checked "
         "and posted on its own as repair_setup1.ngc/.cl and repair_setup2.ngc/.cl "
-        "(repair.cl then holds both in the scan frame).",
+        "(repair.cl then holds both in the scan frame). On a 4-axis machine (XYZA) each "
+        "tool axis is put in the plane normal to the A axis and tilted within it where the "
+        "tool body would touch the part; points no tilt clears are left uncut and counted "
+        "in simulation.json under four_axis.",
     )
     p.add_argument("nominal", metavar="NOMINAL", help="nominal model (PLY, OBJ, STL, STEP)")
     p.add_argument("scan", metavar="SCAN", help="scan points of the welded blade")
@@ -120,6 +123,12 @@ def run(args: argparse.Namespace) -> int:
         f"simulation: material left max {sim['max_remaining_mm']:.3f} mm, scallop "
         f"{sim['scallop_mm']:.3f} mm, gouge {sim['gouge_mm']:.4f} mm"
     )
+    four = rep.get("four_axis")
+    if four is not None:
+        print(
+            f"4-axis: {four['n_tilted']} of {four['n_candidates']} points tilted about A "
+            f"(max {four['max_tilt_deg']:.0f} deg), {four['n_uncut']} left uncut"
+        )
     if len(rep["setups"]) > 1:
         for e in rep["setups"]:
             print(f"set-up {e['number']} ({e['label']}): {e['n_moves']} moves")

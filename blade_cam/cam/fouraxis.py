@@ -1,0 +1,466 @@
+"""Tool axes of a 4-axis (XYZA) machine: the programmed axis in the plane A can turn.
+
+A 4-axis machine holds the blade's stacking axis on its rotary A axis (machine X) and
+can only tilt the tool within the plane normal to it. A ball-end mill tilted about its
+ball centre cuts the same surface (:func:`blade_cam.cam.kinematics.fit_axes_to_machine`)
+while the contact stays on the ball's lower half, so :func:`plane_axes` projects each
+programmed axis into that plane, keeping the ball centres. The flutes and shank then sit
+elsewhere: over the tip cap (where the programmed axis runs along A and the ball cuts with
+its side), near the leading and trailing edges or at the platform fillet they can touch the
+part. :func:`fourth_axis_geometry` tests the tool body of every point to be cut and, where
+it touches, turns the axis within the allowed plane (a lead / lag angle about the A axis)
+to the smallest angle that clears it; the angles are then spread along each pass at a
+bounded rate so that the A axis turns smoothly, and a point no angle clears is left uncut
+and reported, never handed on as a gouge. Clip the returned geometry with
+:func:`blade_cam.cam.clipping.clip_to_region` (``point_mask`` the points kept), so that the
+leads, retracts and links are computed for the 4-axis tool, and gouge-check the result.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from blade_cam.cam.gouge import SurfaceClearance, body_heights
+from blade_cam.cam.machines import Setup
+from blade_cam.cam.toolpath import PathGeometry
+from blade_cam.cam.tools import BallEndMill
+from blade_cam.errors import BladeCamInputError
+from blade_cam.tolerances import GEOMETRY, TOOLPATH
+
+__all__ = [
+    "FourAxisFit",
+    "a_axis_direction",
+    "body_clear",
+    "fourth_axis_geometry",
+    "plane_axes",
+]
+
+#: Programmed axes closer than this to the A axis have no stable projection (degrees).
+NEAR_A_AXIS_DEG = 10.0
+#: Spacing of the lead / lag angles tried, all round the plane (degrees; divides 360).
+_TILT_STEP_DEG = 10.0
+#: Points each side of a point whose tool touches that are tried at every angle too (the
+#: pass turns away and back over them).
+_WINDOW_POINTS = 24
+#: Cost of a lead / lag angle, per degree, against one degree of turn between points;
+#: near the A axis (no meaningful projection) it only keeps the previous pass's axis.
+_TILT_WEIGHT = 0.2
+_TILT_WEIGHT_NEAR_A = 0.01
+
+
+@dataclass(frozen=True, eq=False)
+class FourAxisFit:
+    """Result of :func:`fourth_axis_geometry`.
+
+    Attributes
+    ----------
+    geometry : PathGeometry
+        The path with 4-axis tool axes (same contacts, normals and ball centres;
+        ``tip = centre − r · axis``), workpiece frame.
+    candidates : (k,) bool
+        Points that were tested (to be cut).
+    keep : (k,) bool
+        Candidate points whose tool clears the part (the others are left uncut); False
+        for non-candidates.
+    tilt_deg : (k,) float
+        Lead / lag angle of each axis from the projected one, about the A axis (degrees);
+        0 where untilted and for non-candidates.
+    near_a_axis : (k,) bool
+        Points whose programmed axis lies within ``NEAR_A_AXIS_DEG`` of the A axis (their
+        projection is taken from the previous point of the path).
+    """
+
+    geometry: PathGeometry
+    candidates: np.ndarray
+    keep: np.ndarray
+    tilt_deg: np.ndarray
+    near_a_axis: np.ndarray
+
+    @property
+    def n_candidates(self) -> int:
+        """Points tested."""
+        return int(np.count_nonzero(self.candidates))
+
+    @property
+    def n_uncut(self) -> int:
+        """Candidate points left uncut (no lead / lag angle clears the tool)."""
+        return int(self.n_candidates - np.count_nonzero(self.keep))
+
+    def to_dict(self, contact: np.ndarray | None = None) -> dict:
+        """Plain-dict summary; ``contact`` (k, 3) adds the first uncut contacts."""
+        tilted = self.keep & (np.abs(self.tilt_deg) > 1e-9)
+        out = {
+            "n_candidates": int(self.n_candidates),
+            "n_near_a_axis": int(np.count_nonzero(self.near_a_axis & self.keep)),
+            "n_tilted": int(np.count_nonzero(tilted)),
+            "max_tilt_deg": float(np.abs(self.tilt_deg[self.keep]).max(initial=0.0)),
+            "n_uncut": self.n_uncut,
+        }
+        if contact is not None:
+            uncut = np.flatnonzero(self.candidates & ~self.keep)[:5]
+            out["first_uncut_contacts"] = np.round(np.asarray(contact)[uncut], 4).tolist()
+        return out
+
+
+def a_axis_direction(setup: Setup) -> np.ndarray:
+    """Unit direction of the A axis (machine +X) in the workpiece frame.
+
+    Parameters
+    ----------
+    setup : Setup
+
+    Returns
+    -------
+    (3,) float
+    """
+    return np.array(setup.workpiece_to_machine[0, :3], dtype=np.float64)
+
+
+def plane_axes(
+    axis: np.ndarray,
+    a_dir: np.ndarray,
+    *,
+    near_deg: float = NEAR_A_AXIS_DEG,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tool axes projected into the plane normal to the A axis.
+
+    Parameters
+    ----------
+    axis : (k, 3) float
+        Programmed unit tool axes, workpiece frame.
+    a_dir : (3,) float
+        Unit A-axis direction, same frame (:func:`a_axis_direction`).
+    near_deg : float
+        An axis within this angle of ±A has no stable projection: it takes the projected
+        axis of the previous point (+Z of the plane before the first one).
+
+    Returns
+    -------
+    axes : (k, 3) float
+        Unit axes normal to ``a_dir``.
+    near : (k,) bool
+        Axes that were within ``near_deg`` of the A axis.
+    """
+    A = np.asarray(axis, dtype=np.float64)
+    if A.ndim != 2 or A.shape[1] != 3:
+        raise BladeCamInputError(f"axis: expected (k, 3) tool axes, got {A.shape}")
+    a = np.asarray(a_dir, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    P = A - np.outer(A @ a, a)
+    norm = np.linalg.norm(P, axis=1)
+    near = norm < math.sin(math.radians(near_deg))
+    P[~near] /= norm[~near, None]
+    if np.any(near):
+        good = np.flatnonzero(~near)
+        prev = np.searchsorted(good, np.flatnonzero(near)) - 1
+        default = _any_normal(a)
+        fill = np.tile(default, (int(near.sum()), 1))
+        fill[prev >= 0] = P[good[prev[prev >= 0]]]
+        P[near] = fill
+    return P, near
+
+
+def _any_normal(a: np.ndarray) -> np.ndarray:
+    """A unit vector normal to unit ``a``: workpiece +Z made normal (+Y when ``a`` ~ Z)."""
+    e = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    v = e - (e @ a) * a
+    return v / np.linalg.norm(v)
+
+
+class _BodyTest:
+    """Whether the tool body (flutes, shank) at ball centres along axes clears a mesh.
+
+    Check spheres of :func:`blade_cam.cam.gouge.body_heights` (those of
+    :func:`blade_cam.cam.gouge.check_gouge`), each clear when it keeps ``margin_mm`` from
+    the mesh (a tangent sphere, e.g. the flutes on a flat tip cap, is clear); a vertex
+    KD-tree skips the spheres that are certainly clear (nearest vertex farther than the
+    radius plus the longest edge).
+    """
+
+    def __init__(self, V: np.ndarray, F: np.ndarray, tool: BallEndMill, margin_mm: float):
+        self.sc = SurfaceClearance(V, F, exact_within_mm=0.05)
+        self.tree = cKDTree(V)
+        e = V[F] - V[np.roll(F, 1, axis=1)]
+        self.reach = float(np.linalg.norm(e, axis=2).max())
+        self.h, self.rad = body_heights(tool)
+        self.r = tool.radius_mm
+        self.margin = float(margin_mm)
+
+    def __call__(self, centre: np.ndarray, axis: np.ndarray) -> np.ndarray:
+        k = len(centre)
+        ok = np.ones(k, dtype=bool)
+        if k == 0:
+            return ok
+        tip = centre - self.r * axis
+        pts = (tip[:, None, :] + self.h[None, :, None] * axis[:, None, :]).reshape(-1, 3)
+        need = np.tile(self.rad + self.margin, k)
+        d, _ = self.tree.query(pts, distance_upper_bound=float(need.max()) + self.reach)
+        near = d <= need + self.reach
+        if np.any(near):
+            c = self.sc.clearance(pts[near], need[near])
+            bad = np.zeros(len(pts), dtype=bool)
+            bad[np.flatnonzero(near)[c < -GEOMETRY.coincident_mm]] = True
+            ok &= ~bad.reshape(k, -1).any(axis=1)
+        return ok
+
+
+def body_clear(
+    centre: np.ndarray,
+    axis: np.ndarray,
+    normal: np.ndarray,
+    V: np.ndarray,
+    F: np.ndarray,
+    tool: BallEndMill,
+    *,
+    margin_mm: float = 0.0,
+    gouge_tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
+) -> np.ndarray:
+    """Whether a tool with its ball at ``centre`` along ``axis`` cuts only with its ball.
+
+    The contact (``centre − r · normal``) must lie on the ball's lower half, up to the ball
+    slack ``acos(1 − tolerance / r)`` past the equator, and the flutes and shank (the check
+    spheres of :func:`blade_cam.cam.gouge.check_gouge`) must keep ``margin_mm`` from the
+    part.
+
+    Parameters
+    ----------
+    centre : (k, 3) float
+    axis : (k, 3) float
+        Unit tool axes.
+    normal : (k, 3) float
+        Unit directions from the contacts to the ball centres.
+    V : (n, 3) float
+    F : (m, 3) int
+        The part (target model), same frame.
+    tool : BallEndMill
+    margin_mm : float
+    gouge_tolerance_mm : float
+
+    Returns
+    -------
+    (k,) bool
+    """
+    test = _BodyTest(np.asarray(V, np.float64), np.asarray(F, np.int64), tool, margin_mm)
+    return _on_ball(axis, normal, tool, gouge_tolerance_mm) & test(
+        np.asarray(centre, np.float64), np.asarray(axis, np.float64)
+    )
+
+
+def _on_ball(axis, normal, tool: BallEndMill, tolerance_mm: float) -> np.ndarray:
+    ratio = min(1.0, tolerance_mm / tool.radius_mm)
+    return np.einsum("ij,ij->i", axis, normal) >= -math.sin(math.acos(1.0 - ratio))
+
+
+def _turn(u: np.ndarray, a: np.ndarray, angle_rad: np.ndarray) -> np.ndarray:
+    """Axes ``u`` (normal to ``a``) turned by ``angle_rad`` about ``a``."""
+    w = np.cross(a, u)
+    return np.cos(angle_rad)[:, None] * u + np.sin(angle_rad)[:, None] * w
+
+
+def _runs(pass_id: np.ndarray, idx: np.ndarray) -> list[np.ndarray]:
+    """Runs of consecutive candidate indices of the same pass."""
+    if idx.size == 0:
+        return []
+    brk = np.r_[True, (np.diff(idx) != 1) | (pass_id[idx[1:]] != pass_id[idx[:-1]])]
+    starts = np.flatnonzero(brk)
+    return np.split(idx, starts[1:])
+
+
+def _circular(j: np.ndarray, n: int) -> np.ndarray:
+    """Circular distance of grid indices ``j`` from 0 on a grid of ``n`` states."""
+    j = np.mod(j, n)
+    return np.minimum(j, n - j)
+
+
+def _smooth_states(feasible: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """Grid states along a run with the least turning plus angle cost (dynamic programme).
+
+    Consecutive points may differ by one grid step at most (cost one step each). A point
+    with no feasible state is left out (-1) and the run restarts after it; a point that no
+    feasible state of the previous point leads to restarts the run there (the axis jumps
+    there; the gouge check judges the move).
+
+    Parameters
+    ----------
+    feasible : (n, S) bool
+    cost : (n, S) float
+        Cost of each state (the angle cost), in grid steps.
+
+    Returns
+    -------
+    (n,) int
+        State per point, -1 where none is feasible.
+    """
+    n, S = feasible.shape
+    out = np.full(n, -1, np.int64)
+    D = np.full(S, np.inf)
+    moves = (0, 1, -1)
+    back = np.zeros((n, S), np.int8)
+    totals = np.full((n, S), np.inf)
+    start = np.zeros(n, dtype=bool)
+    for i in range(n):
+        best = D.copy()
+        arg = np.zeros(S, np.int8)
+        for j in moves[1:]:
+            cand = np.roll(D, j) + 1.0
+            better = cand < best
+            best[better] = cand[better]
+            arg[better] = j
+        new = np.where(feasible[i], best + cost[i], np.inf)
+        if not np.isfinite(new).any():
+            start[i] = True
+            new = np.where(feasible[i], cost[i], np.inf)
+        back[i] = arg
+        totals[i] = new
+        D = new
+    # Backtrack each segment from its end (the point before the next start, or the last).
+    ends = [i - 1 for i in np.flatnonzero(start)[1:]] + [n - 1]
+    starts = np.flatnonzero(start)
+    for a, b in zip(starts, ends, strict=True):
+        if not np.isfinite(totals[b]).any():
+            continue
+        st = int(np.argmin(totals[b]))
+        for i in range(b, a - 1, -1):
+            if not np.isfinite(totals[i, st]):
+                break
+            out[i] = st
+            st = (st - int(back[i, st])) % S
+    return out
+
+
+def fourth_axis_geometry(
+    geometry: PathGeometry,
+    setup: Setup,
+    tool: BallEndMill,
+    V: np.ndarray,
+    F: np.ndarray,
+    *,
+    pass_id: np.ndarray | None = None,
+    candidates: np.ndarray | None = None,
+    tilt_step_deg: float = _TILT_STEP_DEG,
+    window_points: int = _WINDOW_POINTS,
+    margin_mm: float = 0.0,
+    gouge_tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
+) -> FourAxisFit:
+    """The path with tool axes a 4-axis machine holds and whose tool body clears the part.
+
+    1. Every axis is projected into the plane normal to the A axis (:func:`plane_axes`)
+       and the tool of every candidate point is tested there (:func:`body_clear`).
+    2. Where it touches (and wherever the programmed axis lies along A), the point and the
+       ``window_points`` points each side of it along its pass are tested at every lead /
+       lag angle of a ``tilt_step_deg`` grid about the A axis (the ball centre fixed); the
+       other points keep the projected axis.
+    3. Along each run of candidate points of a pass a dynamic programme picks one angle
+       per point among those that clear, turning at most one grid step between
+       consecutive points and as little as possible in total, with a small cost per
+       degree away from the projected axis.
+    4. A candidate no angle clears is not kept (``keep`` False): leave it uncut.
+
+    Parameters
+    ----------
+    geometry : PathGeometry
+        Transferred path, workpiece frame.
+    setup : Setup
+        Workpiece to machine placement (its machine X is the A axis).
+    tool : BallEndMill
+    V : (n, 3) float
+    F : (m, 3) int
+        The part (target model), workpiece frame.
+    pass_id : (k,) int, optional
+        Pass of each point (default one pass).
+    candidates : (k,) bool, optional
+        Points to fit (default all); the others get the projected axis, untested.
+    tilt_step_deg : float
+        Spacing of the lead / lag angles (degrees), dividing 360 (e.g. 5, 10, 15).
+    window_points : int
+        Points each side of a touching point tried at every angle, >= 0.
+    margin_mm : float
+        Clearance the tool body keeps from the part.
+    gouge_tolerance_mm : float
+        Sets the ball slack past the equator.
+
+    Returns
+    -------
+    FourAxisFit
+    """
+    if not isinstance(geometry, PathGeometry):
+        raise BladeCamInputError(
+            f"geometry: expected a PathGeometry, got {type(geometry).__name__}"
+        )
+    if not isinstance(tool, BallEndMill):
+        raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
+    n_states = round(360.0 / tilt_step_deg) if tilt_step_deg > 0 else 0
+    if n_states < 4 or abs(n_states * tilt_step_deg - 360.0) > 1e-9:
+        raise BladeCamInputError(
+            f"tilt_step_deg: expected an angle dividing 360 degrees into at least 4 steps, "
+            f"got {tilt_step_deg}"
+        )
+    if not (isinstance(window_points, int) and window_points >= 0):
+        raise BladeCamInputError(f"window_points: expected an integer >= 0, got {window_points!r}")
+    k = len(geometry)
+    cand = np.ones(k, bool) if candidates is None else np.asarray(candidates, dtype=bool)
+    pid = np.zeros(k, np.int64) if pass_id is None else np.asarray(pass_id)
+    if cand.shape != (k,) or pid.shape != (k,):
+        raise BladeCamInputError(f"candidates, pass_id: expected ({k},) arrays")
+    a = a_axis_direction(setup)
+    axes, near = plane_axes(geometry.axis, a)
+    centre, normal = geometry.centre, geometry.normal
+    test = _BodyTest(np.asarray(V, np.float64), np.asarray(F, np.int64), tool, margin_mm)
+
+    def fits(i: np.ndarray, u: np.ndarray) -> np.ndarray:
+        ok = _on_ball(u, normal[i], tool, gouge_tolerance_mm)
+        ok[ok] = test(centre[i[ok]], u[ok])
+        return ok
+
+    idx = np.flatnonzero(cand)
+    ok0 = np.zeros(k, dtype=bool)
+    ok0[idx] = fits(idx, axes[idx])
+    tilt = np.zeros(k)
+    keep = cand & ok0
+    grid = np.arange(n_states)
+    step = math.radians(tilt_step_deg)
+    # Runs with a hard point (touching, or programmed along A): those points and a window
+    # around them are tried at every angle, all runs at once.
+    runs, wides = [], []
+    kernel = np.ones(2 * window_points + 1)
+    for run in _runs(pid, idx):
+        hard = ~ok0[run] | near[run]
+        if hard.any():
+            runs.append(run)
+            wides.append(np.convolve(hard, kernel)[window_points : window_points + run.size] > 0)
+    w_idx = np.concatenate([r[w] for r, w in zip(runs, wides, strict=True)]) if runs else idx[:0]
+    table = np.zeros((w_idx.size, n_states), dtype=bool)
+    table[:, 0] = ok0[w_idx]
+    for j in grid[1:]:
+        table[:, j] = fits(w_idx, _turn(axes[w_idx], a, np.full(w_idx.size, j * step)))
+    row = 0
+    for run, wide in zip(runs, wides, strict=True):
+        feasible = np.zeros((run.size, n_states), dtype=bool)
+        feasible[:, 0] = ok0[run]
+        n_w = int(wide.sum())
+        feasible[wide] = table[row : row + n_w]
+        row += n_w
+        weight = np.where(near[run], _TILT_WEIGHT_NEAR_A, _TILT_WEIGHT)
+        state = _smooth_states(feasible, weight[:, None] * _circular(grid, n_states)[None, :])
+        keep[run] = state >= 0
+        deg = np.mod(state, n_states) * tilt_step_deg
+        tilt[run] = np.where(state >= 0, np.where(deg > 180.0, deg - 360.0, deg), 0.0)
+    tilted = np.flatnonzero(keep & (tilt != 0))
+    axes[tilted] = _turn(axes[tilted], a, np.radians(tilt[tilted]))
+    return FourAxisFit(
+        geometry=PathGeometry(
+            contact=geometry.contact,
+            normal=normal,
+            axis=axes,
+            centre=centre,
+            tip=centre - tool.radius_mm * axes,
+        ),
+        candidates=cand.copy(),
+        keep=keep,
+        tilt_deg=np.where(keep, tilt, 0.0),
+        near_a_axis=near,
+    )
