@@ -53,7 +53,7 @@ __all__ = [
 
 #: Strategies ``run_repair`` can program on the nominal, in machining order.
 STRATEGIES = ("roughing", "finishing", "tip")
-DEFAULT_STRATEGIES = ("finishing", "tip")
+DEFAULT_STRATEGIES = ("roughing", "finishing", "tip")
 
 Progress = Callable[[str, float], None]
 

@@ -49,7 +49,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         "--strategy",
         action="append",
         choices=STRATEGIES,
-        help="nominal strategy, repeatable (default: finishing and tip)",
+        help="nominal strategy, repeatable (default: roughing, finishing and tip)",
     )
     p.add_argument("--scallop", type=float, metavar="MM", help="finishing scallop height")
     p.add_argument(

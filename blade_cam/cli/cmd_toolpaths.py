@@ -71,7 +71,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         "--strategy",
         action="append",
         choices=STRATEGIES,
-        help="strategy to program, repeatable (default: finishing and tip)",
+        help="strategy to program, repeatable (default: roughing, finishing and tip)",
     )
     p.add_argument("--scallop", type=float, metavar="MM", help="finishing scallop height")
     p.add_argument("--cldata", metavar="OUT.cl", help="also write the nominal paths as APT CLDATA")

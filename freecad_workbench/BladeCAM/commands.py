@@ -178,7 +178,7 @@ class Toolpaths(_Command):
     ICON = "Toolpaths"
     MENU_TEXT = "Make nominal toolpaths"
     TOOLTIP = (
-        "Program the finishing and tip toolpaths on the nominal model (tool diameter and "
+        "Program the roughing, finishing and tip toolpaths on the nominal model (tool diameter and "
         "scallop from the preferences; edit them in the object's properties)"
     )
 

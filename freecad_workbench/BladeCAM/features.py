@@ -616,7 +616,7 @@ class Reconstruction(_Proxy):
 
 
 class Toolpaths(_Proxy):
-    """Nominal finishing/tip toolpaths on the nominal model (``Path::FeaturePython``)."""
+    """Nominal toolpaths (roughing, finishing, tip) on the nominal (``Path::FeaturePython``)."""
 
     TYPE = "BladeCAM::Toolpaths"
     PROPS = _TOOLPATHS_PROPS
