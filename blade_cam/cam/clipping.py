@@ -28,7 +28,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
-from blade_cam.cam.gouge import BoundedDistance, SurfaceClearance, body_heights, sample_segments
+from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import BoundToolpath, PathGeometry
 from blade_cam.cam.tools import BallEndMill
@@ -270,7 +270,8 @@ def deposit_engagement(
     if not np.any(lifted):
         return keep
     reach = tool.radius_mm + margin_mm
-    d = BoundedDistance(dep, F).nearest(geometry.centre[lifted], reach).distance
+    # exact signed distance (libigl AABB): a centre inside the deposit is negative
+    d = MeshQuery(dep, F).closest(geometry.centre[lifted], signed=True).distance
     keep[lifted] = d < reach
     same = np.r_[False, path.pass_id[1:] == path.pass_id[:-1]]  # point i follows i-1
     grown = keep.copy()
