@@ -112,8 +112,14 @@ def main(argv=None) -> int:
     geo = _timed("transfer_s", transfer, path, V, F)
     query = MeshQuery(V, F)
     mask = _timed("deposit_mask_s", deposit_mask, P, V, F, query=query)
-    excess = np.maximum(
-        deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query), 0.0
+    # As run_repair: the deposit as the scan shows it, inside the machining region only
+    # (outside it the excess is scanner noise, glints and outliers).
+    excess = np.where(
+        mask,
+        np.maximum(
+            deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query), 0.0
+        ),
+        0.0,
     )
     deposited_V = V + excess[:, None] * vertex_normals(V, F)
     program = _timed(
