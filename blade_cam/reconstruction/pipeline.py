@@ -363,7 +363,13 @@ def _refine(V, F, X, Pn, keep, frame, cfg):
         idx = cand[~dep]
     if cfg.refine_model == "section":
         sec = cfg.section_fit
-        cand = subsample_points(Pn, min(sec.points, len(Pn)), seed=sec.seed)
+        # A uniform random subset, not a voxel one: voxels keep every isolated outlier
+        # (one per cell), so a 1M-point scan thinned to 200k would hold 5x the outlier
+        # fraction, enough to pass for deposit along the edges.
+        cand = np.arange(len(Pn))
+        if len(Pn) > sec.points:
+            rng = np.random.default_rng(sec.seed)
+            cand = np.sort(rng.choice(len(Pn), size=sec.points, replace=False))
         fit_points = Pn[cand]
         X_cur = X
         rounds = max(sec.deposit_rounds, 1)

@@ -47,8 +47,9 @@ class SectionFieldConfig:
     iterations : int
         Closest-point refreshes (one small dense least-squares solve each).
     points : int
-        Scan points used (voxel subsample of the scan): all of a usual scan, since the
-        noise of the extrapolated tip falls with the number of points on the flanks.
+        Scan points used (a uniform random subset of larger scans): all of a usual scan,
+        since the noise of the extrapolated tip falls with the number of points on the
+        flanks.
     search_points : int
         Points of the fits that only locate the deposit (every round but the last).
     roughness : float
