@@ -327,6 +327,23 @@ def test_toolpaths_then_transfer_to_gcode(tiny_case, tmp_path):
         assert len(result.moves) >= len(path)
 
 
+def test_transfer_to_3axis_gcode_points_to_repair_setups(tiny_case, tmp_path, capsys):
+    from blade_cam.cli.main import main
+
+    case, d = tiny_case
+    npz = tmp_path / "paths.npz"
+    args = ["toolpaths", str(d / "nominal.ply"), "-o", str(npz), "--strategy", "finishing"]
+    assert main(args + ["--scallop", "0.05"]) == 0
+    ngc = tmp_path / "deformed.ngc"
+    code = main(
+        ["transfer", str(npz), str(d / "reference.ply"), "-o", str(ngc)]
+        + ["--machine", "generic-3axis"]
+    )
+    assert code == 2 and not ngc.exists()
+    err = capsys.readouterr().err
+    assert "move" in err and "blade-cam repair --machine generic-3axis" in err
+
+
 def test_run_repair_with_imported_cldata(tiny_case, tmp_path):
     from blade_cam.cam.repair import run_repair
     from blade_cam.cli.main import main

@@ -97,10 +97,21 @@ def run(args: argparse.Namespace) -> int:
     if out.suffix.lower() in _GCODE_SUFFIXES:
         from blade_cam.cam.machines import default_setup, get_machine
         from blade_cam.cam.posts.gcode import post_gcode
+        from blade_cam.errors import MachineLimitError
 
         machine = get_machine(args.machine, dialect=args.dialect)
         setup = default_setup(machine, V, F)
-        write_text_atomic(out, post_gcode(program, machine, setup=setup))
+        try:
+            text = post_gcode(program, machine, setup=setup)
+        except MachineLimitError as exc:
+            if machine.kind == "xyzac-trt":
+                raise
+            raise MachineLimitError(
+                f"{exc} (transfer posts the programmed tool axes in one set-up; "
+                f"`blade-cam repair --machine {machine.name}` splits 3-axis work into set-ups "
+                "and tilts 4-axis tool axes clear of the part)"
+            ) from None
+        write_text_atomic(out, text)
     else:
         from blade_cam.cam.posts.cldata import write_cldata
 
