@@ -117,7 +117,7 @@ def a_axis_direction(setup: Setup) -> np.ndarray:
     -------
     (3,) float
     """
-    return np.array(setup.workpiece_to_machine[0, :3], dtype=np.float64)
+    return setup.machine_axis(0)
 
 
 def plane_axes(

@@ -372,6 +372,15 @@ class Setup:
         """The workpiece frame is the machine frame."""
         return cls(np.eye(4))
 
+    def machine_axis(self, axis: int) -> np.ndarray:
+        """Unit direction of machine axis ``axis`` (0 = X, 1 = Y, 2 = Z) in the workpiece frame.
+
+        Returns
+        -------
+        (3,) float
+        """
+        return np.array(self.workpiece_to_machine[axis, :3], dtype=np.float64)
+
 
 def _root_end_and_axis(vertices: np.ndarray, frame) -> tuple[np.ndarray, np.ndarray]:
     """Unit span axis (root to tip) and the centre of the root end (lowest span level)."""

@@ -43,7 +43,7 @@ def spindle_direction(setup: Setup) -> np.ndarray:
     -------
     (3,) float
     """
-    return np.array(setup.workpiece_to_machine[2, :3], dtype=np.float64)
+    return setup.machine_axis(2)
 
 
 def clear_columns(

@@ -357,15 +357,9 @@ _TOOL = [
         False,
     ),
 ]
-_PATH = [
-    (
-        "App::PropertyEnumeration",
-        "Rotary",
-        "Path",
-        "Tool axis in the Path: auto (XYZ when vertical, else A/B tilt), none, ab",
-        ROTARY,
-        False,
-    ),
+
+#: Properties every Path object the posts read carries (tool controller, coolant).
+_POST_PROPS = (
     (
         "App::PropertyLink",
         "ToolController",
@@ -382,6 +376,18 @@ _PATH = [
         ["None", "Flood", "Mist"],
         False,
     ),
+)
+
+_PATH = [
+    (
+        "App::PropertyEnumeration",
+        "Rotary",
+        "Path",
+        "Tool axis in the Path: auto (XYZ when vertical, else A/B tilt), none, ab",
+        ROTARY,
+        False,
+    ),
+    *_POST_PROPS,
     ("App::PropertyFile", "CldataFile", "Results", "The toolpath as APT CLDATA", "", True),
     ("App::PropertyInteger", "Moves", "Results", "Number of moves in the toolpath", 0, True),
 ]
@@ -788,22 +794,7 @@ def apply_repair(obj, files: dict) -> None:
 
 #: Dynamic properties of a set-up ``Path::Feature`` (same tuple layout as the proxies').
 _SETUP_PROPS = [
-    (
-        "App::PropertyLink",
-        "ToolController",
-        "Path",
-        "Tool controller (tool number, spindle, feeds) the posts emit first",
-        None,
-        False,
-    ),
-    (
-        "App::PropertyEnumeration",
-        "CoolantMode",
-        "Path",
-        "Coolant the posts switch on (from CLDATA COOLNT)",
-        ["None", "Flood", "Mist"],
-        False,
-    ),
+    *_POST_PROPS,
     ("App::PropertyInteger", "SetupNumber", "Set-up", "Set-up number (machining order)", 0, True),
     ("App::PropertyString", "SetupDescription", "Set-up", "The set-up in words", "", True),
     (
