@@ -34,7 +34,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles
+from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.geometry.mesh_ops import face_normals
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.registration.arap import ArapSolver
@@ -141,29 +141,32 @@ def face_neighbourhoods(F: np.ndarray, n: int, *, width: int = 16) -> np.ndarray
     return out
 
 
-def local_closest(
-    X: np.ndarray, F: np.ndarray, P: np.ndarray, face: np.ndarray, nbhd: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Closest point among the faces around each point's previous face."""
-    k, w = len(P), nbhd.shape[1]
-    out_face = np.empty(k, dtype=np.int64)
-    out_bary = np.empty((k, 3))
-    out_pts = np.empty((k, 3))
-    chunk = max(1, 1_000_000 // w)
-    for s in range(0, k, chunk):
-        sl = slice(s, min(k, s + chunk))
-        cand = nbhd[face[sl]].ravel()
-        pp = np.repeat(P[sl], w, axis=0)
-        tri = X[F[cand]]
-        pts, bary = closest_point_on_triangles(pp, tri[:, 0], tri[:, 1], tri[:, 2])
-        d2 = np.sum((pp - pts) ** 2, axis=1).reshape(-1, w)
-        j = np.argmin(d2, axis=1)
-        rows = np.arange(d2.shape[0])
-        out_face[sl] = cand.reshape(-1, w)[rows, j]
-        out_bary[sl] = bary.reshape(-1, w, 3)[rows, j]
-        out_pts[sl] = pts.reshape(-1, w, 3)[rows, j]
-    dist = np.linalg.norm(P - out_pts, axis=1)
-    return out_pts, dist, out_face, out_bary
+def _fitted_result(
+    X: np.ndarray,
+    F: np.ndarray,
+    P: np.ndarray,
+    face: np.ndarray,
+    used: np.ndarray,
+    offset: float,
+    history: list[float],
+) -> RefinementResult:
+    """The result of a fit: final point-to-plane residuals on the fitted model ``X``.
+
+    The closest points are exact (as in :func:`trimmed_matches`), seeded by the last
+    iteration's faces.
+    """
+    q = MeshQuery(X, F).closest(P, hint_faces=face)
+    nrm = face_normals(X, F)[q.face]
+    r = np.einsum("kd,kd->k", nrm, P - q.points)
+    history.append(float(np.median(np.abs(r[used] - offset))))
+    return RefinementResult(
+        vertices=X,
+        residual_history=np.asarray(history),
+        used_points=used,
+        residuals=r,
+        offset_mm=float(offset),
+        support=np.bincount(F[q.face[used]].ravel(), minlength=len(X)),
+    )
 
 
 def trimmed_matches(
@@ -321,7 +324,6 @@ def refine(
     H_smooth = H_smooth + 1e-9 * lam * sp.identity(3 * n, format="csr")
     history: list[float] = []
     used = np.zeros(k, dtype=bool)
-    nbhd = face_neighbourhoods(F, n)
     face = None
     offset = 0.0
     for it in range(cfg.iterations):
@@ -372,18 +374,7 @@ def refine(
                 if cfg.estimate_offset:
                     offset = float(g[0])
             X = y.reshape(n, 3)
-    cpts, _, face, _ = local_closest(X, F, P, face, nbhd)
-    nrm = face_normals(X, F)[face]
-    r = np.einsum("kd,kd->k", nrm, P - cpts)
-    history.append(float(np.median(np.abs(r[used] - offset))))
-    return RefinementResult(
-        vertices=X,
-        residual_history=np.asarray(history),
-        used_points=used,
-        residuals=r,
-        offset_mm=float(offset),
-        support=np.bincount(F[face[used]].ravel(), minlength=n),
-    )
+    return _fitted_result(X, F, P, face, used, offset, history)
 
 
 @dataclass(frozen=True)
@@ -601,7 +592,6 @@ def refine_field(
     )
     R1 = np.kron(D2, np.eye(npoly))
     X = V0.copy()
-    nbhd = face_neighbourhoods(F, n)
     face = None
     offset = 0.0
     used = np.zeros(k, dtype=bool)
@@ -658,15 +648,4 @@ def refine_field(
         if rigid_cols is not None:
             disp += np.einsum("ndg,g->nd", rigid_cols, sol[start : start + 6])
         X = V0 + disp
-    cpts, _, face, _ = local_closest(X, F, P, face, nbhd)
-    nrm = face_normals(X, F)[face]
-    r = np.einsum("kd,kd->k", nrm, P - cpts)
-    history.append(float(np.median(np.abs(r[used] - offset))))
-    return RefinementResult(
-        vertices=X,
-        residual_history=np.asarray(history),
-        used_points=used,
-        residuals=r,
-        offset_mm=float(offset),
-        support=np.bincount(F[face[used]].ravel(), minlength=n),
-    )
+    return _fitted_result(X, F, P, face, used, offset, history)
