@@ -107,3 +107,22 @@ def rotor37_blade(sub: int = 4):
     if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])) < 0:
         F = F[:, ::-1]
     return V, F
+
+
+def ring_cylinder(radius: float, height: float, sections: int, rings: int):
+    """Closed cylinder about z: ``sections x rings`` ring vertices (vertex ``i * rings + j``
+    at angle ``i``, ring ``j``), then the bottom and top fan centres; outward faces."""
+    th = np.linspace(0, 2 * np.pi, sections, endpoint=False)
+    z = np.linspace(-height / 2, height / 2, rings)
+    T, Z = np.meshgrid(th, z, indexing="ij")
+    V = np.column_stack([radius * np.cos(T.ravel()), radius * np.sin(T.ravel()), Z.ravel()])
+    idx = np.arange(sections * rings).reshape(sections, rings)
+    nxt = np.roll(idx, -1, axis=0)
+    a, b = idx[:, :-1].ravel(), nxt[:, :-1].ravel()
+    c, d = nxt[:, 1:].ravel(), idx[:, 1:].ravel()
+    n = len(V)
+    V = np.vstack([V, [[0, 0, -height / 2], [0, 0, height / 2]]])
+    F = [np.column_stack([a, b, c]), np.column_stack([a, c, d])]
+    F.append(np.column_stack([np.full(sections, n), np.roll(idx[:, 0], -1), idx[:, 0]]))
+    F.append(np.column_stack([np.full(sections, n + 1), idx[:, -1], np.roll(idx[:, -1], -1)]))
+    return V, np.vstack(F).astype(np.int64)

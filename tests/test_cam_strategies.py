@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from _geometry_fixtures import ring_cylinder
 
 from blade_cam.cam.clipping import clip_to_region
 from blade_cam.cam.gouge import BoundedDistance, check_gouge
@@ -22,23 +23,12 @@ from blade_cam.regions import Region
 def cylinder(radius=10.0, height=40.0, sections=128, rings=41):
     """Closed cylinder about z (rings of vertices, fan caps), labelled like a blade:
     side = SUCTION, bottom cap = PLATFORM, top cap = TIP."""
-    th = np.linspace(0, 2 * np.pi, sections, endpoint=False)
-    z = np.linspace(-height / 2, height / 2, rings)
-    T, Z = np.meshgrid(th, z, indexing="ij")
-    V = np.column_stack([radius * np.cos(T.ravel()), radius * np.sin(T.ravel()), Z.ravel()])
-    idx = np.arange(sections * rings).reshape(sections, rings)
-    nxt = np.roll(idx, -1, axis=0)
-    a, b = idx[:, :-1].ravel(), nxt[:, :-1].ravel()
-    c, d = nxt[:, 1:].ravel(), idx[:, 1:].ravel()
-    n = len(V)
-    V = np.vstack([V, [[0, 0, -height / 2], [0, 0, height / 2]]])
-    F = [np.column_stack([a, b, c]), np.column_stack([a, c, d])]
-    F.append(np.column_stack([np.full(sections, n), np.roll(idx[:, 0], -1), idx[:, 0]]))
-    F.append(np.column_stack([np.full(sections, n + 1), idx[:, -1], np.roll(idx[:, -1], -1)]))
+    V, F = ring_cylinder(radius, height, sections, rings)
+    n = sections * rings
     labels = np.full(len(V), int(Region.SUCTION), np.int8)
     labels[n] = Region.PLATFORM
     labels[n + 1] = Region.TIP
-    return V, np.vstack(F).astype(np.int64), labels
+    return V, F, labels
 
 
 def pass_levels(path, g, axis=2):

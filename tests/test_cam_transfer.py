@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from _geometry_fixtures import ring_cylinder
 from scipy.spatial.transform import Rotation
 
 from blade_cam.cam.toolpath import BoundToolpath, bind, evaluate
@@ -12,20 +13,7 @@ from blade_cam.errors import BladeCamInputError
 
 def cylinder(radius=10.0, height=40.0, sections=96, rings=41):
     """Closed cylinder about z with ring vertices and fan caps (outward)."""
-    th = np.linspace(0, 2 * np.pi, sections, endpoint=False)
-    z = np.linspace(-height / 2, height / 2, rings)
-    T, Z = np.meshgrid(th, z, indexing="ij")
-    V = np.column_stack([radius * np.cos(T.ravel()), radius * np.sin(T.ravel()), Z.ravel()])
-    idx = np.arange(sections * rings).reshape(sections, rings)
-    nxt = np.roll(idx, -1, axis=0)
-    a, b = idx[:, :-1].ravel(), nxt[:, :-1].ravel()
-    c, d = nxt[:, 1:].ravel(), idx[:, 1:].ravel()
-    n = len(V)
-    V = np.vstack([V, [[0, 0, -height / 2], [0, 0, height / 2]]])
-    F = [np.column_stack([a, b, c]), np.column_stack([a, c, d])]
-    F.append(np.column_stack([np.full(sections, n), np.roll(idx[:, 0], -1), idx[:, 0]]))
-    F.append(np.column_stack([np.full(sections, n + 1), idx[:, -1], np.roll(idx[:, -1], -1)]))
-    return V, np.vstack(F).astype(np.int64)
+    return ring_cylinder(radius, height, sections, rings)
 
 
 def side_path(V, F, k=200, seed=0):
