@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import os
 import re
-import subprocess
 import sys
 from pathlib import Path
 
@@ -31,18 +30,10 @@ GOUGE_CHECK = os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1"
 @pytest.fixture(scope="module")
 def tiny_case(tmp_path_factory):
     harness.require("freecadcmd")
-    for sub in ("make-case", "reconstruct", "repair", "toolpaths", "transfer", "compare"):
-        if not harness.cli_has(sub):
-            pytest.skip(f"blade-cam {sub} not available (engine CLI not installed or incomplete)")
     root = tmp_path_factory.mktemp("fc_flow")
-    case = root / "case"
-    proc = subprocess.run(
-        [str(harness.CLI), "make-case", str(case), "--preset", "paper", "--size", "tiny"],
-        capture_output=True,
-        text=True,
-        timeout=600,
+    case = harness.tiny_case(
+        root, ("make-case", "reconstruct", "repair", "toolpaths", "transfer", "compare")
     )
-    assert proc.returncode == 0, proc.stderr
     return root, case
 
 

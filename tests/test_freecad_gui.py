@@ -7,7 +7,6 @@ Set ``BLADECAM_UPDATE_SCREENSHOT=1`` to also write the README picture
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -27,18 +26,8 @@ README_SHOT = harness.ADDON / "Resources" / "screenshot.png"
 def gui_run(tmp_path_factory):
     for tool in ("freecad", "xvfb-run", "Xvfb", "import"):
         harness.require(tool)
-    for sub in ("make-case", "repair"):
-        if not harness.cli_has(sub):
-            pytest.skip(f"blade-cam {sub} not available (engine CLI not installed or incomplete)")
     root = tmp_path_factory.mktemp("fc_gui")
-    case = root / "case"
-    proc = subprocess.run(
-        [str(harness.CLI), "make-case", str(case), "--preset", "paper", "--size", "tiny"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
+    case = harness.tiny_case(root, ("make-case", "repair"))
     rng = np.random.default_rng(1)
     sphere = rng.normal(size=(3000, 3))
     sphere = 200.0 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)

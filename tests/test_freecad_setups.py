@@ -12,7 +12,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import subprocess
 import sys
 from pathlib import Path
 
@@ -139,18 +138,8 @@ def test_read_setups_from_report_files_and_headers(tmp_path):
 @pytest.fixture(scope="module")
 def setups_run(tmp_path_factory):
     harness.require("freecadcmd")
-    for sub in ("make-case", "repair"):
-        if not harness.cli_has(sub):
-            pytest.skip(f"blade-cam {sub} not available (engine CLI not installed or incomplete)")
     root = tmp_path_factory.mktemp("fc_setups")
-    case = root / "case"
-    proc = subprocess.run(
-        [str(harness.CLI), "make-case", str(case), "--preset", "paper", "--size", "tiny"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
+    case = harness.tiny_case(root, ("make-case", "repair"))
     work = root / "work"
     work.mkdir()
     env = {

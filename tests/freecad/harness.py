@@ -130,6 +130,26 @@ def cli_has(subcommand: str) -> bool:
     return proc.returncode == 0
 
 
+def tiny_case(root: Path, subcommands: tuple[str, ...] = ("make-case", "repair")) -> Path:
+    """A tiny paper case written to ``root/case`` by the engine's CLI.
+
+    Skips the test when the CLI lacks any of ``subcommands`` (``make-case`` is always
+    needed).
+    """
+    for sub in ("make-case", *subcommands):
+        if not cli_has(sub):
+            pytest.skip(f"blade-cam {sub} not available (engine CLI not installed or incomplete)")
+    case = root / "case"
+    proc = subprocess.run(
+        [str(CLI), "make-case", str(case), "--preset", "paper", "--size", "tiny"],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return case
+
+
 def rs274(path: Path) -> subprocess.CompletedProcess:
     """LinuxCNC's stand-alone interpreter on a G-code file (skip when not installed)."""
     exe = require("rs274")
