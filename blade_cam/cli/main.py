@@ -8,6 +8,7 @@ import sys
 from collections.abc import Sequence
 
 from blade_cam import __version__
+from blade_cam.cli.capabilities import CapabilitiesAction
 from blade_cam.errors import BladeCamError
 
 #: Subcommand modules in the order they appear in ``--help``.
@@ -19,6 +20,7 @@ COMMAND_MODULES = (
     "transfer",
     "repair",
     "demo",
+    "convert",
 )
 
 
@@ -37,6 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
         "from its nominal model and a scan, transfer and clip toolpaths, post G-code.",
     )
     parser.add_argument("--version", action="version", version=f"blade-cam {__version__}")
+    parser.add_argument(
+        "--capabilities",
+        action=CapabilitiesAction,
+        help="print the formats, machines, dialects, strategies and version as JSON and exit",
+    )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         module = importlib.import_module(f"blade_cam.cli.cmd_{name}")
