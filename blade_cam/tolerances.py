@@ -51,6 +51,10 @@ class SynthTolerances:
     te_band_mm: float = 1.5
     #: Width of the platform-top mesh collar marched normal to the blade root (mm).
     platform_collar_mm: float = 3.0
+    #: Half height of the slab of nominal points taken as one section when finding the
+    #: sections' LE/TE for the deformation kinds, as a fraction of the span (widened until
+    #: it holds a section).
+    section_band_fraction: float = 0.01
 
 
 SYNTH = SynthTolerances()

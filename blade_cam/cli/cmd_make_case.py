@@ -6,6 +6,7 @@ import argparse
 
 from blade_cam.synth.blade_cad import PLATFORM_MODES
 from blade_cam.synth.case import PRESETS, ROOTS, SIZES
+from blade_cam.synth.deformation_kinds import COMBINATIONS, KINDS
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -47,6 +48,15 @@ def register(subparsers) -> argparse.ArgumentParser:
         default="fused",
         help="platform fused with the airfoil (one shell) or a separate closed shell",
     )
+    p.add_argument(
+        "--deformation",
+        action="append",
+        choices=[*KINDS, *COMBINATIONS],
+        default=None,
+        metavar="KIND",
+        help="add a service-deformation kind to the untwist/bending (repeatable): "
+        f"{', '.join([*KINDS, *COMBINATIONS])} (mixed = dent + curl + mode2)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -57,7 +67,8 @@ def run(args: argparse.Namespace) -> int:
     Parameters
     ----------
     args : argparse.Namespace
-        ``outdir``, ``preset``, ``seed``, ``size``, ``rotor37``, ``root``, ``platform``.
+        ``outdir``, ``preset``, ``seed``, ``size``, ``rotor37``, ``root``, ``platform``,
+        ``deformation``.
 
     Returns
     -------
@@ -76,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         rotor37=args.rotor37,
         root=getattr(args, "root", None),
         platform=getattr(args, "platform", "fused"),
+        deformation=getattr(args, "deformation", None),
     )
     out = write_case(case, args.outdir)
     ref = apply_transform(case.scan_to_blade, case.reference_vertices)

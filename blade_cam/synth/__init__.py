@@ -23,11 +23,35 @@ from blade_cam.synth.case import (
 )
 from blade_cam.synth.damage import DamageParams, DepositResult, apply_damage_and_deposit
 from blade_cam.synth.deformation import DeformationParams, deform
+from blade_cam.synth.deformation_kinds import (
+    COMBINATIONS,
+    KINDS,
+    ChordwiseBending,
+    CornerCurl,
+    DeformationSpec,
+    FemLoad,
+    LocalDeformation,
+    PlateDent,
+    SectionFrames,
+    SpanMode,
+    section_frames,
+)
 from blade_cam.synth.fir_tree import FirTreeDesign, fir_tree_mesh
 from blade_cam.synth.rotor37 import load_rotor37_sections, rotor37_mesh, rotor37_solid
 from blade_cam.synth.scanner import NOISE_PROFILES, ScanParams, ScanResult, simulate_scan
 
 __all__ = [
+    "COMBINATIONS",
+    "KINDS",
+    "ChordwiseBending",
+    "CornerCurl",
+    "DeformationSpec",
+    "FemLoad",
+    "LocalDeformation",
+    "PlateDent",
+    "SectionFrames",
+    "SpanMode",
+    "section_frames",
     "NOISE_PROFILES",
     "PRESETS",
     "SIZES",

@@ -32,6 +32,7 @@ from blade_cam.synth.blade_cad import (
 )
 from blade_cam.synth.damage import DamageParams, apply_damage_and_deposit
 from blade_cam.synth.deformation import DeformationParams, deform
+from blade_cam.synth.deformation_kinds import DeformationSpec
 from blade_cam.synth.fir_tree import FirTreeDesign
 from blade_cam.synth.scanner import ScanParams, simulate_scan
 
@@ -241,6 +242,7 @@ def make_case(
     rotor37: str | os.PathLike | None = None,
     root: str | None = None,
     platform: str = "fused",
+    deformation=None,
 ) -> RepairCase:
     """Build a synthetic repair case.
 
@@ -263,6 +265,16 @@ def make_case(
         ``"separate"``: the platform is its own closed shell and the airfoil shell ends
         1 mm inside it (two intersecting shells, as CAD exports often are). The default
         (fused, no root) cases are unchanged bit for bit.
+    deformation : None, str, sequence of str / kinds, or DeformationSpec
+        Extra service-deformation kinds added to the preset's untwist/bend/camber field
+        (:mod:`blade_cam.synth.deformation_kinds`): names of
+        :data:`~blade_cam.synth.deformation_kinds.KINDS` (``"dent"``, ``"curl"``,
+        ``"le_curl"``, ``"mode2"``, ``"torsion2"``, ``"chordwise"``) or of
+        :data:`~blade_cam.synth.deformation_kinds.COMBINATIONS` (``"mixed"``: the issue-9
+        reference, dent + TE tip-corner curl + second bending mode), or kind dataclasses.
+        Recorded, with the anchored geometry, in ``parameters["deformation_kinds"]``.
+        None (default): the case is unchanged bit for bit. Span-wise creep stretch is not
+        a kind (no scan can see it).
 
     Returns
     -------
@@ -280,6 +292,7 @@ def make_case(
     _check_choice("platform", platform, PLATFORM_MODES)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise BladeCamInputError(f"seed: expected a non-negative integer, got {seed!r}")
+    spec = DeformationSpec.parse(deformation)
     rng = np.random.default_rng(int(seed))
     mesh, span, geometry = _nominal_geometry(size, rotor37, root=root, platform=platform)
     def_params, dmg_params, scan_kw = preset_parameters(preset)
@@ -303,6 +316,11 @@ def make_case(
     nominal = mesh.vertices
     local = nominal - shift
     deformed = deform(local, def_params, span_mm=span) + shift
+    kinds_doc = None
+    if spec.kinds:
+        extra = spec.build(local, span_mm=span)
+        deformed = deformed + extra.displacement(local)
+        kinds_doc = {**spec.to_dict(), "anchored": extra.to_dict()}
     fixed = local[:, 2] <= 0.0
     deformed[fixed] = nominal[fixed]  # the platform does not move, bit for bit
     phase = float(rng.uniform(0.0, 2 * np.pi))
@@ -337,6 +355,7 @@ def make_case(
         "span_mm": float(span),
         "mesh_resolution": asdict(SIZE_SPECS[size][0]),
         "deformation": def_params.to_dict(),
+        **({} if kinds_doc is None else {"deformation_kinds": kinds_doc}),
         "damage": dmg_params.to_dict(),
         "deposit_phase_rad": phase,
         "scan": scan_params.to_dict(),
