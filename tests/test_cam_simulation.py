@@ -126,3 +126,23 @@ def test_simulate_rejects_bad_input():
         simulate(prog, V, F, subdivide=9)
     with pytest.raises(BladeCamInputError, match="step_fraction"):
         simulate(prog, V, F, step_fraction=0.0)
+
+
+def test_scallop_is_measured_on_a_patchy_deposit_and_none_when_it_cannot_be():
+    """Zero-deposit samples inside the region do not hide the scallop (it was NaN)."""
+    import json
+
+    s = 0.68
+    ys = 2.0 + s * np.arange(8)
+    V, F = plate(25, 301, 12.0, 12.0)
+    # Deposit in stripes: every other 0.5 mm band along y has none.
+    dep = V + np.where((np.floor(V[:, 1] / 0.5) % 2 == 0), 0.5, 0.0)[:, None] * [0, 0, 1.0]
+    region = (V[:, 0] > 2) & (V[:, 0] < 10) & (V[:, 1] > ys[0]) & (V[:, 1] < ys[-1])
+    rep = simulate(passes(ys), V, F, deposited_V=dep, region_mask=region, edge_exclusion_mm=0.5)
+    expected = 3.0 - np.sqrt(9.0 - (s / 2) ** 2)
+    assert rep.scallop_mm is not None
+    assert rep.scallop_mm <= expected + 2e-4
+    # Exclusion wider than the cut patch: nothing to measure, said as None (valid JSON).
+    small = simulate(passes(ys[:2]), V, F, deposited_V=dep, region_mask=region)
+    assert small.scallop_mm is None
+    json.dumps(small.to_dict(), allow_nan=False)

@@ -31,6 +31,8 @@ from blade_cam.tolerances import TOOLPATH
 
 __all__ = ["AirCutReport", "SimulationReport", "air_cut", "ball_centres", "simulate"]
 
+#: A ball within this fraction of r above a sample has passed over it (scallop exclusion).
+_PASS_OVER = 0.25
 #: Largest number of (sample, ball) pairs evaluated at once.
 _PAIR_CHUNK = 4_000_000
 
@@ -53,9 +55,10 @@ class SimulationReport:
         Samples the ball reached.
     region : (q,) bool
         Samples of the intended machining region (``region_mask``, else ``cut``).
-    scallop_mm : float
+    scallop_mm : float or None
         Largest material left on cut region samples at least ``edge_exclusion_mm`` from any
-        uncut sample (``nan`` if none).
+        sample the tool never passed over (no ball within ``r / 4`` above the sample or its
+        deposit); ``None`` if there is no such sample.
     max_remaining_mm : float
         Largest material left anywhere in the region.
     uncut_deposit_mm : float
@@ -80,7 +83,7 @@ class SimulationReport:
     initial: np.ndarray
     cut: np.ndarray
     region: np.ndarray
-    scallop_mm: float
+    scallop_mm: float | None
     max_remaining_mm: float
     uncut_deposit_mm: float
     gouge_mm: float
@@ -279,19 +282,25 @@ def simulate(
 
     centres = ball_centres(program, step_mm=step_fraction * r)
     tree = cKDTree(centres) if len(centres) else None
-    s_star, reached = _cut_heights(Vs, n, top, centres, r, tree)
+    # Rays up to at least a fraction of r: a ball meeting only that extra length cuts
+    # nothing (its entry lies above ``top``) but tells that the tool passed over the sample.
+    s_star, passed = _cut_heights(Vs, n, np.maximum(top, _PASS_OVER * r), centres, r, tree)
+    reached = s_star <= top
     remaining = np.minimum(top, s_star)
     cut = reached & (s_star < top)
     region = attrs["region"] >= 0.5 if "region" in attrs else cut.copy()
 
     excl = r if edge_exclusion_mm is None else float(edge_exclusion_mm)
     interior = cut & region
-    if np.any(~cut) and np.any(interior):
-        d, _ = cKDTree(Vs[~cut]).query(Vs[interior])
+    # The scallop is measured away from where the tool stops: samples it never passed
+    # over. (Not from the samples with nothing to cut: on a patchy deposit every cut sample
+    # lies near a sample of zero deposit, and the scallop was NaN on the tiny case.)
+    if np.any(~passed) and np.any(interior):
+        d, _ = cKDTree(Vs[~passed]).query(Vs[interior])
         keep = np.flatnonzero(interior)[d >= excl]
         interior = np.zeros_like(cut)
         interior[keep] = True
-    scallop = float(remaining[interior].max()) if np.any(interior) else float("nan")
+    scallop = float(remaining[interior].max()) if np.any(interior) else None
     max_rem = float(remaining[region].max()) if np.any(region) else 0.0
     uncut = float(top[~cut].max()) if np.any(~cut) else 0.0
     gouge = float(max(0.0, -remaining.min())) if len(remaining) else 0.0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from blade_cam.cli.cmd_toolpaths import add_tool_arguments, tool_from_args
+from blade_cam.cli.cmd_toolpaths import add_scallop_argument, add_tool_arguments, tool_from_args
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -51,7 +51,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         choices=STRATEGIES,
         help="nominal strategy, repeatable (default: roughing, finishing and tip)",
     )
-    p.add_argument("--scallop", type=float, metavar="MM", help="finishing scallop height")
+    add_scallop_argument(p)
     p.add_argument(
         "--toolpaths",
         metavar="FILE",
@@ -86,7 +86,16 @@ def run(args: argparse.Namespace) -> int:
         0 on success.
     """
     from blade_cam.cam.repair import DEFAULT_STRATEGIES, run_repair
+    from blade_cam.cli._options import check_scallop, check_tool_fits_blade
+    from blade_cam.io.atomic import check_output_folder
 
+    check_output_folder(args.outdir, option="-o/--outdir")
+    tool = tool_from_args(args)
+    check_scallop(args.scallop, tool)
+    if args.tool_diameter is not None:  # the blade's size decides the largest ball
+        from blade_cam.io import read_mesh
+
+        check_tool_fits_blade(tool, read_mesh(args.nominal)[0], nominal=args.nominal)
     config = None
     if args.method:
         from blade_cam.reconstruction.config import ReconstructionConfig
@@ -102,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
         args.outdir,
         machine=args.machine,
         dialect=args.dialect,
-        tool=tool_from_args(args),
+        tool=tool,
         strategies=tuple(args.strategy) if args.strategy else DEFAULT_STRATEGIES,
         scallop_mm=args.scallop,
         toolpaths=args.toolpaths,
@@ -119,9 +128,10 @@ def run(args: argparse.Namespace) -> int:
         f"repair program: {rep['program']['n_moves']} moves over {rep['deposit']['n_vertices']} "
         f"deposit vertices (max deposit {rep['deposit']['max_excess_mm']:.2f} mm)"
     )
+    scallop = "n/a" if sim["scallop_mm"] is None else f"{sim['scallop_mm']:.3f} mm"
     print(
         f"simulation: material left max {sim['max_remaining_mm']:.3f} mm, scallop "
-        f"{sim['scallop_mm']:.3f} mm, gouge {sim['gouge_mm']:.4f} mm"
+        f"{scallop}, gouge {sim['gouge_mm']:.4f} mm"
     )
     four = rep.get("four_axis")
     if four is not None:
