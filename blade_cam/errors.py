@@ -29,3 +29,10 @@ class MachineLimitError(BladeCamError, ValueError):
 
 class ToolpathFormatError(BladeCamError, ValueError):
     """A toolpath file (CLDATA, G-code) has a malformed or unusable line."""
+
+
+class BladeCamInternalError(BladeCamError, RuntimeError):
+    """A value blade_cam computed is invalid (e.g. NaN in a report): a bug.
+
+    Such a value is refused rather than written to a file or a program.
+    """

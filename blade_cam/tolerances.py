@@ -314,3 +314,37 @@ class ToolpathTolerances:
 
 
 TOOLPATH = ToolpathTolerances()
+
+
+# ---------------------------------------------------------------------------------------------
+# Command-line limits (owner: reliability). Ranges of the numeric options that decide the
+# work, checked before any work starts.
+@dataclass(frozen=True)
+class CliLimits:
+    """Accepted ranges of the ``blade-cam`` numeric options."""
+
+    #: ``--step-tolerance`` (mm): 1e-6 ran > 300 s without output; 1 mm is coarser than any
+    #: blade feature worth machining.
+    step_tolerance_mm: tuple[float, float] = (0.001, 1.0)
+    #: ``--tool-diameter`` (mm), absolute range.
+    tool_diameter_mm: tuple[float, float] = (0.5, 50.0)
+    #: ``--tool-diameter`` at most this fraction of the nominal's middle bounding-box extent
+    #: (about the chord): a 1000 mm ball on a 60 mm blade ran 67 s and wrote 2.4 M contacts.
+    tool_to_blade_fraction: float = 0.5
+    #: ``--shank-diameter`` range as multiples of the ball diameter (necked to oversized).
+    shank_to_diameter: tuple[float, float] = (0.25, 4.0)
+    #: ``--flute-length`` and ``--tool-length`` as multiples of the ball diameter.
+    length_to_diameter: tuple[float, float] = (0.5, 100.0)
+    #: ``--scallop`` (mm); it must also stay below the tool radius.
+    scallop_mm: tuple[float, float] = (1e-4, 1.0)
+    #: ``--spindle-rpm``.
+    spindle_rpm: tuple[float, float] = (100.0, 100000.0)
+    #: ``--feed`` and ``--plunge-feed`` (mm/min).
+    feed_mm_per_min: tuple[float, float] = (1.0, 100000.0)
+    #: ``--tool-number``.
+    tool_number: tuple[int, int] = (0, 9999)
+    #: ``--match-points`` (segmented scan points of the non-rigid matching).
+    match_points: tuple[int, int] = (100, 1_000_000)
+
+
+CLI = CliLimits()

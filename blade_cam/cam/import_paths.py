@@ -6,7 +6,8 @@ the line of a cutter location that is too far from the nominal surface.
 
 CLDATA statements understood: ``GOTO/x,y,z[,i,j,k]``, ``FEDRAT/f[,MMPM|IPM]`` (or
 ``FEDRAT/MMPM,f``), ``RAPID``, ``CUTTER/d[,r,...]``, ``TLAXIS/i,j,k``, ``UNITS/MM|INCHES``,
-``LOADTL/n``, ``$`` continuation lines and ``$$`` comments; other well-formed statements
+``LOADTL/n``, ``THICK/t`` (part-surface allowance: roughing layers above the surface),
+``$`` continuation lines and ``$$`` comments; other well-formed statements
 (``PARTNO``, ``SPINDL``, ``COOLNT``, ``MULTAX``, ``PPRINT``, ``FINI``, ...) are skipped.
 
 G-code understood (3-axis only): ``G0``/``G1`` (also ``G00``/``G01``) with modal ``X Y Z F``,
@@ -19,6 +20,7 @@ refused. Positions are the programmed (tool-tip) point with the tool along +Z.
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,10 +33,12 @@ from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.io.validation import as_mesh
 
 __all__ = [
+    "CldataMoves",
     "bind_program_to_mesh",
     "bind_to_mesh",
     "import_toolpath",
     "read_cldata",
+    "read_cldata_moves",
     "read_gcode_3axis",
 ]
 
@@ -109,7 +113,8 @@ def _read_cldata(path, tool):
     rapid_next = False
     cutter = None
     tool_number = None
-    tips, axes, motions, feeds, lines = [], [], [], [], []
+    thick = 0.0
+    tips, axes, motions, feeds, lines, thicks = [], [], [], [], [], []
     for number, stmt in _cldata_statements(path, raw):
         upper = stmt.upper()
         if upper in ("RAPID", "RAPID/ON"):
@@ -141,6 +146,7 @@ def _read_cldata(path, tool):
             motions.append(Motion.RAPID if rapid_next else Motion.FEED)
             feeds.append(np.nan if feed is None else feed)
             lines.append(number)
+            thicks.append(thick)
             rapid_next = False
         elif word == "FEDRAT":
             nums = [f for f in fields if _NUMBER_RE.match(f)]
@@ -172,6 +178,15 @@ def _read_cldata(path, tool):
                     f"({d / 2:g}); only ball-end mills are supported"
                 )
             cutter = d
+        elif word == "THICK":
+            if not fields or not fields[0]:
+                raise ToolpathFormatError(f"{path}:{number}: THICK: expected a thickness")
+            thick = _float(fields[0], path=path, line=number, what="THICK") * scale
+            if thick < 0:
+                raise ToolpathFormatError(
+                    f"{path}:{number}: THICK: expected a part-surface allowance >= 0, got "
+                    f"{thick:g} (a negative allowance cuts into the part)"
+                )
         elif word == "TLAXIS":
             vals = [_float(f, path=path, line=number, what="TLAXIS") for f in fields[:3]]
             if len(vals) != 3 or not np.linalg.norm(vals) > 1e-9:
@@ -223,7 +238,7 @@ def _read_cldata(path, tool):
         tool=tool,
         name=_partno_of(raw) or path.stem,
     )
-    return program, lines
+    return program, lines, np.asarray(thicks, dtype=np.float64)
 
 
 def _partno_of(raw: list[str]) -> str:
@@ -390,8 +405,50 @@ def read_cldata(path, *, tool: BallEndMill | None = None) -> ClProgram:
     ToolpathFormatError
         A malformed statement, naming the file and line.
     """
-    program, _ = _read_cldata(path, tool)
+    program, _, _ = _read_cldata(path, tool)
     return program
+
+
+@dataclass(frozen=True)
+class CldataMoves:
+    """A CLDATA file read move by move (see :func:`read_cldata_moves`).
+
+    Attributes
+    ----------
+    program : ClProgram
+        Tips, axes, motions, feeds and tool.
+    line : (k,) int
+        1-based file line of each ``GOTO``.
+    thick_mm : (k,) float
+        Part-surface allowance (``THICK/t``, 0 before any) in effect at each move: the
+        ball's intended gap to the surface (roughing layers stand above it by design).
+    """
+
+    program: ClProgram
+    line: np.ndarray
+    thick_mm: np.ndarray
+
+
+def read_cldata_moves(path, *, tool: BallEndMill | None = None) -> CldataMoves:
+    """Read an APT CLDATA file with the line and ``THICK`` allowance of every move.
+
+    Parameters
+    ----------
+    path : str or Path
+    tool : BallEndMill, optional
+        As in :func:`read_cldata`.
+
+    Returns
+    -------
+    CldataMoves
+
+    Raises
+    ------
+    ToolpathFormatError
+        A malformed statement, naming the file and line.
+    """
+    program, lines, thick = _read_cldata(path, tool)
+    return CldataMoves(program, np.asarray(lines, dtype=np.int64), thick)
 
 
 def read_gcode_3axis(path, *, tool: BallEndMill | None = None) -> ClProgram:
@@ -427,6 +484,7 @@ def bind_program_to_mesh(
     line_numbers=None,
     source: str | None = None,
     name: str | None = None,
+    allowance_mm=None,
 ) -> BoundToolpath:
     """Bind an imported program to the nominal mesh as a :class:`BoundToolpath`.
 
@@ -434,7 +492,10 @@ def bind_program_to_mesh(
     convention of :class:`BoundToolpath`). Each run of moves after a rapid becomes a pass
     whose first point is marked RAPID ("approach here"), the links being rebuilt later by
     :func:`blade_cam.cam.clipping.clip_to_region`. Every feed move's ball centre
-    (``tip + r · axis``) must lie within ``r ± max_distance_mm`` of the surface.
+    (``tip + r · axis``) must lie between ``r - max_distance_mm`` and ``r + allowance +
+    max_distance_mm`` from the surface. The allowance (CLDATA ``THICK``) is 0 for finishing
+    moves, which are thus checked as tightly as without it; roughing layers stand up to
+    their allowance above the surface (less where it is concave), never inside it.
 
     Parameters
     ----------
@@ -451,6 +512,8 @@ def bind_program_to_mesh(
         File name for the error message.
     name : str, optional
         Name of the bound path (default the program's name).
+    allowance_mm : (k,) float, optional
+        Intended gap of each move's ball to the surface (>= 0; default 0).
 
     Returns
     -------
@@ -474,12 +537,21 @@ def bind_program_to_mesh(
         raise BladeCamInputError(
             f"line_numbers: expected {len(program)} entries (one per move), got {lines.shape}"
         )
+    allowance = np.zeros(len(program)) if allowance_mm is None else allowance_mm
+    allowance = np.asarray(allowance, dtype=np.float64)
+    if allowance.shape != (len(program),) or not (np.isfinite(allowance).all()):
+        raise BladeCamInputError(
+            f"allowance_mm: expected {len(program)} finite values (one per move), got "
+            f"shape {allowance.shape}"
+        )
+    if np.any(allowance < 0):
+        raise BladeCamInputError("allowance_mm: expected values >= 0")
     tool = program.tool
     r = tool.radius_mm
     query = MeshQuery(V, F)
     cp = query.closest(program.tip + r * program.axis, signed=True)
     gap = np.asarray(cp.distance) - r
-    near = np.abs(gap) <= max_distance_mm
+    near = (gap >= -max_distance_mm) & (gap <= allowance + max_distance_mm)
     is_feed = program.motion == Motion.FEED
     bad = is_feed & ~near
     if np.any(bad):
@@ -489,6 +561,7 @@ def bind_program_to_mesh(
             f"{where}: {at}: the cutter location {np.round(program.tip[i], 4).tolist()} is "
             f"{gap[i]:+.4f} mm from the surface of the mesh (ball gap), more than "
             f"max_distance_mm={max_distance_mm}"
+            + (f" beyond its allowance THICK/{allowance[i]:g}" if allowance[i] > 0 else "")
         )
     # Keep the feed moves and the rapids that end on the surface (a pass start); a new pass
     # starts at the first move and at every rapid.
@@ -547,7 +620,16 @@ def import_toolpath(
     if p.suffix.lower() in (".ngc", ".nc", ".gcode", ".tap", ".cnc", ".g"):
         program, lines = _read_gcode_3axis(p, tool)
     else:
-        program, lines = _read_cldata(p, tool)
+        program, lines, allowance = _read_cldata(p, tool)
+        return bind_program_to_mesh(
+            program,
+            V,
+            F,
+            max_distance_mm=max_distance_mm,
+            line_numbers=lines,
+            source=str(p),
+            allowance_mm=allowance,
+        )
     return bind_program_to_mesh(
         program, V, F, max_distance_mm=max_distance_mm, line_numbers=lines, source=str(p)
     )

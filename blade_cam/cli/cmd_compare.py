@@ -67,7 +67,12 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.geometry import apply_transform, invert_transform
     from blade_cam.inspection import deviation_report, labels_from_case, render_deviation_png
     from blade_cam.io import read_json, read_mesh, write_json
+    from blade_cam.io.atomic import atomic_outputs, check_output_file
 
+    if args.json is not None:
+        check_output_file(args.json, suffixes=(".json",), option="--json")
+    if args.png is not None:
+        check_output_file(args.png, suffixes=(".png",), option="--png")
     model_V, model_F = read_mesh(args.model)
     ref_V, ref_F = read_mesh(args.reference)
     if len(model_V) != len(ref_V):
@@ -94,22 +99,23 @@ def run(args: argparse.Namespace) -> int:
     report = deviation_report(
         model_V, ref_V, ref_F, labels=labels, damaged=damaged, signed=args.signed
     )
+    with atomic_outputs(args.json, args.png) as (json_tmp, png_tmp):
+        if json_tmp is not None:
+            doc_out = {
+                "model": str(args.model),
+                "reference": str(args.reference),
+                "name": args.name,
+                **report.to_dict(),
+            }
+            write_json(json_tmp, doc_out)
+        if png_tmp is not None:
+            render_deviation_png(
+                png_tmp,
+                model_V,
+                ref_F,
+                report.vertex_error,
+                title=f"{args.name}: vertex error (max {report.max_error_mm:.3f} mm, "
+                f"mean {report.mean_error_mm:.3f} mm)",
+            )
     print(report.as_table(args.name))
-    if args.json is not None:
-        doc_out = {
-            "model": str(args.model),
-            "reference": str(args.reference),
-            "name": args.name,
-            **report.to_dict(),
-        }
-        write_json(args.json, doc_out)
-    if args.png is not None:
-        render_deviation_png(
-            args.png,
-            model_V,
-            ref_F,
-            report.vertex_error,
-            title=f"{args.name}: vertex error (max {report.max_error_mm:.3f} mm, "
-            f"mean {report.mean_error_mm:.3f} mm)",
-        )
     return 0

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from blade_cam.cli._options import add_seed_argument
 from blade_cam.synth.case import PRESETS, SIZES
 
 
@@ -27,7 +28,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("outdir", metavar="OUTDIR", help="output folder (created)")
     p.add_argument("--preset", choices=PRESETS, default="paper", help="case preset")
     p.add_argument("--size", choices=SIZES, default="default", help="case size")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_seed_argument(p, help="random seed (integer >= 0, default 0)")
     p.add_argument("--machine", default="generic-5axis-ac-trt", help="machine name or JSON file")
     return p
 
@@ -45,10 +46,11 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.inspection.colormap import render_deviation_png
     from blade_cam.inspection.deviation import comparison_table, deviation_report
     from blade_cam.io import read_mesh, write_json, write_mesh
+    from blade_cam.io.atomic import check_output_folder
     from blade_cam.synth.case import make_case, write_case
 
-    out = Path(args.outdir)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_folder(args.outdir, option="OUTDIR")
+    out.mkdir(exist_ok=True)
     t0 = time.perf_counter()
     print(f"1/3 making the {args.preset} case (size {args.size}, seed {args.seed})", flush=True)
     case = make_case(args.preset, seed=args.seed, size=args.size)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from blade_cam.cli._options import add_seed_argument
 from blade_cam.synth.blade_cad import PLATFORM_MODES
 from blade_cam.synth.case import PRESETS, ROOTS, SIZES
 from blade_cam.synth.deformation_kinds import COMBINATIONS, KINDS
@@ -28,7 +29,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("outdir", metavar="OUTDIR", help="case folder (created if missing)")
     p.add_argument("--preset", choices=PRESETS, default="paper", help="noise/deformation preset")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_seed_argument(p, help="random seed (integer >= 0, default 0)")
     p.add_argument("--size", choices=SIZES, default="default", help="mesh and scan size")
     p.add_argument(
         "--rotor37",
@@ -78,8 +79,10 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from blade_cam.geometry.rigid import apply_transform
+    from blade_cam.io.atomic import check_output_folder
     from blade_cam.synth.case import make_case, write_case
 
+    check_output_folder(args.outdir, option="OUTDIR")
     case = make_case(
         args.preset,
         seed=args.seed,

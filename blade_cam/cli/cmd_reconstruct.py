@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from blade_cam.tolerances import IO
+from blade_cam.cli._options import add_seed_argument, integer_in, number_in
+from blade_cam.tolerances import CLI, IO
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -45,22 +46,24 @@ def register(subparsers) -> argparse.ArgumentParser:
         default=None,
         help="span axis of the nominal (checked against the estimated one)",
     )
+    lo, hi = CLI.step_tolerance_mm
     p.add_argument(
         "--step-tolerance",
-        type=float,
+        type=number_in(lo, hi, unit="mm"),
         default=IO.step_tolerance_mm,
         metavar="MM",
-        help=f"absolute chordal tolerance of the STEP tessellation (mm, default "
-        f"{IO.step_tolerance_mm})",
+        help=f"absolute chordal tolerance of the STEP tessellation ({lo:g} to {hi:g} mm, "
+        f"default {IO.step_tolerance_mm})",
     )
+    lo, hi = CLI.match_points
     p.add_argument(
         "--match-points",
-        type=int,
+        type=integer_in(lo, hi),
         default=None,
         metavar="N",
-        help="segmented scan points used by the non-rigid matching",
+        help=f"segmented scan points used by the non-rigid matching ({lo} to {hi})",
     )
-    p.add_argument("--seed", type=int, default=0, help="seed of the random subsamples")
+    add_seed_argument(p, help="seed of the random subsamples (integer >= 0, default 0)")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(run=run)
     return p
@@ -83,21 +86,17 @@ def run(args: argparse.Namespace) -> int:
     import dataclasses
     from pathlib import Path
 
+    from blade_cam.cli._options import MESH_SUFFIXES
     from blade_cam.errors import BladeCamInputError
     from blade_cam.io import read_mesh, read_points, write_json, write_mesh
+    from blade_cam.io.atomic import atomic_outputs, check_output_file
     from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
 
-    out = Path(args.output)
-    if out.suffix.lower() not in (".ply", ".obj", ".stl"):
-        raise BladeCamInputError(
-            f"{out}: unknown output format {out.suffix!r} (expected .ply, .obj or .stl)"
-        )
-    if args.report is not None and Path(args.report).suffix.lower() != ".json":
-        raise BladeCamInputError(f"{args.report}: the report must be a .json file")
-    if not args.step_tolerance > 0:
-        raise BladeCamInputError(
-            f"--step-tolerance: expected a positive length in mm, got {args.step_tolerance}"
-        )
+    out = check_output_file(args.output, suffixes=MESH_SUFFIXES, option="-o/--output")
+    if args.report is not None:
+        check_output_file(args.report, suffixes=(".json",), option="--report")
+        if Path(args.report).resolve() == out.resolve():
+            raise BladeCamInputError(f"--report {args.report}: the same file as -o/--output")
 
     def say(text: str) -> None:
         if not args.quiet:
@@ -115,23 +114,27 @@ def run(args: argparse.Namespace) -> int:
         say(f"[{100 * fraction:5.1f}%] {step.replace('_', ' ')}")
 
     rec = reconstruct((V, F), P, cfg, progress=progress)
-    write_mesh(out, rec.vertices, rec.faces)
-    say(f"wrote {out} ({len(rec.vertices)} vertices, {len(rec.faces)} faces)")
+    doc = None
     if args.report is not None:
         counts = {
             lab.name.lower(): int((rec.labels == int(lab)).sum()) for lab in ReconstructionLabel
         }
-        write_json(
-            args.report,
-            {
-                "nominal": str(args.nominal),
-                "scan": str(args.scan),
-                "output": str(out),
-                "nominal_to_scan": rec.nominal_to_scan,
-                "labels": counts,
-                "mean_confidence": float(rec.confidence.mean()),
-                "steps": rec.report,
-            },
-        )
+        doc = {
+            "nominal": str(args.nominal),
+            "scan": str(args.scan),
+            "output": str(out),
+            "nominal_to_scan": rec.nominal_to_scan,
+            "labels": counts,
+            "mean_confidence": float(rec.confidence.mean()),
+            "steps": rec.report,
+        }
+    with atomic_outputs(out, args.report) as (mesh_tmp, report_tmp):
+        write_mesh(mesh_tmp, rec.vertices, rec.faces)
+        if report_tmp is not None:
+            write_json(report_tmp, doc)
+    for warning in rec.report.get("trust", {}).get("warnings", []):
+        print(f"blade-cam: warning: {warning}", file=sys.stderr, flush=True)
+    say(f"wrote {out} ({len(rec.vertices)} vertices, {len(rec.faces)} faces)")
+    if args.report is not None:
         say(f"wrote {args.report}")
     return 0

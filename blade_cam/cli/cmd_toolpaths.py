@@ -7,15 +7,71 @@ import argparse
 
 def add_tool_arguments(p: argparse.ArgumentParser) -> None:
     """Add the ball-end mill options shared by ``toolpaths`` and ``repair``."""
+    from blade_cam.cli._options import integer_in, number_in
+    from blade_cam.tolerances import CLI
+
     g = p.add_argument_group("tool (ball-end mill; defaults: blade_cam.cam.tools.default_tool)")
-    g.add_argument("--tool-diameter", type=float, metavar="MM", help="ball diameter")
-    g.add_argument("--flute-length", type=float, metavar="MM", help="fluted length")
-    g.add_argument("--shank-diameter", type=float, metavar="MM", help="shank diameter")
-    g.add_argument("--tool-length", type=float, metavar="MM", help="stick-out tip to holder")
-    g.add_argument("--spindle-rpm", type=float, metavar="RPM", help="spindle speed")
-    g.add_argument("--feed", type=float, metavar="MM_PER_MIN", help="cutting feed")
-    g.add_argument("--plunge-feed", type=float, metavar="MM_PER_MIN", help="lead/plunge feed")
-    g.add_argument("--tool-number", type=int, metavar="T", help="tool-changer pocket")
+    lo, hi = CLI.tool_diameter_mm
+    g.add_argument(
+        "--tool-diameter",
+        type=number_in(lo, hi, unit="mm"),
+        metavar="MM",
+        help=f"ball diameter ({lo:g} to {hi:g} mm, and at most "
+        f"{CLI.tool_to_blade_fraction:g} x the blade's chord-wise extent)",
+    )
+    lo, hi = CLI.length_to_diameter
+    g.add_argument(
+        "--flute-length",
+        type=number_in(0.01, 5000.0, unit="mm"),
+        metavar="MM",
+        help=f"fluted length ({lo:g} to {hi:g} x the diameter)",
+    )
+    lo, hi = CLI.shank_to_diameter
+    g.add_argument(
+        "--shank-diameter",
+        type=number_in(0.01, 1000.0, unit="mm"),
+        metavar="MM",
+        help=f"shank diameter ({lo:g} to {hi:g} x the ball diameter)",
+    )
+    lo, hi = CLI.length_to_diameter
+    g.add_argument(
+        "--tool-length",
+        type=number_in(0.01, 5000.0, unit="mm"),
+        metavar="MM",
+        help=f"stick-out tip to holder ({lo:g} to {hi:g} x the diameter)",
+    )
+    lo, hi = CLI.spindle_rpm
+    g.add_argument(
+        "--spindle-rpm", type=number_in(lo, hi, unit="rpm"), metavar="RPM", help="spindle speed"
+    )
+    lo, hi = CLI.feed_mm_per_min
+    g.add_argument(
+        "--feed", type=number_in(lo, hi, unit="mm/min"), metavar="MM_PER_MIN", help="cutting feed"
+    )
+    g.add_argument(
+        "--plunge-feed",
+        type=number_in(lo, hi, unit="mm/min"),
+        metavar="MM_PER_MIN",
+        help="lead/plunge feed",
+    )
+    lo, hi = CLI.tool_number
+    g.add_argument(
+        "--tool-number", type=integer_in(lo, hi), metavar="T", help="tool-changer pocket"
+    )
+
+
+def add_scallop_argument(p: argparse.ArgumentParser) -> None:
+    """Add ``--scallop`` (finishing scallop height, below the tool radius)."""
+    from blade_cam.cli._options import number_in
+    from blade_cam.tolerances import CLI
+
+    lo, hi = CLI.scallop_mm
+    p.add_argument(
+        "--scallop",
+        type=number_in(lo, hi, unit="mm"),
+        metavar="MM",
+        help=f"finishing scallop height ({lo:g} to {hi:g} mm, below the tool radius)",
+    )
 
 
 def tool_from_args(args: argparse.Namespace):
@@ -25,6 +81,8 @@ def tool_from_args(args: argparse.Namespace):
     stick-out 10 D).
     """
     from blade_cam.cam.tools import BallEndMill, default_tool
+    from blade_cam.errors import BladeCamInputError
+    from blade_cam.tolerances import CLI
 
     base = default_tool()
     d = args.tool_diameter if args.tool_diameter is not None else base.diameter_mm
@@ -33,6 +91,17 @@ def tool_from_args(args: argparse.Namespace):
     def pick(value, default):
         return default if value is None else value
 
+    def ratio(option: str, value, limits) -> None:
+        lo, hi = limits
+        if value is not None and not lo * d <= value <= hi * d:
+            raise BladeCamInputError(
+                f"{option}: expected {lo * d:g} to {hi * d:g} mm ({lo:g} to {hi:g} x the ball "
+                f"diameter {d:g} mm), got {value:g}"
+            )
+
+    ratio("--shank-diameter", args.shank_diameter, CLI.shank_to_diameter)
+    ratio("--flute-length", args.flute_length, CLI.length_to_diameter)
+    ratio("--tool-length", args.tool_length, CLI.length_to_diameter)
     return BallEndMill(
         diameter_mm=d,
         flute_length_mm=pick(args.flute_length, base.flute_length_mm * scale),
@@ -73,8 +142,12 @@ def register(subparsers) -> argparse.ArgumentParser:
         choices=STRATEGIES,
         help="strategy to program, repeatable (default: roughing, finishing and tip)",
     )
-    p.add_argument("--scallop", type=float, metavar="MM", help="finishing scallop height")
-    p.add_argument("--cldata", metavar="OUT.cl", help="also write the nominal paths as APT CLDATA")
+    add_scallop_argument(p)
+    p.add_argument(
+        "--cldata",
+        metavar="OUT.cl",
+        help="also write the nominal paths as APT CLDATA (roughing layers carry THICK/)",
+    )
     add_tool_arguments(p)
     p.set_defaults(run=run)
     return p
@@ -95,20 +168,90 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.cam.program import ClProgram
     from blade_cam.cam.repair import DEFAULT_STRATEGIES, nominal_toolpaths
     from blade_cam.cam.toolpath import evaluate, save_toolpath
+    from blade_cam.cli._options import (
+        CLDATA_SUFFIXES,
+        check_scallop,
+        check_tool_fits_blade,
+    )
     from blade_cam.io import read_mesh
+    from blade_cam.io.atomic import atomic_outputs, check_output_file, write_text_atomic
 
-    V, F = read_mesh(args.nominal)
+    check_output_file(args.output, suffixes=(".npz",), option="-o/--output")
+    if args.cldata:
+        check_output_file(args.cldata, suffixes=CLDATA_SUFFIXES, option="--cldata")
     tool = tool_from_args(args)
+    check_scallop(args.scallop, tool)
+    V, F = read_mesh(args.nominal)
+    check_tool_fits_blade(tool, V, nominal=args.nominal)
     strategies = tuple(args.strategy) if args.strategy else DEFAULT_STRATEGIES
     path = nominal_toolpaths(V, F, tool, strategies=strategies, scallop_mm=args.scallop)
-    out = save_toolpath(path, args.output)
-    print(f"wrote {len(path)} cutter contacts in {path.n_passes} passes ({path.name}) to {out}")
+    cl_text = None
     if args.cldata:
-        from blade_cam.cam.posts.cldata import write_cldata_file
+        from blade_cam.cam.posts.cldata import write_cldata
 
         geo = evaluate(path, V, F)
         program = ClProgram(
             geo.tip, geo.axis, path.motion, path.feed_mm_per_min, tool, name=path.name
         )
-        print(f"wrote {write_cldata_file(args.cldata, program)}")
+        cl_text = cldata_with_thick(write_cldata(program), path.offset_mm, path.pass_id)
+    with atomic_outputs(args.output, args.cldata) as (npz_tmp, cl_tmp):
+        save_toolpath(path, npz_tmp)
+        if cl_tmp is not None:
+            write_text_atomic(cl_tmp, cl_text)
+    print(
+        f"wrote {len(path)} cutter contacts in {path.n_passes} passes ({path.name}) to "
+        f"{args.output}"
+    )
+    if args.cldata:
+        print(f"wrote {args.cldata}")
     return 0
+
+
+def cldata_with_thick(text: str, offset_mm, pass_id) -> str:
+    """Insert ``THICK/t`` where the allowance of the passes changes.
+
+    Roughing layers stand above the surface by design. APT's ``THICK`` (part-surface
+    allowance) says by how much, and :func:`blade_cam.cam.import_paths.read_cldata_moves`
+    checks each move against the surface at that allowance. The allowance of a pass (a run
+    of moves with one ``pass_id``) is its largest offset (layer offset plus the loops'
+    settle lift): 0 for finishing passes, whose check is unchanged.
+
+    Parameters
+    ----------
+    text : str
+        CLDATA with one ``GOTO`` per move, in move order.
+    offset_mm : (k,) float
+        Surface offset of each move.
+    pass_id : (k,) int
+        Pass of each move.
+
+    Returns
+    -------
+    str
+    """
+    import numpy as np
+
+    from blade_cam.cam.posts.cldata import CLDATA_LENGTH_DECIMALS
+    from blade_cam.errors import BladeCamInternalError
+
+    offset = np.asarray(offset_mm, dtype=np.float64)
+    pid = np.asarray(pass_id)
+    start = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
+    layer = np.repeat(np.maximum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
+    step = 10.0**-CLDATA_LENGTH_DECIMALS  # rounded up: an upper bound of the offsets
+    layer = np.round(np.ceil(np.maximum(layer, 0.0) / step) * step, CLDATA_LENGTH_DECIMALS)
+    if not np.any(layer > 0):
+        return text
+    out, k, last = [], 0, 0.0
+    for line in text.splitlines():
+        if line.startswith("GOTO/"):
+            if k >= len(layer):
+                raise BladeCamInternalError(f"CLDATA: more GOTO lines than {len(layer)} moves")
+            if layer[k] != last:
+                out.append(f"THICK/{layer[k]:.{CLDATA_LENGTH_DECIMALS}f}")
+                last = layer[k]
+            k += 1
+        out.append(line)
+    if k != len(layer):
+        raise BladeCamInternalError(f"CLDATA: {k} GOTO lines for {len(layer)} moves")
+    return "\n".join(out) + "\n"

@@ -5,8 +5,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-_GCODE_SUFFIXES = (".ngc", ".nc", ".gcode", ".tap")
-
 
 def register(subparsers) -> argparse.ArgumentParser:
     """Add the ``transfer`` subcommand.
@@ -58,9 +56,12 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.cam.program import ClProgram
     from blade_cam.cam.toolpath import load_toolpath
     from blade_cam.cam.transfer import transfer
+    from blade_cam.cli._options import CLDATA_SUFFIXES, GCODE_SUFFIXES
     from blade_cam.errors import BladeCamInputError
     from blade_cam.io import read_mesh, read_points, write_text_atomic
+    from blade_cam.io.atomic import check_output_file
 
+    check_output_file(args.output, suffixes=CLDATA_SUFFIXES + GCODE_SUFFIXES, option="-o/--output")
     if args.clip and not args.scan:
         raise BladeCamInputError("--clip: needs --scan SCAN (the deposit is found in the scan)")
     path = load_toolpath(args.paths)
@@ -94,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
             geo.tip, geo.axis, path.motion, path.feed_mm_per_min, path.tool, name=path.name
         )
     out = Path(args.output)
-    if out.suffix.lower() in _GCODE_SUFFIXES:
+    if out.suffix.lower() in GCODE_SUFFIXES:
         from blade_cam.cam.machines import default_setup, get_machine
         from blade_cam.cam.posts.gcode import post_gcode
         from blade_cam.errors import MachineLimitError

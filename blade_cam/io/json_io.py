@@ -9,27 +9,52 @@ from typing import Any
 
 import numpy as np
 
-from blade_cam.errors import BladeCamInputError
+from blade_cam.errors import BladeCamInputError, BladeCamInternalError
 from blade_cam.io.atomic import write_text_atomic
 
 
-def _default(obj: Any) -> Any:
+def _plain(obj: Any, where: str) -> Any:
+    """``obj`` with numpy values converted; raises on a non-finite number at ``where``."""
+    if isinstance(obj, dict):
+        return {k: _plain(v, f"{where}.{k}" if where else str(k)) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(obj)]
     if isinstance(obj, np.ndarray):
+        if obj.dtype.kind in "fc" and not np.isfinite(obj).all():
+            i = int(np.flatnonzero(~np.isfinite(obj.ravel()))[0])
+            _refuse(where, f"element {i} of an array", obj.ravel()[i])
         return obj.tolist()
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.floating):
-        return float(obj)
-    if isinstance(obj, np.bool_):
+    if isinstance(obj, (bool, np.bool_)):
         return bool(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    if isinstance(obj, (np.floating, float)):
+        if not np.isfinite(obj):
+            _refuse(where, "value", obj)
+        return float(obj)
+    if obj is None or isinstance(obj, str):
+        return obj
     if isinstance(obj, Path):
         return str(obj)
-    raise TypeError(f"cannot write {type(obj).__name__} to JSON")
+    raise TypeError(f"cannot write {type(obj).__name__} to JSON (at {where or 'top level'})")
+
+
+def _refuse(where: str, what: str, value) -> None:
+    raise BladeCamInternalError(
+        f"internal error: refusing to write a non-finite number ({value}) as the {what} "
+        f"'{where or 'top level'}' of a JSON document"
+    )
 
 
 def to_json_text(obj: Any) -> str:
-    """Serialise ``obj`` (numpy arrays and scalars allowed) to indented JSON text."""
-    return json.dumps(obj, indent=2, default=_default, allow_nan=False) + "\n"
+    """Serialise ``obj`` (numpy arrays and scalars allowed) to indented JSON text.
+
+    Raises
+    ------
+    BladeCamInternalError
+        A NaN or infinity anywhere in ``obj``, naming its field (``"simulation.gouge_mm"``).
+    """
+    return json.dumps(_plain(obj, ""), indent=2, allow_nan=False) + "\n"
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
@@ -45,8 +70,17 @@ def write_json(path: str | os.PathLike, obj: Any) -> Path:
     Returns
     -------
     pathlib.Path
+
+    Raises
+    ------
+    BladeCamInternalError
+        A NaN or infinity in ``obj`` (nothing is written).
     """
-    return write_text_atomic(path, to_json_text(obj))
+    try:
+        text = to_json_text(obj)
+    except BladeCamInternalError as exc:
+        raise BladeCamInternalError(f"{path}: {exc}") from None
+    return write_text_atomic(path, text)
 
 
 def read_json(path: str | os.PathLike) -> Any:

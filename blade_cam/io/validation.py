@@ -67,13 +67,20 @@ def as_mesh(vertices, faces, *, name: str = "mesh") -> tuple[np.ndarray, np.ndar
         Wrong shapes, non-finite vertices, no faces, or indices out of range.
     """
     v = as_points(vertices, name=f"{name} vertices", min_count=3)
-    f = np.asarray(faces)
+    try:
+        f = np.asarray(faces)
+    except (TypeError, ValueError) as exc:
+        raise BladeCamInputError(f"{name}: expected (m, 3) integer faces ({exc})") from None
+    if f.dtype.kind not in "iuf":
+        raise BladeCamInputError(
+            f"{name}: face indices must be integers, got {f.dtype.name} values"
+        )
     if f.size == 0:
         raise BladeCamInputError(f"{name}: the mesh has no faces (expected a triangle surface)")
     if f.ndim != 2 or f.shape[1] != 3:
         raise BladeCamInputError(f"{name}: expected (m, 3) triangle faces, got shape {f.shape}")
     if not np.issubdtype(f.dtype, np.integer):
-        if not np.all(np.equal(np.mod(f, 1), 0)):
+        if not (np.isfinite(f).all() and np.all(np.equal(np.mod(f, 1), 0))):
             raise BladeCamInputError(f"{name}: face indices must be integers")
     f = f.astype(np.int64)
     if f.min() < 0 or f.max() >= len(v):
@@ -81,3 +88,75 @@ def as_mesh(vertices, faces, *, name: str = "mesh") -> tuple[np.ndarray, np.ndar
             f"{name}: face index out of range [0, {len(v) - 1}] (found {f.min()}..{f.max()})"
         )
     return v, np.ascontiguousarray(f)
+
+
+def as_seed(seed, *, name: str = "seed") -> int:
+    """Return ``seed`` as a non-negative ``int`` or raise.
+
+    Parameters
+    ----------
+    seed : int
+        Random seed; ``bool``, floats (even ``1.0``), strings and negatives are refused.
+    name : str
+        Parameter or option named in the message.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    BladeCamInputError
+    """
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise BladeCamInputError(
+            f"{name}: expected a non-negative integer, got {seed!r} ({type(seed).__name__})"
+        )
+    if not 0 <= int(seed) < 2**32:
+        raise BladeCamInputError(f"{name}: expected a non-negative integer below 2**32, got {seed}")
+    return int(seed)
+
+
+def as_number_in_range(
+    value, *, name: str, low: float, high: float, integer: bool = False, unit: str = ""
+):
+    """Return ``value`` if it is a finite number in ``[low, high]``, else raise.
+
+    Parameters
+    ----------
+    value : float or int
+        The number.
+    name : str
+        Parameter or option named in the message (``"--step-tolerance"``).
+    low, high : float
+        Accepted closed range.
+    integer : bool
+        Require an integer (``bool`` and floats refused).
+    unit : str
+        Unit printed after the range (``"mm"``).
+
+    Returns
+    -------
+    float or int
+
+    Raises
+    ------
+    BladeCamInputError
+        Not a number, not finite, not an integer when one is required, or out of range.
+    """
+    kind = "an integer" if integer else "a number"
+    rng = f"[{low:g}, {high:g}]{' ' + unit if unit else ''}"
+    if isinstance(value, (bool, np.bool_)):
+        raise BladeCamInputError(f"{name}: expected {kind} in {rng}, got {value!r}")
+    if integer:
+        if not isinstance(value, (int, np.integer)):
+            raise BladeCamInputError(f"{name}: expected {kind} in {rng}, got {value!r}")
+        value = int(value)
+    else:
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise BladeCamInputError(f"{name}: expected {kind} in {rng}, got {value!r}") from None
+    if not (np.isfinite(value) and low <= value <= high):
+        raise BladeCamInputError(f"{name}: expected {kind} in {rng}, got {value:g}")
+    return value
