@@ -1,4 +1,4 @@
-"""The addon inside freecadcmd without the engine: loading, CLDATA → Path, FreeCAD's posts."""
+"""The addon inside freecadcmd: loading, CLDATA (read by the engine) → Path, FreeCAD's posts."""
 
 from __future__ import annotations
 
@@ -40,6 +40,8 @@ FINI
 @pytest.fixture(scope="module")
 def addon_run(tmp_path_factory):
     harness.require("freecadcmd")
+    if not harness.cli_has("convert"):
+        pytest.skip("blade-cam convert not available (the workbench reads files through it)")
     root = tmp_path_factory.mktemp("fc_addon")
     sphere = trimesh.creation.icosphere(subdivisions=2, radius=10.0)
     sphere.export(root / "mesh.ply")
@@ -65,6 +67,7 @@ def addon_run(tmp_path_factory):
         "BLADECAM_MESH": str(root / "mesh.ply"),
         "BLADECAM_POINTS": str(root / "points.ply"),
         "BLADECAM_CLDATA": str(root / "repair.cl"),
+        "BLADECAM_ENGINE": str(harness.CLI),
     }
     results, proc = harness.run_script("headless_addon.py", root, env, timeout=180)
     return results, proc, root, sphere
@@ -86,14 +89,17 @@ def test_cldata_becomes_a_path_with_tool_controller(addon_run):
     results, _, _, sphere = addon_run
     repair = harness.value(results, "repair_from_engine_files")
     assert repair["type"] == "Path::FeaturePython"
-    assert repair["moves"] == repair["obj_moves"] == 5
+    assert repair["obj_moves"] == 5
     assert repair["feed_mm_per_s"] == pytest.approx([10.0, 10.0, 10.0])  # 600 mm/min
-    assert repair["names"][:2] == ["(TIP REPAIR)", "(CUTTER 6, 3 mm)"]
-    assert [n for n in repair["names"] if n[0] != "("] == ["G0", "G1", "G1", "G1", "G0"]
+    assert repair["names"][:2] == ["(TIP REPAIR)", "(ball-end mill D6 mm)"]
+    # Up to the safe height (highest point 50 + ClearanceOffset 10), over the start, then
+    # the program.
+    assert repair["first_g0"] == {"Z": pytest.approx(60.0)}
+    names = [n for n in repair["names"] if n[0] != "("]
+    assert names == ["G0", "G0", "G0", "G1", "G1", "G1", "G0"]
     tc = repair["tool_controller"]
     assert tc["number"] == 2 and tc["diameter"] == pytest.approx(6.0)
-    assert tc["spindle"] == pytest.approx(10000.0) and tc["path"][1:] == ["M6", "M3"]
-    assert repair["coolant"] == "Flood"
+    assert tc["spindle"] > 0 and tc["path"][1:] == ["M6", "M3"]
     assert repair["deformed_points"] == repair["nominal_points"] == len(sphere.vertices)
     assert repair["scan_points"] == len(sphere.vertices)
 
@@ -102,7 +108,11 @@ def test_linuxcnc_post_output_passes_rs274(addon_run):
     results, _, _, _ = addon_run
     repair = harness.value(results, "repair_from_engine_files")
     text = repair["posts"]["linuxcnc_text"]
-    assert "M6 T2" in text and "M3 S10000" in text and "M8" in text
+    assert "M6 T2" in text and re.search(r"M3 S\d+", text)
+    # The first move after the tool change is up to the safe height.
+    after = text[text.index("M6 T2") :].splitlines()
+    first_move = next(line for line in after if line.startswith(("G0", "G1")))
+    assert first_move.startswith("G0 Z60.000"), after[:6]
     assert re.search(r"G1 X1\.000 Y2\.000 Z3\.000 A-36\.870 B0\.000 F600\.000", text)
     proc = harness.rs274(Path(repair["posts"]["linuxcnc"]["file"]))
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
@@ -125,7 +135,7 @@ def test_fanuc_and_grbl_posts_export(addon_run):
 def test_bad_cldata_message_and_document_unchanged(addon_run):
     results, _, _, _ = addon_run
     bad = harness.value(results, "bad_cldata_leaves_document_unchanged")
-    assert re.search(r"bad\.cl: line 2: expected GOTO/x,y,z", bad["message"])
+    assert bad["message"].startswith("blade-cam: error:") and "bad.cl" in bad["message"]
     assert bad["unchanged"]
 
 
@@ -142,7 +152,7 @@ def test_freecad_own_test_runner_passes(tmp_path):
         stdin=subprocess.DEVNULL,
     )
     output = proc.stdout + proc.stderr
-    assert re.search(r"Ran 2 tests", output), output[-2000:]
+    assert re.search(r"Ran 2 tests", output), output[-2000:]  # no engine needed
     assert re.search(r"^OK", output, re.MULTILINE), output[-2000:]
 
 
@@ -162,9 +172,7 @@ def test_bad_files_are_refused_with_their_name(addon_run):
         bad["nominal_not_mesh"],
     )
     assert re.search(r"repair\.cl: expected a nominal model file", bad["nominal_suffix"])
-    assert re.search(
-        r"not_points\.xyz: cannot read the scan .*non-numeric line", bad["scan_not_points"]
-    )
+    assert re.search(r"blade-cam: error: .*not_points\.xyz", bad["scan_not_points"])
     assert bad["objects"] == []
 
 

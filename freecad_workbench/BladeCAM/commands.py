@@ -52,7 +52,7 @@ def _nominal(doc):
 
 
 def _open_file(title: str, suffixes) -> str:
-    from PySide2 import QtWidgets
+    from PySide import QtGui as QtWidgets  # FreeCAD's shim: widgets are in QtGui
 
     pattern = " ".join(f"*{s}" for s in suffixes)
     name, _ = QtWidgets.QFileDialog.getOpenFileName(
@@ -257,7 +257,7 @@ class ExportGcode(_Command):
     )
 
     def run(self):
-        from PySide2 import QtWidgets
+        from PySide import QtGui as QtWidgets  # FreeCAD's shim: widgets are in QtGui
 
         doc = FreeCAD.ActiveDocument
         paths = [

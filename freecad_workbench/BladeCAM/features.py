@@ -25,13 +25,14 @@ run leaves everything as it was.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import tempfile
 
 import FreeCAD
 
-from . import cldata, jobs, preferences, toolcontroller
+from . import jobs, preferences, program, toolcontroller
 from . import setups as _setups
 from .importers import WorkbenchInputError, engine_file
 
@@ -61,7 +62,10 @@ ICON_DIR = os.path.join(
     os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "Resources", "icons"
 )
 DIALECTS = ["linuxcnc", "fanuc"]
-ROTARY = ["auto", "none", "ab"]
+ROTARY = list(program.ROTARY)
+#: Clearance above the highest point of a program for the first rapid (mm), when no Job
+#: SetupSheet gives a clearance height.
+CLEARANCE_MM = 10.0
 _HELP_CACHE: dict[tuple, str] = {}
 
 
@@ -74,19 +78,63 @@ def output_folder(doc, obj_name: str, override: str = "") -> str:
     """Folder for an object's engine results.
 
     ``override`` (the object's ``OutputFolder``), else the ``OutputFolder`` preference,
-    else ``<document folder>/<document>_BladeCAM``, else a temporary folder; then
-    ``/<object name>``.
+    else ``<document folder>/<FCStd file stem>_BladeCAM`` (the file's own name: a document
+    reopened under another case or folder still finds its folder), else a temporary folder;
+    then ``/<object name>`` (the object's unique ``Name``).
     """
     base = override or str(preferences.load()["OutputFolder"])
     if not base:
         if doc is not None and getattr(doc, "FileName", ""):
-            base = os.path.join(os.path.dirname(doc.FileName), f"{doc.Name}_BladeCAM")
+            stem = os.path.splitext(os.path.basename(doc.FileName))[0]
+            base = os.path.join(os.path.dirname(doc.FileName), f"{stem}_BladeCAM")
         else:
             name = doc.Name if doc is not None else "BladeCAM"
             base = os.path.join(tempfile.gettempdir(), "BladeCAM", name)
     folder = os.path.join(os.path.expanduser(base), obj_name)
     os.makedirs(folder, exist_ok=True)
     return folder
+
+
+def unique_name(doc, base: str) -> str:
+    """The ``Name`` FreeCAD gives a new object called ``base`` (``base``, ``base001``, ...).
+
+    The engine runs before the object exists; its output folder is named by this, so two
+    objects of one kind never share files.
+    """
+    if doc is None or doc.getObject(base) is None:
+        return base
+    number = 1
+    while doc.getObject(f"{base}{number:03d}") is not None:
+        number += 1
+    return f"{base}{number:03d}"
+
+
+def file_digest(path: str) -> str:
+    """SHA-1 of a file's bytes ("" when it does not exist)."""
+    if not path or not os.path.isfile(path):
+        return ""
+    digest = hashlib.sha1()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def inputs_key(kind: str, params: dict, files: list) -> str:
+    """Fingerprint of an engine step: its kind, parameters and input file contents."""
+    text = json.dumps(
+        {"kind": kind, "params": params, "files": [file_digest(f) for f in files]},
+        sort_keys=True,
+        default=str,
+    )
+    return hashlib.sha1(text.encode("utf-8")).hexdigest()
+
+
+def convert_program(cl_file: str, folder: str) -> str:
+    """``blade-cam convert cldata``: the program's arrays (NPZ) next to ``cl_file``."""
+    out = os.path.join(folder, os.path.splitext(os.path.basename(cl_file))[0] + ".program.npz")
+    jobs.blade_cam(["convert", "cldata", cl_file, "-o", out], label="read the CLDATA")
+    return out
 
 
 def _subcommand_help(subcommand: str) -> str:
@@ -254,9 +302,13 @@ def compute_repair(
     tool_diameter_mm: float | None = None,
     scallop_mm: float | None = None,
     toolpaths_file: str = "",
+    deformed_file: str = "",
     gouge_check: bool = True,
 ) -> dict:
     """Run ``blade-cam repair``; return the result files.
+
+    ``deformed_file``: a deformed model already reconstructed (``--deformed``), so the
+    engine does not reconstruct again.
 
     Tool diameter and scallop are passed when the engine's ``repair`` accepts
     ``--tool-diameter`` / ``--scallop`` (read from its ``--help``).
@@ -281,6 +333,8 @@ def compute_repair(
         args += ["--machine", machine]
     if toolpaths_file:
         args += ["--toolpaths", toolpaths_file]
+    if deformed_file:
+        args += ["--deformed", deformed_file]
     if not gouge_check:
         args.append("--no-gouge-check")
     args, ignored = _with_options(
@@ -346,6 +400,16 @@ _SECONDS = (
     0.0,
     True,
 )
+#: Fingerprint of the inputs of the last engine run: a recompute with the same inputs
+#: (parameters and file contents) re-runs no engine.
+_KEY = (
+    "App::PropertyString",
+    "InputsKey",
+    "Results",
+    "Fingerprint of the inputs of the last engine run",
+    "",
+    "hidden",
+)
 _TOOL = [
     ("App::PropertyLength", "ToolDiameter", "Tool", "Ball-end mill diameter", 6.0, False),
     (
@@ -388,8 +452,25 @@ _PATH = [
         False,
     ),
     *_POST_PROPS,
+    (
+        "App::PropertyDistance",
+        "ClearanceOffset",
+        "Path",
+        "The program starts with a rapid to this height above its highest point",
+        CLEARANCE_MM,
+        False,
+    ),
     ("App::PropertyFile", "CldataFile", "Results", "The toolpath as APT CLDATA", "", True),
+    (
+        "App::PropertyFileIncluded",
+        "ProgramData",
+        "Results",
+        "The program's arrays (blade-cam convert), kept in the FCStd",
+        None,
+        True,
+    ),
     ("App::PropertyInteger", "Moves", "Results", "Number of moves in the toolpath", 0, True),
+    _KEY,
 ]
 
 _RECONSTRUCTION_PROPS = [
@@ -407,6 +488,7 @@ _RECONSTRUCTION_PROPS = [
     ("App::PropertyFile", "ReportFile", "Results", "Engine report (JSON)", "", True),
     ("App::PropertyString", "Summary", "Results", "Key figures of the engine report", "", True),
     _SECONDS,
+    _KEY,
 ]
 
 _TOOLPATHS_PROPS = [
@@ -428,6 +510,14 @@ _TOOLPATHS_PROPS = [
         "Results",
         "Toolpaths bound to the nominal triangles (.npz), input of Transfer",
         "",
+        True,
+    ),
+    (
+        "App::PropertyFileIncluded",
+        "ToolpathData",
+        "Results",
+        "The bound toolpaths (.npz) kept in the FCStd (found after a move of the document)",
+        None,
         True,
     ),
     _SECONDS,
@@ -472,6 +562,15 @@ _REPAIR_PROPS = [
         "Toolpaths",
         "Inputs",
         "Nominal toolpaths to use (BladeCAM Toolpaths); empty: the engine programs them",
+        None,
+        False,
+    ),
+    (
+        "App::PropertyLink",
+        "Reconstruction",
+        "Inputs",
+        "Deformed model already reconstructed (BladeCAM Reconstruction); empty: the engine "
+        "reconstructs it",
         None,
         False,
     ),
@@ -559,11 +658,12 @@ def _add_properties(obj, specs) -> None:
         if default is not None:
             setattr(obj, name, default)
         if readonly:
-            obj.setEditorMode(name, 1)
+            obj.setEditorMode(name, 2 if readonly == "hidden" else 1)
 
 
 class _Proxy:
-    """Common behaviour: type tag, (de)serialisation for FreeCAD 0.20 to 1.x."""
+    """Common behaviour: type tag, (de)serialisation for FreeCAD 0.20 to 1.x, and a
+    recompute that runs the engine only when the inputs changed (``InputsKey``)."""
 
     TYPE = ""
     PROPS: list = []
@@ -592,10 +692,35 @@ class _Proxy:
         """True while make_* is still setting the object up (a recompute must wait)."""
         return bool(getattr(self, "filling", False))
 
+    def folder(self, obj) -> str:
+        """This object's output folder (named by its unique Name)."""
+        return output_folder(obj.Document, obj.Name, obj.OutputFolder)
+
+    def key(self, obj, folder: str) -> str:
+        """Fingerprint of this object's engine inputs (see :func:`inputs_key`)."""
+        params, files = self.inputs(obj, folder)
+        return inputs_key(self.TYPE, params, files)
+
     def execute(self, obj):
         if self.busy_filling():
             return
-        self.run(obj, output_folder(obj.Document, obj.Name, obj.OutputFolder))
+        folder = self.folder(obj)
+        key = self.key(obj, folder)
+        if key == obj.InputsKey and self.has_results(obj):
+            self.refresh(obj)  # e.g. Rotary changed: the Path again, no engine run
+            return
+        self.run(obj, folder)
+        obj.InputsKey = key
+
+    def inputs(self, obj, folder) -> tuple[dict, list]:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def has_results(self, obj) -> bool:
+        return bool(obj.Path.Commands) if hasattr(obj, "Path") else False
+
+    def refresh(self, obj) -> None:
+        if getattr(obj, "ProgramData", ""):
+            render_program(obj)
 
     def run(self, obj, folder):  # pragma: no cover - overridden
         raise NotImplementedError
@@ -607,18 +732,34 @@ def _need(obj, *names) -> None:
         raise WorkbenchInputError(f"{obj.Label}: set {', '.join(missing)} first")
 
 
+def toolpath_file(toolpaths) -> str:
+    """The bound-toolpath NPZ of a Toolpaths object (the copy kept in the FCStd first)."""
+    for attr in ("ToolpathData", "ToolpathFile"):
+        path = getattr(toolpaths, attr, "") if toolpaths is not None else ""
+        if path and os.path.isfile(path):
+            return path
+    return ""
+
+
 class Reconstruction(_Proxy):
     """Deformed model from nominal + scan (``Mesh::FeaturePython``)."""
 
     TYPE = "BladeCAM::Reconstruction"
     PROPS = _RECONSTRUCTION_PROPS
 
-    def run(self, obj, folder):
+    def inputs(self, obj, folder):
         _need(obj, "Nominal", "Scan")
-        result = compute_reconstruction(
-            engine_file(obj.Nominal, folder), engine_file(obj.Scan, folder), folder
-        )
-        apply_reconstruction(obj, result)
+        return {}, [engine_file(obj.Nominal, folder), engine_file(obj.Scan, folder)]
+
+    def has_results(self, obj):
+        return obj.Mesh.CountPoints > 0
+
+    def refresh(self, obj):
+        pass
+
+    def run(self, obj, folder):
+        _, (nominal, scan) = self.inputs(obj, folder)
+        apply_reconstruction(obj, compute_reconstruction(nominal, scan, folder))
 
 
 class Toolpaths(_Proxy):
@@ -627,14 +768,26 @@ class Toolpaths(_Proxy):
     TYPE = "BladeCAM::Toolpaths"
     PROPS = _TOOLPATHS_PROPS
 
-    def run(self, obj, folder):
+    def inputs(self, obj, folder):
         _need(obj, "Nominal")
+        params = {
+            "tool_diameter_mm": obj.ToolDiameter.Value,
+            "scallop_mm": obj.Scallop.Value,
+            "strategies": list(obj.Strategies),
+        }
+        return params, [engine_file(obj.Nominal, folder)]
+
+    def has_results(self, obj):
+        return bool(obj.Path.Commands) and bool(toolpath_file(obj))
+
+    def run(self, obj, folder):
+        params, (nominal,) = self.inputs(obj, folder)
         files = compute_toolpaths(
-            engine_file(obj.Nominal, folder),
+            nominal,
             folder,
-            tool_diameter_mm=obj.ToolDiameter.Value,
-            scallop_mm=obj.Scallop.Value,
-            strategies=tuple(obj.Strategies),
+            tool_diameter_mm=params["tool_diameter_mm"],
+            scallop_mm=params["scallop_mm"],
+            strategies=tuple(params["strategies"]),
         )
         apply_toolpaths(obj, files)
 
@@ -645,17 +798,19 @@ class Transfer(_Proxy):
     TYPE = "BladeCAM::Transfer"
     PROPS = _TRANSFER_PROPS
 
-    def run(self, obj, folder):
+    def inputs(self, obj, folder):
         _need(obj, "Toolpaths", "Deformed")
-        paths_file = getattr(obj.Toolpaths, "ToolpathFile", "")
-        if not paths_file or not os.path.isfile(paths_file):
+        paths_file = toolpath_file(obj.Toolpaths)
+        if not paths_file:
             raise WorkbenchInputError(
                 f"{obj.Label}: {obj.Toolpaths.Label} has no toolpath file; recompute it first"
             )
         scan = engine_file(obj.Scan, folder) if obj.Scan is not None else ""
-        files = compute_transfer(
-            paths_file, engine_file(obj.Deformed, folder), folder, scan_file=scan, clip=obj.Clip
-        )
+        return {"clip": bool(obj.Clip)}, [paths_file, engine_file(obj.Deformed, folder), scan]
+
+    def run(self, obj, folder):
+        params, (paths_file, deformed, scan) = self.inputs(obj, folder)
+        files = compute_transfer(paths_file, deformed, folder, scan_file=scan, clip=params["clip"])
         apply_program(obj, files["cldata"], files["seconds"])
 
 
@@ -665,19 +820,41 @@ class Repair(_Proxy):
     TYPE = "BladeCAM::Repair"
     PROPS = _REPAIR_PROPS
 
-    def run(self, obj, folder):
+    def inputs(self, obj, folder):
         _need(obj, "Nominal", "Scan")
-        toolpaths = getattr(obj.Toolpaths, "ToolpathFile", "") if obj.Toolpaths else ""
-        files = compute_repair(
+        rec = getattr(obj, "Reconstruction", None)
+        params = {
+            "machine": obj.Machine,
+            "dialect": obj.Dialect,
+            "tool_diameter_mm": obj.ToolDiameter.Value,
+            "scallop_mm": obj.Scallop.Value,
+            "gouge_check": bool(obj.GougeCheck),
+        }
+        files = [
             engine_file(obj.Nominal, folder),
             engine_file(obj.Scan, folder),
+            toolpath_file(obj.Toolpaths),
+            engine_file(rec, folder) if rec is not None else "",
+        ]
+        return params, files
+
+    def has_results(self, obj):
+        deformed = obj.Deformed
+        return bool(obj.Path.Commands) and deformed is not None and deformed.Mesh.CountPoints > 0
+
+    def run(self, obj, folder):
+        params, (nominal, scan, toolpaths, deformed) = self.inputs(obj, folder)
+        files = compute_repair(
+            nominal,
+            scan,
             folder,
-            machine=obj.Machine,
-            dialect=obj.Dialect,
-            tool_diameter_mm=obj.ToolDiameter.Value,
-            scallop_mm=obj.Scallop.Value,
+            machine=params["machine"],
+            dialect=params["dialect"],
+            tool_diameter_mm=params["tool_diameter_mm"],
+            scallop_mm=params["scallop_mm"],
             toolpaths_file=toolpaths,
-            gouge_check=obj.GougeCheck,
+            deformed_file=deformed,
+            gouge_check=params["gouge_check"],
         )
         apply_repair(obj, files)
 
@@ -733,40 +910,72 @@ def apply_reconstruction(obj, result: dict) -> None:
     obj.EngineSeconds = float(result["seconds"])
 
 
+def _safe_z(obj, prog) -> float | None:
+    """Height of the program's first rapid: its highest point plus ``ClearanceOffset``."""
+    if not prog.moves:
+        return None
+    offset = getattr(obj, "ClearanceOffset", None)
+    offset_mm = float(offset.Value) if offset is not None else CLEARANCE_MM
+    return float(prog.tip[:, 2].max()) + offset_mm
+
+
+def _commands(obj, prog, *, rotary: str, tool_change: bool):
+    """Path commands of ``prog`` for ``obj``; Rotary 'none' on a tilted program falls back
+    to 'auto' with one error line (no traceback, the object stays valid)."""
+    try:
+        return program.to_commands(
+            prog, rotary=rotary, tool_change=tool_change, safe_z=_safe_z(obj, prog)
+        )
+    except program.RotaryRefused as exc:
+        jobs.log_error(f"BladeCAM: {obj.Label}: {exc}")
+        if "Rotary" in obj.PropertiesList and obj.Rotary != "auto":
+            obj.Rotary = "auto"
+        return program.to_commands(
+            prog, rotary="auto", tool_change=tool_change, safe_z=_safe_z(obj, prog)
+        )
+
+
+def render_program(obj):
+    """Set ``obj.Path`` from its ``ProgramData`` (no engine run); return the program."""
+    prog = program.load_program(obj.ProgramData)
+    tc = obj.ToolController
+    obj.Path = program.to_path(_commands(obj, prog, rotary=obj.Rotary, tool_change=tc is None))
+    obj.Moves = prog.moves
+    return prog
+
+
 def apply_program(obj, cl_file: str, seconds: float, *, tool_diameter_mm: float = 0.0):
     """Set a Path object's ``Path`` (and its tool controller) from an engine CLDATA file.
 
+    The CLDATA is read by the engine (``blade-cam convert cldata``); its arrays are kept in
+    the FCStd (``ProgramData``).
+
     Returns
     -------
-    ClProgramText
-        The parsed program.
+    ProgramArrays
+        The program.
     """
-    program = cldata.read_cldata(cl_file)
+    obj.ProgramData = convert_program(cl_file, os.path.dirname(cl_file))
+    prog = render_program(obj)
     tc = obj.ToolController
-    commands = cldata.to_commands(program, rotary=obj.Rotary, tool_change=tc is None)
-    for line, statement in program.ignored[:5]:
-        FreeCAD.Console.PrintWarning(f"BladeCAM: {cl_file}: line {line}: ignored {statement!r}\n")
-    obj.Path = cldata.to_path(commands)
     if tc is not None:
-        setup = _tool_setup(program)
         toolcontroller.update_tool_controller(
             tc,
-            number=setup["tool"],
-            diameter_mm=program.cutter[0] if program.cutter else tool_diameter_mm,
-            spindle_rpm=setup["spindle"],
-            feed_mm_per_min=setup["feed"],
+            number=prog.tool_number,
+            diameter_mm=prog.diameter_mm or tool_diameter_mm,
+            spindle_rpm=prog.spindle_rpm,
+            feed_mm_per_min=prog.first_feed,
         )
-    obj.CoolantMode = _coolant_mode(program)
     obj.CldataFile = cl_file
-    obj.Moves = len(program.moves)
     obj.EngineSeconds = float(seconds)
-    return program
+    return prog
 
 
 def apply_toolpaths(obj, files: dict) -> None:
     """Put a :func:`compute_toolpaths` result into a Toolpaths object."""
     apply_program(obj, files["cldata"], files["seconds"], tool_diameter_mm=obj.ToolDiameter.Value)
     obj.ToolpathFile = files["npz"]
+    obj.ToolpathData = files["npz"]  # a copy in the document's own folder, saved in the FCStd
 
 
 def apply_repair(obj, files: dict) -> None:
@@ -857,11 +1066,13 @@ def _matrix(T):
 def _fill_setup(path_obj, info, parent, first) -> None:
     """Set a set-up Path::Feature from its SetupInfo (Path in its machine frame)."""
     _add_properties(path_obj, _SETUP_PROPS)
-    program = cldata.read_cldata(info.cldata)
+    prog = program.load_program(convert_program(info.cldata, os.path.dirname(info.cldata)))
     path_obj.ToolController = parent.ToolController
     tool_change = parent.ToolController is None
-    commands = cldata.to_commands(program, rotary=parent.Rotary, tool_change=tool_change)
-    path_obj.Path = cldata.to_path(commands)
+    commands = program.to_commands(
+        prog, rotary="auto", tool_change=tool_change, safe_z=_safe_z(parent, prog)
+    )
+    path_obj.Path = program.to_path(commands)
     path_obj.Placement = FreeCAD.Placement(_matrix(_setups.invert_rigid(info.scan_to_machine)))
     path_obj.setEditorMode("Placement", 1)
     path_obj.ScanToMachine = _matrix(info.scan_to_machine)
@@ -874,8 +1085,7 @@ def _fill_setup(path_obj, info, parent, first) -> None:
     path_obj.Label = _setup_label(parent, info.number)
     path_obj.GcodeFile = info.gcode
     path_obj.CldataFile = info.cldata
-    path_obj.Moves = len(program.moves)
-    path_obj.CoolantMode = _coolant_mode(program)
+    path_obj.Moves = prog.moves
 
 
 def _observer():
@@ -960,20 +1170,6 @@ def sync_setup_paths(obj, infos, *, defer: bool | None = None) -> list:
     return paths
 
 
-def _tool_setup(program) -> dict:
-    """First tool number, spindle speed and feed of a parsed CLDATA program."""
-    tool = next((int(v) for _, k, v in program.events if k == "tool"), 1)
-    spindle = next((float(v) for _, k, v in program.events if k == "spindle" and v), 0.0)
-    feed = next((m.feed_mm_per_min for m in program.moves if m.kind == "feed"), 0.0)
-    return {"tool": tool, "spindle": spindle, "feed": feed}
-
-
-def _coolant_mode(program) -> str:
-    """FreeCAD CoolantMode ("None", "Flood", "Mist") of the first COOLNT statement."""
-    mode = next((str(v) for _, k, v in program.events if k == "coolant"), "off")
-    return {"flood": "Flood", "mist": "Mist"}.get(mode, "None")
-
-
 # ---- object creation ----
 
 
@@ -989,6 +1185,8 @@ def _finish(obj, fill, extra=()) -> None:
         obj.Proxy.execute(obj)
     else:
         fill()
+        # The engine ran for these inputs already: a recompute with them runs no engine.
+        obj.InputsKey = obj.Proxy.key(obj, obj.Proxy.folder(obj))
     for item in (obj, *extra):
         if item is not None:
             item.purgeTouched()
@@ -1073,12 +1271,22 @@ def make_repair(doc, nominal, scan, *, name: str = "RepairToolpath", files=None,
     """Add a Repair object and its deformed Mesh; fill from ``files`` or run the engine.
 
     ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``,
-    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object).
+    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object: its tool controller
+    is shared), ``reconstruction`` (a Reconstruction: the engine does not reconstruct).
     """
-    obj = _path_object(doc, Repair, name, "Simulate", params)
+    toolpaths = params.get("toolpaths")
+    obj = _path_object(
+        doc,
+        Repair,
+        name,
+        "Simulate",
+        params,
+        tool_controller=getattr(toolpaths, "ToolController", None),
+    )
     obj.Nominal = nominal
     obj.Scan = scan
-    obj.Toolpaths = params.get("toolpaths")
+    obj.Toolpaths = toolpaths
+    obj.Reconstruction = params.get("reconstruction")
     obj.Machine = str(params.get("machine") or "")
     obj.Dialect = str(params.get("dialect") or "linuxcnc")
     obj.GougeCheck = bool(params.get("gouge_check", True))

@@ -71,20 +71,28 @@ def import_nominal(doc, path: str, *, name: str = "Nominal"):
     """Add the nominal model file as a Mesh (see :func:`importers.import_nominal`)."""
     with transaction(doc, "Import nominal"):
         obj = importers.import_nominal(doc, path, name=name)
-    obj.recompute()  # this object only: a document recompute could re-run engine steps
+    _settle(obj)
     return obj
+
+
+def _settle(obj) -> None:
+    """Recompute this object only and clear its touch mark: left touched, the next
+    document recompute would also recompute every BladeCAM object that links to it."""
+    obj.recompute()
+    obj.purgeTouched()
 
 
 def import_scan(doc, path: str, *, name: str = "Scan"):
     """Add the scan file as Points (see :func:`importers.import_scan`)."""
     with transaction(doc, "Import scan"):
         obj = importers.import_scan(doc, path, name=name)
-    obj.recompute()
+    _settle(obj)
     return obj
 
 
 def reconstruct(doc, nominal, scan, *, name: str = "Reconstruction"):
     """Reconstruct the deformed model from a nominal Mesh and a scan Points object."""
+    name = features.unique_name(doc, name)
     folder = features.output_folder(doc, name)
     result = features.compute_reconstruction(
         importers.engine_file(nominal, folder), importers.engine_file(scan, folder), folder
@@ -100,6 +108,7 @@ def toolpaths(doc, nominal, *, name: str = "NominalToolpaths", **params):
     ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``strategies``, ``output_folder``,
     ``rotary``.
     """
+    name = features.unique_name(doc, name)
     folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
     files = features.compute_toolpaths(
         importers.engine_file(nominal, folder),
@@ -125,9 +134,10 @@ def transfer(
     **params,
 ):
     """Transfer nominal toolpaths onto a deformed model and clip them to the deposit."""
+    name = features.unique_name(doc, name)
     folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
-    paths_file = getattr(toolpaths_obj, "ToolpathFile", "")
-    if not paths_file or not os.path.isfile(paths_file):
+    paths_file = features.toolpath_file(toolpaths_obj)
+    if not paths_file:
         raise WorkbenchInputError(
             "transfer: select nominal toolpaths made by 'Make nominal toolpaths'"
         )
@@ -150,9 +160,12 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
     """Repair toolpath (transfer, clip, simulate, post) for a nominal Mesh and a scan.
 
     ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``,
-    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object to use).
+    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object to use; its tool
+    controller is shared), ``reconstruction`` (a Reconstruction: no second reconstruction).
     """
+    name = features.unique_name(doc, name)
     folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
+    rec = params.get("reconstruction")
     files = features.compute_repair(
         importers.engine_file(nominal, folder),
         importers.engine_file(scan, folder),
@@ -161,7 +174,8 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
         dialect=str(params.get("dialect") or "linuxcnc"),
         tool_diameter_mm=params.get("tool_diameter_mm"),
         scallop_mm=params.get("scallop_mm"),
-        toolpaths_file=getattr(params.get("toolpaths"), "ToolpathFile", ""),
+        toolpaths_file=features.toolpath_file(params.get("toolpaths")),
+        deformed_file=importers.engine_file(rec, folder) if rec is not None else "",
         gouge_check=bool(params.get("gouge_check", True)),
     )
     with transaction(doc, "Repair toolpath"):
@@ -212,7 +226,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         nominal_path, importers.STEP_SUFFIXES + importers.MESH_SUFFIXES, "nominal model"
     )
     scan_file = importers._check_file(scan_path, importers.POINT_SUFFIXES, "scan")
-    name = "RepairToolpath"
+    name = features.unique_name(doc, "RepairToolpath")
     folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
     files = features.compute_repair(
         str(nominal_file.resolve()),
@@ -228,6 +242,8 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         nominal = importers.import_nominal(doc, str(nominal_file))
         scan = importers.import_scan(doc, str(scan_file))
         obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
+    for item in (nominal, scan):
+        _settle(item)
     _report_repair(obj)
     if FreeCAD.GuiUp:
         _style_flow_view(nominal, scan, obj)
@@ -268,7 +284,7 @@ def show_deviation(doc, model, reference, *, labels_file: str = "", name: str = 
     dict
         ``json`` and ``png`` paths, ``report`` (dict), ``coloured`` (bool).
     """
-    folder = features.output_folder(doc, name)
+    folder = features.output_folder(doc, f"{name}_{model.Name}")
     model_file = importers.engine_file(model, folder)
     reference_file = importers.engine_file(reference, folder)
     out_json = os.path.join(folder, "compare.json")
@@ -297,17 +313,29 @@ def show_deviation(doc, model, reference, *, labels_file: str = "", name: str = 
 
 
 def post_module(name: str):
-    """FreeCAD's post-processor module ``<name>_post`` (0.20 PathScripts or 0.21+ Path.Post)."""
+    """FreeCAD's function post-processor for ``name`` (a module with ``export``).
+
+    Looked up by API, not by version: FreeCAD 1.1 made ``linuxcnc_post`` a class that needs
+    a Job and moved the function post to ``linuxcnc_legacy_post``, so ``<name>_legacy_post``
+    is tried first, then ``<name>_post``, in ``Path.Post.scripts`` (0.21+) and
+    ``PathScripts.post`` (0.20); a module without a module-level ``export`` is skipped.
+    """
     if name not in POSTS:
         raise WorkbenchInputError(f"post: expected one of {POSTS}, got {name!r}")
     import importlib
 
     for package in ("Path.Post.scripts", "PathScripts.post"):
-        try:
-            return importlib.import_module(f"{package}.{name}_post")
-        except ImportError:
-            continue
-    raise WorkbenchInputError(f"post {name!r}: FreeCAD's {name}_post module not found")
+        for module_name in (f"{name}_legacy_post", f"{name}_post"):
+            try:
+                module = importlib.import_module(f"{package}.{module_name}")
+            except ImportError:
+                continue
+            if callable(getattr(module, "export", None)):
+                return module
+    raise WorkbenchInputError(
+        f"post {name!r}: no function post ({name}_legacy_post or {name}_post with export()) "
+        "in this FreeCAD"
+    )
 
 
 def _warn_setups(objects) -> None:

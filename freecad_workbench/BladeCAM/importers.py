@@ -10,6 +10,7 @@ temporary file by :func:`engine_file`.
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
 import FreeCAD
@@ -25,8 +26,8 @@ __all__ = [
 ]
 
 STEP_SUFFIXES = (".step", ".stp")
-MESH_SUFFIXES = (".ply", ".stl", ".obj", ".off")
-POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".csv", ".asc", ".npy", ".pcd")
+MESH_SUFFIXES = (".ply", ".stl", ".obj")
+POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".csv", ".npy")
 _STEP_LINEAR_DEFLECTION_MM = 0.05
 _STEP_ANGULAR_DEFLECTION_RAD = 0.3
 
@@ -103,69 +104,42 @@ def import_nominal(doc, path: str, *, name: str = "Nominal"):
     return obj
 
 
-def _read_point_array(file: Path):
+def _engine_points(file: Path):
+    """The scan's points read by blade_cam (``blade-cam convert points``), (k, 3) array.
+
+    FreeCAD's own point readers are not used: a malformed PLY makes FreeCAD 0.20's
+    ``Points.insert`` throw a C++ exception that takes the application down.
+    """
     import numpy as np
 
-    suffix = file.suffix.lower()
-    if suffix == ".npy":
-        arr = np.load(str(file), allow_pickle=False)
-    else:
-        delimiter = "," if suffix == ".csv" else None
-        rows = []
-        with open(file, encoding="utf-8", errors="replace") as handle:
-            for line in handle:
-                parts = line.replace(",", " ").split() if delimiter else line.split()
-                try:
-                    rows.append([float(v) for v in parts[:3]])
-                except ValueError:
-                    if rows:  # a header is allowed only before the data
-                        raise WorkbenchInputError(
-                            f"{file}: non-numeric line {line.strip()[:40]!r} in point data"
-                        ) from None
-        arr = np.asarray(rows, dtype=float)
-    if arr.ndim != 2 or arr.shape[1] < 3:
-        raise WorkbenchInputError(f"{file}: expected (n, 3) points, got shape {arr.shape}")
-    return arr[:, :3]
+    from . import jobs
+
+    with tempfile.TemporaryDirectory(prefix="bladecam_scan_") as tmp:
+        out = os.path.join(tmp, "points.npz")
+        jobs.blade_cam(["convert", "points", str(file), "-o", out], label="read the scan")
+        with np.load(out, allow_pickle=False) as data:
+            return np.asarray(data["points"], dtype=float)
 
 
 def import_scan(doc, path: str, *, name: str = "Scan"):
-    """Add the scan points (PLY, XYZ/TXT/CSV, ASC, PCD, NPY) as a ``Points::Feature``.
+    """Add the scan points (the engine's point formats) as a ``Points::Feature``.
+
+    The file is read by blade_cam's reader (through the engine), which refuses malformed
+    files with a one-line message before anything is added to the document.
 
     Raises
     ------
     WorkbenchInputError
-        Missing file, unsupported suffix, unreadable or empty point data.
+        Missing file or unsupported suffix.
+    EngineError
+        The engine refused the file (its ``blade-cam: error: ...`` line).
     """
     import Points
 
     file = _check_file(path, POINT_SUFFIXES, "scan")
-    suffix = file.suffix.lower()
-    obj = None
-    if suffix in (".ply", ".asc", ".pcd"):
-        before = {o.Name for o in doc.Objects}
-        try:
-            Points.insert(str(file), doc.Name)
-        except Exception as exc:
-            raise WorkbenchInputError(f"{file}: cannot read the scan ({exc})") from None
-        new = [o for o in doc.Objects if o.Name not in before]
-        if not new or new[0].Points.CountPoints == 0:
-            for o in new:
-                doc.removeObject(o.Name)
-            raise WorkbenchInputError(f"{file}: scan holds no points")
-        # Re-home the points in an object named like the others ("Scan", not the file stem).
-        obj = doc.addObject("Points::Feature", name)
-        obj.Points = new[0].Points
-        for o in new:
-            doc.removeObject(o.Name)
-    else:
-        try:
-            arr = _read_point_array(file)
-        except (OSError, ValueError) as exc:
-            raise WorkbenchInputError(f"{file}: cannot read the scan ({exc})") from None
-        if arr.shape[0] == 0:
-            raise WorkbenchInputError(f"{file}: scan holds no points")
-        obj = doc.addObject("Points::Feature", name)
-        obj.Points = Points.Points([FreeCAD.Vector(*map(float, p)) for p in arr])
+    arr = _engine_points(file)
+    obj = doc.addObject("Points::Feature", name)
+    obj.Points = Points.Points([FreeCAD.Vector(*map(float, p)) for p in arr])
     obj.Label = name
     _add_source(obj, file, "scan")
     return obj

@@ -40,7 +40,7 @@ def log_error(message: str) -> None:
 def _gui_pump():
     if not FreeCAD.GuiUp:
         return None
-    from PySide2 import QtWidgets
+    from PySide import QtGui as QtWidgets  # FreeCAD's shim: widgets are in QtGui
 
     app = QtWidgets.QApplication.instance()
     if app is None:

@@ -7,7 +7,7 @@ line per set-up (its words, G-code and CLDATA files, move count).
 from __future__ import annotations
 
 import FreeCADGui
-from PySide2 import QtWidgets
+from PySide import QtGui as QtWidgets  # FreeCAD's shim: widgets are in QtGui
 
 from . import flow, jobs, preferences
 from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES

@@ -18,7 +18,8 @@ import _common  # noqa: E402
 import FreeCAD  # noqa: E402
 import FreeCADGui  # noqa: E402
 from _common import check  # noqa: E402
-from PySide2 import QtCore, QtWidgets  # noqa: E402
+from PySide import QtCore  # noqa: E402
+from PySide import QtGui as QtWidgets  # noqa: E402
 
 _common.ensure_addon_on_path()
 CASE = os.environ.get("BLADECAM_CASE", "")

@@ -1,7 +1,7 @@
 """freecadcmd script: the addon loads, CLDATA becomes a Path object, FreeCAD's posts export it.
 
-Needs no engine. Environment: BLADECAM_RESULT (JSON out), BLADECAM_CLDATA (a CLDATA file),
-BLADECAM_WORK (output folder).
+Environment: BLADECAM_RESULT (JSON out), BLADECAM_CLDATA (a CLDATA file), BLADECAM_WORK
+(output folder), BLADECAM_ENGINE (the engine: it reads scans and CLDATA for the workbench).
 """
 
 import os
@@ -29,7 +29,6 @@ def _modules():
     import BladeCAM
     from BladeCAM import (  # noqa: F401  # noqa: F401
         case_import,
-        cldata,
         colours,
         engine,
         features,
@@ -62,8 +61,9 @@ def _metadata():
 def _repair_from_engine_files():
     # A Repair object filled from engine-style result files (no engine run): CLDATA -> Path,
     # the tool controller, the deformed mesh; then FreeCAD's three posts.
-    from BladeCAM import cldata, features, flow
+    from BladeCAM import features, flow, preferences
 
+    preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", "")})
     doc = FreeCAD.newDocument("CL")
     nominal = flow.import_nominal(doc, os.environ["BLADECAM_MESH"])
     scan = flow.import_scan(doc, os.environ["BLADECAM_POINTS"])
@@ -78,7 +78,6 @@ def _repair_from_engine_files():
     }
     with flow.transaction(doc, "repair"):
         obj = features.make_repair(doc, nominal, scan, files=files, tool_diameter_mm=6.0)
-    program = cldata.read_cldata(os.environ["BLADECAM_CLDATA"])
     commands = obj.Path.Commands
     feeds = [c.Parameters["F"] for c in commands if c.Name == "G1"]
     tc = obj.ToolController
@@ -90,8 +89,8 @@ def _repair_from_engine_files():
     out["linuxcnc_text"] = flow.export_gcode([obj], "-", post="linuxcnc")
     return {
         "type": obj.TypeId,
-        "moves": len(program.moves),
         "obj_moves": obj.Moves,
+        "first_g0": commands[[c.Name for c in commands].index("G0")].Parameters,
         "commands": len(commands),
         "feed_mm_per_s": feeds[:3],
         "names": [c.Name for c in commands][:12],
@@ -115,16 +114,19 @@ def _repair_from_engine_files():
 
 @check("bad_cldata_leaves_document_unchanged")
 def _bad_cldata():
-    from BladeCAM import cldata
+    from BladeCAM import features, flow
 
     doc = FreeCAD.getDocument("CL")
     before = [o.Name for o in doc.Objects]
     bad = os.path.join(WORK, "bad.cl")
     with open(bad, "w", encoding="utf-8") as handle:
         handle.write("FEDRAT/100,MMPM\nGOTO/1,2\n")
+    files = {"mesh": os.environ["BLADECAM_MESH"], "cldata": bad, "gcode": "", "report": {}}
+    files.update(simulation_file="", simulation_png="", seconds=0.0)
     try:
-        cldata.read_cldata(bad)
-    except cldata.ClDataError as exc:
+        with flow.transaction(doc, "repair"):
+            features.make_repair(doc, doc.getObject("Nominal"), doc.getObject("Scan"), files=files)
+    except flow.EngineError as exc:
         message = str(exc)
     else:
         message = ""
