@@ -33,6 +33,11 @@ class IoTolerances:
     step_tolerance_mm: float = 0.005
     #: Angular tolerance of STEP tessellation (radians).
     step_angular_tolerance: float = 0.1
+    #: A mesh read as a scan is "coarse" when its median edge is longer than this fraction
+    #: of its bounding-box diagonal (0.47 mm on a 70 mm blade); it is then sampled.
+    scan_mesh_coarse_edge_fraction: float = 1.0 / 150.0
+    #: Area-weighted samples (seeded) added to the vertices of a coarse scan mesh.
+    scan_mesh_samples: int = 50_000
 
 
 GEOMETRY = GeometryTolerances()

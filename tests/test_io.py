@@ -85,7 +85,7 @@ def test_missing_file_names_the_file(tmp_path):
 def test_unreadable_and_unknown_formats(tmp_path):
     bad = tmp_path / "bad.ply"
     bad.write_bytes(b"not a ply at all")
-    with pytest.raises(BladeCamInputError, match=r"bad\.ply: cannot read"):
+    with pytest.raises(BladeCamInputError, match=r"bad\.ply: not a PLY file"):
         read_mesh(bad)
     odd = tmp_path / "m.foo"
     odd.write_text("x")

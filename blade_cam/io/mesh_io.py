@@ -1,4 +1,7 @@
-"""Reading and writing triangle meshes (PLY, OBJ, STL, and STEP through CadQuery)."""
+"""Reading and writing triangle meshes (PLY, OBJ, STL, OFF, 3MF; STEP through CadQuery).
+
+Suffixes come from the one format list, :mod:`blade_cam.io.formats`.
+"""
 
 from __future__ import annotations
 
@@ -9,11 +12,14 @@ import numpy as np
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import atomic_output
+from blade_cam.io.formats import Kind, format_for, read_suffixes, write_suffixes
+from blade_cam.io.ply import check_ply_body
+from blade_cam.io.scan_formats import read_with_pymeshlab
 from blade_cam.io.validation import as_mesh
 from blade_cam.tolerances import IO
 
-MESH_READ_SUFFIXES = (".ply", ".obj", ".stl", ".step", ".stp")
-MESH_WRITE_SUFFIXES = (".ply", ".obj", ".stl")
+MESH_READ_SUFFIXES = read_suffixes(Kind.MESH)
+MESH_WRITE_SUFFIXES = write_suffixes(Kind.MESH)
 
 
 def _existing_file(path: str | os.PathLike) -> Path:
@@ -35,14 +41,17 @@ def read_mesh(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Read a triangle mesh.
 
-    PLY and OBJ keep the file's vertex order exactly (vertex ``i`` of the result is vertex
-    ``i`` of the file); STL triangles are welded at shared corners; STEP/STP solids are
-    tessellated with CadQuery and welded into one mesh.
+    PLY, OBJ, OFF and 3MF keep the file's vertex order exactly (vertex ``i`` of the result
+    is vertex ``i`` of the file; PLY counts are checked against the header); STL triangles
+    are welded at shared corners; STEP/STP solids are tessellated with CadQuery and welded
+    into one mesh. A mesh with vertices that no face uses is refused (they would distort
+    every extent and alignment taken from the vertices).
 
     Parameters
     ----------
     path : path-like
-        ``.ply``, ``.obj``, ``.stl``, ``.step`` or ``.stp`` file, in mm.
+        A mesh format of :data:`blade_cam.io.formats.FORMATS` (``.ply``, ``.obj``,
+        ``.stl``, ``.off``, ``.3mf``, ``.step``, ``.stp``), in mm.
     step_tolerance_mm : float, optional
         Absolute chordal tolerance of the STEP tessellation (default
         ``tolerances.IO.step_tolerance_mm``, 0.005 mm).
@@ -58,14 +67,32 @@ def read_mesh(
     Raises
     ------
     BladeCamInputError
-        Missing or unreadable file, unknown format, no faces, non-finite vertices.
+        Missing or unreadable file, unknown format, counts that disagree with the header,
+        no faces, non-finite vertices, unreferenced vertices.
     """
     p = _existing_file(path)
+    format_for(p, reads=Kind.MESH)
     suffix = p.suffix.lower()
-    if suffix not in MESH_READ_SUFFIXES:
+    vertices, faces = _read_any_mesh(p, suffix, step_tolerance_mm, step_angular_tolerance)
+    vertices, faces = as_mesh(vertices, faces, name=str(p))
+    _refuse_unreferenced(p, vertices, faces)
+    return vertices, faces
+
+
+def _refuse_unreferenced(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.reshape(-1)] = True
+    if not used.all():
+        first = int(np.flatnonzero(~used)[0])
         raise BladeCamInputError(
-            f"{p}: unknown mesh format {suffix!r} (expected one of {', '.join(MESH_READ_SUFFIXES)})"
+            f"{path}: {int((~used).sum())} of {len(vertices)} vertices belong to no face "
+            f"(first: vertex {first}); remove unreferenced vertices (e.g. MeshLab's 'Remove "
+            "Unreferenced Vertices')"
         )
+
+
+def _read_any_mesh(p: Path, suffix: str, step_tolerance_mm, step_angular_tolerance):
+    """Vertices and faces of a mesh file by suffix (unvalidated)."""
     try:
         if suffix == ".obj":
             vertices, faces = _read_obj(p)
@@ -79,13 +106,20 @@ def read_mesh(
                     f"got {tol}, {ang}"
                 )
             vertices, faces = _read_step(p, tol, ang)
+        elif suffix in (".off", ".3mf"):
+            vertices, faces = read_with_pymeshlab(p)
         else:
+            if suffix == ".ply":
+                check_ply_body(p)
             vertices, faces = _read_with_trimesh(p, weld=suffix == ".stl")
     except BladeCamInputError:
         raise
     except Exception as exc:  # parsers raise anything on a corrupt file
-        raise BladeCamInputError(f"{p}: cannot read mesh ({type(exc).__name__}: {exc})") from None
-    return as_mesh(vertices, faces, name=str(p))
+        reason = " ".join(str(exc).split())
+        raise BladeCamInputError(
+            f"{p}: cannot read mesh ({type(exc).__name__}: {reason})"
+        ) from None
+    return vertices, faces
 
 
 def _read_with_trimesh(path: Path, *, weld: bool) -> tuple[np.ndarray, np.ndarray]:

@@ -1,29 +1,71 @@
-"""Reading and writing point clouds (PLY, XYZ/TXT/CSV, NPY)."""
+"""Reading and writing point clouds: scans in every format of :mod:`blade_cam.io.formats`.
+
+A mesh file read as a scan (a scanner's STL/OBJ/PLY/OFF/3MF) gives its vertices, or, when
+the mesh is coarse (median edge above ``tolerances.IO.scan_mesh_coarse_edge_fraction`` of
+its diagonal), its vertices plus ``IO.scan_mesh_samples`` area-weighted samples on its faces
+(seeded: the same file gives the same points). :func:`read_scan` says which.
+"""
 
 from __future__ import annotations
 
+import logging
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import atomic_output
-from blade_cam.io.mesh_io import _existing_file
+from blade_cam.io.formats import FileFormat, Kind, format_for, read_suffixes, write_suffixes
+from blade_cam.io.mesh_io import _existing_file, _read_any_mesh
+from blade_cam.io.ply import check_ply_body
+from blade_cam.io.scan_formats import read_e57, read_pcd, read_pts, read_ptx
 from blade_cam.io.validation import as_points
+from blade_cam.tolerances import IO
 
-POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".csv", ".npy")
+__all__ = ["ScanFile", "read_points", "read_scan", "scan_mesh_points", "write_points"]
+
+POINT_SUFFIXES = read_suffixes(Kind.POINTS)
+POINT_WRITE_SUFFIXES = write_suffixes(Kind.POINTS)
+_NPY_MAGIC = b"\x93NUMPY"
+_LOG = logging.getLogger("blade_cam.io")
+
+
+@dataclass(frozen=True)
+class ScanFile:
+    """A scan as read from a file.
+
+    Attributes
+    ----------
+    points : (k, 3) float64 ndarray
+        In mm.
+    format : FileFormat
+    source : str
+        ``"points"``, ``"mesh vertices"`` or ``"mesh vertices + samples"``.
+    note : str
+        One line saying what was read (units converted, vertices or samples).
+    """
+
+    points: np.ndarray
+    format: FileFormat
+    source: str
+    note: str
 
 
 def read_points(path: str | os.PathLike, *, min_count: int = 1) -> np.ndarray:
-    """Read a point cloud in mm.
+    """Read a point cloud (a scan) in mm.
 
     Parameters
     ----------
     path : path-like
-        ``.ply`` (its vertices), ``.xyz``/``.txt``/``.csv`` (x y z as the first three
-        numeric columns, separated by spaces, commas or semicolons; header lines and
-        ``#`` comments skipped) or ``.npy`` ((k, 3) array).
+        Any format readable as points in :data:`blade_cam.io.formats.FORMATS`: ``.ply``
+        (vertices; counts checked against the header), ``.xyz``/``.txt``/``.csv`` (x y z
+        as the first three numeric columns, separated by spaces, commas or semicolons;
+        header lines and ``#`` comments skipped), ``.npy`` ((k, 3) array), ``.e57``
+        (every scan with its pose, metres converted to mm), ``.ptx``, ``.pts``, ``.pcd``,
+        or a mesh (``.stl``, ``.obj``, ``.off``, ``.3mf``, a PLY with faces): see
+        :func:`read_scan`.
     min_count : int
         Fewest points accepted.
 
@@ -36,27 +78,105 @@ def read_points(path: str | os.PathLike, *, min_count: int = 1) -> np.ndarray:
     BladeCamInputError
         Missing or unreadable file, unknown format, wrong shape, NaN, too few points.
     """
-    p = _existing_file(path)
-    suffix = p.suffix.lower()
-    if suffix not in POINT_SUFFIXES:
-        raise BladeCamInputError(
-            f"{p}: unknown point format {suffix!r} (expected one of {', '.join(POINT_SUFFIXES)})"
-        )
-    try:
-        if suffix == ".npy":
-            pts = np.load(p, allow_pickle=False)
-        elif suffix == ".ply":
-            import trimesh
+    return read_scan(path, min_count=min_count).points
 
-            loaded = trimesh.load(p, process=False)
-            pts = np.asarray(loaded.vertices)
-        else:
-            pts = _read_text_points(p)
+
+def read_scan(path: str | os.PathLike, *, min_count: int = 1) -> ScanFile:
+    """Read a scan and say how it was read (see :func:`read_points`).
+
+    Returns
+    -------
+    ScanFile
+    """
+    p = _existing_file(path)
+    fmt = format_for(p, reads=Kind.POINTS)
+    try:
+        pts, source = _read_by_format(p, fmt)
     except BladeCamInputError:
         raise
-    except Exception as exc:
-        raise BladeCamInputError(f"{p}: cannot read points ({type(exc).__name__}: {exc})") from None
-    return as_points(pts, name=str(p), min_count=min_count)
+    except Exception as exc:  # parsers raise anything on a corrupt file
+        reason = " ".join(str(exc).split())
+        raise BladeCamInputError(
+            f"{p}: cannot read points ({type(exc).__name__}: {reason})"
+        ) from None
+    pts = as_points(pts, name=str(p), min_count=min_count)
+    note = f"{p.name}: {len(pts)} points ({source}) from {fmt.name}"
+    if fmt.units_to_mm != 1.0:
+        note += f", {fmt.units}"
+    _LOG.info(note)
+    return ScanFile(pts, fmt, source, note)
+
+
+def _read_by_format(p: Path, fmt: FileFormat) -> tuple[np.ndarray, str]:
+    readers = {"NPY": _read_npy, "XYZ": _read_text_points, "E57": read_e57}
+    readers |= {"PTX": read_ptx, "PTS": read_pts, "PCD": read_pcd}
+    if fmt.name in readers:
+        return readers[fmt.name](p), "points"
+    if fmt.name == "PLY" and check_ply_body(p).count("face") == 0:
+        import trimesh
+
+        return np.asarray(trimesh.load(p, process=False).vertices), "points"
+    if fmt.name == "OBJ" and not _obj_has_faces(p):
+        vertices, _ = _read_obj_vertices(p)
+        return vertices, "points"
+    vertices, faces = _read_any_mesh(p, p.suffix.lower(), None, None)
+    if len(faces) == 0:
+        return vertices, "points"
+    return scan_mesh_points(vertices, faces)
+
+
+def _obj_has_faces(path: Path) -> bool:
+    with open(path, encoding="utf-8", errors="replace") as fh:
+        return any(line.startswith("f ") for line in fh)
+
+
+def _read_obj_vertices(path: Path):
+    from blade_cam.io.mesh_io import _read_obj
+
+    return _read_obj(path)
+
+
+def _read_npy(path: Path) -> np.ndarray:
+    with open(path, "rb") as fh:
+        if fh.read(6) != _NPY_MAGIC:
+            raise BladeCamInputError(f"{path}: not a NumPy .npy file (no NPY signature)")
+    arr = np.load(path, allow_pickle=False)
+    return arr
+
+
+def scan_mesh_points(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, str]:
+    """Points of a scan mesh: its vertices, plus area-weighted samples when coarse.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    points : (k, 3) float64 ndarray
+        The referenced vertices (and samples).
+    source : str
+        ``"mesh vertices"`` or ``"mesh vertices + samples"``.
+    """
+    V = np.asarray(vertices, dtype=np.float64)
+    F = np.asarray(faces, dtype=np.int64)
+    used = V[np.unique(F)]
+    edges = np.linalg.norm(V[F] - V[np.roll(F, 1, axis=1)], axis=2).ravel()
+    diag = float(np.linalg.norm(np.ptp(used, axis=0)))
+    if np.median(edges) <= IO.scan_mesh_coarse_edge_fraction * diag:
+        return used, "mesh vertices"
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    if not area.sum() > 0:
+        return used, "mesh vertices"
+    rng = np.random.default_rng(0)
+    face = rng.choice(len(F), size=IO.scan_mesh_samples, p=area / area.sum())
+    r1, r2 = rng.random((2, IO.scan_mesh_samples))
+    s = np.sqrt(r1)
+    w = np.column_stack([1 - s, s * (1 - r2), s * r2])
+    samples = w[:, :1] * a[face] + w[:, 1:2] * b[face] + w[:, 2:] * c[face]
+    return np.vstack([used, samples]), "mesh vertices + samples"
 
 
 def _read_text_points(path: Path) -> np.ndarray:
@@ -102,10 +222,10 @@ def write_points(
     """
     p = Path(path)
     suffix = p.suffix.lower()
-    if suffix not in POINT_SUFFIXES:
+    if suffix not in POINT_WRITE_SUFFIXES:
         raise BladeCamInputError(
             f"{p}: cannot write point format {suffix!r} "
-            f"(expected one of {', '.join(POINT_SUFFIXES)})"
+            f"(expected one of {', '.join(POINT_WRITE_SUFFIXES)})"
         )
     pts = as_points(points, name=str(p))
     nrm = None if normals is None else as_points(normals, name=f"{p} normals")
