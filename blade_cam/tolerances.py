@@ -353,3 +353,49 @@ class CliLimits:
 
 
 CLI = CliLimits()
+
+
+# ---------------------------------------------------------------------------------------------
+# Reconstruction input trust (owner: reliability): reconstruction/trust.py.
+@dataclass(frozen=True)
+class ReconstructionTrustTolerances:
+    """When a reconstruction's inputs are trusted."""
+
+    #: Fewest covered root-region vertices (fraction) before a warning and a confidence cap:
+    #: a complete tiny-case scan covers 1.0, the same scan without its platform 0.4.
+    min_root_coverage: float = 0.8
+    #: The root region starts this fraction of the span below the airfoil root.
+    root_margin_fraction: float = 0.05
+    #: Root-region vertices whose normal points away from the tip by more than this cosine
+    #: (platform underside, fir-tree root) are not expected in a scan.
+    root_normal_cos: float = 0.5
+    #: A vertex is covered with a scan point within this many scan spacings ...
+    coverage_spacing_factor: float = 4.0
+    #: ... or within this distance (mm), whichever is larger.
+    coverage_floor_mm: float = 0.5
+
+
+RECONSTRUCTION_TRUST = ReconstructionTrustTolerances()
+
+
+# ---------------------------------------------------------------------------------------------
+# Correct-then-check of repair programs (owner: CAM correction): cam/correction.py, cam/links.py.
+@dataclass(frozen=True)
+class CorrectionTolerances:
+    """How far a gouging move may be corrected before it is refused."""
+
+    #: Largest lift of a ball centre out of the model (mm): beyond it the move is dropped.
+    max_lift_mm: float = 1.0
+    #: Extra lift above the exact push-out, so that the re-check passes (mm).
+    lift_margin_mm: float = 0.001
+    #: Largest tilt of the tool axis about the ball centre that clears the tool body (deg).
+    max_tilt_deg: float = 30.0
+    #: Tilt steps tried up to ``max_tilt_deg`` (deg).
+    tilt_step_deg: float = 3.0
+    #: Correct-and-measure rounds before what still gouges is dropped.
+    rounds: int = 4
+    #: Clearance a rapid's ball and body keep from the part (deformed model, deposit) (mm).
+    link_clearance_mm: float = 0.5
+
+
+CORRECTION = CorrectionTolerances()

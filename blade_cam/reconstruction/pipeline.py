@@ -30,13 +30,14 @@ from blade_cam.errors import BladeCamInputError, RegistrationError
 from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.geometry.mesh_ops import face_areas, vertex_adjacency
 from blade_cam.geometry.rigid import apply_transform, invert_transform
-from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.io.validation import as_mesh, as_points, as_seed
 from blade_cam.reconstruction.config import METHODS, ReconstructionConfig, ReconstructionLabel
 from blade_cam.reconstruction.deposit import deposit_mask, local_noise_mm
 from blade_cam.reconstruction.refinement import refine, refine_field
 from blade_cam.reconstruction.section_field import fit_section_field
 from blade_cam.reconstruction.separation import separate, triangulate_flanks
 from blade_cam.reconstruction.stitching import extrapolate_field, stitch
+from blade_cam.reconstruction.trust import orient_nominal, root_coverage
 from blade_cam.regions import Region
 from blade_cam.registration.arap import MatchConfig, match_with_rigidity
 from blade_cam.registration.coarse import coarse_align
@@ -135,6 +136,7 @@ def _check_config(cfg: ReconstructionConfig) -> None:
         raise BladeCamInputError(
             f"config.stitch_iterations: expected >= 0, got {cfg.stitch_iterations}"
         )
+    as_seed(cfg.seed, name="config.seed")
     if not 0.0 < cfg.root_fraction <= 1.0:
         raise BladeCamInputError(
             f"config.root_fraction: expected in (0, 1], got {cfg.root_fraction}"
@@ -232,7 +234,7 @@ def _rigid(V, F, P, labels, frame, cfg: ReconstructionConfig, query: MeshQuery):
     frac = float(np.mean(d <= RECONSTRUCTION.overlap_distance_mm))
     if frac < RECONSTRUCTION.min_overlap_fraction:
         raise RegistrationError(
-            f"scan and nominal do not overlap: only {100 * frac:.0f}% of the scan points lie "
+            f"scan and nominal do not overlap: only {100 * frac:.1f}% of the scan points lie "
             f"within {RECONSTRUCTION.overlap_distance_mm} mm of the aligned nominal (expected "
             f">= {100 * RECONSTRUCTION.min_overlap_fraction:.0f}%); is it a scan of this blade?"
         )
@@ -510,9 +512,14 @@ def reconstruct(
     run = _Steps(progress, report, steps)
     t_start = time.perf_counter()
     V, F, P = run.run("validate", _validate, nominal, scan)
+    F, report["trust"] = orient_nominal(V, F)  # input trust (trust.py): winding repaired
+    report["trust"]["warnings"] = []
     labels, frame = run.run("segment_nominal", _segment_nominal, V, F, cfg.span_axis)
     query = MeshQuery(V, F)
     T, Pn = run.run("rigid_alignment", _rigid, V, F, P, labels, frame, cfg, query)
+    axis, s_root, span = _span_coordinate(V, labels, frame)
+    coverage = root_coverage(V, F, Pn, axis, s_root, span, root_fraction=cfg.root_fraction)
+    report["trust"].update(coverage.to_dict())
     keep, normals = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
     idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
     sep = run.run(
@@ -537,6 +544,9 @@ def reconstruct(
     out_labels, confidence = _labels_and_confidence(
         X, labels, undamaged, support, edge_near_mm=3.0 if cfg.method == "paper" else 0.0
     )
+    if coverage.warning is not None:  # the pose along the span is not fixed by the scan
+        report["trust"]["warnings"].append(coverage.warning)
+        confidence = np.minimum(confidence, coverage.fraction)
     nominal_to_scan = invert_transform(T)
     report["total_seconds"] = round(time.perf_counter() - t_start, 4)
     vertices = apply_transform(nominal_to_scan, X)

@@ -1,0 +1,166 @@
+"""Input-trust checks of the reconstruction: inputs that would give a fit nobody should use.
+
+Two failures gave a wrong blade with exit 0 and no warning (issue 13):
+
+- a nominal whose triangles are not consistently wound (half the faces reversed gave a
+  0.78 mm vertex error against 0.05 mm for the same mesh oriented): the curvature signs that
+  segment it and the normals of every fit are then wrong. :func:`orient_nominal` repairs the
+  winding (libigl's ``bfs_orient`` per orientable patch, then ``orient_outward``) or refuses
+  a mesh that cannot be oriented.
+- a scan that does not cover the root/platform region: the rigid alignment is seeded at the
+  root, and without it nothing fixes where the blade sits along its span (0.65 mm max error,
+  the whole blade shifted, while the residual check passed). :func:`root_coverage` measures
+  how much of the root region the scan sees; the pipeline then warns (report and stderr)
+  and caps the confidence at that coverage.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import is_consistently_oriented, vertex_normals
+from blade_cam.tolerances import RECONSTRUCTION_TRUST
+
+__all__ = ["RootCoverage", "orient_nominal", "root_coverage"]
+
+
+def orient_nominal(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Consistently wound, outward faces of the nominal (a copy), or raise.
+
+    A mesh already consistently oriented is returned unchanged (the common case; its
+    outward side is the user's). Otherwise each orientable patch is oriented by
+    breadth-first search and turned to face away from its centroid.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+        Nominal mesh (validated).
+
+    Returns
+    -------
+    faces : (m, 3) int64
+        Same triangles (same rows, same vertex sets), windings repaired.
+    details : dict
+        ``reoriented_faces``: how many rows were reversed.
+
+    Raises
+    ------
+    BladeCamInputError
+        The mesh cannot be oriented consistently (non-manifold or non-orientable edges).
+    """
+    if is_consistently_oriented(F):
+        return F, {"reoriented_faces": 0}
+    import igl
+
+    F64 = np.ascontiguousarray(F, dtype=np.int64)
+    FF, component = igl.bfs_orient(F64)
+    FF, _ = igl.orient_outward(
+        np.ascontiguousarray(V, dtype=np.float64), FF, component.reshape(-1, 1)
+    )
+    FF = np.ascontiguousarray(FF, dtype=np.int64)
+    if not is_consistently_oriented(FF):
+        raise BladeCamInputError(
+            "nominal: its triangles cannot be wound consistently (non-manifold or "
+            "non-orientable edges); repair the mesh before reconstructing"
+        )
+    flipped = int(np.count_nonzero(np.any(FF != F64, axis=1)))
+    return FF, {"reoriented_faces": flipped}
+
+
+@dataclass(frozen=True)
+class RootCoverage:
+    """How much of the nominal's root region the (aligned) scan covers.
+
+    Attributes
+    ----------
+    fraction : float
+        Covered fraction of the root-region vertices, in [0, 1].
+    n_vertices : int
+        Root-region vertices considered.
+    radius_mm : float
+        A vertex is covered when a scan point lies within this distance.
+    warning : str or None
+        The message to show when ``fraction`` is below the trusted minimum.
+    """
+
+    fraction: float
+    n_vertices: int
+    radius_mm: float
+    warning: str | None
+
+    def to_dict(self) -> dict:
+        """Report entry."""
+        return {
+            "root_coverage": self.fraction,
+            "root_vertices": self.n_vertices,
+            "coverage_radius_mm": self.radius_mm,
+        }
+
+
+def root_coverage(
+    V: np.ndarray,
+    F: np.ndarray,
+    points: np.ndarray,
+    axis: np.ndarray,
+    s_root: float,
+    span: float,
+    *,
+    root_fraction: float,
+) -> RootCoverage:
+    """Fraction of the nominal's root region that has scan points on it.
+
+    The root region is the band of the span from ``root_margin_fraction`` below the airfoil
+    root (the platform top) to ``root_fraction`` above it, restricted to vertices whose
+    outward normal does not point away from the tip (the platform's underside and a
+    fir-tree root are never scanned). A vertex is covered when a scan point lies within
+    ``max(coverage_spacing_factor x scan spacing, coverage_floor_mm)``.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+        Nominal mesh (consistently oriented).
+    points : (k, 3) float
+        Scan points in the nominal frame (after the rigid alignment).
+    axis : (3,) float
+        Unit span axis, root to tip.
+    s_root, span : float
+        Span coordinate of the airfoil root and the airfoil's span length (mm).
+    root_fraction : float
+        Fraction of the span, from the root, that seeds the rigid alignment.
+
+    Returns
+    -------
+    RootCoverage
+    """
+    tol = RECONSTRUCTION_TRUST
+    s = V @ axis
+    up = vertex_normals(V, F) @ axis
+    region = (
+        (s >= s_root - tol.root_margin_fraction * span)
+        & (s <= s_root + root_fraction * span)
+        & (up > -tol.root_normal_cos)
+    )
+    tree = cKDTree(points)
+    probe = points[:: max(1, len(points) // 5000)]
+    spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
+    radius = max(tol.coverage_spacing_factor * spacing, tol.coverage_floor_mm)
+    if not region.any():
+        return RootCoverage(1.0, 0, radius, None)
+    d, _ = tree.query(V[region], distance_upper_bound=radius)
+    fraction = float(np.mean(np.isfinite(d)))
+    warning = None
+    if fraction < tol.min_root_coverage:
+        warning = (
+            f"the scan covers only {100 * fraction:.0f}% of the root/platform region (the "
+            f"first {100 * root_fraction:.0f}% of the span and the platform top; expected "
+            f">= {100 * tol.min_root_coverage:.0f}%): nothing fixes where the blade sits "
+            f"along its span, so the deformation is uncertain as a whole; confidence capped "
+            f"at {fraction:.2f}. Scan the platform/root region to trust the result"
+        )
+    return RootCoverage(fraction, int(region.sum()), radius, warning)
