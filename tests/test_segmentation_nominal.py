@@ -92,3 +92,40 @@ def test_segment_nominal_bad_inputs():
         segment_nominal(V, F, frame=np.eye(3))
     with pytest.raises(BladeCamInputError, match="no faces"):
         segment_nominal(V, np.zeros((0, 3), dtype=np.int64))
+
+
+@pytest.mark.parametrize("kind", ["gmsh", "remesh", "decimate", "capless", "cad", "rotated"])
+def test_segment_nominal_on_foreign_meshes(kind):
+    """Tip faces, platform and edge bands on nominals blade_cam's mesher did not make."""
+    from _foreign_fixtures import tiny_foreign_case
+
+    from blade_cam.geometry.mesh_ops import face_normals
+
+    fc = tiny_foreign_case(kind)
+    V, F = fc.nominal_vertices, fc.nominal_faces
+    seg = segment_nominal(V, F)
+    lab, flab = seg.labels, seg.face_labels
+    assert flab.shape == (len(F),) and flab.dtype == np.int8
+    up = np.asarray(seg.frame.span_axis)
+    # the tip cap is found from its faces (the capless strip has no TIP vertex at all)
+    tip = flab == Region.TIP
+    assert tip.sum() >= 10
+    fn = face_normals(V, F)
+    assert np.all(fn[tip] @ up > np.cos(np.radians(30.0)))
+    s = V @ up
+    tip_level = s[F[tip]].mean()
+    assert tip_level > s.max() - 0.02 * np.ptp(s)
+    # ... and covers the cap: its area is most of the tip section's
+    from blade_cam.geometry.mesh_ops import face_areas
+
+    truth_cap = (fn @ up > 0.99) & (s[F].min(axis=1) > s.max() - 1e-3 * np.ptp(s))
+    area = face_areas(V, F)
+    assert area[tip & truth_cap].sum() > 0.95 * area[truth_cap].sum()
+    # the platform is found (every case here has one)
+    assert np.mean(lab[fc.labels == Region.PLATFORM] == Region.PLATFORM) > 0.7
+    # against the truth transferred from the structured case: the labels agree
+    airfoil = np.isin(fc.labels, [Region.SUCTION, Region.PRESSURE])
+    assert np.mean(lab[airfoil] == fc.labels[airfoil]) > 0.97
+    for region in (Region.LEADING_EDGE, Region.TRAILING_EDGE):
+        assert np.mean(lab[fc.labels == region] == region) > 0.9
+        assert _band_components(lab, region, F) == 1

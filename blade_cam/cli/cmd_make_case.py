@@ -8,6 +8,7 @@ from blade_cam.cli._options import add_seed_argument
 from blade_cam.synth.blade_cad import PLATFORM_MODES
 from blade_cam.synth.case import PRESETS, ROOTS, SIZES
 from blade_cam.synth.deformation_kinds import COMBINATIONS, KINDS
+from blade_cam.synth.foreign import ForeignKind
 
 
 def register(subparsers) -> argparse.ArgumentParser:
@@ -58,6 +59,29 @@ def register(subparsers) -> argparse.ArgumentParser:
         help="add a service-deformation kind to the untwist/bending (repeatable): "
         f"{', '.join([*KINDS, *COMBINATIONS])} (mixed = dent + curl + mode2)",
     )
+    p.add_argument(
+        "--nominal-mesh",
+        choices=[k.value for k in ForeignKind],
+        default=None,
+        metavar="KIND",
+        help="write a nominal.ply not made by blade_cam's mesher, with truth to match: "
+        + ", ".join(k.value for k in ForeignKind)
+        + " (see blade_cam.synth.foreign)",
+    )
+    p.add_argument(
+        "--nominal-size",
+        type=float,
+        default=None,
+        metavar="MM",
+        help="element size of --nominal-mesh gmsh/remesh/capless (default span / 60)",
+    )
+    p.add_argument(
+        "--scale",
+        type=float,
+        default=1.0,
+        metavar="FACTOR",
+        help="scale the whole blade and case (0.1-10; 60 mm span at 1)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -69,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     ----------
     args : argparse.Namespace
         ``outdir``, ``preset``, ``seed``, ``size``, ``rotor37``, ``root``, ``platform``,
-        ``deformation``.
+        ``deformation``, ``nominal_mesh``, ``nominal_size``, ``scale``.
 
     Returns
     -------
@@ -83,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.synth.case import make_case, write_case
 
     check_output_folder(args.outdir, option="OUTDIR")
+    _check_foreign_options(args)
     case = make_case(
         args.preset,
         seed=args.seed,
@@ -92,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         platform=getattr(args, "platform", "fused"),
         deformation=getattr(args, "deformation", None),
     )
+    case = _foreign(case, args)
     out = write_case(case, args.outdir)
     ref = apply_transform(case.scan_to_blade, case.reference_vertices)
     dist = np.linalg.norm(ref - case.nominal_vertices, axis=1)
@@ -106,3 +132,31 @@ def run(args: argparse.Namespace) -> int:
         f"deposit excess max {case.deposit_excess_mm.max():.2f} mm"
     )
     return 0
+
+
+def _check_foreign_options(args: argparse.Namespace) -> None:
+    from blade_cam.errors import BladeCamInputError
+
+    scale = getattr(args, "scale", 1.0)
+    if not 0.1 <= scale <= 10.0:
+        raise BladeCamInputError(f"--scale: expected a factor in [0.1, 10], got {scale}")
+    size = getattr(args, "nominal_size", None)
+    if size is not None and not size > 0:
+        raise BladeCamInputError(f"--nominal-size: expected a positive size in mm, got {size}")
+    if getattr(args, "rotor37", None) and getattr(args, "nominal_mesh", None) == "capless":
+        raise BladeCamInputError(
+            "--nominal-mesh capless: built from the parametric blade's sections; not with --rotor37"
+        )
+
+
+def _foreign(case, args: argparse.Namespace):
+    """Scale the case and bind it to a foreign nominal, as the options ask."""
+    from blade_cam.synth.foreign import foreign_case, scale_case
+
+    scale = getattr(args, "scale", 1.0)
+    if scale != 1.0:
+        case = scale_case(case, scale)
+    kind = getattr(args, "nominal_mesh", None)
+    if kind is not None:
+        case = foreign_case(case, kind, size_mm=getattr(args, "nominal_size", None))
+    return case

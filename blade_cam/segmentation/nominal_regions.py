@@ -45,7 +45,12 @@ from scipy.sparse.csgraph import connected_components
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.blade_frame import BladeFrame, estimate_blade_frame
 from blade_cam.geometry.curvature import mesh_mean_curvature
-from blade_cam.geometry.mesh_ops import face_normals, vertex_adjacency, vertex_normals
+from blade_cam.geometry.mesh_ops import (
+    face_areas,
+    face_normals,
+    vertex_adjacency,
+    vertex_normals,
+)
 from blade_cam.io.validation import as_mesh
 from blade_cam.regions import Region
 from blade_cam.tolerances import SEGMENTATION
@@ -70,11 +75,16 @@ class NominalSegmentation:
         Cotangent mean curvature per vertex (1/mm, positive on convex parts).
     frame : BladeFrame
         Blade frame used.
+    face_labels : (m,) int8
+        :class:`~blade_cam.regions.Region` per triangle (:func:`face_regions`): the tip
+        cap's triangles are TIP even where the cap has no vertex of its own (a strip of
+        triangles joining the flanks' last ring, long thin CAD triangles).
     """
 
     labels: np.ndarray
     mean_curvature: np.ndarray
     frame: BladeFrame
+    face_labels: np.ndarray | None = None
 
 
 def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmentation:
@@ -114,21 +124,17 @@ def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmenta
     origin = np.asarray(frame.origin, dtype=np.float64)
     up = span * _root_sign(frame)  # root -> tip
     s = (V - origin) @ up
-    ns = normals @ up
-    # a cap vertex has every incident face facing along the span (the rim between the
-    # airfoil wall and a cap is not a cap vertex)
     cos_cap = np.cos(np.radians(SEGMENTATION.nominal_cap_angle_deg))
-    wall_face = np.abs(fn @ span) <= cos_cap
-    wall_count = np.bincount(F[wall_face].ravel(), minlength=n)
-    used = np.bincount(F.ravel(), minlength=n) > 0
-    cap = (wall_count == 0) & used
-
+    cap_face = np.abs(fn @ span) > cos_cap
     labels = np.full(n, -1, dtype=np.int8)
-    airfoil = _label_caps(labels, V, normals, s, ns, cap, adjacency, up, _span_range(frame, s))
+    airfoil = _label_caps(labels, V, F, fn, s, cap_face, up, _span_range(frame, s))
     if airfoil.sum() < 10:
         raise BladeCamInputError("nominal mesh: no airfoil surface found between root and tip")
     _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency)
-    return NominalSegmentation(labels=labels, mean_curvature=H, frame=frame)
+    face_labels = face_regions(V, F, labels, span_axis=up)
+    return NominalSegmentation(
+        labels=labels, mean_curvature=H, frame=frame, face_labels=face_labels
+    )
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -164,48 +170,181 @@ def _components(mask: np.ndarray, adjacency: sp.csr_matrix) -> tuple[int, np.nda
     return count, comp
 
 
-def _label_caps(labels, V, normals, s, ns, cap, adjacency, up, span_range) -> np.ndarray:
+def _face_patches(F: np.ndarray, mask: np.ndarray) -> tuple[int, np.ndarray]:
+    """Connected patches of the faces in ``mask`` through shared edges (-1 outside)."""
+    idx = np.flatnonzero(mask)
+    comp = np.full(len(F), -1, dtype=np.int64)
+    if len(idx) == 0:
+        return 0, comp
+    sub = np.sort(F[idx][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, edge = np.unique(sub, axis=0, return_inverse=True)
+    edge = edge.ravel()
+    rows = np.repeat(np.arange(len(idx)), 3)
+    inc = sp.csr_matrix((np.ones(len(rows)), (rows, edge)), shape=(len(idx), int(edge.max()) + 1))
+    count, lab = connected_components(inc @ inc.T, directed=False)
+    comp[idx] = lab
+    return count, comp
+
+
+def _patch_stats(V, F, comp, count, s, fn, up):
+    """Area, area-weighted span coordinate and facing (mean normal · up) of each patch."""
+    sel = comp >= 0
+    area = face_areas(V, F[sel])
+    c = comp[sel]
+    sizes = np.bincount(c, weights=area, minlength=count)
+    ms = np.bincount(c, weights=area * s[F[sel]].mean(axis=1), minlength=count)
+    facing = np.bincount(c, weights=area * (fn[sel] @ up), minlength=count)
+    w = np.maximum(sizes, 1e-300)
+    return sizes, ms / w, facing / w
+
+
+def _label_caps(labels, V, F, fn, s, cap_face, up, span_range) -> np.ndarray:
     """Label platform and tip cap in place; return the mask of airfoil vertices.
 
-    A cap patch below the first third of the airfoil (``span_range``: root and tip span
-    coordinates) is platform, one beyond its last third tip cap. The platform's top face
-    is the root patch facing the tip nearest the root level (the largest without a frame
-    level); every vertex on or below its plane (the platform's sides, underside, a root
-    below it, shells ending inside it, and the airfoil's root ring) is platform. Vertices
-    strictly beyond the plane of the largest tip patch are tip (the tip rim stays airfoil).
+    The caps are found from faces, so a cap without a vertex of its own (a strip of
+    triangles, long thin CAD triangles) counts as well: faces within the cap angle of the
+    span are grouped in edge-connected patches. A patch whose mean level lies below the
+    first third of the airfoil (``span_range``: root and tip span coordinates) is platform
+    (all its vertices), one beyond its last third tip cap (its vertices that touch no wall
+    face; the rim stays airfoil). The platform's top face is the root patch facing the tip
+    nearest the root level (among as near ones the largest); every vertex on or below its
+    plane (the platform's sides, underside, a root below it, shells ending inside it, and
+    the airfoil's root ring) is platform. Vertices strictly beyond the plane of the largest
+    tip patch facing the tip are tip.
     """
-    count, comp = _components(cap, adjacency)
+    n = len(V)
     s_lo, s_hi = span_range
     length = s_hi - s_lo
     tol = _PLANE_TOLERANCE * length
+    count, comp = _face_patches(F, cap_face)
     if count == 0:
         return labels < 0
-    sizes = np.bincount(comp[cap], minlength=count)
-    mean_s = np.bincount(comp[cap], weights=s[cap], minlength=count) / np.maximum(sizes, 1)
-    facing = np.bincount(comp[cap], weights=ns[cap], minlength=count) / np.maximum(sizes, 1)
+    area, mean_s, facing = _patch_stats(V, F, comp, count, s, fn, up)
     root = np.flatnonzero(mean_s < s_lo + length / 3)
     tip = np.flatnonzero(mean_s > s_hi - length / 3)
-    labels[np.isin(comp, root) & cap] = Region.PLATFORM
-    labels[np.isin(comp, tip) & cap] = Region.TIP
+    wall_count = np.bincount(F[~cap_face].ravel(), minlength=n)
+    labels[np.unique(F[np.isin(comp, root)])] = Region.PLATFORM
+    tip_v = np.zeros(n, dtype=bool)
+    tip_v[np.unique(F[np.isin(comp, tip)])] = True
+    labels[tip_v & (wall_count == 0) & (labels < 0)] = Region.TIP
     top = root[facing[root] > 0]
     if len(top):
         # nearest the root level; among patches as near (within 2 % of the span), the largest
         gap = np.abs(mean_s[top] - s_lo)
         near = top[gap <= gap.min() + 0.02 * length]
-        c, normal = _patch_plane(V, normals, comp == near[np.argmax(sizes[near])], up)
+        c, normal = _patch_plane(V, F, fn, comp == near[np.argmax(area[near])], up)
         labels[((V - c) @ normal < tol) & (labels < 0)] = Region.PLATFORM
     out = tip[facing[tip] > 0]
     if len(out):
-        c, normal = _patch_plane(V, normals, comp == out[np.argmax(sizes[out])], up)
+        c, normal = _patch_plane(V, F, fn, comp == out[np.argmax(area[out])], up)
         labels[((V - c) @ normal > tol) & (labels < 0)] = Region.TIP
     return labels < 0
 
 
-def _patch_plane(V: np.ndarray, normals: np.ndarray, members: np.ndarray, up: np.ndarray):
-    """Centroid and mean unit normal (pointing along ``up``, root to tip) of a flat patch."""
-    c = V[members].mean(axis=0)
-    normal = _unit(normals[members].sum(axis=0))
-    return c, normal if normal @ up >= 0 else -normal
+def _patch_plane(V, F, fn, members: np.ndarray, up: np.ndarray):
+    """Area-weighted centroid and unit normal (along ``up``, root to tip) of a flat patch."""
+    w = face_areas(V, F[members])
+    c = (V[F[members]].mean(axis=1) * w[:, None]).sum(axis=0) / w.sum()
+    signed = np.sign(fn[members] @ up)[:, None] * fn[members]
+    return c, _unit((signed * w[:, None]).sum(axis=0))
+
+
+#: Tie-break order of the per-face majority vote (edges first, the platform last).
+_FACE_VOTE_ORDER = (
+    Region.LEADING_EDGE,
+    Region.TRAILING_EDGE,
+    Region.SUCTION,
+    Region.PRESSURE,
+    Region.TIP,
+    Region.PLATFORM,
+)
+
+
+def face_regions(V, F, labels, *, frame: BladeFrame | None = None, span_axis=None) -> np.ndarray:
+    """Region of every triangle of a nominal mesh, from its vertex labels and its faces.
+
+    The tip cap is found from faces, so it is found where the cap has no vertex of its
+    own: the edge-connected patches of triangles facing the tip (within
+    ``SEGMENTATION.nominal_cap_angle_deg`` of the span axis, no platform vertex) whose mean
+    level lies in the last third of the non-platform span, or that touch a TIP vertex, are
+    TIP. A triangle with three platform vertices is platform; any other takes the
+    majority of its vertex labels (ties: LE, TE, SF, PF, tip, platform). CAM strategies
+    call this with the per-vertex labels of any source.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Nominal mesh vertices.
+    F : (m, 3) int
+        Triangles (outward-oriented).
+    labels : (n,) int
+        :class:`~blade_cam.regions.Region` per vertex.
+    frame : BladeFrame, optional
+        Its ``span_axis`` (root -> tip); estimated from the mesh if neither it nor
+        ``span_axis`` is given.
+    span_axis : (3,) float, optional
+        Span direction; turned to point from the platform to the tip.
+
+    Returns
+    -------
+    (m,) int8
+        Region per triangle.
+
+    Examples
+    --------
+    >>> from blade_cam.synth import make_case
+    >>> case = make_case("clean", size="tiny")
+    >>> seg = segment_nominal(case.nominal_vertices, case.nominal_faces)
+    >>> faces = face_regions(case.nominal_vertices, case.nominal_faces, seg.labels)
+    >>> bool((faces == Region.TIP).any())
+    True
+    """
+    V, F = as_mesh(V, F, name="nominal mesh")
+    lab = np.asarray(labels)
+    if lab.shape != (len(V),):
+        raise BladeCamInputError(
+            f"labels: expected ({len(V)},) one Region per vertex, got {lab.shape}"
+        )
+    lab = lab.astype(np.int64)
+    up = _up_axis(V, F, lab, frame, span_axis)
+    fn = face_normals(V, F)
+    s = V @ up
+    votes = np.stack([(lab[F] == int(r)).sum(axis=1) for r in _FACE_VOTE_ORDER], axis=1)
+    out = np.asarray(_FACE_VOTE_ORDER, dtype=np.int8)[np.argmax(votes, axis=1)]
+    platform_v = lab == int(Region.PLATFORM)
+    out[platform_v[F].all(axis=1)] = Region.PLATFORM
+    cos_cap = np.cos(np.radians(SEGMENTATION.nominal_cap_angle_deg))
+    facing = (fn @ up > cos_cap) & ~platform_v[F].any(axis=1)
+    count, comp = _face_patches(F, facing)
+    if count == 0:
+        return out
+    rest = np.unique(F[~platform_v[F].all(axis=1)])
+    s_lo, s_hi = s[rest].min(), s[rest].max()
+    _, mean_s, _ = _patch_stats(V, F, comp, count, s, fn, up)
+    touch = (lab[F[facing]] == int(Region.TIP)).any(axis=1).astype(np.float64)
+    tip_touch = np.bincount(comp[facing], weights=touch, minlength=count)
+    tip = np.flatnonzero((mean_s > s_hi - (s_hi - s_lo) / 3) | (tip_touch > 0))
+    out[np.isin(comp, tip)] = Region.TIP
+    return out
+
+
+def _up_axis(V, F, lab, frame, span_axis) -> np.ndarray:
+    """Unit span axis pointing from the platform (root) to the tip."""
+    if span_axis is not None:
+        a = np.asarray(span_axis, dtype=np.float64)
+        if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+            raise BladeCamInputError(
+                f"span_axis: expected a non-zero (3,) vector, got {span_axis!r}"
+            )
+        a = _unit(a)
+    else:
+        if frame is None:
+            frame = estimate_blade_frame(V, F)
+        a = _unit(np.asarray(frame.span_axis, dtype=np.float64)) * _root_sign(frame)
+    plat = lab == int(Region.PLATFORM)
+    if plat.any() and (~plat).any() and (V[plat] @ a).mean() > (V[~plat] @ a).mean():
+        a = -a
+    return a
 
 
 def _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency) -> None:

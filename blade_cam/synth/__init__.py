@@ -37,6 +37,15 @@ from blade_cam.synth.deformation_kinds import (
     section_frames,
 )
 from blade_cam.synth.fir_tree import FirTreeDesign, fir_tree_mesh
+from blade_cam.synth.foreign import (
+    ForeignKind,
+    ForeignNominal,
+    capless_mesh,
+    foreign_case,
+    foreign_nominal,
+    rebind_case,
+    scale_case,
+)
 from blade_cam.synth.rotor37 import load_rotor37_sections, rotor37_mesh, rotor37_solid
 from blade_cam.synth.scanner import NOISE_PROFILES, ScanParams, ScanResult, simulate_scan
 
@@ -61,6 +70,8 @@ __all__ = [
     "DeformationParams",
     "DepositResult",
     "FirTreeDesign",
+    "ForeignKind",
+    "ForeignNominal",
     "LoopLayout",
     "MeshResolution",
     "RepairCase",
@@ -71,16 +82,21 @@ __all__ = [
     "apply_damage_and_deposit",
     "blade_mesh",
     "blade_solid",
+    "capless_mesh",
     "chord_stations",
     "deform",
     "export_step",
     "fir_tree_mesh",
+    "foreign_case",
+    "foreign_nominal",
     "load_rotor37_sections",
     "make_case",
     "preset_parameters",
     "read_case",
+    "rebind_case",
     "rotor37_mesh",
     "rotor37_solid",
+    "scale_case",
     "scan_truth",
     "simulate_scan",
     "tessellate",

@@ -449,6 +449,22 @@ CASE_FILES = (
 
 
 def _case_solid(parameters: dict):
+    """The case's CAD solid in its nominal's frame (scaled, then placed, when recorded)."""
+    solid = _design_solid(parameters)
+    if float(parameters.get("scale", 1.0)) != 1.0:
+        solid = solid.scale(float(parameters["scale"]))
+    to_case = parameters.get("nominal_mesh", {}).get("to_case")
+    if to_case is not None and not np.allclose(to_case, np.eye(4)):
+        from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
+        from OCP.gp import gp_Trsf
+
+        trsf = gp_Trsf()
+        trsf.SetValues(*invert_transform(np.asarray(to_case))[:3].ravel().tolist())
+        solid = type(solid)(BRepBuilderAPI_Transform(solid.wrapped, trsf, True).Shape())
+    return solid
+
+
+def _design_solid(parameters: dict):
     if parameters.get("geometry") == "rotor37":
         from blade_cam.synth.rotor37 import rotor37_solid
 
