@@ -27,6 +27,10 @@ system-deps:
 	elif [ "$$(id -u)" = 0 ]; then \
 	  apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
 	    apt-get install -y -qq --no-install-recommends $(APT_PACKAGES) >/dev/null; \
+	elif [ -n "$$BLADECAM_REQUIRE_SYSTEM" ] && [ "$$BLADECAM_REQUIRE_SYSTEM" != 0 ]; then \
+	  echo "error: BLADECAM_REQUIRE_SYSTEM is set, the FreeCAD/LinuxCNC tools are missing and" \
+	    "this is not root: run as root or sudo apt-get install $(APT_PACKAGES)" >&2; \
+	  exit 1; \
 	else \
 	  echo "run as root (or: sudo apt-get install $(APT_PACKAGES)) for the FreeCAD/LinuxCNC tests"; \
 	fi

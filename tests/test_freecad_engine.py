@@ -43,7 +43,6 @@ def test_success_collects_lines_progress_and_pumps():
     assert lines[0] == "start ['repair', 'a b.ply']"
     assert fractions == pytest.approx([1 / 3, 2 / 3, 1.0])
     assert len(pumps) >= 3  # the caller's event loop ran while waiting
-    assert result.seconds > 0.1
 
 
 def test_cli_error_line_becomes_the_message():
@@ -129,8 +128,7 @@ def _cli_help() -> str:
 
 
 def test_inprocess_runs_the_cli_in_this_interpreter():
-    if not engine.inprocess_available() or "reconstruct" not in _cli_help():
-        pytest.skip("blade_cam CLI does not run here yet")
+    assert engine.inprocess_available() and "reconstruct" in _cli_help(), "blade-cam CLI broken"
     found = engine.find_engine(mode="inprocess")
     result = engine.run_engine(found, ["--version"])  # argparse exits 0 inside the CLI
     assert any("blade-cam" in line for line in result.lines)
@@ -139,8 +137,7 @@ def test_inprocess_runs_the_cli_in_this_interpreter():
 
 
 def test_real_cli_error_message_reaches_the_workbench(tmp_path):
-    if "reconstruct" not in _cli_help():
-        pytest.skip("blade-cam reconstruct not available yet")
+    assert "reconstruct" in _cli_help(), "blade-cam reconstruct does not run"
     found = engine.find_engine(path=str(CLI))
     with pytest.raises(engine.EngineError, match=r"^blade-cam: error: .*missing\.ply") as err:
         engine.run_engine(

@@ -73,7 +73,7 @@ def test_refined_reconstruction_is_accurate(case, result):
     assert np.all((rec.confidence >= 0) & (rec.confidence <= 1))
     assert rec.confidence[rebuilt].mean() < rec.confidence[~rebuilt].mean()
     for step in ("rigid_alignment", "matching", "separation", "stitching", "refinement"):
-        assert rec.report[step]["seconds"] >= 0
+        assert step in rec.report and not rec.report["trust"]["warnings"], step
     assert [s for s, _ in steps][-1] == "done"
     assert all(0.0 <= f <= 1.0 for _, f in steps)
     assert rec.nominal_to_scan.shape == (4, 4)

@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "toolpaths",
     "transfer",
     "repair",
+    "batch",
     "demo",
     "convert",
 )
@@ -102,10 +103,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     143 terminated (SIGTERM); 141 the reader of the output went away (broken pipe).
     """
     parser = build_parser()
-    args = parser.parse_args(argv)
-    if not getattr(args, "command", None):
-        parser.print_help()
-        return 2
+    try:  # --help and --version print here
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            parser.print_help()
+            sys.stdout.flush()
+            return 2
+    except BrokenPipeError:
+        _silence_stdout()
+        return 141
     run = getattr(args, "run", None)
     if run is None:
         run = importlib.import_module(f"blade_cam.cli.cmd_{args.command.replace('-', '_')}").run
