@@ -26,7 +26,6 @@ COMMAND_MODULES = (
     "toolpaths",
     "transfer",
     "repair",
-    "batch",
     "demo",
     "convert",
 )
