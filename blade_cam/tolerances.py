@@ -60,6 +60,9 @@ class SynthTolerances:
     #: sections' LE/TE for the deformation kinds, as a fraction of the span (widened until
     #: it holds a section).
     section_band_fraction: float = 0.01
+    #: FEM deformation: tetrahedra nodes up to this height above the platform top are
+    #: clamped (mm).
+    fem_clamp_mm: float = 1e-6
 
 
 SYNTH = SynthTolerances()
@@ -231,6 +234,11 @@ class ReconstructionTolerances:
     residual_noise_factor: float = 4.0
     #: Floor of the final-check threshold whatever the noise estimate (mm).
     residual_floor_mm: float = 0.03
+    #: Noise (standard deviation) the local residual field may keep; sets its thin-plate
+    #: weight from the local point density and noise (mm).
+    residual_target_noise_mm: float = 0.0015
+    #: Thickness rays start this far inside the surface, past the vertex's own faces (mm).
+    thickness_ray_start_mm: float = 1e-4
 
 
 RECONSTRUCTION = ReconstructionTolerances()
@@ -257,6 +265,18 @@ class PostTolerances:
     rapid_rotary_retract_deg: float = 1e-3
     #: Shortest time of an inverse-time (G93) move (minutes).
     min_move_time_min: float = 1e-6
+    #: LinuxCNC path blending tolerance ``G64 P`` (mm): below the 1 µm end-point match.
+    linuxcnc_blend_mm: float = 0.0002
+    #: Largest rotary step of a tool-centre-point retract turn at the safe height (deg):
+    #: the controller interpolates the tip straight between steps, so the tool sags below
+    #: the safe height by at most R (1 - cos(step / 2)) at a distance R from the pivot.
+    tcp_rotary_step_deg: float = 5.0
+    #: Largest distance between a tool tip the LinuxCNC simulator passes through and a
+    #: cutter location it must reach (mm).
+    sim_endpoint_mm: float = 1e-3
+    #: Largest difference between LinuxCNC's axis positions and blade_cam's transcription of
+    #: its forward kinematics at the same servo period (mm).
+    sim_kinematics_mm: float = 1e-5
 
 
 POST = PostTolerances()
@@ -394,8 +414,8 @@ class CorrectionTolerances:
     tilt_step_deg: float = 3.0
     #: Correct-and-measure rounds before what still gouges is dropped.
     rounds: int = 4
-    #: Clearance a rapid's ball and body keep from the part (deformed model, deposit) (mm).
-    link_clearance_mm: float = 0.5
+    #: A re-routed link tries clearance spheres this many times larger, one after another.
+    link_sphere_growth: tuple[float, ...] = (1.0, 1.5, 2.5)
 
 
 CORRECTION = CorrectionTolerances()

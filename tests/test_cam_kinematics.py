@@ -38,15 +38,17 @@ def test_builtin_machines_and_lookup():
     names = builtin_machine_names()
     assert {"generic-3axis", "generic-4axis-a", "generic-5axis-ac-trt"} <= set(names)
     kinds = {get_machine(n).kind for n in names}
-    assert kinds == {"xyz", "xyza", "xyzac-trt"}
+    assert kinds == {"xyz", "xyza", "xyzac-trt", "xyzbc-trt"}
     assert get_machine("generic-3axis", dialect="fanuc").dialect == "fanuc"
 
 
 def test_unknown_machine_and_dialect_list_valid_names():
     with pytest.raises(BladeCamInputError, match="unknown machine 'mill'.*generic-3axis"):
         get_machine("mill")
-    with pytest.raises(BladeCamInputError, match="unknown dialect 'heidenhain'.*linuxcnc, fanuc"):
-        get_machine("generic-3axis", dialect="heidenhain")
+    with pytest.raises(
+        BladeCamInputError, match="unknown dialect 'mazatrol'.*linuxcnc, fanuc, siemens, heidenhain"
+    ):
+        get_machine("generic-3axis", dialect="mazatrol")
     with pytest.raises(BladeCamInputError, match="unknown kind 'xyzbc'"):
         Machine(name="m", kind="xyzbc")
     with pytest.raises(BladeCamInputError, match="safe_z_mm"):

@@ -13,6 +13,11 @@ by the right-hand rule about +X / +Z.
   the axis ``u = (sin a sin c, sin a cos c, cos a)``, with two solutions ``(a, c)`` and
   ``(-a, c + 180°)``; the branch nearest the previous move (within the limits) is taken,
   C is unwrapped, and at the A = 0 singularity C keeps its previous value.
+- ``"xyzbc-trt"``: the same with ``Ry(b)`` for ``Rx(a)``; ``u = (-sin b cos c, sin b sin c,
+  cos b)``.
+
+These are the conventions of LinuxCNC's ``xyzac-trt-kins`` / ``xyzbc-trt-kins`` (checked in
+its simulator by :mod:`blade_cam.cam.linuxcnc_sim`).
 
 Joint arrays are ``(k, 3|4|5)``: X, Y, Z in mm, then A, C in **degrees** (what the G-code
 prints).
@@ -24,11 +29,11 @@ import math
 
 import numpy as np
 
-from blade_cam.cam.machines import Machine
+from blade_cam.cam.machines import Machine, MachineKind
 from blade_cam.errors import BladeCamInputError, MachineLimitError
 from blade_cam.tolerances import POST
 
-__all__ = ["check_joint_limits", "fit_axes_to_machine", "forward", "inverse"]
+__all__ = ["check_joint_limits", "fit_axes_to_machine", "forward", "inverse", "joints_at"]
 
 
 def _rx(a: np.ndarray) -> np.ndarray:
@@ -41,6 +46,23 @@ def _rx(a: np.ndarray) -> np.ndarray:
     R[:, 2, 1] = s
     R[:, 2, 2] = c
     return R
+
+
+def _ry(b: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations about +Y by angles ``b`` (rad)."""
+    c, s = np.cos(b), np.sin(b)
+    R = np.zeros((b.shape[0], 3, 3))
+    R[:, 0, 0] = c
+    R[:, 0, 2] = s
+    R[:, 1, 1] = 1.0
+    R[:, 2, 0] = -s
+    R[:, 2, 2] = c
+    return R
+
+
+def _tilt(machine: Machine, t: np.ndarray) -> np.ndarray:
+    """Rotations of the tilting table (A about X, or B about Y) by angles ``t`` (rad)."""
+    return _ry(t) if machine.kind == MachineKind.XYZBC_TRT else _rx(t)
 
 
 def _rz(c_ang: np.ndarray) -> np.ndarray:
@@ -117,9 +139,14 @@ def _inverse_trt(
 ) -> tuple[np.ndarray, np.ndarray]:
     k = axis.shape[0]
     a1 = np.arccos(np.clip(axis[:, 2], -1.0, 1.0))
-    c1 = np.arctan2(axis[:, 0], axis[:, 1])
+    if machine.kind == MachineKind.XYZBC_TRT:
+        c1 = np.arctan2(axis[:, 1], -axis[:, 0])
+    else:
+        c1 = np.arctan2(axis[:, 0], axis[:, 1])
+    tilt_name = machine.axis_names[3]
+    tilt_limits = machine.tilt_limits_deg
     tilt_tol = math.radians(POST.singular_tilt_deg)
-    a_lo, a_hi = _limits_rad(machine.a_limits_deg)
+    a_lo, a_hi = _limits_rad(tilt_limits)
     c_lo, c_hi = _limits_rad(machine.c_limits_deg)
     a_out = np.empty(k)
     c_out = np.empty(k)
@@ -137,7 +164,7 @@ def _inverse_trt(
         reason = ""
         for a_c, c_c in cands:
             if not a_lo <= a_c <= a_hi:
-                reason = f"A = {math.degrees(a_c):.4f} deg outside {machine.a_limits_deg}"
+                reason = f"{tilt_name} = {math.degrees(a_c):.4f} deg outside {tilt_limits}"
                 continue
             c_c = _nearest_turn(c_c, c_prev)
             if not c_lo <= c_c <= c_hi:
@@ -150,7 +177,7 @@ def _inverse_trt(
             if cost < best_cost - 1e-12:
                 best, best_cost = (a_c, c_c), cost
         if best is None:
-            axis_letter = "A" if reason.startswith("A") else "C"
+            axis_letter = "C" if reason.startswith("C") else tilt_name
             raise MachineLimitError(
                 f"move {i}: axis {axis_letter}: no rotary solution for tool axis "
                 f"{np.round(axis[i], 6).tolist()} within the limits of machine "
@@ -219,10 +246,37 @@ def inverse(machine: Machine, tip, axis, *, start_deg=None) -> np.ndarray:
         raise BladeCamInputError(f"start_deg: expected (A, C) in degrees, got {start_deg!r}")
     a, c = _inverse_trt(machine, axis, start)
     d = np.asarray(machine.c_offset_mm)
-    xyz = pivot + _mv(_rx(a), d + _mv(_rz(c), tip - pivot - d))
+    xyz = pivot + _mv(_tilt(machine, a), d + _mv(_rz(c), tip - pivot - d))
     if k == 0:
         return np.zeros((0, 5))
     return np.column_stack([xyz, np.degrees(a), np.degrees(c)])
+
+
+def joints_at(machine: Machine, tip, rotary_deg) -> np.ndarray:
+    """Joint values that put the tool tip at ``tip`` with the rotaries at given angles.
+
+    Parameters
+    ----------
+    machine : Machine
+        A trunnion (5 joints).
+    tip : (k, 3) float
+        Tool tip in the table frame (machine frame at zero rotary angles, mm).
+    rotary_deg : (k, 2) float
+        Tilt (A or B) and C angles (degrees).
+
+    Returns
+    -------
+    (k, 5) float
+    """
+    if machine.n_joints != 5:
+        raise BladeCamInputError(f"joints_at: machine {machine.name!r} is not a trunnion")
+    tip = _check_points(tip, name="tip")
+    rot = np.asarray(rotary_deg, dtype=np.float64).reshape(-1, 2)
+    a, c = np.radians(rot[:, 0]), np.radians(rot[:, 1])
+    pivot = np.asarray(machine.pivot_mm)
+    d = np.asarray(machine.c_offset_mm)
+    xyz = pivot + _mv(_tilt(machine, a), d + _mv(_rz(c), tip - pivot - d))
+    return np.column_stack([xyz, rot])
 
 
 def forward(machine: Machine, joints) -> tuple[np.ndarray, np.ndarray]:
@@ -255,7 +309,7 @@ def forward(machine: Machine, joints) -> tuple[np.ndarray, np.ndarray]:
     if machine.kind == "xyz":
         return xyz.copy(), z
     a = np.radians(J[:, 3])
-    RxT = np.transpose(_rx(a), (0, 2, 1))
+    RxT = np.transpose(_tilt(machine, a), (0, 2, 1))
     if machine.kind == "xyza":
         return pivot + _mv(RxT, xyz - pivot), _mv(RxT, z)
     c = np.radians(J[:, 4])
@@ -306,7 +360,7 @@ def fit_axes_to_machine(program, machine: Machine, setup=None):
 
     - ``"xyz"``: every axis becomes the machine's +Z;
     - ``"xyza"``: every axis loses its component along the A axis (machine X);
-    - ``"xyzac-trt"``: the program is returned unchanged.
+    - trunnions (``"xyzac-trt"``, ``"xyzbc-trt"``): the program is returned unchanged.
 
     The tool body (flutes, shank) sits elsewhere afterwards: run
     :func:`blade_cam.cam.gouge.check_gouge` on the result. On a 4-axis machine the bare
@@ -335,7 +389,7 @@ def fit_axes_to_machine(program, machine: Machine, setup=None):
     from blade_cam.cam.machines import Setup
     from blade_cam.cam.program import ClProgram
 
-    if machine.kind == "xyzac-trt":
+    if machine.n_joints == 5:
         return program
     if setup is None:
         setup = Setup.identity()

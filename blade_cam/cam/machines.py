@@ -13,6 +13,18 @@ positive C about +Z (see :mod:`blade_cam.cam.kinematics`).
 - ``"xyzac-trt"``: a table-table trunnion: A tilts the cradle about the line through
   ``pivot_mm`` parallel to X; the C table turns about the line through
   ``pivot_mm + c_offset_mm`` parallel to Z (at A = 0) and carries the part.
+- ``"xyzbc-trt"``: the same with a B cradle tilting about the line through ``pivot_mm``
+  parallel to Y (positive B turns the table about +Y).
+
+``kinematics`` says what the controller does with the program: ``"joint"`` (it moves the
+axes to the programmed values; blade_cam solves the inverse kinematics) or ``"tcp"`` (tool
+centre point: the program carries the tool tip in the table frame and the rotary angles,
+the controller — Fanuc ``G43.4``, Siemens ``TRAORI``, Heidenhain ``M128``/``FUNCTION TCPM``,
+LinuxCNC ``xyzac-trt-kins``/``xyzbc-trt-kins`` — moves the axes). The trunnion geometry
+is also given and reported as LinuxCNC's kinematics pins name it
+(:meth:`Machine.linuxcnc_pins`): ``x-rot-point``, ``y-rot-point``, ``z-rot-point`` (a point
+on the C axis), ``y-offset``, ``z-offset`` (xyzac: from that point to the A axis) or
+``x-offset``, ``z-offset`` (xyzbc: to the B axis).
 
 A :class:`Setup` is the rigid transform from the workpiece (scan) frame to the machine
 frame at zero rotary angles; :func:`default_setup` computes one from the blade geometry.
@@ -26,6 +38,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field, replace
+from enum import StrEnum
 from pathlib import Path
 
 import numpy as np
@@ -35,7 +48,12 @@ from blade_cam.errors import BladeCamInputError
 __all__ = [
     "DIALECTS",
     "KINDS",
+    "PIVOT_PINS",
+    "Dialect",
+    "GcodeDialect",
+    "KinematicsMode",
     "Machine",
+    "MachineKind",
     "Setup",
     "builtin_machine_names",
     "default_setup",
@@ -46,15 +64,61 @@ __all__ = [
     "n_joints",
 ]
 
-KINDS = ("xyz", "xyza", "xyzac-trt")
-DIALECTS = ("linuxcnc", "fanuc")
+
+class MachineKind(StrEnum):
+    """Axis layout of a machine (the JSON ``kind``)."""
+
+    XYZ = "xyz"
+    XYZA = "xyza"
+    XYZAC_TRT = "xyzac-trt"
+    XYZBC_TRT = "xyzbc-trt"
+
+
+class GcodeDialect(StrEnum):
+    """G-code dialect of the controller (the JSON ``dialect``, ``--dialect``).
+
+    ``heidenhain`` is Heidenhain's conversational (Klartext) language, not ISO.
+    """
+
+    LINUXCNC = "linuxcnc"
+    FANUC = "fanuc"
+    SIEMENS = "siemens"
+    HEIDENHAIN = "heidenhain"
+
+
+#: Alias read by ``blade-cam --capabilities``.
+Dialect = GcodeDialect
+
+
+class KinematicsMode(StrEnum):
+    """Who solves the kinematics (the JSON ``kinematics``): blade_cam or the controller."""
+
+    JOINT = "joint"
+    TCP = "tcp"
+
+
+KINDS = tuple(k.value for k in MachineKind)
+DIALECTS = tuple(d.value for d in GcodeDialect)
+#: LinuxCNC ``xyzac-trt-kins`` / ``xyzbc-trt-kins`` HAL pins of the trunnion geometry (mm).
+PIVOT_PINS = ("x-rot-point", "y-rot-point", "z-rot-point", "x-offset", "y-offset", "z-offset")
 
 _INF = math.inf
+_TRT = (MachineKind.XYZAC_TRT, MachineKind.XYZBC_TRT)
 
 
 def n_joints(kind: str) -> int:
     """Number of joint values (3, 4 or 5) of a machine kind."""
-    return {"xyz": 3, "xyza": 4, "xyzac-trt": 5}[kind]
+    return {"xyz": 3, "xyza": 4, "xyzac-trt": 5, "xyzbc-trt": 5}[str(kind)]
+
+
+def _enum(enum, value, *, name: str, machine: str):
+    try:
+        return enum(str(value).lower())
+    except ValueError:
+        raise BladeCamInputError(
+            f"machine {machine!r}: unknown {name} {value!r}, expected one of "
+            + ", ".join(e.value for e in enum)
+        ) from None
 
 
 def _limit_pair(value, *, name: str) -> tuple[float, float]:
@@ -88,23 +152,26 @@ class Machine:
     ----------
     name : str
         Name of the machine.
-    kind : {"xyz", "xyza", "xyzac-trt"}
-        Axis layout.
-    dialect : {"linuxcnc", "fanuc"}
+    kind : MachineKind
+        Axis layout: ``"xyz"``, ``"xyza"``, ``"xyzac-trt"``, ``"xyzbc-trt"``.
+    dialect : GcodeDialect
         G-code dialect of the controller.
+    kinematics : KinematicsMode
+        ``"joint"``: the post writes axis positions; ``"tcp"``: tool-centre-point
+        programs (trunnion kinds only).
     x_limits_mm, y_limits_mm, z_limits_mm : (float, float)
         Travel of the linear axes in the machine frame (mm); ``None`` ends are unlimited.
-    a_limits_deg, c_limits_deg : (float, float)
+    a_limits_deg, b_limits_deg, c_limits_deg : (float, float)
         Rotary limits (degrees); ``(-inf, inf)`` is a continuous axis.
     max_feed_mm_per_min : float
         Largest feed the machine accepts (mm/min).
     max_rotary_deg_per_min : float
         Largest rotary speed (deg/min), used to time inverse-time moves.
     pivot_mm : (3,) float
-        A point on the A axis line (machine frame, mm); unused for ``"xyz"``.
+        A point on the A (or B) axis line (machine frame, mm); unused for ``"xyz"``.
     c_offset_mm : (3,) float
         From ``pivot_mm`` to the point where the C axis meets the C table surface, at
-        A = 0 (mm); only for ``"xyzac-trt"``.
+        zero tilt (mm); trunnion kinds only.
     safe_z_mm : float
         Retract height in the machine frame (mm).
     fixture_height_mm : float
@@ -117,12 +184,14 @@ class Machine:
     """
 
     name: str
-    kind: str
-    dialect: str = "linuxcnc"
+    kind: MachineKind
+    dialect: GcodeDialect = GcodeDialect.LINUXCNC
+    kinematics: KinematicsMode = KinematicsMode.JOINT
     x_limits_mm: tuple[float, float] = (-500.0, 500.0)
     y_limits_mm: tuple[float, float] = (-500.0, 500.0)
     z_limits_mm: tuple[float, float] = (-500.0, 500.0)
     a_limits_deg: tuple[float, float] = (-_INF, _INF)
+    b_limits_deg: tuple[float, float] = (-_INF, _INF)
     c_limits_deg: tuple[float, float] = (-_INF, _INF)
     max_feed_mm_per_min: float = 10000.0
     max_rotary_deg_per_min: float = 7200.0
@@ -134,19 +203,20 @@ class Machine:
     description: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
-        if self.kind not in KINDS:
+        kind = _enum(MachineKind, self.kind, name="kind", machine=self.name)
+        object.__setattr__(self, "kind", kind)
+        dia = _enum(GcodeDialect, self.dialect, name="dialect", machine=self.name)
+        object.__setattr__(self, "dialect", dia)
+        mode = _enum(KinematicsMode, self.kinematics, name="kinematics", machine=self.name)
+        object.__setattr__(self, "kinematics", mode)
+        if mode == KinematicsMode.TCP and kind not in _TRT:
             raise BladeCamInputError(
-                f"machine {self.name!r}: unknown kind {self.kind!r}, expected one of "
-                + ", ".join(KINDS)
-            )
-        if self.dialect not in DIALECTS:
-            raise BladeCamInputError(
-                f"machine {self.name!r}: unknown dialect {self.dialect!r}, expected one of "
-                + ", ".join(DIALECTS)
+                f"machine {self.name!r}: kinematics 'tcp' needs a trunnion kind "
+                f"(xyzac-trt, xyzbc-trt), got {kind.value}"
             )
         for attr in ("x_limits_mm", "y_limits_mm", "z_limits_mm"):
             object.__setattr__(self, attr, _limit_pair(getattr(self, attr), name=attr))
-        for attr in ("a_limits_deg", "c_limits_deg"):
+        for attr in ("a_limits_deg", "b_limits_deg", "c_limits_deg"):
             object.__setattr__(self, attr, _limit_pair(getattr(self, attr), name=attr))
         for attr in ("pivot_mm", "c_offset_mm"):
             object.__setattr__(self, attr, _vec3(getattr(self, attr), name=attr))
@@ -180,17 +250,57 @@ class Machine:
     @property
     def axis_names(self) -> tuple[str, ...]:
         """Letters of the joints, in the order of the joint columns."""
+        if self.kind == MachineKind.XYZBC_TRT:
+            return ("X", "Y", "Z", "B", "C")
         return ("X", "Y", "Z", "A", "C")[: self.n_joints]
 
     @property
+    def rs274_columns(self) -> list[int]:
+        """Columns of rs274's (X, Y, Z, A, B, C) move end points that are this machine's axes."""
+        return ["XYZABC".index(a) for a in self.axis_names]
+
+    @property
+    def tilt_limits_deg(self) -> tuple[float, float]:
+        """Limits of the tilting rotary (A, or B for ``"xyzbc-trt"``)."""
+        return self.b_limits_deg if self.kind == MachineKind.XYZBC_TRT else self.a_limits_deg
+
+    @property
     def joint_limits(self) -> np.ndarray:
-        """``(n_joints, 2)`` limits, mm for X Y Z and degrees for A C."""
+        """``(n_joints, 2)`` limits, mm for X Y Z and degrees for the rotaries."""
         rows = [self.x_limits_mm, self.y_limits_mm, self.z_limits_mm]
         if self.n_joints >= 4:
-            rows.append(self.a_limits_deg)
+            rows.append(self.tilt_limits_deg)
         if self.n_joints == 5:
             rows.append(self.c_limits_deg)
         return np.asarray(rows, dtype=np.float64)
+
+    @property
+    def is_tcp(self) -> bool:
+        """Whether the controller runs tool-centre-point programs on this machine."""
+        return self.kinematics == KinematicsMode.TCP
+
+    def linuxcnc_pins(self) -> dict[str, float]:
+        """The trunnion geometry as LinuxCNC's ``xyzac-trt-kins`` / ``xyzbc-trt-kins`` pins.
+
+        ``x/y/z-rot-point`` is the point of the C axis at the table surface
+        (``pivot_mm + c_offset_mm``); the offsets go from it to the tilt axis
+        (``-c_offset_mm`` without its component along the tilt axis, which a rotation about
+        that axis leaves alone).
+
+        Returns
+        -------
+        dict
+            Keys :data:`PIVOT_PINS`, mm.
+        """
+        if self.kind not in _TRT:
+            raise BladeCamInputError(
+                f"machine {self.name!r}: LinuxCNC trunnion pins need kind xyzac-trt or "
+                f"xyzbc-trt, got {self.kind.value}"
+            )
+        r = np.asarray(self.pivot_mm) + np.asarray(self.c_offset_mm)
+        o = -np.asarray(self.c_offset_mm)
+        o[0 if self.kind == MachineKind.XYZAC_TRT else 1] = 0.0
+        return dict(zip(PIVOT_PINS, [float(v) + 0.0 for v in (*r, *o)], strict=True))
 
     def with_dialect(self, dialect: str) -> Machine:
         """Return the same machine with another G-code dialect."""
@@ -202,14 +312,16 @@ class Machine:
         def lim(p):
             return [None if math.isinf(v) else v for v in p]
 
-        return {
+        out = {
             "name": self.name,
-            "kind": self.kind,
-            "dialect": self.dialect,
+            "kind": self.kind.value,
+            "dialect": self.dialect.value,
+            "kinematics": self.kinematics.value,
             "x_limits_mm": lim(self.x_limits_mm),
             "y_limits_mm": lim(self.y_limits_mm),
             "z_limits_mm": lim(self.z_limits_mm),
             "a_limits_deg": lim(self.a_limits_deg),
+            "b_limits_deg": lim(self.b_limits_deg),
             "c_limits_deg": lim(self.c_limits_deg),
             "max_feed_mm_per_min": self.max_feed_mm_per_min,
             "max_rotary_deg_per_min": self.max_rotary_deg_per_min,
@@ -220,6 +332,9 @@ class Machine:
             "vertical_reach_deg": self.vertical_reach_deg,
             "description": self.description,
         }
+        if self.kind in _TRT:
+            out["linuxcnc"] = self.linuxcnc_pins()
+        return out
 
 
 _BUILTIN = {
@@ -260,6 +375,35 @@ _BUILTIN = {
         "50 mm below the A axis.",
     ),
 }
+_BUILTIN["generic-5axis-ac-trt-tcp"] = replace(
+    _BUILTIN["generic-5axis-ac-trt"],
+    name="generic-5axis-ac-trt-tcp",
+    kinematics=KinematicsMode.TCP,
+    description="The generic-5axis-ac-trt trunnion under tool-centre-point control "
+    "(G43.4, TRAORI, M128, LinuxCNC xyzac-trt-kins).",
+)
+_BUILTIN["generic-5axis-bc-trt"] = Machine(
+    name="generic-5axis-bc-trt",
+    kind=MachineKind.XYZBC_TRT,
+    x_limits_mm=(-400.0, 400.0),
+    y_limits_mm=(-400.0, 400.0),
+    z_limits_mm=(-300.0, 400.0),
+    b_limits_deg=(-110.0, 110.0),
+    c_limits_deg=(-_INF, _INF),
+    pivot_mm=(0.0, 0.0, 0.0),
+    c_offset_mm=(0.0, 0.0, -50.0),
+    safe_z_mm=350.0,
+    fixture_height_mm=30.0,
+    description="Table-table trunnion (B tilt about Y, continuous C) with the C table "
+    "50 mm below the B axis.",
+)
+_BUILTIN["generic-5axis-bc-trt-tcp"] = replace(
+    _BUILTIN["generic-5axis-bc-trt"],
+    name="generic-5axis-bc-trt-tcp",
+    kinematics=KinematicsMode.TCP,
+    description="The generic-5axis-bc-trt trunnion under tool-centre-point control "
+    "(G43.4, TRAORI, M128, LinuxCNC xyzbc-trt-kins).",
+)
 
 
 def builtin_machine_names() -> tuple[str, ...]:
@@ -267,10 +411,40 @@ def builtin_machine_names() -> tuple[str, ...]:
     return tuple(_BUILTIN)
 
 
+def _pivot_from_pins(pins, kind, *, where: str) -> dict:
+    """``pivot_mm`` and ``c_offset_mm`` from LinuxCNC's trunnion pins (see PIVOT_PINS)."""
+    if not isinstance(pins, dict):
+        raise BladeCamInputError(
+            f"{where}: 'linuxcnc' must be an object of {', '.join(PIVOT_PINS)}"
+        )
+    unknown = sorted(set(pins) - set(PIVOT_PINS))
+    if unknown:
+        raise BladeCamInputError(
+            f"{where}: unknown 'linuxcnc' pin(s) {', '.join(unknown)}; expected some of "
+            + ", ".join(PIVOT_PINS)
+        )
+    kind = _enum(MachineKind, kind, name="kind", machine=where)
+    if kind not in _TRT:
+        raise BladeCamInputError(f"{where}: 'linuxcnc' pins need kind xyzac-trt or xyzbc-trt")
+    free = "x-offset" if kind == MachineKind.XYZAC_TRT else "y-offset"
+    if float(pins.get(free, 0.0)) != 0.0:
+        raise BladeCamInputError(
+            f"{where}: LinuxCNC's {kind.value}-kins has no {free!r} (it lies along the tilt "
+            "axis); give it as 0 and move the rot-point instead"
+        )
+    v = [pins.get(k, 0.0) for k in PIVOT_PINS]
+    r = np.asarray(_vec3(v[:3], name="linuxcnc rot-point"))
+    o = np.asarray(_vec3(v[3:], name="linuxcnc offsets"))
+    return {"pivot_mm": tuple((r + o).tolist()), "c_offset_mm": tuple((-o).tolist())}
+
+
 def load_machine(path) -> Machine:
     """Read a machine from a JSON file with the fields of :class:`Machine`.
 
     Missing fields take the defaults of :class:`Machine`; ``null`` limits are unlimited.
+    A trunnion may give its geometry as LinuxCNC's kinematics pins instead of ``pivot_mm``
+    / ``c_offset_mm``: ``"linuxcnc": {"x-rot-point": .., "y-rot-point": .., "z-rot-point":
+    .., "y-offset": .., "z-offset": ..}`` (xyzac-trt; ``x-offset`` for xyzbc-trt).
     """
     path = Path(path)
     try:
@@ -281,7 +455,7 @@ def load_machine(path) -> Machine:
         raise BladeCamInputError(f"{path}: not valid JSON ({exc})") from None
     if not isinstance(data, dict):
         raise BladeCamInputError(f"{path}: expected a JSON object describing a machine")
-    allowed = set(Machine.__dataclass_fields__)
+    allowed = set(Machine.__dataclass_fields__) | {"linuxcnc"}
     unknown = sorted(set(data) - allowed)
     if unknown:
         raise BladeCamInputError(
@@ -291,6 +465,25 @@ def load_machine(path) -> Machine:
     for key in ("name", "kind"):
         if key not in data:
             raise BladeCamInputError(f"{path}: machine field {key!r} is missing")
+    if "linuxcnc" in data:
+        data = dict(data)
+        try:
+            geo = _pivot_from_pins(data.pop("linuxcnc"), data["kind"], where=str(path))
+        except (TypeError, ValueError) as exc:
+            raise BladeCamInputError(f"{path}: bad 'linuxcnc' pins ({exc})") from None
+        if "pivot_mm" in data or "c_offset_mm" in data:
+            # Both given (e.g. a to_dict() file): they must describe the same trunnion.
+            given = Machine(**{**data, "name": str(data["name"])})
+            ref = Machine(**{**data, **geo, "name": str(data["name"])})
+            if not np.allclose(
+                list(given.linuxcnc_pins().values()), list(ref.linuxcnc_pins().values()), atol=1e-9
+            ):
+                raise BladeCamInputError(
+                    f"{path}: 'linuxcnc' pins and pivot_mm/c_offset_mm describe different "
+                    "trunnions; give one of them"
+                )
+        else:
+            data.update(geo)
     try:
         return Machine(**data)
     except BladeCamInputError as exc:
@@ -306,7 +499,7 @@ def get_machine(name_or_path, *, dialect: str | None = None) -> Machine:
     ----------
     name_or_path : str or Path or Machine
         A built-in name (see :func:`builtin_machine_names`), a JSON file, or a machine.
-    dialect : {"linuxcnc", "fanuc"}, optional
+    dialect : GcodeDialect, optional
         Override the machine's dialect.
 
     Raises
@@ -314,7 +507,7 @@ def get_machine(name_or_path, *, dialect: str | None = None) -> Machine:
     BladeCamInputError
         Unknown name (the message lists the valid names) or unknown dialect.
     """
-    if dialect is not None and dialect not in DIALECTS:
+    if dialect is not None and str(dialect).lower() not in DIALECTS:
         raise BladeCamInputError(
             f"dialect: unknown dialect {dialect!r}, expected one of " + ", ".join(DIALECTS)
         )
@@ -403,7 +596,7 @@ def _frame_from(tip_dir: np.ndarray, chord: np.ndarray) -> np.ndarray:
 def default_setup(machine: Machine, vertices, faces, *, frame=None) -> Setup:
     """Place a blade (given in the workpiece frame) in the machine.
 
-    - ``"xyzac-trt"``: the blade stands on the C table with its root end
+    - ``"xyzac-trt"``, ``"xyzbc-trt"``: the blade stands on the C table with its root end
       ``machine.fixture_height_mm`` above the table surface, its stacking axis along the
       C axis (+Z, tip up), its chord along X.
     - ``"xyza"``: the stacking axis lies on the A axis line (+X, tip away from the chuck),
@@ -435,7 +628,7 @@ def default_setup(machine: Machine, vertices, faces, *, frame=None) -> Setup:
     chord = np.asarray(frame.chord_axis, dtype=np.float64)
     B = _frame_from(tip_dir, chord)  # workpiece directions: chord, third, span
     pivot = np.asarray(machine.pivot_mm)
-    if machine.kind == "xyzac-trt":
+    if machine.kind in _TRT:
         M = np.eye(3)  # chord -> X, third -> Y, span -> Z
         target = pivot + np.asarray(machine.c_offset_mm) + (0, 0, machine.fixture_height_mm)
         anchor = root_centre
@@ -495,7 +688,7 @@ def machine_setups(machine: Machine, vertices, faces, *, frame=None) -> tuple[Se
     - ``"xyz"``: two, :func:`default_setup` (set-up 1: span along X, suction side up) and
       set-up 2, the part turned 180° about the span axis (X through the part's centre),
       which brings the other side of the blade under the spindle.
-    - ``"xyza"``, ``"xyzac-trt"``: one, :func:`default_setup`.
+    - ``"xyza"``, trunnions: one, :func:`default_setup`.
 
     Parameters
     ----------

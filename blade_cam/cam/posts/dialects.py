@@ -6,6 +6,7 @@ import re
 from dataclasses import dataclass
 
 from blade_cam.errors import BladeCamInputError
+from blade_cam.tolerances import POST
 
 __all__ = ["Dialect", "get_dialect"]
 
@@ -17,7 +18,7 @@ class Dialect:
     Parameters
     ----------
     name : str
-        ``"linuxcnc"`` or ``"fanuc"``.
+        A :class:`blade_cam.cam.machines.GcodeDialect` value.
     percent_lines : bool
         Wrap the program in ``%`` lines (tape start / end).
     program_number : bool
@@ -28,6 +29,15 @@ class Dialect:
         Fanuc controls show only upper-case comment text.
     blend_tolerance_mm : float or None
         LinuxCNC path blending tolerance (``G64 P..``); None for none.
+    tool_change, spindle_on : str
+        Formats of the tool change (``{t}``, ``{s}``) and spindle start.
+    semicolon_comments : bool
+        ``; text`` comments instead of ``(text)``.
+    tcp_on, tcp_off : tuple of str
+        Blocks that switch tool-centre-point control on (``{t}`` the tool) and off; empty
+        for LinuxCNC, whose TCP comes from the configuration's kinematics module.
+    conversational : bool
+        Heidenhain Klartext instead of ISO G-code.
     """
 
     name: str
@@ -38,15 +48,21 @@ class Dialect:
     blend_tolerance_mm: float | None
     tool_change: str = "T{t} M6"
     spindle_on: str = "S{s} M3"
+    semicolon_comments: bool = False
+    tcp_on: tuple[str, ...] = ()
+    tcp_off: tuple[str, ...] = ()
+    conversational: bool = False
 
     def comment(self, text: str) -> str:
-        """A comment block ``(...)`` with characters a controller chokes on removed."""
+        """A comment (``(...)`` or ``; ...``) with characters a controller chokes on removed."""
         text = re.sub(r"[()\r\n;%]", " ", str(text))
         text = text.encode("ascii", "replace").decode("ascii").replace("?", " ")
         text = re.sub(r"\s+", " ", text).strip()
         if self.uppercase_comments:
             text = text.upper()
-        return f"({text})" if text else ""
+        if not text:
+            return ""
+        return f"; {text}" if self.semicolon_comments else f"({text})"
 
 
 _DIALECTS = {
@@ -56,7 +72,7 @@ _DIALECTS = {
         program_number=False,
         line_numbers=False,
         uppercase_comments=False,
-        blend_tolerance_mm=0.002,
+        blend_tolerance_mm=POST.linuxcnc_blend_mm,
     ),
     "fanuc": Dialect(
         name="fanuc",
@@ -67,6 +83,39 @@ _DIALECTS = {
         blend_tolerance_mm=None,
         tool_change="T{t} M06",
         spindle_on="S{s} M03",
+        tcp_on=("G43.4 H{t}",),
+        tcp_off=("G49",),
+    ),
+    # Sinumerik 840D: TRAORI (5-axis transformation, tool tip programmed), D1 the tool's
+    # length compensation.
+    "siemens": Dialect(
+        name="siemens",
+        percent_lines=False,
+        program_number=False,
+        line_numbers=False,
+        uppercase_comments=False,
+        blend_tolerance_mm=None,
+        tool_change="T{t} M6",
+        spindle_on="S{s} M3",
+        semicolon_comments=True,
+        tcp_on=("TRAORI",),
+        tcp_off=("TRAFOOF",),
+    ),
+    # Heidenhain TNC conversational (Klartext): numbered blocks, L lines, FUNCTION TCPM with
+    # the tool tip as the programmed point.
+    "heidenhain": Dialect(
+        name="heidenhain",
+        percent_lines=False,
+        program_number=False,
+        line_numbers=True,
+        uppercase_comments=False,
+        blend_tolerance_mm=None,
+        tool_change="TOOL CALL {t} Z S{s}",
+        spindle_on="M3",
+        semicolon_comments=True,
+        tcp_on=("FUNCTION TCPM F TCP AXIS POS PATHCTRL AXIS REFPNT TIP-TIP",),
+        tcp_off=("FUNCTION RESET TCPM",),
+        conversational=True,
     ),
 }
 

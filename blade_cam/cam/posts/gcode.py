@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blade_cam.cam.kinematics import check_joint_limits, forward, inverse
-from blade_cam.cam.machines import Machine, Setup, get_machine
+from blade_cam.cam.machines import GcodeDialect, Machine, Setup, get_machine
 from blade_cam.cam.posts.dialects import get_dialect
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.errors import BladeCamInputError, MachineLimitError
@@ -60,7 +60,11 @@ class PostedProgram:
     max_midpoint_deviation_mm : float
         Largest distance, over the feed moves, between the tip at the joint-space midpoint
         and the midpoint of the straight tip segment in the workpiece (the chordal error
-        rotary interpolation adds between cutter locations).
+        rotary interpolation adds between cutter locations); 0 for tool-centre-point
+        programs, whose tip the controller moves straight.
+    programmed : (q, n) float
+        The values printed on each motion line: the joints, or for a tool-centre-point
+        machine the tool tip (table frame) and the rotary angles (or ``I J K``).
     """
 
     text: str
@@ -71,6 +75,11 @@ class PostedProgram:
     setup: Setup
     machine: Machine
     max_midpoint_deviation_mm: float = 0.0
+    programmed: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.programmed is None:
+            object.__setattr__(self, "programmed", self.joints)
 
 
 def _fmt(values: np.ndarray, decimals: int) -> list[str]:
@@ -98,6 +107,7 @@ def post_gcode_detailed(
     line_numbers: bool | None = None,
     dialect: str | None = None,
     header_comments=(),
+    tcp_vector: bool = False,
 ) -> PostedProgram:
     """Post a program and keep the joint values of every motion line.
 
@@ -117,10 +127,13 @@ def post_gcode_detailed(
         Turn flood coolant on (``M8``) after the spindle and off (``M9``) at the end.
     line_numbers : bool, optional
         Write ``N`` words; default per dialect (Fanuc yes, LinuxCNC no).
-    dialect : {"linuxcnc", "fanuc"}, optional
-        Override the machine's dialect.
+    dialect : GcodeDialect, optional
+        Override the machine's dialect. ``siemens`` and ``heidenhain`` need a
+        tool-centre-point machine (``kinematics: tcp``).
     header_comments : sequence of str
         Extra comment lines after the standard header (e.g. the set-up transform).
+    tcp_vector : bool
+        Tool-centre-point Fanuc programs: ``G43.5`` with ``I J K`` instead of ``G43.4``.
 
     Returns
     -------
@@ -157,6 +170,28 @@ def post_gcode_detailed(
             f"{machine.max_feed_mm_per_min:.1f} mm/min of machine {machine.name!r}"
         )
 
+    if machine.is_tcp:
+        from blade_cam.cam.posts.tcp import post_tcp
+
+        return post_tcp(
+            program,
+            machine,
+            setup=setup,
+            program_number=program_number,
+            comment=comment,
+            coolant=coolant,
+            line_numbers=line_numbers,
+            header_comments=header_comments,
+            tcp_vector=tcp_vector,
+        )
+    if dia.name in (GcodeDialect.SIEMENS, GcodeDialect.HEIDENHAIN):
+        raise BladeCamInputError(
+            f"dialect: {dia.name} programs are written for tool-centre-point machines "
+            f"(kinematics: tcp, e.g. generic-5axis-ac-trt-tcp); machine {machine.name!r} "
+            "is posted in joint values (linuxcnc or fanuc)"
+        )
+    if tcp_vector:
+        raise BladeCamInputError("tcp_vector: needs a tool-centre-point machine")
     T = setup.workpiece_to_machine
     R, t = T[:3, :3], T[:3, 3]
     tip_m = program.tip @ R.T + t

@@ -1,0 +1,652 @@
+"""Run posted programs in LinuxCNC's simulator and check them against the cutter locations.
+
+The proof runs a program on LinuxCNC's own ``xyzac-trt-kins`` / ``xyzbc-trt-kins``
+kinematics module (Debian package ``linuxcnc-uspace``), headless:
+
+1. :func:`write_sim_config` writes a configuration derived from LinuxCNC's sample
+   ``sim/axis/vismach/5axis/table-rotary-tilting`` configs: the machine's pivot geometry
+   as the module's HAL pins (``x-rot-point`` ... ``z-offset``), its limits, identity
+   kinematics (``sparm=identityfirst``, joint mode) or the tool-centre-point kinematics
+   (TCP mode), a Python display program (``linuxcnc_configs/driver.py``, run by Debian's
+   ``python3``, which has the ``linuxcnc`` module) that homes, runs the program and exits,
+   and a HAL ``sampler`` recording joint and axis positions every servo period (1 ms).
+2. :func:`run_simulation` starts ``linuxcnc`` as an unprivileged user (``rtapi_app``
+   refuses root; as root the user :data:`SIM_USER` is created), under a tty (``script``)
+   and ``xvfb-run`` when present.
+3. :func:`prove_program` turns every sampled joint vector into the tool tip in the part
+   (table) frame with :func:`controller_forward` — LinuxCNC's published forward
+   kinematics formulas, written out here with LinuxCNC's parameter names — and, in TCP
+   mode, checks it against the axis positions the real module computed (so the formulas
+   are checked on the controller itself, at every sample). The tips must pass within
+   ``POST.sim_endpoint_mm`` of every cutter location in order, and the ball swept along
+   the sampled motion is checked against a mesh (the deformed model) with
+   :class:`blade_cam.geometry.MeshQuery`.
+
+The tool table has zero tool lengths: the controlled point is the tool tip.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from string import Template
+
+import numpy as np
+
+from blade_cam.cam.machines import KinematicsMode, Machine, MachineKind
+from blade_cam.errors import BladeCamError, BladeCamInputError
+from blade_cam.tolerances import POST
+
+__all__ = [
+    "SIM_USER",
+    "LinuxcncSimError",
+    "SimProof",
+    "SimResult",
+    "controller_forward",
+    "find_linuxcnc",
+    "prove_program",
+    "run_simulation",
+    "write_sim_config",
+]
+
+#: Unprivileged user the simulator runs as when blade_cam runs as root.
+SIM_USER = "blade-cam-sim"
+
+_PYTHON = "/usr/bin/python3"  # Debian's python3: the one with the linuxcnc module
+_KINS = {MachineKind.XYZAC_TRT: "xyzac-trt", MachineKind.XYZBC_TRT: "xyzbc-trt"}
+#: Sampled channels: 5 joints, world X Y Z, program line, motion type.
+_SAMPLER_CFG = "ffffffffss"
+_BIG_MM = 100000.0
+
+
+class LinuxcncSimError(BladeCamError, RuntimeError):
+    """LinuxCNC is missing, or the simulator did not run the program to its end."""
+
+
+def find_linuxcnc() -> str | None:
+    """Path of the ``linuxcnc`` launcher when the simulator can run here, else None."""
+    exe = shutil.which("linuxcnc")
+    if exe is None or not os.access(_PYTHON, os.X_OK):
+        return None
+    probe = subprocess.run(
+        [_PYTHON, "-c", "import linuxcnc"], capture_output=True, check=False, timeout=60
+    )
+    return exe if probe.returncode == 0 and shutil.which("halsampler") else None
+
+
+# ---------------------------------------------------------------------------------------
+# LinuxCNC's forward kinematics (trtfuncs.c), with its parameter names.
+# ---------------------------------------------------------------------------------------
+
+
+def controller_forward(kind, pins: dict, joints) -> tuple[np.ndarray, np.ndarray]:
+    """Tool tip and tool axis in the table frame from joint positions, as LinuxCNC computes.
+
+    Written from LinuxCNC's published ``xyzac-trt`` / ``xyzbc-trt`` forward kinematics
+    (``src/emc/kinematics/trtfuncs.c``), independent of :mod:`blade_cam.cam.kinematics`:
+    with ``r`` = (``x-rot-point``, ``y-rot-point``, ``z-rot-point``) and ``o`` =
+    (0, ``y-offset``, ``z-offset``) (xyzac) or (``x-offset``, 0, ``z-offset``) (xyzbc),
+    ``world = r + Rz(c)ᵀ (R(a|b)ᵀ (joint - r - o) + o)``; the tool axis is the image of the
+    joint-space +Z under the same rotation. ``tool-offset`` is 0 (zero tool lengths).
+
+    Parameters
+    ----------
+    kind : MachineKind
+        ``xyzac-trt`` or ``xyzbc-trt``.
+    pins : dict
+        Kinematics HAL pin values (:meth:`Machine.linuxcnc_pins`).
+    joints : (k, 5) float
+        X, Y, Z (mm), A|B, C (degrees).
+
+    Returns
+    -------
+    tip : (k, 3) float
+    axis : (k, 3) float
+    """
+    J = np.asarray(joints, dtype=np.float64)
+    r = np.array([pins["x-rot-point"], pins["y-rot-point"], pins["z-rot-point"]])
+    t = np.radians(J[:, 3])
+    c = np.radians(J[:, 4])
+    ct, st, cc, sc = np.cos(t), np.sin(t), np.cos(c), np.sin(c)
+    if MachineKind(kind) == MachineKind.XYZAC_TRT:
+        o = np.array([0.0, pins["y-offset"], pins["z-offset"]])
+        u = J[:, :3] - r - o
+        w = np.column_stack([u[:, 0], ct * u[:, 1] + st * u[:, 2], -st * u[:, 1] + ct * u[:, 2]])
+        ax = np.column_stack([np.zeros_like(t), st, ct])
+    else:
+        o = np.array([pins["x-offset"], 0.0, pins["z-offset"]])
+        u = J[:, :3] - r - o
+        w = np.column_stack([ct * u[:, 0] - st * u[:, 2], u[:, 1], st * u[:, 0] + ct * u[:, 2]])
+        ax = np.column_stack([-st, np.zeros_like(t), ct])
+    w = w + o
+
+    def rz_t(v):
+        return np.column_stack([cc * v[:, 0] + sc * v[:, 1], -sc * v[:, 0] + cc * v[:, 1], v[:, 2]])
+
+    return r + rz_t(w), rz_t(ax)
+
+
+# ---------------------------------------------------------------------------------------
+# Configuration
+# ---------------------------------------------------------------------------------------
+
+
+def _finite(lo: float, hi: float) -> tuple[float, float]:
+    return (max(lo, -_BIG_MM), min(hi, _BIG_MM))
+
+
+def _axes_sections(machine: Machine, mode: KinematicsMode, letters: str) -> str:
+    lim = machine.joint_limits
+    lin_vel = machine.max_feed_mm_per_min / 60.0 * 4.0
+    ang_vel = machine.max_rotary_deg_per_min / 60.0 * 4.0
+    out = []
+    for j, letter in enumerate(letters):
+        lo, hi = _finite(float(lim[j, 0]), float(lim[j, 1]))
+        vel, acc = (lin_vel, lin_vel * 20) if j < 3 else (ang_vel, ang_vel * 20)
+        kind = "LINEAR" if j < 3 else "ANGULAR"
+        out.append(
+            f"[JOINT_{j}]\nTYPE = {kind}\nHOME = 0\nMAX_VELOCITY = {vel:g}\n"
+            f"MAX_ACCELERATION = {acc:g}\nMIN_LIMIT = {lo:.6f}\nMAX_LIMIT = {hi:.6f}\n"
+            "HOME_SEARCH_VEL = 0\nHOME_SEQUENCE = 0\n"
+        )
+        if mode == KinematicsMode.TCP and j < 3:
+            lo, hi = -_BIG_MM, _BIG_MM  # world XYZ: the joints carry the travel limits
+        out.append(
+            f"[AXIS_{letter}]\nMIN_LIMIT = {lo:.6f}\nMAX_LIMIT = {hi:.6f}\n"
+            f"MAX_VELOCITY = {vel:g}\nMAX_ACCELERATION = {acc:g}\n"
+        )
+    return "\n".join(out)
+
+
+def write_sim_config(
+    machine: Machine, mode, directory, *, tool_numbers=(1,), feed_override: float = 4.0
+) -> Path:
+    """Write a LinuxCNC simulator configuration for a trunnion machine.
+
+    Parameters
+    ----------
+    machine : Machine
+        Kind ``xyzac-trt`` or ``xyzbc-trt``.
+    mode : KinematicsMode
+        ``joint``: identity kinematics, the program carries joint positions; ``tcp``: the
+        tool-centre-point kinematics, the program carries the tip in the table frame.
+    directory : path
+        Where the ``.ini``, tool table and display program go (created).
+    tool_numbers : sequence of int
+        Tools of the zero-length tool table.
+    feed_override : float
+        Largest feed override the display may set (runs the program faster).
+
+    Returns
+    -------
+    Path
+        The ``.ini`` file.
+    """
+    kind = MachineKind(machine.kind)
+    if kind not in _KINS:
+        raise BladeCamInputError(
+            f"machine {machine.name!r}: the LinuxCNC simulation needs kind "
+            + " or ".join(k.value for k in _KINS)
+            + f", got {kind.value}"
+        )
+    mode = KinematicsMode(mode)
+    kins = _KINS[kind]
+    letters = "XYZAC" if kind == MachineKind.XYZAC_TRT else "XYZBC"
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    pkg = resources.files("blade_cam.cam") / "linuxcnc_configs"
+    driver = directory / "driver.py"
+    driver.write_text((pkg / "driver.py").read_text(encoding="utf-8"), encoding="utf-8")
+    driver.chmod(0o755)
+    pins = machine.linuxcnc_pins()
+    nets = [f"HALCMD = net bc-j{j} joint.{j}.pos-cmd sampler.0.pin.{j}" for j in range(5)]
+    nets += [
+        f"HALCMD = net bc-w{j} axis.{a}.pos-cmd sampler.0.pin.{5 + j}" for j, a in enumerate("xyz")
+    ]
+    nets += [
+        "HALCMD = net bc-line motion.program-line sampler.0.pin.8",
+        "HALCMD = net bc-type motion.motion-type sampler.0.pin.9",
+    ]
+    text = Template((pkg / "trt.ini.in").read_text(encoding="utf-8")).substitute(
+        kins=kins,
+        mode=mode.value,
+        driver=str(driver),
+        feed_override=f"{feed_override:g}",
+        kins_parm=" sparm=identityfirst" if mode == KinematicsMode.JOINT else "",
+        coordinates=letters,
+        lin_vel=f"{machine.max_feed_mm_per_min / 60.0 * 4.0:g}",
+        lin_acc=f"{machine.max_feed_mm_per_min / 60.0 * 80.0:g}",
+        sampler_cfg=_SAMPLER_CFG,
+        sampler_nets="\n".join(nets),
+        axes=_axes_sections(machine, mode, letters),
+        **{k.replace("-", "_"): f"{v:.9f}" for k, v in pins.items()},
+    )
+    ini = directory / f"{kins}-{mode.value}.ini"
+    ini.write_text(text, encoding="utf-8")
+    (directory / "sim.tbl").write_text(
+        "".join(f"T{int(t)} P{int(t)} Z0 D6 ;blade_cam\n" for t in tool_numbers), encoding="utf-8"
+    )
+    (directory / "sim.var").write_text("", encoding="utf-8")
+    return ini
+
+
+# ---------------------------------------------------------------------------------------
+# Running
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, eq=False)
+class SimResult:
+    """What the simulator did with a program.
+
+    Parameters
+    ----------
+    joints : (s, 5) float
+        Joint positions every servo period (X Y Z mm, A|B C degrees).
+    world : (s, 3) float
+        Axis (world) X Y Z the kinematics module computed at the same instants.
+    program_line : (s,) int
+        Program line being executed.
+    motion_type : (s,) int
+        LinuxCNC motion type (0 idle, 1 traverse, 2 feed, 3 arc, ...).
+    status : dict
+        The display program's report (``ok``, ``errors``, final positions).
+    log : str
+        The LinuxCNC session output.
+    """
+
+    joints: np.ndarray
+    world: np.ndarray
+    program_line: np.ndarray
+    motion_type: np.ndarray
+    status: dict
+    log: str
+
+
+def _ensure_user() -> str | None:
+    """Name of the user to run as (created when missing), or None to run as ourselves."""
+    if os.geteuid() != 0:
+        return None
+    probe = subprocess.run(["id", "-u", SIM_USER], capture_output=True, check=False)
+    if probe.returncode != 0:
+        subprocess.run(
+            ["useradd", "--system", "--create-home", "--shell", "/bin/sh", SIM_USER],
+            check=True,
+            capture_output=True,
+        )
+    return SIM_USER
+
+
+def _parse_samples(path: Path) -> np.ndarray:
+    if not path.exists() or path.stat().st_size == 0:
+        return np.zeros((0, 10))
+    rows = []
+    for line in path.read_text(encoding="ascii", errors="replace").splitlines():
+        parts = line.split()
+        if len(parts) == 10:
+            rows.append([float(v) for v in parts])
+    return np.asarray(rows, dtype=np.float64).reshape(-1, 10)
+
+
+def run_simulation(
+    machine: Machine,
+    program_path,
+    *,
+    mode,
+    timeout_s: float = 600.0,
+    feed_override: float = 4.0,
+    tool_numbers=(1,),
+    workdir=None,
+) -> SimResult:
+    """Run a G-code file in LinuxCNC's simulator on the machine's trt kinematics.
+
+    Parameters
+    ----------
+    machine : Machine
+    program_path : path
+        The posted program (joint positions for ``mode="joint"``, TCP for ``"tcp"``).
+    mode : KinematicsMode
+    timeout_s : float
+        Longest run of the program (s).
+    feed_override : float
+        Feed override during the run (the geometry does not depend on it).
+    tool_numbers : sequence of int
+    workdir : path, optional
+        Keep the configuration, samples and log here (default a temporary directory).
+
+    Returns
+    -------
+    SimResult
+
+    Raises
+    ------
+    LinuxcncSimError
+        LinuxCNC is not installed, did not start, or reported an error running the program.
+    """
+    if find_linuxcnc() is None:
+        raise LinuxcncSimError(
+            "LinuxCNC simulator not available (need linuxcnc-uspace: linuxcnc, halsampler "
+            f"and the linuxcnc module of {_PYTHON})"
+        )
+    program_path = Path(program_path)
+    if not program_path.is_file():
+        raise BladeCamInputError(f"{program_path}: no such G-code file")
+    tmp = None
+    if workdir is None:
+        tmp = tempfile.mkdtemp(prefix="blade_cam_lcnc_")
+        workdir = tmp
+    work = Path(workdir)
+    try:
+        work.mkdir(parents=True, exist_ok=True)
+        ini = write_sim_config(
+            machine, mode, work, tool_numbers=tool_numbers, feed_override=feed_override
+        )
+        program = work / "program.ngc"
+        shutil.copyfile(program_path, program)
+        status_path = work / "status.json"
+        samples_path = work / "samples.txt"
+        log_path = work / "linuxcnc.log"
+        for p in (status_path, samples_path, log_path):
+            p.unlink(missing_ok=True)
+        user = _ensure_user()
+        if user is not None:
+            shutil.chown(work, user=user)
+            for p in work.iterdir():
+                shutil.chown(p, user=user)
+            os.chmod(work, 0o755)
+        env = {
+            "BLADE_CAM_SIM_PROGRAM": str(program),
+            "BLADE_CAM_SIM_STATUS": str(status_path),
+            "BLADE_CAM_SIM_SAMPLES": str(samples_path),
+            "BLADE_CAM_SIM_TIMEOUT": f"{timeout_s:g}",
+            "BLADE_CAM_SIM_FEED_OVERRIDE": f"{feed_override:g}",
+        }
+        inner = f"cd {work} && linuxcnc {ini.name}"
+        cmd = ["env", *(f"{k}={v}" for k, v in env.items())]
+        if shutil.which("xvfb-run"):
+            cmd += ["xvfb-run", "-a"]
+        cmd += ["script", "-qec", inner, str(log_path)]
+        if user is not None:
+            cmd = ["runuser", "-u", user, "--", *cmd]
+        proc = subprocess.run(
+            cmd, cwd=work, capture_output=True, text=True, timeout=timeout_s + 120, check=False
+        )
+        log = log_path.read_text(errors="replace") if log_path.exists() else ""
+        log += proc.stdout + proc.stderr
+        if not status_path.exists():
+            raise LinuxcncSimError(
+                f"LinuxCNC did not run {program_path.name} (exit {proc.returncode}): "
+                + " | ".join(log.strip().splitlines()[-8:])
+            )
+        status = json.loads(status_path.read_text())
+        if not status.get("ok"):
+            raise LinuxcncSimError(
+                f"LinuxCNC stopped in {program_path.name} at stage {status.get('stage')}: "
+                + "; ".join(status.get("errors", []))
+            )
+        S = _parse_samples(samples_path)
+        return SimResult(
+            joints=S[:, :5].copy(),
+            world=S[:, 5:8].copy(),
+            program_line=S[:, 8].astype(np.int64),
+            motion_type=S[:, 9].astype(np.int64),
+            status=status,
+            log=log,
+        )
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------------------
+# Proof
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SimProof:
+    """What the simulator's motion says about a posted program.
+
+    Parameters
+    ----------
+    ok : bool
+        Every cutter location reached within ``tolerance_mm``, the kinematics check within
+        ``POST.sim_kinematics_mm`` and (with a mesh) no gouge beyond ``gouge_tolerance_mm``.
+    mode : str
+        ``joint`` or ``tcp``.
+    n_samples : int
+        Servo-period samples of the run.
+    n_moves : int
+        Cutter locations checked.
+    max_endpoint_error_mm : float
+        Largest distance from a cutter location to the sampled tool-tip path (workpiece
+        frame) around the line that ends at it.
+    max_kinematics_error_mm : float
+        Largest difference between LinuxCNC's axis positions and
+        :func:`controller_forward` of its joints (TCP), or between axes and joints
+        (identity kinematics), over all samples.
+    max_sample_step_mm : float
+        Largest ball-centre travel between two feed samples.
+    gouge_mm : float
+        Deepest ball penetration into the mesh over the feed samples (NaN without a mesh).
+    between_samples_mm : float
+        Bound on the extra penetration between two samples, ``r - sqrt(r² - (s/2)²)``.
+    rapid_clearance_mm : float
+        Smallest distance between the ball and the mesh over the rapid samples.
+    tolerance_mm, gouge_tolerance_mm : float
+    message : str
+        Why the proof failed (empty when ``ok``).
+    """
+
+    ok: bool
+    mode: str
+    n_samples: int
+    n_moves: int
+    max_endpoint_error_mm: float
+    max_kinematics_error_mm: float
+    max_sample_step_mm: float
+    gouge_mm: float
+    between_samples_mm: float
+    rapid_clearance_mm: float
+    tolerance_mm: float
+    gouge_tolerance_mm: float
+    message: str = ""
+
+    def to_dict(self) -> dict:
+        """Plain dict for reports."""
+        return dict(self.__dict__)
+
+
+def _point_polyline_distance(p: np.ndarray, P: np.ndarray) -> float:
+    """Distance from a point ``(3,)`` to the polyline through ``P`` ``(s, 3)``."""
+    if len(P) == 1:
+        return float(np.linalg.norm(P[0] - p))
+    a, b = P[:-1], P[1:]
+    ab = b - a
+    L2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    q = a + t[:, None] * ab
+    return float(np.linalg.norm(q - p, axis=1).min())
+
+
+#: Samples whose joint second difference (mm or deg per period²) stays below this within
+#: ±4 periods are steady: LinuxCNC's servo interpolation adds nothing there.
+_STEADY = 1e-4
+
+
+def _kinematics_error(world_from_joints: np.ndarray, J: np.ndarray, W: np.ndarray) -> float:
+    """Largest difference between the axis positions and the ones rebuilt from the joints.
+
+    The joint commands trail the axis commands by a whole number of servo periods (the
+    lag, found here, is 2 on LinuxCNC 2.9), and the servo interpolation rounds them where
+    the acceleration changes, so the comparison is made on steady samples.
+    """
+    from scipy.ndimage import maximum_filter1d
+
+    n = len(J)
+    best = math.inf
+    for lag in range(5):
+        if n - lag < 8:
+            break
+        a, b, jj = world_from_joints[lag:], W[: n - lag], J[lag:]
+        d2 = np.ones(len(jj))
+        d2[1:-1] = np.abs(jj[2:] - 2.0 * jj[1:-1] + jj[:-2]).max(axis=1)
+        steady = maximum_filter1d(d2, 9) < _STEADY
+        if np.any(steady):
+            best = min(best, float(np.abs(a[steady] - b[steady]).max()))
+    return best
+
+
+def _motion_line_numbers(posted) -> np.ndarray:
+    from blade_cam.cam.posts.readback import read_motion
+
+    rb = read_motion(posted.text, posted.machine.dialect)
+    if len(rb.line) != len(posted.rapid):
+        raise LinuxcncSimError(
+            f"posted program: {len(rb.line)} motion lines read back, the post recorded "
+            f"{len(posted.rapid)}"
+        )
+    return rb.line
+
+
+def prove_program(
+    sim: SimResult,
+    posted,
+    program,
+    *,
+    mesh=None,
+    tolerance_mm: float | None = None,
+    gouge_tolerance_mm: float | None = None,
+) -> SimProof:
+    """Check a simulator run of a posted program against its cutter locations.
+
+    Parameters
+    ----------
+    sim : SimResult
+        :func:`run_simulation` of the posted file.
+    posted : blade_cam.cam.posts.gcode.PostedProgram
+        The post's record (machine, set-up, the line of every program move).
+    program : ClProgram
+        The cutter locations posted (workpiece frame), e.g. ``repair.cl``.
+    mesh : (V, F), optional
+        Surface to check the sampled ball sweep against (the deformed model), workpiece
+        frame.
+    tolerance_mm : float, optional
+        Default ``POST.sim_endpoint_mm`` (1 µm).
+    gouge_tolerance_mm : float, optional
+        Default ``TOOLPATH.gouge_tolerance_mm``.
+
+    Returns
+    -------
+    SimProof
+    """
+    from blade_cam.tolerances import TOOLPATH
+
+    tol = POST.sim_endpoint_mm if tolerance_mm is None else float(tolerance_mm)
+    gtol = TOOLPATH.gouge_tolerance_mm if gouge_tolerance_mm is None else float(gouge_tolerance_mm)
+    machine = posted.machine
+    mode = KinematicsMode.TCP if machine.is_tcp else KinematicsMode.JOINT
+    pins = machine.linuxcnc_pins()
+    running = sim.program_line > 0
+    J = sim.joints[running]
+    W = sim.world[running]
+    lines = sim.program_line[running]
+    mtype = sim.motion_type[running]
+    nan = math.nan
+    if len(J) < 2:
+        return SimProof(
+            False,
+            mode.value,
+            len(J),
+            0,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            nan,
+            tol,
+            gtol,
+            "the simulator recorded no motion",
+        )
+    tip_t, axis_t = controller_forward(machine.kind, pins, J)
+    kin_err = _kinematics_error(tip_t if mode == KinematicsMode.TCP else J[:, :3], J, W)
+    T = posted.setup.workpiece_to_machine
+    R, t = T[:3, :3], T[:3, 3]
+    tip = (tip_t - t) @ R
+    axis = axis_t @ R
+    file_line = _motion_line_numbers(posted)
+    if np.any(np.diff(lines) < 0):
+        return SimProof(
+            False,
+            mode.value,
+            len(J),
+            0,
+            nan,
+            kin_err,
+            nan,
+            nan,
+            nan,
+            nan,
+            tol,
+            gtol,
+            "program lines of the samples go backwards",
+        )
+    err = np.zeros(len(program))
+    n_lines = len(file_line)
+    for i in range(len(program)):
+        q = int(posted.move_line[i])
+        lo_line = file_line[q]
+        hi_line = file_line[q + 1] if q + 1 < n_lines else np.iinfo(np.int64).max
+        a = int(np.searchsorted(lines, lo_line, side="left"))
+        b = int(np.searchsorted(lines, hi_line, side="right"))
+        a = max(a - 1, 0)
+        if b <= a:
+            err[i] = math.inf
+            continue
+        err[i] = _point_polyline_distance(program.tip[i], tip[a:b])
+    r = program.tool.radius_mm
+    centre = tip + r * axis
+    moved = np.linalg.norm(np.diff(centre, axis=0), axis=1)
+    feed_step = (mtype[1:] >= 2) & (mtype[:-1] >= 2)
+    step = float(moved[feed_step].max()) if np.any(feed_step) else 0.0
+    between = r - math.sqrt(max(r * r - (step / 2.0) ** 2, 0.0))
+    gouge = clearance = nan
+    if mesh is not None:
+        from blade_cam.geometry import MeshQuery
+
+        sd = MeshQuery(*mesh).signed_distance(centre) - r
+        feed = mtype >= 2
+        gouge = float(max(0.0, -sd[feed].min())) if np.any(feed) else 0.0
+        clearance = float(sd[mtype == 1].min()) if np.any(mtype == 1) else nan
+    worst = float(err.max()) if len(err) else 0.0
+    problems = []
+    if worst > tol:
+        i = int(err.argmax())
+        problems.append(f"move {i}: the tool tip passes {worst:.3g} mm from its cutter location")
+    if kin_err > POST.sim_kinematics_mm:
+        problems.append(f"kinematics transcription differs from LinuxCNC by {kin_err:.3g} mm")
+    if not math.isnan(gouge) and gouge > gtol:
+        problems.append(f"the sampled ball sweep gouges the mesh by {gouge:.4f} mm")
+    return SimProof(
+        ok=not problems,
+        mode=mode.value,
+        n_samples=len(J),
+        n_moves=len(program),
+        max_endpoint_error_mm=worst,
+        max_kinematics_error_mm=kin_err,
+        max_sample_step_mm=step,
+        gouge_mm=gouge,
+        between_samples_mm=between,
+        rapid_clearance_mm=clearance,
+        tolerance_mm=tol,
+        gouge_tolerance_mm=gtol,
+        message="; ".join(problems),
+    )
