@@ -68,8 +68,47 @@ def test_machine_json_round_trip(tmp_path):
     path.write_text("{not json")
     with pytest.raises(BladeCamInputError, match="not valid JSON"):
         load_machine(path)
-    path.write_text(json.dumps({"name": "x", "kind": "xyz", "dialect": "siemens"}))
-    with pytest.raises(BladeCamInputError, match="m.json: .*unknown dialect 'siemens'"):
+    path.write_text(json.dumps({"name": "x", "kind": "xyz", "dialect": "okuma"}))
+    with pytest.raises(BladeCamInputError, match="m.json: .*unknown dialect 'okuma'"):
+        load_machine(path)
+    path.write_text(json.dumps({"name": "x", "kind": "xyza", "kinematics": "tcp"}))
+    with pytest.raises(BladeCamInputError, match="m.json: .*'tcp' needs a trunnion"):
+        load_machine(path)
+
+
+@pytest.mark.parametrize("kind", ["xyzac-trt", "xyzbc-trt"])
+def test_linuxcnc_pins_describe_the_same_trunnion(tmp_path, kind):
+    """A machine given by LinuxCNC's kinematics pins moves the part as its pivot form."""
+    pins = {"x-rot-point": 12.0, "y-rot-point": -7.0, "z-rot-point": -25.0, "z-offset": 40.0}
+    pins["y-offset" if kind == "xyzac-trt" else "x-offset"] = 6.5
+    path = tmp_path / "own.json"
+    path.write_text(
+        json.dumps({"name": "own", "kind": kind, "kinematics": "tcp", "linuxcnc": pins})
+    )
+    m = load_machine(path)
+    assert m.is_tcp and m.kind == kind
+    got = m.linuxcnc_pins()
+    for key, v in pins.items():
+        assert got[key] == pytest.approx(v, abs=1e-12)
+    # The C axis passes through the rot-point; the tilt axis through rot-point + offsets.
+    rng = np.random.default_rng(3)
+    tip = rng.normal(size=(50, 3)) * 40
+    J = inverse(m, tip, _random_axes(rng, 50))
+    r = np.array([pins["x-rot-point"], pins["y-rot-point"], pins["z-rot-point"]])
+    c_point = r + [0.0, 0.0, 5.0]
+    assert forward(m, [[*c_point, 0.0, 90.0]])[0][0] == pytest.approx(c_point, abs=1e-12)
+    o = np.array([pins.get("x-offset", 0.0), pins.get("y-offset", 0.0), pins["z-offset"]])
+    assert forward(m, [[*(r + o), 30.0, 0.0]])[0][0] == pytest.approx(r + o, abs=1e-12)
+    np.testing.assert_allclose(forward(m, J)[0], tip, atol=1e-9)
+    # to_dict carries both forms; loading it back is the same machine.
+    path.write_text(json.dumps(m.to_dict()))
+    assert load_machine(path) == m
+    bad = dict(pins, **{"x-offset" if kind == "xyzac-trt" else "y-offset": 1.0})
+    path.write_text(json.dumps({"name": "own", "kind": kind, "linuxcnc": bad}))
+    with pytest.raises(BladeCamInputError, match="has no '[xy]-offset'"):
+        load_machine(path)
+    path.write_text(json.dumps({"name": "own", "kind": kind, "linuxcnc": {"x-rotpoint": 1}}))
+    with pytest.raises(BladeCamInputError, match="unknown 'linuxcnc' pin"):
         load_machine(path)
 
 
