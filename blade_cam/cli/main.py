@@ -26,6 +26,7 @@ COMMAND_MODULES = (
     "toolpaths",
     "transfer",
     "repair",
+    "batch",
     "demo",
     "convert",
 )
