@@ -540,7 +540,12 @@ def reconstruct(
     undamaged = sep.undamaged
     if cfg.method == "refined":
         X, support, undamaged = run.run("refinement", _refine, V, F, X, Pn, keep, frame, cfg)
-    run.run("residual_check", _residual_check, X, F, support, cfg)
+    try:
+        run.run("residual_check", _residual_check, X, F, support, cfg)
+    except RegistrationError as exc:  # say what the scan is missing (trust.py)
+        if coverage.warning is None:
+            raise
+        raise RegistrationError(f"{exc}; {coverage.warning}") from None
     out_labels, confidence = _labels_and_confidence(
         X, labels, undamaged, support, edge_near_mm=3.0 if cfg.method == "paper" else 0.0
     )

@@ -1,0 +1,118 @@
+"""Input-trust checks (issue 13): nominal winding repaired, root coverage measured."""
+
+import numpy as np
+import pytest
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import is_consistently_oriented, signed_volume
+from blade_cam.geometry.rigid import apply_transform
+from blade_cam.reconstruction.trust import orient_nominal, root_coverage
+from blade_cam.synth.case import read_case
+
+
+@pytest.fixture(scope="module")
+def case(tiny_case_dir):
+    return read_case(tiny_case_dir)
+
+
+def test_half_reversed_nominal_is_rewound_exactly(case):
+    V, F = case.nominal_vertices, case.nominal_faces
+    rng = np.random.default_rng(3)
+    flip = rng.random(len(F)) < 0.5
+    bad = F.copy()
+    bad[flip] = bad[flip][:, ::-1]
+    assert not is_consistently_oriented(bad)
+    fixed, details = orient_nominal(V, bad)
+    np.testing.assert_array_equal(fixed, F)
+    assert details["reoriented_faces"] == int(flip.sum())
+
+
+def test_consistent_nominal_is_left_alone(case):
+    V, F = case.nominal_vertices, case.nominal_faces
+    same, details = orient_nominal(V, F)
+    assert same is F and details == {"reoriented_faces": 0}
+
+
+def test_inside_out_patch_of_a_closed_shell_turns_outward():
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=2)
+    V, F = np.asarray(ico.vertices), np.asarray(ico.faces, dtype=np.int64)
+    bad = F.copy()
+    bad[: len(F) // 3] = bad[: len(F) // 3, ::-1]
+    fixed, _ = orient_nominal(V, bad)
+    assert is_consistently_oriented(fixed) and signed_volume(V, fixed) > 0
+
+
+def test_non_orientable_nominal_is_refused():
+    # A Moebius strip: 12 quads around a twisted band.
+    n = 12
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    V = []
+    for a in t:
+        for w in (-0.3, 0.3):
+            V.append(
+                [
+                    (1 + w * np.cos(a / 2)) * np.cos(a),
+                    (1 + w * np.cos(a / 2)) * np.sin(a),
+                    w * np.sin(a / 2),
+                ]
+            )
+    V = np.array(V)
+    F = []
+    for i in range(n):
+        a0, a1 = 2 * i, 2 * i + 1
+        if i < n - 1:
+            b0, b1 = 2 * i + 2, 2 * i + 3
+        else:  # the half twist joins the strip to itself upside down
+            b0, b1 = 1, 0
+        F += [[a0, b0, a1], [a1, b0, b1]]
+    F = np.array(F, dtype=np.int64)
+    with pytest.raises(BladeCamInputError, match="cannot be wound consistently"):
+        orient_nominal(V, F)
+
+
+def _coverage(case, points_nominal):
+    V, F = case.nominal_vertices, case.nominal_faces
+    axis = np.array([0.0, 0.0, 1.0])  # synthetic blades: z = span, platform top at z = 0
+    air = V[:, 2] > 0.5
+    s_root, span = float(V[air, 2].min()), float(np.ptp(V[air, 2]))
+    return root_coverage(V, F, points_nominal, axis, s_root, span, root_fraction=0.15)
+
+
+def test_complete_scan_covers_the_root(case):
+    P = apply_transform(case.scan_to_blade, case.scan_points)
+    cov = _coverage(case, P)
+    assert cov.fraction > 0.95 and cov.warning is None and cov.n_vertices > 100
+
+
+def test_scan_without_platform_is_flagged(case):
+    P = apply_transform(case.scan_to_blade, case.scan_points)
+    s_root = float(case.nominal_vertices[case.nominal_vertices[:, 2] > 0.5, 2].min())
+    cov = _coverage(case, P[P[:, 2] > s_root])
+    assert cov.fraction < 0.6
+    assert "covers only" in cov.warning and "root/platform region" in cov.warning
+    no_root = _coverage(case, P[P[:, 2] > 15.0])
+    assert no_root.fraction == 0.0
+
+
+def test_pipeline_rewinds_the_nominal_and_flags_a_scan_without_platform(case):
+    from blade_cam.errors import RegistrationError
+    from blade_cam.reconstruction import ReconstructionConfig, reconstruct
+
+    V, F = case.nominal_vertices, case.nominal_faces
+    bad = F.copy()
+    bad[::2] = bad[::2, ::-1]
+    P = apply_transform(case.scan_to_blade, case.scan_points)
+    s_root = float(V[V[:, 2] > 0.5, 2].min())
+    scan = case.scan_points[P[:, 2] > s_root]  # the platform is not scanned
+    try:
+        rec = reconstruct((V, bad), scan[::2], ReconstructionConfig(method="paper"))
+    except RegistrationError as exc:  # refused: the message must say what is missing
+        assert "covers only" in str(exc) and "root/platform region" in str(exc)
+        return
+    trust = rec.report["trust"]
+    assert trust["reoriented_faces"] == len(F[::2])
+    np.testing.assert_array_equal(rec.faces, F)
+    assert trust["root_coverage"] < 0.6 and len(trust["warnings"]) == 1
+    assert rec.confidence.max() <= trust["root_coverage"] + 1e-12
