@@ -214,3 +214,58 @@ def test_bound_path_round_trips_through_cldata(tmp_path):
     assert len(back) == 48 and back.n_passes == 3
     np.testing.assert_array_equal(back.motion, bound.motion)
     np.testing.assert_allclose(evaluate(back, V, F).tip, geo.tip, atol=1e-5)
+
+
+def test_thick_allowance_is_read_per_move(tmp_path):
+    from blade_cam.cam.import_paths import read_cldata_moves
+
+    path = tmp_path / "t.cl"
+    path.write_text("UNITS/INCHES\nGOTO/0,0,1\nTHICK/0.1\nGOTO/1,0,1\nTHICK/0\nGOTO/2,0,1\nFINI\n")
+    m = read_cldata_moves(path)
+    np.testing.assert_allclose(m.thick_mm, [0.0, 2.54, 0.0])
+    np.testing.assert_array_equal(m.line, [2, 4, 6])
+    path.write_text("GOTO/0,0,1\nTHICK/-0.5\nGOTO/1,0,1\nFINI\n")
+    with pytest.raises(ToolpathFormatError, match=r"t.cl:2: THICK: expected .* >= 0"):
+        read_cldata_moves(path)
+
+
+def test_roughing_layer_binds_at_its_allowance_and_finishing_stays_strict(tmp_path):
+    V, F = plate()
+    tool = default_tool()
+    layer = "RAPID\nGOTO/0,0,1.6\nFEDRAT/500,MMPM\nGOTO/5,0,1.6\nGOTO/10,0,1.6\n"
+    finish = "RAPID\nGOTO/0,5,0\nGOTO/5,5,0\nGOTO/10,5,{z}\n"
+    path = tmp_path / "r.cl"
+    path.write_text(f"CUTTER/6,3\nTHICK/1.6\n{layer}THICK/0\n{finish.format(z=0)}FINI\n")
+    bound = import_toolpath(path, V, F, max_distance_mm=0.05, tool=tool)
+    assert len(bound) == 6 and bound.n_passes == 2
+    np.testing.assert_allclose(bound.offset_mm, [1.6] * 3 + [0] * 3, atol=1e-9)
+    # Without THICK the same layer is refused (the check of issue 13's round trip) ...
+    path.write_text(f"CUTTER/6,3\n{layer}FINI\n")
+    with pytest.raises(ToolpathFormatError, match=r"r.cl: line 5: .*\+1.6000 mm"):
+        import_toolpath(path, V, F, max_distance_mm=0.05, tool=tool)
+    # ... a finishing move 0.2 mm off is refused even after a THICK layer ...
+    path.write_text(f"CUTTER/6,3\nTHICK/1.6\n{layer}THICK/0\n{finish.format(z=0.2)}FINI\n")
+    with pytest.raises(ToolpathFormatError, match=r"r.cl: line 12: .*\+0.2000 mm"):
+        import_toolpath(path, V, F, max_distance_mm=0.05, tool=tool)
+    # ... and a layer inside the part or above its allowance is refused.
+    for z, thick in ((-0.2, 0.1), (2.0, 1.6)):
+        path.write_text(f"CUTTER/6,3\nTHICK/{thick}\nGOTO/0,0,{z}\nGOTO/5,0,{z}\nFINI\n")
+        with pytest.raises(ToolpathFormatError, match="from the surface"):
+            import_toolpath(path, V, F, max_distance_mm=0.05, tool=tool)
+
+
+def test_default_cldata_of_blade_cam_toolpaths_round_trips(tmp_path, tiny_case_dir):
+    """Issue 13: `toolpaths N -o p.npz --cldata p.cl` (roughing included) imports back."""
+    from blade_cam.cam.toolpath import load_toolpath
+    from blade_cam.cli.main import main
+    from blade_cam.io import read_mesh
+
+    nominal = tiny_case_dir / "nominal.ply"
+    npz, cl = tmp_path / "p.npz", tmp_path / "p.cl"
+    assert main(["toolpaths", str(nominal), "-o", str(npz), "--cldata", str(cl)]) == 0
+    saved = load_toolpath(npz)
+    assert saved.offset_mm.max() > 1.0  # roughing layers are there
+    V, F = read_mesh(nominal)
+    back = import_toolpath(cl, V, F, max_distance_mm=0.05)
+    assert len(back) == len(saved)
+    np.testing.assert_allclose(evaluate(back, V, F).tip, evaluate(saved, V, F).tip, atol=1e-4)
