@@ -24,7 +24,17 @@ import numpy as np
 
 from blade_cam.errors import BladeCamError, BladeCamInputError
 
-__all__ = ["Rs274Check", "Rs274Error", "Rs274Result", "check_rs274", "find_rs274", "run_rs274"]
+__all__ = [
+    "Rs274Check",
+    "Rs274Error",
+    "Rs274Result",
+    "check_readback",
+    "check_rs274",
+    "find_rs274",
+    "rs274_readable",
+    "run_rs274",
+    "verify_posted",
+]
 
 _CANDIDATES = ("/usr/bin/rs274", "/usr/lib/linuxcnc/rs274", "/usr/local/bin/rs274")
 _CANON = re.compile(r"^\s*(\d+)\s+(N\S*)\s+([A-Z_0-9]+)\((.*)\)\s*$")
@@ -216,6 +226,9 @@ class Rs274Check:
 def check_rs274(result: Rs274Result, posted, program, *, tolerance_mm: float | None = None):
     """Rebuild the cutter locations from rs274's joint values and compare with the program.
 
+    Programs rs274 cannot read (:func:`rs274_readable` false: Fanuc ``G43.4``, Siemens,
+    Heidenhain) are checked by :func:`check_readback` instead.
+
     Parameters
     ----------
     result : Rs274Result
@@ -231,9 +244,11 @@ def check_rs274(result: Rs274Result, posted, program, *, tolerance_mm: float | N
     -------
     Rs274Check
     """
-    from blade_cam.cam.kinematics import forward
     from blade_cam.tolerances import POST
 
+    if not rs274_readable(posted.machine):
+        # rs274 cannot read G43.4 / TRAORI / Klartext: check the program's own lines.
+        return check_readback(posted.text, posted, program, tolerance_mm=tolerance_mm)
     tol = POST.rs274_match_mm if tolerance_mm is None else float(tolerance_mm)
     machine = posted.machine
     n_exp = int(posted.joints.shape[0])
@@ -249,22 +264,99 @@ def check_rs274(result: Rs274Result, posted, program, *, tolerance_mm: float | N
     if not np.array_equal(result.rapid, posted.rapid):
         i = int(np.flatnonzero(result.rapid != posted.rapid)[0])
         return fail(f"motion line {i}: rapid/feed kind differs")
-    cols = [0, 1, 2, 3, 5][: machine.n_joints]
-    J = result.moves[posted.move_line][:, cols]
-    tip_m, axis_m = forward(machine, J)
+    J = result.moves[posted.move_line][:, machine.rs274_columns]
+    return _compare(J, posted, program, tol, result.returncode, n_got, n_exp)
+
+
+def _compare(J, posted, program, tol, returncode, n_got, n_exp) -> Rs274Check:
+    """Cutter locations rebuilt from the printed words ``J`` of each program move."""
+    from blade_cam.cam.kinematics import forward
+
+    machine = posted.machine
+    if machine.is_tcp:
+        # Tool-centre-point words: X Y Z are the tip in the table frame; the axis follows
+        # from the rotary angles (or is the printed I J K).
+        if J.shape[1] == 6:
+            tip_m, axis_m = J[:, :3], J[:, 3:6]
+        else:
+            tip_m = J[:, :3]
+            zero = np.zeros((len(J), 3))
+            _, axis_m = forward(machine, np.column_stack([zero, J[:, 3:5]]))
+    else:
+        tip_m, axis_m = forward(machine, J)
     T = posted.setup.workpiece_to_machine
     R, t = T[:3, :3], T[:3, 3]
     tip = (tip_m - t) @ R  # back to the workpiece frame
     axis = axis_m @ R
     tip_err = float(np.linalg.norm(tip - program.tip, axis=1).max()) if len(tip) else 0.0
-    cosang = np.clip(np.einsum("ij,ij->i", axis, program.axis), -1.0, 1.0)
-    ax_err = float(np.arccos(cosang).max()) if len(axis) else 0.0
+    # Angle by atan2(|a x b|, a . b): exact near 0 even for printed, not quite unit, axes.
+    sin_ang = np.linalg.norm(np.cross(axis, program.axis), axis=1)
+    cos_ang = np.einsum("ij,ij->i", axis, program.axis)
+    ax_err = float(np.arctan2(sin_ang, cos_ang).max()) if len(axis) else 0.0
     ax_tol = tol / 100.0
     if tip_err > tol or ax_err > ax_tol:
-        return fail(
-            f"largest tip error {tip_err:.3g} mm (tolerance {tol}), largest axis error "
-            f"{ax_err:.3g} rad (tolerance {ax_tol})",
+        return Rs274Check(
+            False,
+            returncode,
+            n_got,
+            n_exp,
             tip_err,
             ax_err,
+            tol,
+            f"largest tip error {tip_err:.3g} mm (tolerance {tol}), largest axis error "
+            f"{ax_err:.3g} rad (tolerance {ax_tol})",
         )
-    return Rs274Check(True, result.returncode, n_got, n_exp, tip_err, ax_err, tol)
+    return Rs274Check(True, returncode, n_got, n_exp, tip_err, ax_err, tol)
+
+
+def rs274_readable(machine) -> bool:
+    """Whether LinuxCNC's rs274 reads this machine's programs (LinuxCNC, or Fanuc joint)."""
+    from blade_cam.cam.machines import GcodeDialect
+
+    return machine.dialect == GcodeDialect.LINUXCNC or (
+        machine.dialect == GcodeDialect.FANUC and not machine.is_tcp
+    )
+
+
+def check_readback(text: str, posted, program, *, tolerance_mm: float | None = None):
+    """Compare a program's printed motion lines with the cutter locations, without rs274.
+
+    For the dialects rs274 cannot read (Fanuc ``G43.4``/``G43.5``, Siemens ``TRAORI``,
+    Heidenhain Klartext): :func:`blade_cam.cam.posts.readback.read_motion` reads the lines
+    under tool-centre-point control, which must be the post's motion lines, in order.
+
+    Returns
+    -------
+    Rs274Check
+        ``returncode`` 0; the same fields as :func:`check_rs274`.
+    """
+    from blade_cam.cam.posts.readback import read_motion
+    from blade_cam.tolerances import POST
+
+    tol = POST.rs274_match_mm if tolerance_mm is None else float(tolerance_mm)
+    machine = posted.machine
+    rb = read_motion(text, machine.dialect)
+    from blade_cam.cam.machines import GcodeDialect
+
+    # LinuxCNC's TCP comes from the configuration: every line is under it.
+    by_mode = machine.is_tcp and machine.dialect != GcodeDialect.LINUXCNC
+    sel = rb.tcp if by_mode else np.ones(len(rb.rapid), dtype=bool)
+    n_got, n_exp = int(sel.sum()), int(posted.joints.shape[0])
+    nan = float("nan")
+    if n_got != n_exp:
+        msg = f"{n_got} motion lines read back, the post wrote {n_exp}"
+        return Rs274Check(False, 0, n_got, n_exp, nan, nan, tol, msg)
+    if not np.array_equal(rb.rapid[sel], posted.rapid):
+        i = int(np.flatnonzero(rb.rapid[sel] != posted.rapid)[0])
+        return Rs274Check(False, 0, n_got, n_exp, nan, nan, tol, f"motion line {i}: kind differs")
+    vector = posted.programmed.shape[1] == 6
+    letters = "XYZIJK" if vector else "".join(machine.axis_names)
+    J = rb.columns(letters)[sel][posted.move_line]
+    return _compare(J, posted, program, tol, 0, n_got, n_exp)
+
+
+def verify_posted(path, posted, program) -> Rs274Check:
+    """rs274 when it reads the dialect (:func:`rs274_readable`), else :func:`check_readback`."""
+    if rs274_readable(posted.machine):
+        return check_rs274(run_rs274(path), posted, program)
+    return check_readback(Path(path).read_text(encoding="utf-8"), posted, program)

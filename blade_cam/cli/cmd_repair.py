@@ -18,6 +18,7 @@ def register(subparsers) -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
+    from blade_cam.cam.machines import DIALECTS, builtin_machine_names
     from blade_cam.cam.repair import STRATEGIES
 
     p = subparsers.add_parser(
@@ -41,10 +42,17 @@ def register(subparsers) -> argparse.ArgumentParser:
         "--machine",
         default="generic-5axis-ac-trt",
         metavar="NAME|FILE.json",
-        help="built-in machine (generic-3axis, generic-4axis-a, generic-5axis-ac-trt) or a "
-        "machine JSON file (default generic-5axis-ac-trt)",
+        help="built-in machine ("
+        + ", ".join(builtin_machine_names())
+        + ") or a machine JSON file (default generic-5axis-ac-trt); *-tcp machines get "
+        "tool-centre-point programs",
     )
-    p.add_argument("--dialect", choices=("linuxcnc", "fanuc"), help="G-code dialect")
+    p.add_argument(
+        "--dialect",
+        choices=DIALECTS,
+        help="G-code dialect (siemens: TRAORI, heidenhain: Klartext FUNCTION TCPM; both "
+        "need a -tcp machine)",
+    )
     p.add_argument(
         "--strategy",
         action="append",

@@ -238,8 +238,12 @@ def post_tcp(
     def values_of(tip: np.ndarray, r: np.ndarray, ax: np.ndarray) -> list[float]:
         return [*tip, *(ax if tcp_vector else r)]
 
+    prog_axis_m = program.axis @ R.T
+
     def place(jt: np.ndarray, source: int, rapid: bool, feed: float | None) -> None:
         tip, ax = forward(machine, jt[None, :])
+        if source >= 0:  # a program move: its own tip and axis, not the rounded rebuild
+            tip, ax = tip_m[source : source + 1], prog_axis_m[source : source + 1]
         w.move(values_of(tip[0], jt[3:5], ax[0]), jt, rapid=rapid, source=source, feed=feed)
 
     k = len(program)
