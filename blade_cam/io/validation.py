@@ -28,6 +28,11 @@ def as_points(points, *, name: str = "points", min_count: int = 1) -> np.ndarray
     BladeCamInputError
         Wrong shape, non-finite values or too few points.
     """
+    kind = getattr(points, "dtype", np.dtype(np.float64)).kind
+    if kind in "cbmMVUS":  # complex, bool, dates, bytes, strings: not coordinates
+        raise BladeCamInputError(
+            f"{name}: expected (n, 3) real coordinates, got {points.dtype.name} values"
+        )
     try:
         arr = np.asarray(points, dtype=np.float64)
     except (TypeError, ValueError) as exc:
