@@ -27,8 +27,11 @@ SYSTEM_TOOLS = ("freecadcmd", "rs274", "Xvfb")
 
 REPO = Path(__file__).resolve().parents[1]
 HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:  # pragma: no cover - pytest already inserts it (rootdir)
-    sys.path.insert(0, str(HERE))
+# One place for the import paths of the test helpers: tests/ (the _*_fixtures modules; pytest
+# inserts it too), tests/freecad (FreeCAD harness scripts) and the workbench's sources.
+for _folder in (HERE, HERE / "freecad", REPO / "freecad_workbench"):
+    if _folder.is_dir() and str(_folder) not in sys.path:
+        sys.path.append(str(_folder))
 
 
 def require_system() -> bool:
@@ -79,6 +82,7 @@ def pytest_runtest_makereport(item, call):
     if not (require_system() and report.skipped) or hasattr(report, "wasxfail"):
         return
     reason = report.longrepr[2] if isinstance(report.longrepr, tuple) else str(report.longrepr)
+    reason = reason.removeprefix("Skipped: ")
     report.outcome = "failed"
     report.longrepr = f"skipped under {REQUIRE_SYSTEM_ENV}=1 (CI must run it): {reason}"
 
