@@ -156,3 +156,30 @@ def test_interrupted_reconstruct_leaves_nothing(sig, code, tmp_path, tiny_case_d
     assert "Traceback" not in rest
     assert list(out.iterdir()) == []
     assert not os.path.exists(out / "deformed.ply")
+
+
+def test_plane_scan_is_refused_in_one_line_and_leaves_nothing(tmp_path, capsys, tiny_case_dir):
+    import numpy as np
+
+    rng = np.random.default_rng(0)
+    plane = np.column_stack([rng.uniform(-30, 30, 4000), rng.uniform(0, 60, 4000), np.zeros(4000)])
+    np.savetxt(tmp_path / "plane.xyz", plane)
+    out = tmp_path / "out"
+    out.mkdir()
+    code, err = _run(
+        [
+            "reconstruct",
+            tiny_case_dir / "nominal.ply",
+            tmp_path / "plane.xyz",
+            "-o",
+            out / "d.ply",
+            "--report",
+            out / "r.json",
+            "--quiet",
+        ],
+        capsys,
+    )
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith("blade-cam: error: "), err
+    assert "(expected >= 50%)" not in err[0] or "only 50%" not in err[0]
+    assert list(out.iterdir()) == []

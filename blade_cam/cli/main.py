@@ -9,6 +9,7 @@ import os
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Iterator, Sequence
 
 from blade_cam import __version__
@@ -116,7 +117,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if run is None:
         run = importlib.import_module(f"blade_cam.cli.cmd_{args.command.replace('-', '_')}").run
     try:
-        with _sigterm_as_interrupt():
+        with _sigterm_as_interrupt(), warnings.catch_warnings():
+            if os.environ.get(DEBUG_ENV) != "1":  # one line for the user, not numpy's noise
+                warnings.simplefilter("ignore", RuntimeWarning)
             code = int(run(args) or 0)
             sys.stdout.flush()
         return code
