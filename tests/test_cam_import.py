@@ -269,3 +269,18 @@ def test_default_cldata_of_blade_cam_toolpaths_round_trips(tmp_path, tiny_case_d
     back = import_toolpath(cl, V, F, max_distance_mm=0.05)
     assert len(back) == len(saved)
     np.testing.assert_allclose(evaluate(back, V, F).tip, evaluate(saved, V, F).tip, atol=1e-4)
+
+
+def test_reading_cldata_needs_numpy_only():
+    """FreeCAD's own Python (numpy, no scipy/libigl) can use the one CLDATA parser."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, blade_cam.cam.import_paths as m\n"
+        "heavy = [x for x in ('scipy', 'igl', 'trimesh') if x in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "assert callable(m.read_cldata_moves)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr

@@ -22,15 +22,17 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from blade_cam.cam.program import ClProgram, Motion
-from blade_cam.cam.toolpath import BoundToolpath, bind_tips
 from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.errors import BladeCamInputError, ToolpathFormatError
-from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.io.validation import as_mesh
+
+if TYPE_CHECKING:  # binding needs scipy/libigl: imported there, so reading needs numpy only
+    from blade_cam.cam.toolpath import BoundToolpath
 
 __all__ = [
     "CldataMoves",
@@ -548,6 +550,9 @@ def bind_program_to_mesh(
         raise BladeCamInputError("allowance_mm: expected values >= 0")
     tool = program.tool
     r = tool.radius_mm
+    from blade_cam.cam.toolpath import bind_tips
+    from blade_cam.geometry.closest_point import MeshQuery
+
     query = MeshQuery(V, F)
     cp = query.closest(program.tip + r * program.axis, signed=True)
     gap = np.asarray(cp.distance) - r
