@@ -43,6 +43,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--json", metavar="OUT.json", default=None, help="write the report as JSON")
     p.add_argument("--png", metavar="OUT.png", default=None, help="write a colour map of the error")
     p.add_argument("--name", default="Model", help="column title (default 'Model')")
+    p.add_argument(
+        "--per-vertex",
+        action="store_true",
+        help="also write each vertex's error (mm, model order) in the JSON under "
+        "vertices.vertex_error_mm (e.g. for a colour map in a front end)",
+    )
     p.set_defaults(run=run)
     return p
 
@@ -107,6 +113,8 @@ def run(args: argparse.Namespace) -> int:
                 "name": args.name,
                 **report.to_dict(),
             }
+            if args.per_vertex:
+                doc_out["vertices"] = {"vertex_error_mm": np.asarray(report.vertex_error).tolist()}
             write_json(json_tmp, doc_out)
         if png_tmp is not None:
             render_deviation_png(
