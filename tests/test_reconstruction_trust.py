@@ -116,3 +116,9 @@ def test_pipeline_rewinds_the_nominal_and_flags_a_scan_without_platform(case):
     np.testing.assert_array_equal(rec.faces, F)
     assert trust["root_coverage"] < 0.6 and len(trust["warnings"]) == 1
     assert rec.confidence.max() <= trust["root_coverage"] + 1e-12
+
+
+def test_unreferenced_nominal_vertices_are_named_not_a_scale_mismatch(case):
+    V = np.vstack([case.nominal_vertices, [[500.0, 500.0, 500.0]]])
+    with pytest.raises(BladeCamInputError, match=r"1 of \d+ vertices belong to no face"):
+        orient_nominal(V, case.nominal_faces)

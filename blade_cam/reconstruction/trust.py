@@ -51,8 +51,17 @@ def orient_nominal(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, dict]:
     Raises
     ------
     BladeCamInputError
-        The mesh cannot be oriented consistently (non-manifold or non-orientable edges).
+        Vertices that belong to no face, or a mesh that cannot be oriented consistently
+        (non-manifold or non-orientable edges).
     """
+    used = np.zeros(len(V), dtype=bool)
+    used[np.asarray(F).ravel()] = True
+    if not used.all():  # they would pass for a "scale mismatch" in the coarse alignment
+        first = int(np.flatnonzero(~used)[0])
+        raise BladeCamInputError(
+            f"nominal: {int((~used).sum())} of {len(V)} vertices belong to no face (first: "
+            f"vertex {first}); remove unreferenced vertices before reconstructing"
+        )
     if is_consistently_oriented(F):
         return F, {"reoriented_faces": 0}
     import igl
