@@ -100,7 +100,10 @@ def run(args: argparse.Namespace) -> int:
     check_output_folder(args.outdir, option="-o/--outdir")
     tool = tool_from_args(args)
     check_scallop(args.scallop, tool)
-    if args.tool_diameter is not None:  # the blade's size decides the largest ball
+    from blade_cam.cli._options import MESH_SUFFIXES
+
+    cheap = str(args.nominal).lower().endswith(MESH_SUFFIXES)  # STEP: only if a size is given
+    if args.tool_diameter is not None or cheap:  # the blade's size decides the largest ball
         from blade_cam.io import read_mesh
 
         check_tool_fits_blade(tool, read_mesh(args.nominal)[0], nominal=args.nominal)
