@@ -107,6 +107,11 @@ def test_tool_options_relative_to_the_tool_and_blade(tmp_path, capsys, tiny_case
         ["toolpaths", nominal, "-o", out, "--tool-diameter", "2", "--scallop", "1"], capsys
     )
     assert code == 2 and "--scallop: expected a height below the tool radius 1 mm" in err[0]
+    scan = tiny_case_dir / "scan.ply"
+    code, err = _run(
+        ["repair", nominal, scan, "-o", tmp_path / "R", "--tool-diameter", "40"], capsys
+    )
+    assert code == 2 and "--tool-diameter: 40 mm is too large for" in err[0]
     assert list(tmp_path.iterdir()) == []
 
 
