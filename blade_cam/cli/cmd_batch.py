@@ -57,7 +57,9 @@ def run(args: argparse.Namespace) -> int:
     """Run the batch; 0 when every blade succeeded, 1 when any failed."""
     from blade_cam.batch import progress_bar, run_batch
     from blade_cam.errors import BladeCamInputError
+    from blade_cam.io.atomic import check_output_folder
 
+    check_output_folder(args.outdir, option="-o/--outdir")
     if args.workers is not None and args.workers < 1:
         raise BladeCamInputError(f"--workers: expected a positive integer, got {args.workers}")
     options = {} if args.reconstruct_only else {"machine": args.machine}

@@ -61,9 +61,10 @@ def arrays(kind: str, path: str) -> dict[str, np.ndarray]:
             "vertices": np.asarray(vertices, dtype=float),
             "faces": np.asarray(faces, dtype=np.int64),
         }
-    from blade_cam.cam.import_paths import read_cldata
+    from blade_cam.cam.import_paths import read_cldata_moves
 
-    program = read_cldata(path)
+    moves = read_cldata_moves(path)
+    program = moves.program
     tool = program.tool
     return {
         "tip": np.asarray(program.tip, dtype=float),
@@ -72,13 +73,16 @@ def arrays(kind: str, path: str) -> dict[str, np.ndarray]:
         "feed_mm_per_min": np.asarray(program.feed_mm_per_min, dtype=float),
         "tool": np.array([tool.diameter_mm, tool.spindle_rpm, tool.tool_number], dtype=float),
         "name": np.array(program.name),
+        "thick_mm": np.asarray(moves.thick_mm, dtype=float),  # THICK allowance per move
     }
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the NPZ (atomically: nothing is left behind on an error)."""
     from blade_cam.io import atomic_output
+    from blade_cam.io.atomic import check_output_file
 
+    check_output_file(args.output, suffixes=(".npz",), option="-o/--output")
     data = arrays(args.kind, args.input)
     with atomic_output(args.output) as tmp:
         with open(tmp, "wb") as handle:
