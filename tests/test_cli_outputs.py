@@ -50,6 +50,10 @@ OUTPUT_CASES = [
     (["repair", "n.ply", "s.ply", "-o", "{t}/afile"], "exists and is not a folder"),
     (["transfer", "p.npz", "d.ply", "-o", "/proc/x.cl"], "cannot write in folder /proc"),
     (["transfer", "p.npz", "d.ply", "-o", "{t}/x.txt"], "unknown output format"),
+    (["convert", "points", "s.xyz", "-o", "/proc/x.npz"], "cannot write in folder /proc"),
+    (["convert", "mesh", "n.ply", "-o", "{t}/isdir.ply"], "expected .npz"),
+    (["batch", "n.ply", "s.xyz", "-o", "/proc/b"], "cannot write in folder /proc"),
+    (["batch", "n.ply", "s.xyz", "-o", "{t}/afile"], "exists and is not a folder"),
 ]
 
 
