@@ -9,7 +9,7 @@ STAMP   = $(VENV)/.installed
 SYSTEM_STAMP = .cache/system-deps.ok
 APT_PACKAGES = freecad-python3 linuxcnc-uspace xvfb xauth imagemagick
 
-.PHONY: demo test venv system-deps bench lint clean
+.PHONY: demo test test-freecad1 venv system-deps bench lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,14 @@ demo: $(STAMP)
 
 test: system-deps $(STAMP)
 	$(PY) -m pytest -q
+
+# The workbench's headless tests on FreeCAD 1.0.0: a Debian trixie chroot built once under
+# /var/cache/blade_cam/trixie (debootstrap + freecad-python3: ~3-6 min and 2.5 GB the first
+# time, then nothing), the checkout, its venv and /tmp bind-mounted. Needs root.
+test-freecad1: $(STAMP)
+	tests/freecad/trixie_chroot.sh build
+	BLADECAM_FREECADCMD="$(CURDIR)/tests/freecad/trixie_chroot.sh run freecadcmd" \
+	  $(PY) -m pytest -q tests/test_freecad_addon.py tests/test_freecad_flow.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_reconstruction.py

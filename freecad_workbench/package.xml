@@ -10,22 +10,27 @@
   <url type="readme">https://github.com/blade-cam/blade_cam/blob/main/freecad_workbench/README.md</url>
   <icon>Resources/icons/BladeCAM.svg</icon>
   <freecadmin>0.20</freecadmin>
-  <depend type="internal">Path</depend>
   <depend type="internal">Mesh</depend>
   <depend type="internal">Points</depend>
   <tag>CAM</tag>
   <tag>Path</tag>
+  <tag>CAM workbench</tag>
   <tag>repair</tag>
   <tag>turbine blade</tag>
   <tag>mesh</tag>
   <content>
+    <!-- One workbench entry (FreeCAD 1.0 skips a Mod any of whose entries has a freecadmax
+         below it). FreeCAD 1.0 renamed the Path workbench to CAM (its Python module is still
+         Path): both names are optional dependencies, so each Addon Manager finds the one it
+         knows and does not miss the other. -->
     <workbench>
       <name>BladeCAM</name>
       <classname>BladeCAMWorkbench</classname>
       <subdirectory>./</subdirectory>
       <icon>Resources/icons/BladeCAM.svg</icon>
       <freecadmin>0.20</freecadmin>
-      <depend>Path</depend>
+      <depend optional="true">Path</depend>
+      <depend optional="true">CAM</depend>
       <depend>Mesh</depend>
       <depend>Points</depend>
     </workbench>

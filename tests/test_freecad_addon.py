@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -80,9 +81,14 @@ def test_addon_loads_as_a_freecad_mod(addon_run):
     modules = harness.value(results, "modules")
     assert "/Mod/BladeCAM/" in modules["file"]
     meta = harness.value(results, "metadata")
+    # One workbench entry; the CAM workbench under its 0.20 name (Path) and its 1.x name
+    # (CAM), both optional.
     assert meta["name"] == "BladeCAM" and meta["workbench_classnames"] == ["BladeCAMWorkbench"]
+    assert meta["workbench_depends"] == [["Path", "CAM", "Mesh", "Points"]]
+    # 1.x reports the optional flag (0.20's Metadata does not: [[]]).
+    assert meta["workbench_optional"] in ([["Path", "CAM"]], [[]])
     assert meta["freecadmin"].startswith("0.20")
-    assert set(meta["depends"]) == {"Path", "Mesh", "Points"}
+    assert set(meta["depends"]) == {"Mesh", "Points"}
 
 
 def test_cldata_becomes_a_path_with_tool_controller(addon_run):
@@ -123,6 +129,24 @@ def test_linuxcnc_post_output_passes_rs274(addon_run):
     assert "SET_FEED_RATE(600.0000)" in proc.stdout
 
 
+def test_repair_as_a_path_job_posts_through_freecad(addon_run):
+    results, _, _, _ = addon_run
+    job = harness.value(results, "job")
+    assert job["count"] == 1 and job["operations"] == [job["repair"]]
+    assert job["tools"] == [job["tc"]]
+    proc = harness.rs274(Path(job["file"]))
+    assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
+    text = Path(job["file"]).read_text()
+    assert "M6 T2" in text and text.index("M6 T2") < text.index("G0 Z60.000")
+    assert len(re.findall(r"STRAIGHT_FEED", proc.stdout)) == 3
+
+
+def test_cancel_stops_the_engine(addon_run):
+    results, _, _, _ = addon_run
+    info = harness.value(results, "cancel")
+    assert "cancelled by the user" in info["message"] and not info["busy"]
+
+
 def test_fanuc_and_grbl_posts_export(addon_run):
     results, _, _, _ = addon_run
     posts = harness.value(results, "repair_from_engine_files")["posts"]
@@ -144,7 +168,7 @@ def test_freecad_own_test_runner_passes(tmp_path):
     exe = harness.require("freecadcmd")
     env = dict(os.environ, HOME=str(harness.freecad_home(tmp_path)))
     proc = subprocess.run(
-        [exe, "-t", "TestBladeCAM"],
+        [*shlex.split(exe), "-t", "TestBladeCAM"],
         env=env,
         capture_output=True,
         text=True,

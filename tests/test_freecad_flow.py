@@ -76,10 +76,34 @@ def test_flow_creates_the_expected_objects(flow_run):
     repair = flow["repair"]
     assert repair["proxy"] == "BladeCAM::Repair" and repair["moves"] > 10
     assert repair["g1"] > 0 and repair["tc"]["diameter"] == pytest.approx(6.0)
+    # The Report summary says what the program does to the part, not mesh counts.
+    assert re.search(r"gouge \d+\.\d{4} mm", flow["summary"])
+    assert re.search(r"material left \(max\) \d+\.\d{4} mm", flow["summary"])
     assert Path(flow["gcode"]).is_file() and Path(flow["simulation"]).is_file()
     # One program on a 5-axis machine: no set-up Paths (3-axis: test_freecad_setups.py).
     assert Path(flow["gcode"]).name == "repair.ngc" and flow["gcode_files"] == [flow["gcode"]]
     assert flow["setup_paths"] == flow["returned_setups"] == flow["setups_text"] == []
+
+
+def test_repair_is_a_path_job_posted_from_a_safe_height(flow_run):
+    results, _, _, _ = flow_run
+    info = harness.value(results, "job")
+    (job,) = info["jobs"]  # 5-axis: one program, one Job
+    assert job["models"] == 1 and job["operations"] == [info["repair"]]
+    assert job["tools"] == [info["tc"]]  # our tool controller, FreeCAD's default removed
+    assert job["clearance"] == pytest.approx(10.0) and job["safe"] == pytest.approx(5.0)
+    # The stock holds the whole scan (the deposited blade) with a 1 mm margin.
+    np.testing.assert_allclose(job["stock"][:3], np.array(info["scan"][:3]) - 1.0, atol=1e-6)
+    np.testing.assert_allclose(job["stock"][3:], np.array(info["scan"][3:]) + 1.0, atol=1e-6)
+    path = Path(info["post_file"])
+    proc = harness.rs274(path)
+    assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
+    lines = path.read_text().splitlines()
+    tool_change = next(i for i, line in enumerate(lines) if re.match(r"M6 T\d+", line))
+    moves = [line for line in lines[tool_change:] if re.match(r"G[01] ", line)]
+    first_z = float(re.match(r"G0 Z(-?[\d.]+)\s*$", moves[0]).group(1))
+    zs = [float(m) for line in moves[1:] for m in re.findall(r"Z(-?[\d.]+)", line)]
+    assert first_z >= max(zs)  # straight up after M6, above everything the program does
 
 
 def test_step_commands_reconstruct_toolpaths_transfer_deviation(flow_run):
@@ -91,13 +115,13 @@ def test_step_commands_reconstruct_toolpaths_transfer_deviation(flow_run):
     assert rec["points"] == flow["nominal_points"] and Path(rec["result"]).is_file()
     paths = steps["toolpaths"]
     assert paths["proxy"] == "BladeCAM::Toolpaths" and paths["moves"] > 10
-    assert Path(paths["npz"]).is_file()
+    assert paths["npz_exists"] and Path(paths["npz"]).parent.name == "NominalToolpaths"
     moved = steps["transfer"]
     assert moved["proxy"] == "BladeCAM::Transfer"
     assert 0 < moved["moves"] <= paths["moves"] * 2  # clipped to the deposit (plus leads)
     assert Path(steps["deviation"]["png"]).is_file()
-    if steps["deviation"]["coloured"]:
-        assert steps["deviation"]["colours"] == rec["points"]
+    # The engine's per-vertex errors colour the model, one colour per vertex.
+    assert steps["deviation"]["coloured"] and steps["deviation"]["colours"] == rec["points"]
 
 
 def test_linuxcnc_post_export_passes_rs274(flow_run):
@@ -148,10 +172,45 @@ def test_document_saves_and_reopens_with_parameters(flow_run):
 
 
 def test_engine_runs_once_per_step(flow_run):
-    # No hidden re-runs: one engine call per command, plus the explicit recompute.
+    # No hidden re-runs: one engine call per command; a recompute with unchanged inputs
+    # runs none; the forced transfer after the move runs once.
     results, _, _, _ = flow_run
     runs = harness.value(results, "engine_runs")
-    assert runs == ["repair", "reconstruct", "toolpaths", "transfer", "compare", "transfer"]
+    expected = ["repair", "reconstruct", "toolpaths", "transfer", "compare", "toolpaths"]
+    assert runs == [*expected, "transfer"]
+
+
+def test_two_toolpaths_objects_keep_their_own_files_and_tools(flow_run):
+    results, _, _, _ = flow_run
+    two = harness.value(results, "second_toolpaths")
+    first, second = two["first"], two["second"]
+    assert first["name"] == "NominalToolpaths" and second["name"] == "NominalToolpaths001"
+    assert Path(first["npz"]).parent.name == "NominalToolpaths"
+    assert Path(second["npz"]).parent.name == "NominalToolpaths001"
+    assert two["first_unchanged"]  # the second run did not overwrite the first's files
+    assert first["tc"] != second["tc"]
+    assert first["tc_diameter"] == pytest.approx(6.0) and "D6 mm" in first["comment"]
+    assert second["tc_diameter"] == pytest.approx(4.0) and "D4 mm" in second["comment"]
+
+
+def test_recompute_with_unchanged_inputs_runs_no_engine(flow_run):
+    results, _, _, _ = flow_run
+    info = harness.value(results, "no_rerun")
+    assert info["runs_after_touch"] == 0 and info["runs_after_rotary"] == 0
+    # The transferred 5-axis program is tilted: 'none' is refused with one error line and
+    # the Path stays the same, valid.
+    assert info["rotary"] == "auto" and info["g1"][0] == info["g1"][1] > 0
+    assert info["invalid"] == [] and "Invalid" not in info["state"]
+
+
+def test_moved_document_finds_its_files(flow_run):
+    results, _, _, _ = flow_run
+    info = harness.value(results, "moved_document")
+    # The old folder is gone; the copy the FCStd carries (FreeCAD's transient folder) is used.
+    assert not info["old_file_exists"] and info["toolpath_file_exists"]
+    assert info["toolpath_file"].endswith("nominal_paths.npz")
+    assert info["runs"] == ["transfer"] and info["moves"] > 0 and info["invalid"] == []
+    assert "moved_elsewhere" in info["cldata"]  # results next to the moved document
 
 
 def test_bad_input_message_and_document_unchanged(flow_run):

@@ -20,6 +20,7 @@ import harness  # noqa: E402
 
 pytestmark = [pytest.mark.freecad, pytest.mark.slow]
 README_SHOT = harness.ADDON / "Resources" / "screenshot.png"
+SIMULATOR_SHOT = harness.ADDON / "Resources" / "screenshot_simulator.png"
 
 
 @pytest.fixture(scope="module")
@@ -33,14 +34,23 @@ def gui_run(tmp_path_factory):
     sphere = 200.0 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)
     trimesh.PointCloud(sphere).export(root / "bad_scan.ply")
     shots = [str(root / "screenshot.png")]
+    sim_shots = [str(root / "simulator.png")]
     if os.environ.get("BLADECAM_UPDATE_SCREENSHOT") == "1":
         shots.append(str(README_SHOT))
+        sim_shots.append(str(SIMULATOR_SHOT))
+    (root / "malformed.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 9\nproperty float x\nproperty float y\n"
+        "property float z\nend_header\n1 2 3\n4 5\n",
+        encoding="utf-8",
+    )
     env = {
         "BLADECAM_ENGINE": str(harness.CLI),
         "BLADECAM_CASE": str(case),
         "BLADECAM_WORK": str(root / "work"),
         "BLADECAM_BAD_SCAN": str(root / "bad_scan.ply"),
         "BLADECAM_SCREENSHOT": ";".join(shots),
+        "BLADECAM_SIM_SCREENSHOT": ";".join(sim_shots),
+        "BLADECAM_MALFORMED_SCAN": str(root / "malformed.ply"),
         "BLADECAM_MACHINE": "generic-5axis-ac-trt",
     }
     (root / "work").mkdir()
@@ -81,6 +91,14 @@ def test_toolbar_command_runs_with_undo(gui_run):
     assert command["undo"][:2] == ["Nominal toolpaths", "BladeCAM repair flow"]
 
 
+def test_repair_is_a_cam_job_and_the_simulator_opens(gui_run):
+    results, _, root = gui_run
+    cam = harness.value(results, "cam")
+    assert cam["active"] == {"Post": True, "Simulator": True, "Sanity": True}
+    assert cam["simulator_dialog"]
+    assert str(root / "simulator.png") in cam["written"]
+
+
 def test_screenshot_is_written(gui_run):
     results, _, root = gui_run
     shot = harness.value(results, "screenshot")
@@ -92,8 +110,10 @@ def test_screenshot_is_written(gui_run):
 def test_bad_scan_is_reported_and_freecad_stays_responsive(gui_run):
     results, proc, _ = gui_run
     bad = harness.value(results, "bad_input")
-    missing, unfit, command = bad["messages"]
+    missing, unfit, malformed, command = bad["messages"]
     assert command.startswith("deviation: select")
+    # blade_cam's reader refuses the truncated PLY (FreeCAD 0.20's own reader crashed).
+    assert malformed.startswith("blade-cam: error:") and "malformed.ply" in malformed
     assert missing.endswith("no_such_scan.ply: scan file not found")
     assert unfit.startswith("blade-cam: error:")
     assert all(bad["in_report_view"])

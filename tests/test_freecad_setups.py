@@ -268,3 +268,19 @@ def test_task_panel_lists_the_setups(setups_run):
     assert lines[0] == f"done: {flow['repair_moves']} moves in 2 set-ups"
     assert lines[1:] == flow["setups_text"]
     assert "set-up 2: the part turned 180 deg about the span axis" in panel["hint"]
+
+
+@pytest.mark.freecad
+@pytest.mark.slow
+def test_one_path_job_per_setup_in_its_machine_frame(setups_run):
+    results, _ = setups_run
+    flow = harness.value(results, "flow")
+    jobs = harness.value(results, "jobs")
+    assert [j["op"] for j in jobs] == flow["setup_paths"]
+    assert [j["label"] for j in jobs] == [f"RepairToolpath Job set-up {n}" for n in (1, 2)]
+    for job in jobs:
+        assert job["tools"] == ["TC_BallEnd"]
+        lo, hi = np.array(job["stock"][:3]), np.array(job["stock"][3:])
+        # The ball (radius 3 mm) cuts the deposit inside the stock of this set-up's frame.
+        assert (np.array(job["feeds_min"]) >= lo - 3.0).all()
+        assert (np.array(job["feeds_max"]) <= hi + 3.0).all()

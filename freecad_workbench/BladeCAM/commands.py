@@ -8,17 +8,21 @@ import FreeCAD
 import FreeCADGui
 
 from . import features, flow, jobs, preferences
+
+try:  # FreeCAD 0.20+: marks the texts for lupdate; FreeCAD translates them by command name
+    from FreeCAD.Qt import QT_TRANSLATE_NOOP
+except ImportError:  # pragma: no cover - older FreeCAD
+
+    def QT_TRANSLATE_NOOP(context, text):  # noqa: N802 - Qt's name
+        return text
+
+
 from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES, WorkbenchInputError
 
 __all__ = ["COMMANDS", "MENU", "TOOLBAR", "register", "report_failure"]
 
 
-def report_failure(exc: BaseException) -> None:
-    """Show an error in the Report view the way the CLI prints it."""
-    text = str(exc).strip() or type(exc).__name__
-    if not text.startswith(("blade-cam: error:", "BladeCAM: error:")):
-        text = f"BladeCAM: error: {text}"
-    jobs.log_error(text)
+report_failure = jobs.report_failure
 
 
 def _guarded(action):
@@ -94,8 +98,10 @@ class _Command:
 class ImportNominal(_Command):
     NAME = "BladeCAM_ImportNominal"
     ICON = "ImportNominal"
-    MENU_TEXT = "Import nominal"
-    TOOLTIP = "Import the nominal blade model (STEP, PLY, STL, OBJ) as a mesh"
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_ImportNominal", "Import nominal")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_ImportNominal", "Import the nominal blade model (STEP, PLY, STL, OBJ) as a mesh"
+    )
     NEEDS_DOC = False
 
     def run(self):
@@ -107,8 +113,11 @@ class ImportNominal(_Command):
 class ImportScan(_Command):
     NAME = "BladeCAM_ImportScan"
     ICON = "ImportScan"
-    MENU_TEXT = "Import scan"
-    TOOLTIP = "Import the scan of the deposited blade (PLY, XYZ, CSV, ASC, NPY) as points"
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_ImportScan", "Import scan")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_ImportScan",
+        "Import the scan of the deposited blade (PLY, XYZ, CSV, ASC, NPY) as points",
+    )
     NEEDS_DOC = False
 
     def run(self):
@@ -120,10 +129,11 @@ class ImportScan(_Command):
 class Reconstruct(_Command):
     NAME = "BladeCAM_Reconstruct"
     ICON = "Reconstruct"
-    MENU_TEXT = "Reconstruct deformed model"
-    TOOLTIP = (
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_Reconstruct", "Reconstruct deformed model")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_Reconstruct",
         "Rebuild the deformed blade from the nominal mesh and the scan, keeping the "
-        "nominal topology (select a mesh and points, or use the first of each)"
+        "nominal topology (select a mesh and points, or use the first of each)",
     )
 
     def run(self):
@@ -137,10 +147,11 @@ class Reconstruct(_Command):
 class Deviation(_Command):
     NAME = "BladeCAM_Deviation"
     ICON = "Deviation"
-    MENU_TEXT = "Show deviation colour map"
-    TOOLTIP = (
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_Deviation", "Show deviation colour map")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_Deviation",
         "Colour a model by its deviation from a reference mesh (select the model, then the "
-        "reference) and show the engine's deviation picture"
+        "reference) and show the engine's deviation picture",
     )
 
     def run(self):
@@ -176,10 +187,11 @@ def _tool_params() -> dict:
 class Toolpaths(_Command):
     NAME = "BladeCAM_Toolpaths"
     ICON = "Toolpaths"
-    MENU_TEXT = "Make nominal toolpaths"
-    TOOLTIP = (
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_Toolpaths", "Make nominal toolpaths")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_Toolpaths",
         "Program the roughing, finishing and tip toolpaths on the nominal model (tool diameter and "
-        "scallop from the preferences; edit them in the object's properties)"
+        "scallop from the preferences; edit them in the object's properties)",
     )
 
     def run(self):
@@ -193,11 +205,12 @@ class Toolpaths(_Command):
 class Transfer(_Command):
     NAME = "BladeCAM_Transfer"
     ICON = "Transfer"
-    MENU_TEXT = "Transfer and clip to the deposit"
-    TOOLTIP = (
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_Transfer", "Transfer and clip to the deposit")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_Transfer",
         "Transfer the nominal toolpaths onto the reconstructed (deformed) model and keep "
         "only the moves over the weld deposit; the result is a Path object FreeCAD's posts "
-        "can export"
+        "can export",
     )
 
     def run(self):
@@ -217,10 +230,11 @@ class Transfer(_Command):
 class Simulate(_Command):
     NAME = "BladeCAM_Simulate"
     ICON = "Simulate"
-    MENU_TEXT = "Simulate"
-    TOOLTIP = (
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_Simulate", "Simulate")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_Simulate",
         "Run the engine's repair check: gouge check, material-removal simulation and "
-        "machine post (uses the nominal toolpaths when there are some) and show the result"
+        "machine post (uses the nominal toolpaths when there are some) and show the result",
     )
 
     def run(self):
@@ -236,6 +250,7 @@ class Simulate(_Command):
                 nominal,
                 scan,
                 toolpaths=_of_type(doc, features.Toolpaths.TYPE),
+                reconstruction=_of_type(doc, features.Reconstruction.TYPE),
                 machine=prefs["Machine"],
                 dialect=prefs["Dialect"],
                 **_tool_params(),
@@ -250,10 +265,11 @@ class Simulate(_Command):
 class ExportGcode(_Command):
     NAME = "BladeCAM_ExportGcode"
     ICON = "ExportGcode"
-    MENU_TEXT = "Export G-code"
-    TOOLTIP = (
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_ExportGcode", "Export G-code")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_ExportGcode",
         "Post the selected Path objects with FreeCAD's post-processor (preference Post); "
-        "a 3-axis repair gives one file per set-up"
+        "a 3-axis repair gives one file per set-up",
     )
 
     def run(self):
@@ -288,8 +304,10 @@ class ExportGcode(_Command):
 class RunFlow(_Command):
     NAME = "BladeCAM_RunFlow"
     ICON = "RunFlow"
-    MENU_TEXT = "Repair flow..."
-    TOOLTIP = "Whole repair flow from a nominal model and a scan, with its parameters"
+    MENU_TEXT = QT_TRANSLATE_NOOP("BladeCAM_RunFlow", "Repair flow...")
+    TOOLTIP = QT_TRANSLATE_NOOP(
+        "BladeCAM_RunFlow", "Whole repair flow from a nominal model and a scan, with its parameters"
+    )
     NEEDS_DOC = False
 
     def run(self):

@@ -27,13 +27,15 @@ import tempfile
 
 import FreeCAD
 
-from . import colours, features, importers, jobs
+from . import colours, features, importers, jobs, posts, runners
+from . import job as path_job
 from .importers import WorkbenchInputError
 
 __all__ = [
     "EngineError",
     "WorkbenchInputError",
     "export_gcode",
+    "export_job",
     "export_setups",
     "import_nominal",
     "import_scan",
@@ -48,7 +50,8 @@ __all__ = [
 ]
 
 EngineError = jobs.EngineError
-POSTS = ("linuxcnc", "fanuc", "grbl")
+POSTS = posts.POSTS
+post_module = posts.post_module
 
 
 @contextlib.contextmanager
@@ -180,6 +183,7 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
     )
     with transaction(doc, "Repair toolpath"):
         obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
+        path_job.make_jobs(doc, obj)
     _report_repair(obj)
     return obj
 
@@ -219,8 +223,9 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
     Returns
     -------
     dict
-        ``nominal``, ``scan``, ``deformed``, ``repair`` objects and ``setups`` (list of
-        the set-up Paths, empty for a one-program machine).
+        ``nominal``, ``scan``, ``deformed``, ``repair`` objects, ``setups`` (list of
+        the set-up Paths, empty for a one-program machine) and ``jobs`` (the Path Jobs:
+        one per set-up, or one; see :mod:`BladeCAM.job`).
     """
     nominal_file = importers._check_file(
         nominal_path, importers.STEP_SUFFIXES + importers.MESH_SUFFIXES, "nominal model"
@@ -242,6 +247,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         nominal = importers.import_nominal(doc, str(nominal_file))
         scan = importers.import_scan(doc, str(scan_file))
         obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
+        made = path_job.make_jobs(doc, obj)
     for item in (nominal, scan):
         _settle(item)
     _report_repair(obj)
@@ -253,6 +259,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         "deformed": obj.Deformed,
         "repair": obj,
         "setups": list(obj.SetupPaths),
+        "jobs": made,
     }
 
 
@@ -290,13 +297,14 @@ def show_deviation(doc, model, reference, *, labels_file: str = "", name: str = 
     out_json = os.path.join(folder, "compare.json")
     out_png = os.path.join(folder, "compare.png")
     args = ["compare", model_file, reference_file, "--json", out_json, "--png", out_png]
+    args.append("--per-vertex")  # each vertex's error: the colour map
     if not labels_file:  # a blade_cam case folder: per-region statistics from its case.json
         candidate = os.path.join(os.path.dirname(reference_file), "case.json")
         labels_file = candidate if os.path.isfile(candidate) else ""
     if labels_file:
         args += ["--labels", labels_file]
     jobs.blade_cam(args, label="deviation map")
-    report = features._read_json(out_json)
+    report = runners.read_json(out_json)
     values = colours.find_vertex_values(report, model.Mesh.CountPoints)
     coloured = False
     with transaction(doc, "Deviation colour map"):
@@ -310,32 +318,6 @@ def show_deviation(doc, model, reference, *, labels_file: str = "", name: str = 
 
             ImageGui.open(out_png)
     return {"json": out_json, "png": out_png, "report": report, "coloured": coloured}
-
-
-def post_module(name: str):
-    """FreeCAD's function post-processor for ``name`` (a module with ``export``).
-
-    Looked up by API, not by version: FreeCAD 1.1 made ``linuxcnc_post`` a class that needs
-    a Job and moved the function post to ``linuxcnc_legacy_post``, so ``<name>_legacy_post``
-    is tried first, then ``<name>_post``, in ``Path.Post.scripts`` (0.21+) and
-    ``PathScripts.post`` (0.20); a module without a module-level ``export`` is skipped.
-    """
-    if name not in POSTS:
-        raise WorkbenchInputError(f"post: expected one of {POSTS}, got {name!r}")
-    import importlib
-
-    for package in ("Path.Post.scripts", "PathScripts.post"):
-        for module_name in (f"{name}_legacy_post", f"{name}_post"):
-            try:
-                module = importlib.import_module(f"{package}.{module_name}")
-            except ImportError:
-                continue
-            if callable(getattr(module, "export", None)):
-                return module
-    raise WorkbenchInputError(
-        f"post {name!r}: no function post ({name}_legacy_post or {name}_post with export()) "
-        "in this FreeCAD"
-    )
 
 
 def _warn_setups(objects) -> None:
@@ -435,4 +417,12 @@ def export_gcode(objects, path: str = "-", *, post: str = "linuxcnc", args: str 
         + (f" to {path}" if path != "-" else "")
         + "\n"
     )
+    return text
+
+
+def export_job(job, path: str = "-", *, post: str = "linuxcnc") -> str:
+    """Post a Path Job with FreeCAD's own Job post machinery (see :func:`job.export_job`)."""
+    text = path_job.export_job(job, path, post=post)
+    if not text:
+        raise WorkbenchInputError(f"export G-code: the {post} post produced no output")
     return text

@@ -12,12 +12,27 @@ import FreeCAD
 from . import engine as _engine
 from . import preferences
 
-__all__ = ["HISTORY", "EngineError", "blade_cam", "busy", "current_engine", "log_error"]
+__all__ = [
+    "HISTORY",
+    "EngineError",
+    "blade_cam",
+    "busy",
+    "current_engine",
+    "log_error",
+    "report_failure",
+    "request_cancel",
+]
 
 EngineError = _engine.EngineError
-_BUSY = {"running": False}
+_BUSY = {"running": False, "cancel": False}
 #: Subcommand of every engine run of this session, in order (diagnostics, tests).
 HISTORY: list[str] = []
+
+
+def request_cancel() -> None:
+    """Ask the engine run in progress to stop (a task panel's Cancel); no-op when idle."""
+    if _BUSY["running"]:
+        _BUSY["cancel"] = True
 
 
 def busy() -> bool:
@@ -35,6 +50,14 @@ def log_error(message: str) -> None:
     """Print an error in the Report view (one line, as the CLI prints it)."""
     text = str(message).strip()
     FreeCAD.Console.PrintError(text + "\n")
+
+
+def report_failure(exc: BaseException) -> None:
+    """Show an error in the Report view the way the CLI prints it."""
+    text = str(exc).strip() or type(exc).__name__
+    if not text.startswith(("blade-cam: error:", "BladeCAM: error:")):
+        text = f"BladeCAM: error: {text}"
+    log_error(text)
 
 
 def _gui_pump():
@@ -98,6 +121,7 @@ def blade_cam(args: list[str], *, label: str) -> _engine.EngineResult:
             status.showMessage(f"BladeCAM {label}: {line.strip()}")
 
     _BUSY["running"] = True
+    _BUSY["cancel"] = False
     HISTORY.append(str(args[0]) if args else "")
     if bar is not None:
         bar.start(f"BladeCAM: {label}...", 0)
@@ -107,7 +131,7 @@ def blade_cam(args: list[str], *, label: str) -> _engine.EngineResult:
             args,
             on_line=on_line,
             pump=pump,
-            cancelled=lambda: state["cancel"],
+            cancelled=lambda: state["cancel"] or _BUSY["cancel"],
             timeout_s=float(prefs["TimeoutSeconds"]) or None,
         )
     finally:

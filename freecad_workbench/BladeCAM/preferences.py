@@ -6,7 +6,7 @@ dictionary stands in. Keys and defaults are in :data:`DEFAULTS`.
 
 from __future__ import annotations
 
-__all__ = ["DEFAULTS", "GROUP", "Preferences", "load", "save"]
+__all__ = ["CHOICES", "DEFAULTS", "GROUP", "Preferences", "load", "save"]
 
 GROUP = "User parameter:BaseApp/Preferences/Mod/BladeCAM"
 
@@ -25,6 +25,16 @@ DEFAULTS: dict[str, tuple[object, str]] = {
     "Dialect": ("linuxcnc", "G-code dialect: linuxcnc | fanuc"),
     "Post": ("linuxcnc", "FreeCAD post-processor for Export G-code: linuxcnc | fanuc | grbl"),
     "TimeoutSeconds": (1800.0, "longest engine run before it is stopped (s)"),
+}
+
+
+#: Preferences the page shows as combo boxes: the choices, in the order of the combo box
+#: (FreeCAD's PrefComboBox stores the index). "" is "the engine's default".
+CHOICES: dict[str, list[str]] = {
+    "EngineMode": ["auto", "subprocess", "inprocess"],
+    "Machine": ["", "generic-5axis-ac-trt", "generic-4axis-a", "generic-3axis"],
+    "Dialect": ["linuxcnc", "fanuc"],
+    "Post": ["linuxcnc", "fanuc", "grbl"],
 }
 
 
@@ -49,6 +59,10 @@ def load() -> Preferences:
     for key, (default, _) in DEFAULTS.items():
         if isinstance(default, float):
             values[key] = group.GetFloat(key, default)
+        elif key in CHOICES and group.GetInt(key, -1) >= 0:  # set on the preference page
+            index = group.GetInt(key, -1)
+            options = CHOICES[key]
+            values[key] = options[index] if index < len(options) else default
         else:
             # An empty entry (e.g. a cleared field on the preference page) means the default.
             values[key] = group.GetString(key, str(default)) or str(default)
@@ -65,5 +79,10 @@ def save(values: dict) -> None:
             continue
         if isinstance(DEFAULTS[key][0], float):
             group.SetFloat(key, float(value))
-        else:
+        elif key in CHOICES and str(value) in CHOICES[key]:
+            group.SetInt(key, CHOICES[key].index(str(value)))  # what the combo box shows
+            group.RemString(key)
+        else:  # free text (or a machine JSON file, not one of the choices)
+            if key in CHOICES:
+                group.RemInt(key)
             group.SetString(key, str(value))

@@ -14,6 +14,7 @@ from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES
 
 __all__ = ["FlowTaskPanel", "MACHINES", "machine_hint", "result_text"]
 
+_FILE_FIELD_WIDTH_PX = 320
 MACHINES = ["generic-5axis-ac-trt", "generic-4axis-a", "generic-3axis"]
 _HINTS = {
     "generic-3axis": "3-axis: two set-ups, one G-code each (set-up 2: the part turned "
@@ -94,6 +95,8 @@ class FlowTaskPanel:
         box = QtWidgets.QHBoxLayout(row)
         box.setContentsMargins(0, 0, 0, 0)
         edit = QtWidgets.QLineEdit()
+        edit.setMinimumWidth(_FILE_FIELD_WIDTH_PX)  # a path, not six characters
+        edit.setSizePolicy(QtWidgets.QSizePolicy.Expanding, QtWidgets.QSizePolicy.Fixed)
         button = QtWidgets.QPushButton("...")
         pattern = " ".join(f"*{s}" for s in suffixes)
 
@@ -132,9 +135,7 @@ class FlowTaskPanel:
                 **self.parameters(),
             )
         except (jobs.EngineError, flow.WorkbenchInputError, ValueError, OSError) as exc:
-            from .commands import report_failure
-
-            report_failure(exc)
+            jobs.report_failure(exc)
             self.status.setText(str(exc))
             return None
         self.status.setText(result_text(objs["repair"]))
@@ -149,7 +150,9 @@ class FlowTaskPanel:
         return True
 
     def reject(self):
-        if jobs.busy():
+        if jobs.busy():  # Cancel while the engine runs stops it; the panel stays open
+            jobs.request_cancel()
+            self.status.setText("cancelling the engine run...")
             return False
         FreeCADGui.Control.closeDialog()
         return True

@@ -42,11 +42,19 @@ def _bit_file() -> str:
 
 def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
     """Add a ToolController with a ball-end bit; None when this FreeCAD has no Path tools."""
+    import FreeCAD
+
     controller_mod, bit_mod = _modules()
     bit_file = _bit_file()
-    if controller_mod is None or not bit_file:
+    factory = getattr(bit_mod, "ToolBitFactory", None) or getattr(bit_mod, "Factory", None)
+    if controller_mod is None or not bit_file or factory is None:
+        # FreeCAD 1.1 has no ToolBit factory (its tool library is Path.Tool.toolbit): the
+        # Paths then carry the tool change themselves (M6 in the Path), said once here.
+        FreeCAD.Console.PrintWarning(
+            "BladeCAM: this FreeCAD has no Path tool-bit factory (or no ball-end bit "
+            f"{BALL_END_BIT}): no ToolController; the tool change is in each Path\n"
+        )
         return None
-    import FreeCAD
 
     # Path's GUI bit factory opens and commits its own "Create ToolBit" transaction, which
     # would split our undo step: use the plain factory. Both create in the active document.
@@ -89,6 +97,9 @@ def update_tool_controller(
     tc.ToolNumber = int(number)
     if diameter_mm > 0 and hasattr(tc.Tool, "Diameter"):
         tc.Tool.Diameter = float(diameter_mm)
+        tc.Label = (
+            f"TC ball-end D{float(diameter_mm):g} mm T{int(number)}"  # no ( ): G-code comments
+        )
     tc.SpindleSpeed = abs(float(spindle_rpm))
     if hasattr(tc, "SpindleDir"):
         tc.SpindleDir = "Reverse" if spindle_rpm < 0 else "Forward"

@@ -180,6 +180,48 @@ def step_command():
             "undo": list(doc.UndoNames),
         }
 
+    _later(100, step_cam)
+
+
+def _cam_command(base: str) -> str:
+    """FreeCAD's CAM command name: ``CAM_<base>`` (1.x) or ``Path_<base>`` (0.20)."""
+    known = FreeCADGui.listCommands()
+    return next((f"{p}_{base}" for p in ("CAM", "Path") if f"{p}_{base}" in known), "")
+
+
+def step_cam():
+    @check("cam")
+    def _cam():
+        # The repair is a Path Job: FreeCAD's Post, Simulator and Sanity are active on it,
+        # and the Simulator opens.
+        doc = FreeCAD.ActiveDocument
+        job = next(o for o in doc.Objects if o.Name.startswith("Job"))
+        names = FreeCADGui.listWorkbenches()
+        cam_wb = "CAMWorkbench" if "CAMWorkbench" in names else "PathWorkbench"
+        FreeCADGui.activateWorkbench(cam_wb)
+        FreeCADGui.Selection.clearSelection()
+        FreeCADGui.Selection.addSelection(job)
+        active = {}
+        for base in ("Post", "Simulator", "Sanity"):
+            name = _cam_command(base)
+            active[base] = bool(name) and bool(FreeCADGui.Command.get(name).isActive())
+        FreeCADGui.runCommand(_cam_command("Simulator"))
+        _wait(1500)
+        dialog = FreeCADGui.Control.activeDialog()
+        written = []
+        for path in filter(None, os.environ.get("BLADECAM_SIM_SCREENSHOT", "").split(";")):
+            subprocess.run(["import", "-window", "root", path], check=True, timeout=60)
+            written.append(path)
+        if dialog:
+            FreeCADGui.Control.closeDialog()
+        FreeCADGui.activateWorkbench("BladeCAMWorkbench")
+        return {
+            "job": job.Label,
+            "active": active,
+            "simulator_dialog": bool(dialog),
+            "written": written,
+        }
+
     _later(100, step_bad_input)
 
 
@@ -203,6 +245,13 @@ def step_bad_input():
                 messages.append(str(exc))
             else:
                 messages.append("")
+        # A malformed scan (a truncated PLY) is refused by blade_cam's reader: no crash.
+        try:
+            flow.import_scan(doc, os.environ["BLADECAM_MALFORMED_SCAN"])
+            messages.append("")
+        except Exception as exc:
+            commands.report_failure(exc)
+            messages.append(str(exc))
         # A GUI command used wrongly (nothing selected): its message goes to the Report view.
         FreeCADGui.Selection.clearSelection()
         FreeCADGui.runCommand("BladeCAM_Deviation")

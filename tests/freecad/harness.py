@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
 import subprocess
 from pathlib import Path
@@ -20,10 +21,16 @@ REPO = Path(__file__).resolve().parent.parent.parent
 ADDON = REPO / "freecad_workbench"
 SCRIPTS = Path(__file__).resolve().parent
 CLI = REPO / ".venv" / "bin" / "blade-cam"
+#: Command that runs FreeCAD's console instead of ``freecadcmd`` on PATH, e.g.
+#: ``tests/freecad/trixie_chroot.sh run freecadcmd`` (FreeCAD 1.0 in a chroot: make
+#: test-freecad1).
+FREECADCMD = os.environ.get("BLADECAM_FREECADCMD", "")
 
 
 def require(tool: str) -> str:
     """Path of an executable, or skip the test naming what is missing."""
+    if tool == "freecadcmd" and FREECADCMD:
+        return FREECADCMD
     found = shutil.which(tool)
     if found is None:
         pytest.skip(f"{tool} not installed (FreeCAD tests need FreeCAD 0.20+ and its tools)")
@@ -88,6 +95,8 @@ def run_script(
             require("freecad"),
             str(SCRIPTS / script),
         ]
+    elif FREECADCMD:
+        argv = [*shlex.split(FREECADCMD), str(SCRIPTS / script)]
     else:
         argv = [require("freecadcmd"), str(SCRIPTS / script)]
     proc = subprocess.run(

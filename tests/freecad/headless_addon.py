@@ -50,6 +50,10 @@ def _metadata():
         "name": meta.Name,
         "version": meta.Version,
         "workbench_classnames": [w.Classname for w in workbenches],
+        "workbench_depends": [[d["package"] for d in w.Depend] for w in workbenches],
+        "workbench_optional": [
+            [d["package"] for d in w.Depend if d.get("optional")] for w in workbenches
+        ],
         "workbench_subdirectories": [w.Subdirectory for w in workbenches],
         "icon": meta.Icon,
         "freecadmin": meta.FreeCADMin,
@@ -110,6 +114,54 @@ def _repair_from_engine_files():
         "posts": out,
         "undo_names": doc.UndoNames,
     }
+
+
+@check("job")
+def _job():
+    # The Repair object as a Path Job posted by FreeCAD's own Job post machinery.
+    from BladeCAM import flow
+    from BladeCAM import job as path_job
+
+    doc = FreeCAD.getDocument("CL")
+    repair = next(o for o in doc.Objects if getattr(o, "Proxy", None) and o.Name.startswith("Rep"))
+    with flow.transaction(doc, "job"):
+        jobs = path_job.make_jobs(doc, repair)
+    target = os.path.join(WORK, "job_linuxcnc.ngc")
+    text = flow.export_job(jobs[0], target, post="linuxcnc")
+    job = jobs[0]
+    return {
+        "count": len(jobs),
+        "type": job.TypeId,
+        "tools": [tc.Name for tc in job.Tools.Group],
+        "tc": repair.ToolController.Name,
+        "operations": [op.Name for op in job.Operations.Group],
+        "repair": repair.Name,
+        "file": target,
+        "lines": text.count("\n"),
+        "touched": [o.Name for o in doc.Objects if "Touched" in o.State],
+    }
+
+
+@check("cancel")
+def _cancel():
+    # The task panel's Cancel (jobs.request_cancel) stops a running engine.
+    import threading
+    import time
+
+    from BladeCAM import jobs
+
+    out = os.path.join(WORK, "cancelled_case")
+    timer = threading.Timer(3.0, jobs.request_cancel)
+    start = time.monotonic()
+    timer.start()
+    try:
+        jobs.blade_cam(["make-case", out], label="a long run (default case)")
+        message = ""
+    except jobs.EngineError as exc:
+        message = str(exc)
+    finally:
+        timer.cancel()
+    return {"message": message, "seconds": time.monotonic() - start, "busy": jobs.busy()}
 
 
 @check("bad_cldata_leaves_document_unchanged")

@@ -79,6 +79,37 @@ def _flow():
     }
 
 
+@check("job")
+def _job():
+    # The repair as a Path Job: Model, Stock around the scan, SetupSheet, our TC, the op.
+    jobs = STATE["jobs"]
+    scan_box = STATE["scan"].Points.BoundBox
+    out = []
+    for job in jobs:
+        box = job.Stock.Shape.BoundBox
+        out.append(
+            {
+                "label": job.Label,
+                "models": len(job.Model.Group),
+                "stock": [box.XMin, box.YMin, box.ZMin, box.XMax, box.YMax, box.ZMax],
+                "clearance": job.SetupSheet.ClearanceHeightOffset.Value,
+                "safe": job.SetupSheet.SafeHeightOffset.Value,
+                "tools": [tc.Name for tc in job.Tools.Group],
+                "operations": [op.Name for op in job.Operations.Group],
+            }
+        )
+    target = os.path.join(WORK, "job_linuxcnc.ngc")
+    flow.export_job(jobs[0], target, post="linuxcnc")
+    return {
+        "jobs": out,
+        "scan": [scan_box.XMin, scan_box.YMin, scan_box.ZMin]
+        + [scan_box.XMax, scan_box.YMax, scan_box.ZMax],
+        "tc": STATE["repair"].ToolController.Name,
+        "repair": STATE["repair"].Name,
+        "post_file": target,
+    }
+
+
 @check("steps")
 def _steps():
     # The step-by-step commands: reconstruct, nominal toolpaths, transfer + clip, deviation.
@@ -99,7 +130,9 @@ def _steps():
             "summary": rec.Summary,
             "seconds": rec.EngineSeconds,
         },
-        "toolpaths": dict(_path_info(paths), npz=paths.ToolpathFile),
+        "toolpaths": dict(
+            _path_info(paths), npz=paths.ToolpathFile, npz_exists=os.path.isfile(paths.ToolpathFile)
+        ),
         "transfer": _path_info(moved),
         "deviation": {
             "png": deviation["png"],
@@ -107,6 +140,64 @@ def _steps():
             "colours": len(getattr(rec, "VertexColors", []) or []),
             "summary": features.summarise(deviation["report"]),
         },
+    }
+
+
+def _engine_runs():
+    from BladeCAM import jobs
+
+    return [run for run in jobs.HISTORY if run != "convert"]  # convert: reading a file
+
+
+@check("second_toolpaths")
+def _second_toolpaths():
+    # A second toolpaths object with another tool: its own Name, folder, files and tool.
+    doc = FreeCAD.getDocument("Flow")
+    first = STATE["toolpaths"]
+    digest = features.file_digest(features.toolpath_file(first))
+    second = flow.toolpaths(
+        doc, STATE["nominal"], tool_diameter_mm=4.0, scallop_mm=0.02, strategies=["tip"]
+    )
+    STATE["toolpaths2"] = second
+
+    def tool(obj):
+        comments = [c.Name for c in obj.Path.Commands if c.Name.startswith("(ball-end")]
+        return {
+            "name": obj.Name,
+            "npz": obj.ToolpathFile,
+            "data": obj.ToolpathData,
+            "tc": obj.ToolController.Name,
+            "tc_diameter": obj.ToolController.Tool.Diameter.Value,
+            "comment": comments[0] if comments else "",
+        }
+
+    return {
+        "first": tool(first),
+        "second": tool(second),
+        "first_unchanged": digest == features.file_digest(features.toolpath_file(first)),
+    }
+
+
+@check("no_rerun")
+def _no_rerun():
+    # Touching the imports or changing how the Path is drawn runs no engine.
+    doc = FreeCAD.getDocument("Flow")
+    before = len(_engine_runs())
+    for obj in (STATE["nominal"], STATE["scan"]):
+        obj.touch()
+    doc.recompute()
+    after_touch = len(_engine_runs())
+    moved = STATE["transfer"]
+    g1_auto = sum(1 for c in moved.Path.Commands if c.Name == "G1")
+    moved.Rotary = "none"
+    doc.recompute()
+    return {
+        "runs_after_touch": after_touch - before,
+        "runs_after_rotary": len(_engine_runs()) - after_touch,
+        "rotary": moved.Rotary,
+        "state": list(moved.State),
+        "g1": [g1_auto, sum(1 for c in moved.Path.Commands if c.Name == "G1")],
+        "invalid": [o.Name for o in doc.Objects if "Invalid" in o.State],
     }
 
 
@@ -164,11 +255,46 @@ def _save_reopen():
     return info
 
 
-@check("engine_runs")
-def _engine_runs():
-    from BladeCAM import jobs
+@check("moved_document")
+def _moved_document():
+    # Save, move the FCStd to another folder, lose the old output folders, reopen: the
+    # bound toolpaths come from the FCStd and a re-run of the transfer works.
+    import shutil
 
-    return list(jobs.HISTORY)
+    doc = FreeCAD.ActiveDocument
+    doc.save()
+    source = doc.FileName
+    FreeCAD.closeDocument(doc.Name)
+    moved_dir = os.path.join(os.path.dirname(WORK), "moved_elsewhere")
+    os.makedirs(moved_dir, exist_ok=True)
+    target = os.path.join(moved_dir, "repair_moved.FCStd")
+    shutil.copy(source, target)
+    for name in ("NominalToolpaths", "NominalToolpaths001"):
+        if os.path.isdir(os.path.join(WORK, name)):
+            os.rename(os.path.join(WORK, name), os.path.join(WORK, f"gone_{name}"))
+    preferences.save({"OutputFolder": ""})  # results next to the moved document
+    doc = FreeCAD.openDocument(target)
+    paths = doc.getObject("NominalToolpaths")
+    moved = doc.getObject("TransferredToolpaths")
+    before = len(_engine_runs())
+    moved.InputsKey = ""  # as if an input had changed: the engine must run again
+    moved.touch()
+    doc.recompute()
+    found = features.toolpath_file(paths)
+    return {
+        "toolpath_file": found,
+        "toolpath_file_exists": os.path.isfile(found),  # checked here: FreeCAD removes it
+        "old_file_exists": os.path.isfile(paths.ToolpathFile),
+        "runs": _engine_runs()[before:],
+        "moves": moved.Moves,
+        "cldata": moved.CldataFile,
+        "invalid": [o.Name for o in doc.Objects if "Invalid" in o.State],
+    }
+
+
+@check("engine_runs")
+def _engine_runs_check():
+    return _engine_runs()
 
 
 @check("bad_input")

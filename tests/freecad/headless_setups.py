@@ -29,8 +29,8 @@ def _moves(obj, placed=False):
     """XYZ of the G0/G1 commands; with ``placed`` mapped through the object's Placement."""
     out = []
     for c in obj.Path.Commands:
-        if c.Name not in ("G0", "G1"):
-            continue
+        if c.Name not in ("G0", "G1") or not {"X", "Y", "Z"} <= set(c.Parameters):
+            continue  # the safe approach (G0 Z, then G0 X Y) is not a program move
         p = FreeCAD.Vector(c.Parameters["X"], c.Parameters["Y"], c.Parameters["Z"])
         if placed:
             p = obj.Placement.multVec(p)
@@ -92,6 +92,32 @@ def _flow():
         "setups": [_setup_info(o) for o in repair.SetupPaths],
         "deformed_bbox": [bbox.XMin, bbox.YMin, bbox.ZMin, bbox.XMax, bbox.YMax, bbox.ZMax],
     }
+
+
+@check("jobs")
+def _jobs():
+    # One Path Job per set-up: its op, and a Stock in that set-up's machine frame around
+    # the set-up's feed moves.
+    out = []
+    for job in STATE["jobs"]:
+        (op,) = job.Operations.Group
+        feeds = [
+            [c.Parameters["X"], c.Parameters["Y"], c.Parameters["Z"]]
+            for c in op.Path.Commands
+            if c.Name == "G1"
+        ]
+        box = job.Stock.Shape.BoundBox
+        out.append(
+            {
+                "label": job.Label,
+                "op": op.Name,
+                "stock": [box.XMin, box.YMin, box.ZMin, box.XMax, box.YMax, box.ZMax],
+                "feeds_min": [min(f[i] for f in feeds) for i in range(3)],
+                "feeds_max": [max(f[i] for f in feeds) for i in range(3)],
+                "tools": [tc.Name for tc in job.Tools.Group],
+            }
+        )
+    return out
 
 
 @check("export")

@@ -1,0 +1,204 @@
+"""A BladeCAM repair as FreeCAD Path/CAM Jobs, so FreeCAD's Post, Simulator and Sanity work.
+
+One Job per program frame: a 4/5-axis repair is one Job whose operation is the repair Path
+(scan frame, A/B tool tilts); a 3-axis repair is one Job per set-up whose operation is that
+set-up's Path in its machine frame. Each Job has
+
+- Model: the deformed blade (the Job's clone of it, placed in the set-up's machine frame);
+- Stock: a box around the scan (the deposited blade, so the weld deposit is inside it),
+  in the same frame, plus a margin;
+- SetupSheet: clearance and safe heights above the stock (``ClearanceHeightOffset``,
+  ``SafeHeightOffset``), which FreeCAD's post uses for its fixture move;
+- Tools: the repair's ToolController (FreeCAD's own default one is removed).
+
+The module names moved between versions (``PathScripts.PathJob`` in 0.20/0.21,
+``Path.Main.Job`` in 1.x); they are looked up, never assumed.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import tempfile
+
+import FreeCAD
+
+__all__ = [
+    "CLEARANCE_OFFSET_MM",
+    "SAFE_OFFSET_MM",
+    "STOCK_MARGIN_MM",
+    "export_job",
+    "job_module",
+    "make_jobs",
+]
+
+#: SetupSheet heights above the stock top (mm) and the stock's margin around the scan.
+CLEARANCE_OFFSET_MM = 10.0
+SAFE_OFFSET_MM = 5.0
+STOCK_MARGIN_MM = 1.0
+
+
+def job_module():
+    """FreeCAD's Job module (``Path.Main.Job`` 1.x, ``PathScripts.PathJob`` 0.20); None."""
+    for name in ("Path.Main.Job", "PathScripts.PathJob"):
+        try:
+            return importlib.import_module(name)
+        except ImportError:
+            continue
+    return None
+
+
+def _stock_template(points, matrix) -> dict:
+    """Job template: a box Stock around ``points`` mapped by ``matrix``, the SetupSheet."""
+    xs, ys, zs = [], [], []
+    for p in points:
+        q = matrix.multiply(p)
+        xs.append(q.x)
+        ys.append(q.y)
+        zs.append(q.z)
+    m = STOCK_MARGIN_MM
+    lo = (min(xs) - m, min(ys) - m, min(zs) - m)
+    size = (max(xs) - min(xs) + 2 * m, max(ys) - min(ys) + 2 * m, max(zs) - min(zs) + 2 * m)
+    return {
+        "Version": 1,
+        "Stock": {
+            "version": 1,
+            "create": "CreateBox",
+            "length": f"{size[0]:.6f} mm",
+            "width": f"{size[1]:.6f} mm",
+            "height": f"{size[2]:.6f} mm",
+            "posX": lo[0],
+            "posY": lo[1],
+            "posZ": lo[2],
+            "rotX": 0.0,
+            "rotY": 0.0,
+            "rotZ": 0.0,
+            "rotW": 1.0,
+        },
+        "SetupSheet": {
+            "ClearanceHeightOffset": f"{CLEARANCE_OFFSET_MM:.2f} mm",
+            "SafeHeightOffset": f"{SAFE_OFFSET_MM:.2f} mm",
+        },
+    }
+
+
+def _make_job(doc, module, label, model, points, matrix, operations, tool_controller):
+    handle, template = tempfile.mkstemp(suffix=".json", prefix="bladecam_job_")
+    with os.fdopen(handle, "w", encoding="utf-8") as out:
+        json.dump(_stock_template(points, matrix), out)
+    try:
+        job = module.Create("Job", [model], template)
+    finally:
+        os.remove(template)
+    job.Label = label
+    for clone in job.Model.Group:  # the model in this Job's frame
+        clone.Placement = FreeCAD.Placement(matrix).multiply(clone.Placement)
+    if tool_controller is not None:
+        defaults = [tc for tc in job.Tools.Group if tc is not tool_controller]
+        job.Proxy.addToolController(tool_controller)
+        for tc in defaults:  # FreeCAD's "Default Tool" (a 5 mm end mill), not ours
+            tool = getattr(tc, "Tool", None)
+            job.Tools.removeObject(tc)
+            doc.removeObject(tc.Name)
+            if tool is not None and doc.getObject(tool.Name) is not None:
+                doc.removeObject(tool.Name)
+    if "PostProcessorArgs" in job.PropertiesList:
+        job.PostProcessorArgs = "--no-show-editor"
+    for op in operations:
+        if "Active" not in op.PropertiesList:
+            op.addProperty("App::PropertyBool", "Active", "Path", "Posted by the Job")
+            op.Active = True
+        job.Proxy.addOperation(op)
+    return job
+
+
+def make_jobs(doc, repair_obj) -> list:
+    """Add the Path Jobs of a Repair object (see the module docstring); [] without Path.
+
+    Returns
+    -------
+    list of Job objects
+        One per set-up (3-axis) or one.
+    """
+    module = job_module()
+    if module is None or repair_obj.Deformed is None or repair_obj.Scan is None:
+        return []
+    points = repair_obj.Scan.Points.Points
+    tc = repair_obj.ToolController
+    setups = [o for o in (getattr(repair_obj, "SetupPaths", None) or []) if o is not None]
+    base = repair_obj.Label
+    jobs = []
+    if setups:
+        for op in setups:
+            jobs.append(
+                _make_job(
+                    doc,
+                    module,
+                    f"{base} Job set-up {op.SetupNumber}",
+                    repair_obj.Deformed,
+                    points,
+                    op.ScanToMachine,
+                    [op],
+                    tc,
+                )
+            )
+    else:
+        jobs.append(
+            _make_job(
+                doc,
+                module,
+                f"{base} Job",
+                repair_obj.Deformed,
+                points,
+                FreeCAD.Matrix(),
+                [repair_obj],
+                tc,
+            )
+        )
+        if any(("A" in c.Parameters or "B" in c.Parameters) for c in repair_obj.Path.Commands):
+            FreeCAD.Console.PrintWarning(
+                f"BladeCAM: {jobs[0].Label}: the Path carries A/B tool tilts in the part frame; "
+                "FreeCAD's posts and simulator do not turn them into this machine's rotary "
+                f"positions: use the engine's G-code {repair_obj.GcodeFile or '(repair.ngc)'}\n"
+            )
+    for item in jobs:
+        for obj in (item, *item.Model.Group, item.Stock):
+            obj.purgeTouched()
+    return jobs
+
+
+def export_job(job, path: str = "-", *, post: str = "linuxcnc") -> str:
+    """Post a Job with FreeCAD's own Job machinery and post-processor ``post``.
+
+    FreeCAD 1.x: ``Path.Post.Processor.PostProcessorFactory`` (class posts with the Job,
+    function posts wrapped); 0.20/0.21: ``PathPost.CommandPathPost.buildPostList`` (fixture,
+    tool change, operations) and the post's ``export``.
+
+    Returns
+    -------
+    str
+        The G-code (also written to ``path`` unless it is ``"-"``).
+    """
+    args = getattr(job, "PostProcessorArgs", "") or "--no-show-editor"
+    try:
+        from Path.Post.Processor import PostProcessorFactory
+    except ImportError:
+        PostProcessorFactory = None
+    if PostProcessorFactory is not None:
+        processor = PostProcessorFactory.get_post_processor(job, post)
+        text = "".join(gcode or "" for _, gcode in processor.export())
+    else:
+        from PathScripts import PathPost
+
+        from .posts import post_module
+
+        module = post_module(post)
+        text = "".join(
+            module.export(sublist, "-", args) or ""
+            for sublist in PathPost.CommandPathPost().buildPostList(job)
+        )
+    if path != "-":
+        with open(path, "w", encoding="utf-8") as out:
+            out.write(text)
+    return text
