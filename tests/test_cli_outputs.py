@@ -50,6 +50,12 @@ OUTPUT_CASES = [
     (["repair", "n.ply", "s.ply", "-o", "{t}/afile"], "exists and is not a folder"),
     (["transfer", "p.npz", "d.ply", "-o", "/proc/x.cl"], "cannot write in folder /proc"),
     (["transfer", "p.npz", "d.ply", "-o", "{t}/x.txt"], "unknown output format"),
+    (["reconstruct", "{t}/n.ply", "s.ply", "-o", "{t}/n.ply"], "is also NOMINAL"),
+    (
+        ["compare", "m.ply", "r.ply", "--labels", "{t}/c.json", "--json", "{t}/c.json"],
+        "is also --labels",
+    ),
+    (["transfer", "{t}/p.cl", "d.ply", "-o", "{t}/p.cl"], "is also PATHS.npz"),
     (["convert", "points", "s.xyz", "-o", "/proc/x.npz"], "cannot write in folder /proc"),
     (["convert", "mesh", "n.ply", "-o", "{t}/isdir.ply"], "expected .npz"),
     (["batch", "n.ply", "s.xyz", "-o", "/proc/b"], "cannot write in folder /proc"),

@@ -108,3 +108,29 @@ def check_tool_fits_blade(tool, vertices, *, nominal: str) -> None:
             f"at most {limit:.3g} mm, {CLI.tool_to_blade_fraction:g} x its chord-wise extent "
             f"{extent:.3g} mm)"
         )
+
+
+def check_outputs_apart(outputs: dict, inputs: dict) -> None:
+    """Refuse an output that is one of the inputs or another output (same file).
+
+    Parameters
+    ----------
+    outputs, inputs : dict of str to path or None
+        Option or argument name -> path (``None`` entries are ignored).
+    """
+    from pathlib import Path
+
+    def key(p):
+        return Path(p).resolve()
+
+    seen: dict = {}
+    for name, p in inputs.items():
+        if p is not None:
+            seen.setdefault(key(p), name)
+    for name, p in outputs.items():
+        if p is None:
+            continue
+        other = seen.get(key(p))
+        if other is not None:
+            raise BladeCamInputError(f"{name} {p}: is also {other}; choose another file")
+        seen[key(p)] = name

@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
     """
     import numpy as np
 
+    from blade_cam.cli._options import check_outputs_apart
     from blade_cam.errors import BladeCamInputError
     from blade_cam.geometry import apply_transform, invert_transform
     from blade_cam.inspection import deviation_report, labels_from_case, render_deviation_png
@@ -79,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
         check_output_file(args.json, suffixes=(".json",), option="--json")
     if args.png is not None:
         check_output_file(args.png, suffixes=(".png",), option="--png")
+    check_outputs_apart(
+        {"--json": args.json, "--png": args.png},
+        {"MODEL": args.model, "REFERENCE": args.reference, "--labels": args.labels},
+    )
     model_V, model_F = read_mesh(args.model)
     ref_V, ref_F = read_mesh(args.reference)
     if len(model_V) != len(ref_V):

@@ -84,10 +84,8 @@ def run(args: argparse.Namespace) -> int:
         0 on success.
     """
     import dataclasses
-    from pathlib import Path
 
-    from blade_cam.cli._options import MESH_SUFFIXES
-    from blade_cam.errors import BladeCamInputError
+    from blade_cam.cli._options import MESH_SUFFIXES, check_outputs_apart
     from blade_cam.io import read_mesh, read_points, write_json, write_mesh
     from blade_cam.io.atomic import atomic_outputs, check_output_file
     from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
@@ -95,8 +93,10 @@ def run(args: argparse.Namespace) -> int:
     out = check_output_file(args.output, suffixes=MESH_SUFFIXES, option="-o/--output")
     if args.report is not None:
         check_output_file(args.report, suffixes=(".json",), option="--report")
-        if Path(args.report).resolve() == out.resolve():
-            raise BladeCamInputError(f"--report {args.report}: the same file as -o/--output")
+    check_outputs_apart(
+        {"-o/--output": args.output, "--report": args.report},
+        {"NOMINAL": args.nominal, "SCAN": args.scan},
+    )
 
     def say(text: str) -> None:
         if not args.quiet:

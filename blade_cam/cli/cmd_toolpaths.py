@@ -170,6 +170,7 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.cam.toolpath import evaluate, save_toolpath
     from blade_cam.cli._options import (
         CLDATA_SUFFIXES,
+        check_outputs_apart,
         check_scallop,
         check_tool_fits_blade,
     )
@@ -179,6 +180,9 @@ def run(args: argparse.Namespace) -> int:
     check_output_file(args.output, suffixes=(".npz",), option="-o/--output")
     if args.cldata:
         check_output_file(args.cldata, suffixes=CLDATA_SUFFIXES, option="--cldata")
+    check_outputs_apart(
+        {"-o/--output": args.output, "--cldata": args.cldata}, {"NOMINAL": args.nominal}
+    )
     tool = tool_from_args(args)
     check_scallop(args.scallop, tool)
     V, F = read_mesh(args.nominal)

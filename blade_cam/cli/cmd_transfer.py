@@ -56,12 +56,16 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.cam.program import ClProgram
     from blade_cam.cam.toolpath import load_toolpath
     from blade_cam.cam.transfer import transfer
-    from blade_cam.cli._options import CLDATA_SUFFIXES, GCODE_SUFFIXES
+    from blade_cam.cli._options import CLDATA_SUFFIXES, GCODE_SUFFIXES, check_outputs_apart
     from blade_cam.errors import BladeCamInputError
     from blade_cam.io import read_mesh, read_points, write_text_atomic
     from blade_cam.io.atomic import check_output_file
 
     check_output_file(args.output, suffixes=CLDATA_SUFFIXES + GCODE_SUFFIXES, option="-o/--output")
+    check_outputs_apart(
+        {"-o/--output": args.output},
+        {"PATHS.npz": args.paths, "DEFORMED": args.deformed, "--scan": args.scan},
+    )
     if args.clip and not args.scan:
         raise BladeCamInputError("--clip: needs --scan SCAN (the deposit is found in the scan)")
     path = load_toolpath(args.paths)
