@@ -7,7 +7,9 @@ VENV   ?= .venv
 PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.installed
 SYSTEM_STAMP = .cache/system-deps.ok
-APT_PACKAGES = freecad-python3 linuxcnc-uspace xvfb xauth imagemagick
+# gmsh's wheel (FEM truth cases) links GL/X11 libraries even headless
+APT_PACKAGES = freecad-python3 linuxcnc-uspace xvfb xauth imagemagick \
+  libglu1-mesa libxcursor1 libxinerama1 libxft2 libgl1 libopengl0 libgomp1
 
 .PHONY: demo test test-freecad1 venv system-deps bench lint clean
 

@@ -126,7 +126,7 @@ def test_beam_modes_are_clamped_orthogonal_and_mode2_has_its_node():
     assert node[0] == pytest.approx(0.7834, abs=1e-3)
 
 
-@pytest.mark.parametrize("name", sorted(KINDS))
+@pytest.mark.parametrize("name", sorted(k for k in KINDS if k != "fem"))
 def test_every_kind_is_zero_below_the_platform_and_c1_across_it(name, tiny_nominal):
     mesh, span = tiny_nominal
     field = DeformationSpec.parse(name).build(mesh.vertices, span_mm=span)

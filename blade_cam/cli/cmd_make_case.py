@@ -7,7 +7,7 @@ import argparse
 from blade_cam.cli._options import add_seed_argument
 from blade_cam.synth.blade_cad import PLATFORM_MODES
 from blade_cam.synth.case import PRESETS, ROOTS, SIZES
-from blade_cam.synth.deformation_kinds import COMBINATIONS, KINDS
+from blade_cam.synth.deformation_kinds import NAMES
 from blade_cam.synth.foreign import ForeignKind
 
 
@@ -53,11 +53,12 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument(
         "--deformation",
         action="append",
-        choices=[*KINDS, *COMBINATIONS],
+        choices=NAMES,
         default=None,
         metavar="KIND",
         help="add a service-deformation kind to the untwist/bending (repeatable): "
-        f"{', '.join([*KINDS, *COMBINATIONS])} (mixed = dent + curl + mode2)",
+        f"{', '.join(NAMES)} (mixed = dent + curl + mode2; fem = linear-elastic solve of the "
+        "CAD solid; paper_fem = the FEM deformation alone)",
     )
     p.add_argument(
         "--nominal-mesh",

@@ -24,6 +24,7 @@ from blade_cam.synth.case import (
 from blade_cam.synth.damage import DamageParams, DepositResult, apply_damage_and_deposit
 from blade_cam.synth.deformation import DeformationParams, deform
 from blade_cam.synth.deformation_kinds import (
+    ALONE,
     COMBINATIONS,
     KINDS,
     ChordwiseBending,
@@ -50,6 +51,7 @@ from blade_cam.synth.rotor37 import load_rotor37_sections, rotor37_mesh, rotor37
 from blade_cam.synth.scanner import NOISE_PROFILES, ScanParams, ScanResult, simulate_scan
 
 __all__ = [
+    "ALONE",
     "COMBINATIONS",
     "KINDS",
     "ChordwiseBending",

@@ -243,6 +243,7 @@ def make_case(
     root: str | None = None,
     platform: str = "fused",
     deformation=None,
+    scan: dict | None = None,
 ) -> RepairCase:
     """Build a synthetic repair case.
 
@@ -269,12 +270,17 @@ def make_case(
         Extra service-deformation kinds added to the preset's untwist/bend/camber field
         (:mod:`blade_cam.synth.deformation_kinds`): names of
         :data:`~blade_cam.synth.deformation_kinds.KINDS` (``"dent"``, ``"curl"``,
-        ``"le_curl"``, ``"mode2"``, ``"torsion2"``, ``"chordwise"``) or of
+        ``"le_curl"``, ``"mode2"``, ``"torsion2"``, ``"chordwise"``; ``"fem"``: a
+        linear-elastic solve of the case's CAD solid, :mod:`blade_cam.synth.fem`) or of
         :data:`~blade_cam.synth.deformation_kinds.COMBINATIONS` (``"mixed"``: the issue-9
-        reference, dent + TE tip-corner curl + second bending mode), or kind dataclasses.
+        reference, dent + TE tip-corner curl + second bending mode), ``"paper_fem"`` (the
+        FEM deformation alone, without the preset's field), or kind dataclasses.
         Recorded, with the anchored geometry, in ``parameters["deformation_kinds"]``.
         None (default): the case is unchanged bit for bit. Span-wise creep stretch is not
         a kind (no scan can see it).
+    scan : dict, optional
+        :class:`ScanParams` fields overriding the preset's and the size's scanner (e.g.
+        ``{"n_points": 5000, "noise_std_mm": 0.05, "holes": 4, "missing_regions": ("PF",)}``).
 
     Returns
     -------
@@ -307,7 +313,10 @@ def make_case(
             camber_half_chord_mm=0.5 * geometry["tip_chord_mm"],
         )
     _, n_points = SIZE_SPECS[size]
-    scan_params = ScanParams(n_points=n_points, **scan_kw)
+    try:
+        scan_params = ScanParams(**{"n_points": n_points, **scan_kw, **(scan or {})})
+    except TypeError as exc:
+        raise BladeCamInputError(f"scan: {exc}") from None
 
     # the deformation acts about the stacking axis, from the platform top
     root_z = float(geometry.get("root_z_mm", 0.0))
@@ -317,10 +326,25 @@ def make_case(
     local = nominal - shift
     deformed = deform(local, def_params, span_mm=span) + shift
     kinds_doc = None
+    if not spec.family:
+        deformed = nominal.copy()
     if spec.kinds:
         extra = spec.build(local, span_mm=span)
         deformed = deformed + extra.displacement(local)
         kinds_doc = {**spec.to_dict(), "anchored": extra.to_dict()}
+        if spec.fem is not None:
+            from blade_cam.synth.fem import fem_deformation
+
+            fem = fem_deformation(
+                _case_solid(geometry),
+                spec.fem,
+                nominal_vertices=local,
+                span_mm=span,
+                shift=shift,
+                hub_radius_mm=root_z if root_z > 0 else None,
+            )
+            deformed = deformed + fem.displacement(local)
+            kinds_doc["fem"] = fem.info
     fixed = local[:, 2] <= 0.0
     deformed[fixed] = nominal[fixed]  # the platform does not move, bit for bit
     phase = float(rng.uniform(0.0, 2 * np.pi))

@@ -238,6 +238,7 @@ KINDS: dict[str, Kind] = {
     "mode2": SpanMode(),
     "torsion2": SpanMode(mode="torsion", amplitude_mm=0.06),
     "chordwise": ChordwiseBending(),
+    "fem": FemLoad(),
 }
 
 #: Named combinations. ``mixed``: the reference case of issue 9 (0.08 mm dent of 3 mm radius
@@ -247,6 +248,13 @@ COMBINATIONS: dict[str, tuple[str, ...]] = {
     "mixed": ("dent", "curl", "mode2"),
     "modes": ("mode2", "torsion2", "chordwise"),
 }
+
+#: Named kinds that replace the untwist/bend/camber field instead of adding to it.
+#: ``paper_fem``: the FEM deformation alone, as in the paper's ANSYS case.
+ALONE: dict[str, tuple[str, ...]] = {"paper_fem": ("fem",)}
+
+#: Every name :meth:`DeformationSpec.parse` (and ``make-case --deformation``) accepts.
+NAMES = (*KINDS, *COMBINATIONS, *ALONE)
 
 _CLASSES = {
     "dent": PlateDent,
@@ -281,9 +289,12 @@ class DeformationSpec:
     Attributes
     ----------
     kinds : tuple of kind dataclasses
+    family : bool
+        Keep the preset's untwist/bend/camber field (False: the kinds alone).
     """
 
     kinds: tuple = ()
+    family: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "kinds", tuple(self.kinds))
@@ -306,20 +317,23 @@ class DeformationSpec:
         if isinstance(value, (str, *_CLASSES.values())):
             value = (value,)
         kinds: list = []
+        family = True
         for item in value:
             if isinstance(item, str):
-                if item in COMBINATIONS:
+                if item in ALONE:
+                    family = False
+                    kinds.extend(KINDS[n] for n in ALONE[item])
+                elif item in COMBINATIONS:
                     kinds.extend(KINDS[n] for n in COMBINATIONS[item])
                 elif item in KINDS:
                     kinds.append(KINDS[item])
                 else:
                     raise BladeCamInputError(
-                        f"deformation: unknown kind {item!r} (expected one of "
-                        f"{', '.join([*KINDS, *COMBINATIONS])})"
+                        f"deformation: unknown kind {item!r} (expected one of {', '.join(NAMES)})"
                     )
             else:
                 kinds.append(item)
-        return cls(tuple(kinds))
+        return cls(tuple(kinds), family=family)
 
     @property
     def fem(self) -> FemLoad | None:
@@ -336,12 +350,15 @@ class DeformationSpec:
 
     def to_dict(self) -> dict:
         """Plain-dict form (for case.json)."""
-        return {"kinds": [kind_to_dict(k) for k in self.kinds]}
+        return {"kinds": [kind_to_dict(k) for k in self.kinds], "family": self.family}
 
     @classmethod
     def from_dict(cls, d: dict) -> DeformationSpec:
         """Inverse of :meth:`to_dict`."""
-        return cls(tuple(kind_from_dict(k) for k in d.get("kinds", [])))
+        return cls(
+            tuple(kind_from_dict(k) for k in d.get("kinds", [])),
+            family=bool(d.get("family", True)),
+        )
 
     def build(self, nominal_vertices: np.ndarray, *, span_mm: float) -> LocalDeformation:
         """Anchor the analytic kinds to a nominal blade.

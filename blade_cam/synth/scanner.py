@@ -4,8 +4,10 @@ Points are sampled area-uniformly over the visible surface (faces hidden by the 
 such as the platform underside, are left out), moved along the surface normal by Gaussian
 measurement noise, and a small fraction of points on the leading and trailing edges are
 thrown 0.5-3 mm off the surface (the outliers optical scanners make at sharp edges).
-Everything is drawn from ``numpy.random.default_rng(seed)``: the same seed gives the same
-scan.
+Coverage defects of real scans can be added: ``holes`` unscanned round patches (glints,
+occlusion) and whole regions left out (``missing_regions``: one flank, or the platform/root
+when the fixture hides it). Everything is drawn from ``numpy.random.default_rng(seed)``: the
+same seed gives the same scan.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numpy as np
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.mesh_ops import face_areas, vertex_normals
-from blade_cam.regions import Region
+from blade_cam.regions import REGION_NAMES, Region
 
 #: Noise profiles: (mean, standard deviation) along the normal, mm.
 NOISE_PROFILES: dict[str, tuple[float, float]] = {
@@ -43,6 +45,15 @@ class ScanParams:
         Fraction of all points made outliers, taken on LE/TE faces.
     outlier_min_mm, outlier_max_mm : float
         Range of the outliers' distance from the surface.
+    holes : int
+        Number of unscanned round patches (centres uniform over the visible area).
+    hole_radius_mm : float
+        Radius of each hole (faces whose centroid lies within it are not scanned), mm.
+    missing_regions : tuple of str
+        Region names (:data:`blade_cam.regions.REGION_NAMES`: ``"SF"``, ``"PF"``,
+        ``"LE"``, ``"TE"``, ``"tip"``, ``"platform"``) the scan does not cover: faces
+        touching a vertex of one of them are not scanned. ``("platform",)``: the root and
+        platform are hidden; ``("PF",)``: one flank is missing.
     """
 
     n_points: int = 200_000
@@ -52,8 +63,24 @@ class ScanParams:
     outlier_fraction: float = 0.01
     outlier_min_mm: float = 0.5
     outlier_max_mm: float = 3.0
+    holes: int = 0
+    hole_radius_mm: float = 3.0
+    missing_regions: tuple = ()
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "missing_regions", tuple(self.missing_regions))
+        names = tuple(REGION_NAMES.values())
+        for name in self.missing_regions:
+            if name not in names:
+                raise BladeCamInputError(
+                    f"missing_regions: unknown region {name!r} (expected one of {', '.join(names)})"
+                )
+        if isinstance(self.holes, bool) or not isinstance(self.holes, int) or self.holes < 0:
+            raise BladeCamInputError(f"holes: expected a non-negative integer, got {self.holes!r}")
+        if not self.hole_radius_mm > 0:
+            raise BladeCamInputError(
+                f"hole_radius_mm: expected a positive radius, got {self.hole_radius_mm}"
+            )
         if self.noise not in NOISE_PROFILES:
             raise BladeCamInputError(
                 f"noise: unknown profile {self.noise!r} (expected one of "
@@ -91,6 +118,7 @@ class ScanParams:
         """Plain-dict form (for case.json), with the effective mean and std."""
         d = asdict(self)
         d["noise_mean_mm"], d["noise_std_mm"] = self.mean_mm, self.std_mm
+        d["missing_regions"] = list(self.missing_regions)
         return d
 
 
@@ -113,6 +141,8 @@ class ScanResult:
         surface point (outliers fly outwards within 30 degrees of the normal).
     outlier : (k,) bool ndarray
         Points thrown off the surface.
+    covered : (m,) bool ndarray or None
+        Faces the scan could sample (visible, not in a hole or a missing region).
     """
 
     points: np.ndarray
@@ -121,6 +151,7 @@ class ScanResult:
     normal: np.ndarray
     offset_mm: np.ndarray
     outlier: np.ndarray
+    covered: np.ndarray | None = None
 
 
 def simulate_scan(
@@ -160,6 +191,7 @@ def simulate_scan(
         raise BladeCamInputError(f"visible: expected shape ({len(f)},), got {visible.shape}")
     if np.shape(labels) != (len(v),):
         raise BladeCamInputError(f"labels: expected shape ({len(v)},), got {np.shape(labels)}")
+    visible = visible & _covered(v, f, labels, p, rng, visible)
     area = np.where(visible, face_areas(v, f), 0.0)
     if not area.sum() > 0:
         raise BladeCamInputError("visible: no visible face with a positive area")
@@ -202,5 +234,37 @@ def simulate_scan(
         direction /= np.linalg.norm(direction, axis=1, keepdims=True)
         points[chosen] = surface[chosen] + offset[chosen, None] * direction
     return ScanResult(
-        points=points, face=face, barycentric=bary, normal=normal, offset_mm=offset, outlier=outlier
+        points=points,
+        face=face,
+        barycentric=bary,
+        normal=normal,
+        offset_mm=offset,
+        outlier=outlier,
+        covered=visible,
     )
+
+
+def _covered(
+    v: np.ndarray,
+    f: np.ndarray,
+    labels: np.ndarray,
+    p: ScanParams,
+    rng: np.random.Generator,
+    visible: np.ndarray,
+) -> np.ndarray:
+    """(m,) bool: faces the scan covers (not in a missing region, not in a hole)."""
+    covered = np.ones(len(f), dtype=bool)
+    if p.missing_regions:
+        by_name = {name: int(r) for r, name in REGION_NAMES.items()}
+        codes = [by_name[name] for name in p.missing_regions]
+        covered &= ~np.any(np.isin(np.asarray(labels)[f], codes), axis=1)
+    if p.holes:
+        from scipy.spatial import cKDTree
+
+        centroid = v[f].mean(axis=1)
+        area = np.where(visible & covered, face_areas(v, f), 0.0)
+        if area.sum() > 0:
+            centres = centroid[rng.choice(len(f), size=p.holes, p=area / area.sum())]
+            near = cKDTree(centres).query(centroid, distance_upper_bound=p.hole_radius_mm)[0]
+            covered &= ~np.isfinite(near)
+    return covered
