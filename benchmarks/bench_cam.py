@@ -47,7 +47,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", help="also write the results here")
     args = ap.parse_args(argv)
 
-    from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
+    from blade_cam.cam.clipping import clip_to_region
+    from blade_cam.cam.deposit import deposit_excess, deposit_mask
     from blade_cam.cam.gouge import check_gouge
     from blade_cam.cam.machines import default_setup, get_machine
     from blade_cam.cam.posts.cldata import write_cldata

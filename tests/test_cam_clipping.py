@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask, geodesic_distance
+from blade_cam.cam.clipping import clip_to_region
+from blade_cam.cam.deposit import deposit_excess, deposit_mask, geodesic_distance
 from blade_cam.cam.gouge import BoundedDistance, check_gouge, sample_segments
 from blade_cam.cam.program import Motion
 from blade_cam.cam.toolpath import bind, evaluate

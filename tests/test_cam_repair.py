@@ -5,7 +5,7 @@ import argparse
 import numpy as np
 import pytest
 
-from blade_cam.cam.clipping import deposit_excess
+from blade_cam.cam.deposit import deposit_excess
 from blade_cam.cam.import_paths import read_cldata
 from blade_cam.cam.program import Motion
 from blade_cam.cam.toolpath import bind, concatenate_toolpaths, evaluate, save_toolpath
@@ -105,7 +105,7 @@ def test_cli_parsers_and_tool_options():
     args = p.parse_args(["toolpaths", "n.ply", "-o", "p.npz", "--scallop", "0.01"])
     assert cmd_toolpaths.tool_from_args(args) == default_tool() and args.scallop == 0.01
     with pytest.raises(SystemExit):
-        p.parse_args(["repair", "n.ply", "s.ply", "-o", "o", "--dialect", "heidenhain"])
+        p.parse_args(["repair", "n.ply", "s.ply", "-o", "o", "--dialect", "nonsense"])
 
 
 def test_transfer_command_moves_paths_with_the_model(tmp_path, capsys):
@@ -223,7 +223,52 @@ def test_run_repair_without_deposit_says_nothing_to_machine(tiny_case, tmp_path)
             deformed=str(d / "reference.ply"),
             scallop_mm=0.05,
         )
-    assert (tmp_path / "out" / "deformed.ply").is_file()
+    # The outputs are one set: nothing is left after an error.
+    assert not (tmp_path / "out").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["clean.ply"]
+
+
+def test_repair_outputs_are_one_set_a_failed_rerun_leaves_the_previous_one(
+    tiny_case, tmp_path, monkeypatch
+):
+    """A rerun interrupted in the post stage (as by SIGINT) leaves the first set whole."""
+    import blade_cam.cam.repair as repair
+    from blade_cam.cam.tools import tool_for_diameter
+
+    case, d = tiny_case
+    out = tmp_path / "out"
+    kw = {"deformed": str(d / "reference.ply"), "strategies": ("finishing",), "scallop_mm": 0.05}
+    first = repair.run_repair(d / "nominal.ply", d / "scan.ply", out, **kw)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert set(before) >= {"deformed.ply", "repair.cl", "repair.ngc", "simulation.json"}
+    assert first.files["cldata"] == out / "repair.cl"
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(repair, "post_programs", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        repair.run_repair(d / "nominal.ply", d / "scan.ply", out, tool=tool_for_diameter(4.0), **kw)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no temporary folder left
+    # A folder holding anything else is refused before any work.
+    (out / "notes.txt").write_text("mine", encoding="utf-8")
+    with pytest.raises(BladeCamInputError, match="not a repair set .*notes.txt"):
+        repair.run_repair(d / "nominal.ply", d / "scan.ply", out, **kw)
+    assert (out / "notes.txt").read_text(encoding="utf-8") == "mine"
+
+
+def test_prepared_nominal_is_computed_once_and_shared(tiny_case, tmp_path):
+    import blade_cam.cam.repair as repair
+
+    case, d = tiny_case
+    prepared = repair.prepare_nominal(d / "nominal.ply", strategies=("finishing",), scallop_mm=0.05)
+    kw = {"deformed": str(d / "reference.ply"), "prepared": prepared}
+    a = repair.run_repair(d / "nominal.ply", d / "scan.ply", tmp_path / "a", **kw)
+    assert a.report["toolpaths"]["n_points"] == len(prepared.toolpath)
+    assert a.report["toolpaths"]["source"] == "strategies: finishing"
+    with pytest.raises(BladeCamInputError, match="prepared: expected a PreparedNominal"):
+        repair.run_repair(d / "nominal.ply", d / "scan.ply", tmp_path / "b", prepared=object())
 
 
 @pytest.mark.slow
@@ -259,6 +304,9 @@ def test_repair_command_end_to_end(tiny_case, tmp_path):
     report = read_json(out / "simulation.json")
     assert report["program"]["n_moves"] > 0 and report["deposit"]["n_vertices"] > 0
     assert report["gouge"]["max_penetration_mm"] <= 0.005 and report["gouge"]["region_checked"]
+    assert report["correction"]["n_dropped"] == len(report["correction"]["dropped"]) or (
+        report["correction"]["n_dropped"] > 20
+    )
     assert report["simulation"]["gouge_mm"] < 0.05
     prog = read_cldata(out / "repair.cl")
     assert len(prog) == report["program"]["n_moves"]

@@ -176,14 +176,8 @@ def test_many_queries_in_any_order():
     np.testing.assert_allclose(cp.distance[sub], _brute(P[sub], V, F), atol=1e-9)
 
 
-@pytest.mark.parametrize("use_libigl", [False, True])
-def test_numpy_and_libigl_paths_exact(monkeypatch, use_libigl):
-    """Both search paths (NumPy sample tree; libigl's AABB tree when installed) are exact."""
-    import blade_cam.geometry.closest_point as cp_mod
-
-    if use_libigl and cp_mod._libigl() is None:
-        pytest.skip("libigl (igl) is not installed")
-    monkeypatch.setattr(cp_mod, "_USE_LIBIGL", use_libigl)
+def test_closest_is_exact_with_degenerate_triangles():
+    """libigl's AABB tree with our exact re-evaluation: exact also next to degenerate faces."""
     V, F = _mixed_mesh()
     # Add a collinear (zero-area) and a point-like triangle near the sphere.
     n = len(V)
@@ -198,7 +192,28 @@ def test_numpy_and_libigl_paths_exact(monkeypatch, use_libigl):
     cp = q.closest(P, signed=True)
     np.testing.assert_allclose(np.abs(cp.distance), _brute(P, V, F), atol=1e-9)
     np.testing.assert_allclose(interpolate(V, F, cp.face, cp.barycentric), cp.points, atol=1e-9)
-    assert (q._aabb is not None) == use_libigl
+
+
+def test_bounded_signed_distance_and_clearance_agree_with_closest():
+    """One sign rule: the bounded libigl distance equals closest(signed) within the bound."""
+    m = trimesh.creation.icosphere(subdivisions=3, radius=10.0)
+    V, F = np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(5)
+    P = rng.normal(size=(3000, 3))
+    P *= rng.uniform(0.0, 16.0, size=(3000, 1)) / np.linalg.norm(P, axis=1)[:, None]
+    exact = q.closest(P, signed=True).distance
+    bounded = q.signed_distance(P, upper_bound=2.0)
+    near = np.abs(exact) <= 2.0
+    np.testing.assert_allclose(bounded[near], exact[near], atol=1e-9)
+    assert np.all(np.abs(bounded[~near]) == 2.0)
+    assert np.all(np.sign(bounded[~near]) == np.sign(exact[~near]))
+    c = q.clearance(P, 1.5, cap_mm=0.25)
+    within = exact >= -1.75  # deeper inside, the clearance is bounded: still negative
+    np.testing.assert_allclose(c[within], np.minimum(exact - 1.5, 0.25)[within], atol=1e-9)
+    assert np.all(c[~within] <= -1.75 - 1.5 + 1e-9)
+    with pytest.raises(BladeCamInputError, match="upper_bound"):
+        q.signed_distance(P, upper_bound=0.0)
 
 
 def test_sign_on_sharp_edge_ignores_rounding_in_barycentrics():

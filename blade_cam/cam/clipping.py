@@ -1,10 +1,8 @@
 """Clipping transferred toolpaths to the deposit, with leads, retracts and safe rapids.
 
-Su et al. (Section 4.3): "the deposited region was determined and extracted for tool path
-generation". :func:`deposit_mask` finds the vertices of the reconstructed model where the
-scan stands above it (the weld deposit) and grows that region by a blend margin into the
-sound surface; :func:`clip_to_region` keeps the cutting points of a transferred path inside
-the region and links the pieces into a :class:`~blade_cam.cam.program.ClProgram`:
+The deposit region comes from :mod:`blade_cam.cam.deposit`; :func:`clip_to_region` keeps
+the cutting points of a transferred path inside it and links the pieces into a
+:class:`~blade_cam.cam.program.ClProgram`:
 
 * lead-in / lead-out: a short line along the surface normal at the plunge feed;
 * retract / approach: a rapid along the tool axis to ``clearance_mm`` above the lead point;
@@ -24,17 +22,13 @@ deposit stands above its offset surface and layers with nothing to cut disappear
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components, dijkstra
-from scipy.spatial import cKDTree
 
-from blade_cam.cam.gouge import SurfaceClearance, body_heights, sample_segments
+from blade_cam.cam.gouge import body_heights, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import BoundToolpath, PathGeometry
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery, interpolate
-from blade_cam.geometry.mesh_ops import edges, face_areas
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.tolerances import TOOLPATH
 
@@ -42,187 +36,8 @@ __all__ = [
     "clearance_sphere",
     "clip_to_region",
     "deposit_engagement",
-    "deposit_excess",
-    "deposit_mask",
     "region_value",
 ]
-
-
-def deposit_excess(
-    scan_points: np.ndarray,
-    V: np.ndarray,
-    F: np.ndarray,
-    *,
-    max_distance_mm: float = TOOLPATH.deposit_search_mm,
-    outlier_mm: float = TOOLPATH.deposit_outlier_mm,
-    query: MeshQuery | None = None,
-) -> np.ndarray:
-    """Height of the scan above the model at each vertex.
-
-    Each scan point is projected onto the model (signed distance, positive outside). Points
-    whose height differs from the median height of their nearest scan neighbours by more
-    than ``outlier_mm`` are isolated scanner outliers and are dropped. A vertex's excess is
-    the barycentric-weighted mean height of the remaining points whose closest point lies on
-    one of its faces (0 where none does).
-
-    Parameters
-    ----------
-    scan_points : (k, 3) float
-        Scan of the deposited blade, in the model's frame.
-    V : (n, 3) float
-        Model vertices.
-    F : (m, 3) int
-        Its faces.
-    max_distance_mm : float
-        Scan points farther than this from the model are ignored.
-    outlier_mm : float
-        Largest height difference from the neighbourhood median (``inf`` keeps all).
-    query : MeshQuery, optional
-        Precomputed query of ``(V, F)``.
-
-    Returns
-    -------
-    (n,) float
-        Signed mean height (mm); negative where the scan lies inside the model.
-    """
-    P = np.asarray(scan_points, dtype=np.float64)
-    q = MeshQuery(V, F) if query is None else query
-    cp = q.closest(P, signed=True)
-    keep = np.abs(cp.distance) <= max_distance_mm
-    if np.isfinite(outlier_mm) and keep.sum() > TOOLPATH.deposit_outlier_neighbours:
-        idx = np.flatnonzero(keep)
-        k = TOOLPATH.deposit_outlier_neighbours + 1
-        _, nbr = cKDTree(P[idx]).query(P[idx], k=k)
-        local = np.median(cp.distance[idx][nbr], axis=1)
-        keep[idx] = np.abs(cp.distance[idx] - local) <= outlier_mm
-    n = len(V)
-    corners = F[cp.face[keep]].ravel()
-    w = cp.barycentric[keep].ravel()
-    h = np.repeat(cp.distance[keep], 3)
-    sum_w = np.bincount(corners, weights=w, minlength=n)
-    sum_h = np.bincount(corners, weights=w * h, minlength=n)
-    return np.where(sum_w > 0, sum_h / np.where(sum_w > 0, sum_w, 1.0), 0.0)
-
-
-def deposit_mask(
-    scan_points: np.ndarray,
-    V: np.ndarray,
-    F: np.ndarray,
-    *,
-    excess_tolerance_mm: float = TOOLPATH.excess_tolerance_mm,
-    blend_margin_mm: float = TOOLPATH.blend_margin_mm,
-    max_distance_mm: float = TOOLPATH.deposit_search_mm,
-    min_area_mm2: float = TOOLPATH.deposit_min_area_mm2,
-    query: MeshQuery | None = None,
-) -> np.ndarray:
-    """Vertices of the model covered by deposit, grown by a blend margin.
-
-    Each scan point is projected onto the model (signed distance, positive outside); a
-    vertex's excess is the barycentric-weighted mean height of the scan points whose closest
-    point lies on one of its faces (:func:`deposit_excess`), counted from the median height
-    of all scanned vertices (the scanner's offset). Vertices whose excess exceeds
-    ``excess_tolerance_mm`` (and four robust standard deviations of the heights) seed the
-    region, which then grows by ``blend_margin_mm`` of geodesic distance along the
-    mesh edges (Dijkstra).
-
-    Parameters
-    ----------
-    scan_points : (k, 3) float
-        Scan of the deposited blade, in the model's frame.
-    V : (n, 3) float
-        Reconstructed (deformed) model.
-    F : (m, 3) int
-        Its faces.
-    excess_tolerance_mm : float
-        Height above the model that counts as deposit (above the scan noise).
-    blend_margin_mm : float
-        Growth of the region into the undamaged surface, >= 0.
-    max_distance_mm : float
-        Scan points farther than this from the model (fixtures, outliers) are ignored.
-    min_area_mm2 : float
-        Connected patches of seed vertices with less area are dropped (glint clusters).
-    query : MeshQuery, optional
-        Precomputed query of ``(V, F)``.
-
-    Returns
-    -------
-    (n,) bool
-        True where the model is to be machined.
-    """
-    V, F = as_mesh(V, F, name="model")
-    P = as_points(scan_points, name="scan_points")
-    for name, value in (
-        ("excess_tolerance_mm", excess_tolerance_mm),
-        ("max_distance_mm", max_distance_mm),
-    ):
-        if not (np.isfinite(value) and value > 0):
-            raise BladeCamInputError(f"{name}: expected a positive length, got {value}")
-    if not (np.isfinite(blend_margin_mm) and blend_margin_mm >= 0):
-        raise BladeCamInputError(f"blend_margin_mm: expected a length >= 0, got {blend_margin_mm}")
-    excess = deposit_excess(P, V, F, max_distance_mm=max_distance_mm, query=query)
-    # A scanner reads the whole surface a little high or low (the paper's noise has a
-    # 0.02 mm mean): heights count from the median height of the scanned vertices, and the
-    # threshold is at least four robust standard deviations of the per-vertex height.
-    scanned = excess != 0.0
-    offset, spread = 0.0, 0.0
-    if scanned.sum() >= 10:
-        offset = float(np.median(excess[scanned]))
-        spread = 1.4826 * float(np.median(np.abs(excess[scanned] - offset)))
-    seeds = _large_patches(
-        V, F, excess - offset > max(excess_tolerance_mm, 4.0 * spread), min_area_mm2
-    )
-    mask = np.zeros(len(V), dtype=bool)
-    if seeds.size == 0:
-        return mask
-    mask[seeds] = True
-    if blend_margin_mm > 0:
-        dist = geodesic_distance(V, F, seeds, limit_mm=blend_margin_mm)
-        mask |= dist <= blend_margin_mm
-    return mask
-
-
-def _large_patches(V: np.ndarray, F: np.ndarray, seed: np.ndarray, min_area_mm2: float):
-    """Indices of the seed vertices in connected patches of at least ``min_area_mm2``."""
-    if not seed.any():
-        return np.flatnonzero(seed)
-    inside = seed[F].all(axis=1)
-    faces = F[inside]
-    n = len(V)
-    pair = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    graph = csr_matrix((np.ones(len(pair)), (pair[:, 0], pair[:, 1])), shape=(n, n))
-    _, comp = connected_components(graph, directed=False)
-    comp_area = np.bincount(comp[faces[:, 0]], weights=face_areas(V, faces), minlength=n)
-    return np.flatnonzero(seed & (comp_area[comp] >= min_area_mm2))
-
-
-def geodesic_distance(
-    V: np.ndarray, F: np.ndarray, sources: np.ndarray, *, limit_mm: float = np.inf
-) -> np.ndarray:
-    """Shortest distance along the mesh edges from a set of source vertices.
-
-    Parameters
-    ----------
-    V : (n, 3) float
-    F : (m, 3) int
-    sources : (s,) int
-        Source vertices.
-    limit_mm : float
-        Stop growing beyond this distance (``inf`` beyond).
-
-    Returns
-    -------
-    (n,) float
-    """
-    E = edges(F)
-    length = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
-    n = len(V)
-    # Dijkstra needs positive weights; coincident vertices get a tiny one.
-    length = np.maximum(length, 1e-12)
-    G = csr_matrix(
-        (np.concatenate([length, length]), (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])),
-        shape=(n, n),
-    )
-    return dijkstra(G, directed=False, indices=np.asarray(sources), min_only=True, limit=limit_mm)
 
 
 def deposit_engagement(
@@ -351,7 +166,7 @@ def _tool_clear(
     tips: np.ndarray,
     axes: np.ndarray,
     tool: BallEndMill,
-    clearances: list[SurfaceClearance],
+    clearances: list[MeshQuery],
     margin: float,
 ) -> np.ndarray:
     """Whether the ball and the tool body at each pose keep ``margin`` from every mesh.
@@ -438,8 +253,8 @@ def clip_to_region(
     path : BoundToolpath
         The bound path (faces, barycentrics, passes, feeds) ``geometry`` came from.
     vertex_mask : (n,) bool
-        Region to machine (e.g. :func:`deposit_mask`); a point is inside where the mask
-        interpolated at its contact reaches ``mask_threshold``.
+        Region to machine (e.g. :func:`blade_cam.cam.deposit.deposit_mask`); a point is
+        inside where the mask interpolated at its contact reaches ``mask_threshold``.
     V : (n, 3) float
         Target model (the surface the ball must not cut below).
     F : (m, 3) int
@@ -478,8 +293,7 @@ def clip_to_region(
     name : str, optional
         Program name; default the path's name.
     query : MeshQuery, optional
-        Accepted for symmetry with :func:`deposit_mask`; the ball and rapid checks use
-        their own bounded-distance search (:class:`blade_cam.cam.gouge.BoundedDistance`).
+        Precomputed query of ``(V, F)`` (the ball and rapid checks use it).
 
     Returns
     -------
@@ -553,10 +367,9 @@ def clip_to_region(
 
     r = tool.radius_mm
     tip, axis, normal = geometry.tip, geometry.axis, geometry.normal
-    del query  # bounded-distance searches are built here (see gouge.BoundedDistance)
-    clearances = [SurfaceClearance(V, F)]
+    clearances = [MeshQuery(V, F) if query is None else query]
     if dep is not None:
-        clearances.append(SurfaceClearance(dep, F))
+        clearances.append(MeshQuery(dep, F))
 
     first = np.array([p[0] for p in pieces])
     last = np.array([p[-1] for p in pieces])
@@ -578,14 +391,10 @@ def clip_to_region(
             else:
                 lift = np.zeros_like(lift)
             lift = np.maximum(lift, 0.0)[seg]
-            cp = clearances[0].distance.nearest(pts + r * ax, r + lift + 1.0)
+            cp = clearances[0].closest(pts + r * ax, signed=True)
             ok_gouge = cp.distance >= r + lift - gouge_tolerance_mm
             touching = cp.distance <= r + gouge_tolerance_mm
-            val = np.zeros(len(pts))
-            found = cp.face >= 0
-            val[found] = interpolate(
-                mask.astype(np.float64), F, cp.face[found], cp.barycentric[found]
-            )
+            val = interpolate(mask.astype(np.float64), F, cp.face, cp.barycentric)
             ok_region = ~touching | (val >= mask_threshold - 1e-12)
             good = np.ones(cand.size, dtype=bool)
             np.logical_and.at(good, seg, ok_gouge & ok_region)

@@ -12,11 +12,9 @@ undamaged surface), no cutting sample may touch the target where it is protected
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import chain
 
 import numpy as np
 from scipy.sparse import csr_matrix
-from scipy.spatial import cKDTree
 
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import BoundToolpath, evaluate, face_frames
@@ -27,13 +25,8 @@ from blade_cam.geometry.mesh_ops import edges
 from blade_cam.io.validation import as_mesh
 from blade_cam.tolerances import TOOLPATH
 
-#: Points searched at once (bounds the memory of the candidate pairs).
-_POINT_CHUNK = 20_000
-
 __all__ = [
-    "BoundedDistance",
     "GougeReport",
-    "SurfaceClearance",
     "body_heights",
     "check_gouge",
     "sample_segments",
@@ -127,9 +120,16 @@ def body_heights(tool: BallEndMill, *, spacing: float = 0.5) -> tuple[np.ndarray
     one radius beyond the holder face: conservative).
     """
     r = tool.radius_mm
+    fl = tool.flute_length_mm
     step = max(spacing * min(r, tool.shank_radius_mm), 0.25)
     h = np.arange(r + step, tool.overall_length_mm + 1e-9, step)
-    rad = np.where(h <= tool.flute_length_mm, r, tool.shank_radius_mm)
+    # A sphere exactly at the step from flutes to shank, of the larger radius: the spheres
+    # either side cover the shank's bottom rim only to about half a step (a wall beside a
+    # Ø10 shank above Ø6 flutes went 0.03 mm into it while the spheres cleared 0.14 mm).
+    h = np.unique(np.r_[h, fl, tool.overall_length_mm])
+    h = h[h > r]
+    rad = np.where(h < fl, r, tool.shank_radius_mm)
+    rad = np.where(np.isclose(h, fl), max(r, tool.shank_radius_mm), rad)
     return h, rad
 
 
@@ -144,149 +144,26 @@ class NearestOnMesh:
 
 
 class BoundedDistance:
-    """Exact signed distance to a mesh for points closer than a given bound.
+    """Deprecated adapter: :class:`MeshQuery` answers with ``inf`` beyond a bound.
 
-    A ball touching a surface is at a known distance (about its radius) from it, so a
-    fixed-radius search finds every triangle that can be closer than ``bound``: the faces
-    are grouped by size (bounding-sphere radius classes a factor 2 apart), each class has a
-    KD-tree over its centroids, searched with radius ``bound`` + the class's largest radius;
-    exact point-triangle distances then decide. Points with no triangle within ``bound``
-    get ``+inf``: a point deep inside a thick part is not told apart from one far outside,
-    so sample paths (moves, tool axes) densely enough that any crossing of the surface puts
-    a sample near it. The sign is that of the sum of ``(p − q) · n`` over the triangles tied
-    at the minimum (the face, edge or vertex pseudo-normal with equal weights).
-
-    Parameters
-    ----------
-    V : (n, 3) float
-    F : (m, 3) int
+    The cam's own bounded k-d search is gone (one spatial query, issue 10); this keeps the
+    old call ``BoundedDistance(V, F).nearest(points, bound)`` working for callers not yet
+    switched to ``MeshQuery(V, F).closest(points, signed=True)``.
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray) -> None:
-        V, F = as_mesh(V, F, name="mesh")
-        tri = V[F]
-        self._a = np.ascontiguousarray(tri[:, 0])
-        self._b = np.ascontiguousarray(tri[:, 1])
-        self._c = np.ascontiguousarray(tri[:, 2])
-        self._m = len(F)
-        centroid = tri.mean(axis=1)
-        radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
-        self._centroid = centroid
-        self._radius = radius
-        base = max(float(np.median(radius)), 1e-9)
-        cls = np.maximum(0, np.ceil(np.log2(np.maximum(radius, 1e-300) / base))).astype(int)
-        self._classes = []
-        for c in np.unique(cls):
-            idx = np.flatnonzero(cls == c)
-            self._classes.append((cKDTree(centroid[idx]), idx, float(radius[idx].max())))
-        n = np.cross(self._b - self._a, self._c - self._a)
-        self._normal = n / np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]
+        self.query = MeshQuery(*as_mesh(V, F, name="mesh"))
 
-    def _pairs(self, P: np.ndarray, bound: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        pis, fis = [], []
-        for tree, idx, reach in self._classes:
-            lists = tree.query_ball_point(P, bound + reach)
-            counts = np.fromiter((len(v) for v in lists), dtype=np.int64, count=len(lists))
-            total = int(counts.sum())
-            if total == 0:
-                continue
-            pis.append(np.repeat(np.arange(len(P)), counts))
-            fis.append(idx[np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=total)])
-        if not pis:
-            return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        pi, fi = np.concatenate(pis), np.concatenate(fis)
-        # Keep the faces whose own bounding sphere reaches within the bound.
-        d2 = np.sum((P[pi] - self._centroid[fi]) ** 2, axis=1)
-        keep = d2 <= (bound[pi] + self._radius[fi]) ** 2
-        return pi[keep], fi[keep]
-
-    def nearest(self, points: np.ndarray, bound: np.ndarray | float) -> NearestOnMesh:
-        """Signed nearest point for every point within ``bound`` of the mesh.
-
-        Parameters
-        ----------
-        points : (k, 3) float
-        bound : float or (k,) float
-            Search distance of each point (mm).
-
-        Returns
-        -------
-        NearestOnMesh
-            ``distance`` negative behind the outward normals, ``inf`` beyond the bound
-            (``face`` -1 there).
-        """
-        P = np.asarray(points, dtype=np.float64)
-        k = len(P)
-        bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), (k,))
-        dist = np.full(k, np.inf)
-        face = np.full(k, -1, dtype=np.int64)
-        bary = np.zeros((k, 3))
-        near = np.full((k, 3), np.nan)
-        step = max(1, _POINT_CHUNK)
-        for lo in range(0, k, step):
-            hi = min(k, lo + step)
-            pi, fi = self._pairs(P[lo:hi], bound[lo:hi])
-            if pi.size == 0:
-                continue
-            pg = pi + lo
-            q, b = closest_point_on_triangles(P[pg], self._a[fi], self._b[fi], self._c[fi])
-            diff = P[pg] - q
-            d2 = np.einsum("ij,ij->i", diff, diff)
-            best = np.full(hi - lo, np.inf)
-            np.minimum.at(best, pi, d2)
-            tie = d2 <= best[pi] * (1 + 1e-9) + 1e-18
-            t_idx = np.flatnonzero(tie)
-            side = np.bincount(
-                pi[t_idx],
-                weights=np.einsum("ij,ij->i", diff[t_idx], self._normal[fi[t_idx]]),
-                minlength=hi - lo,
-            )
-            rows, rep = np.unique(pi[t_idx], return_index=True)
-            rp = t_idx[rep]
-            d = np.sqrt(best[rows])
-            ok = d <= bound[lo:hi][rows]
-            rows, rp, d = rows[ok], rp[ok], d[ok]
-            g = rows + lo
-            dist[g] = np.where(side[rows] < 0, -1.0, 1.0) * d
-            face[g] = fi[rp]
-            bary[g] = b[rp]
-            near[g] = q[rp]
-        return NearestOnMesh(dist, face, bary, near)
-
-
-class SurfaceClearance:
-    """Signed clearance of points from a mesh, exact within a margin.
-
-    Parameters
-    ----------
-    V : (n, 3) float
-    F : (m, 3) int
-    exact_within_mm : float
-        Margin above the required distance within which the answer is exact; beyond it the
-        clearance is reported as ``exact_within_mm`` (a lower bound).
-    """
-
-    def __init__(self, V: np.ndarray, F: np.ndarray, *, exact_within_mm: float = 0.25) -> None:
-        self.distance = BoundedDistance(V, F)
-        self.exact_within_mm = float(exact_within_mm)
-
-    def clearance(self, points: np.ndarray, need: np.ndarray | float) -> np.ndarray:
-        """``signed distance − need`` per point, capped at ``exact_within_mm``.
-
-        Parameters
-        ----------
-        points : (k, 3) float
-        need : (k,) float or float
-            Required distance of each point.
-
-        Returns
-        -------
-        (k,) float
-        """
-        points = np.asarray(points, dtype=np.float64)
-        need = np.broadcast_to(np.asarray(need, dtype=np.float64), (len(points),))
-        d = self.distance.nearest(points, need + self.exact_within_mm).distance
-        return np.minimum(d - need, self.exact_within_mm)
+    def nearest(self, points: np.ndarray, bound) -> NearestOnMesh:
+        """Signed nearest point; ``inf`` distance and face -1 beyond ``bound``."""
+        cp = self.query.closest(points, signed=True)
+        bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), cp.distance.shape)
+        far = np.abs(cp.distance) > bound
+        dist = np.where(far, np.inf, cp.distance)
+        face = np.where(far, -1, cp.face)
+        pts = np.where(far[:, None], np.nan, cp.points)
+        bary = np.where(far[:, None], 0.0, cp.barycentric)
+        return NearestOnMesh(dist, face, bary, pts)
 
 
 def _body_poses(tip, axis, motion, *, spacing_mm: float, max_turn_deg: float = 2.0) -> np.ndarray:
@@ -310,12 +187,12 @@ def _body_poses(tip, axis, motion, *, spacing_mm: float, max_turn_deg: float = 2
 
 
 def _body_clearance(
-    tips: np.ndarray, axes: np.ndarray, tool: BallEndMill, sc: SurfaceClearance
+    tips: np.ndarray, axes: np.ndarray, tool: BallEndMill, query: MeshQuery
 ) -> tuple[np.ndarray, np.ndarray]:
     """Smallest body clearance per pose and the height where it occurs."""
     h, rad = body_heights(tool)
     pts = (tips[:, None, :] + h[None, :, None] * axes[:, None, :]).reshape(-1, 3)
-    per = sc.clearance(pts, np.tile(rad, len(tips))).reshape(len(tips), -1)
+    per = query.clearance(pts, np.tile(rad, len(tips))).reshape(len(tips), -1)
     j = np.argmin(per, axis=1)
     return per[np.arange(len(tips)), j], h[j]
 
@@ -472,8 +349,7 @@ def check_gouge(
         Also check the flutes and shank: at every rapid end and wherever the tip has moved
         half a shank radius (or the axis 2°) since the last checked pose.
     query : MeshQuery, optional
-        Accepted for symmetry with the other cam functions; the check builds its own
-        bounded-distance search (:class:`BoundedDistance`), much faster for balls.
+        Precomputed query of ``(V, F)`` (built here otherwise).
 
     Returns
     -------
@@ -511,7 +387,7 @@ def check_gouge(
     if k == 0:
         return GougeReport(0, 0, inf, 0.0, inf, inf, prot is not None)
     r = tool.radius_mm
-    del query  # a bounded search is built here (see BoundedDistance)
+    q = MeshQuery(V, F) if query is None else query
     tip, axis, motion = program.tip, program.axis, program.motion
 
     # Move i goes from point i-1 to point i (move 0 is the start pose alone).
@@ -519,8 +395,8 @@ def check_gouge(
     a0 = np.vstack([axis[:1], axis[:-1]])
     seg, st, sa = sample_segments(p0, tip, a0, axis, sample_fraction * r)
     centre = st + r * sa
-    sc = SurfaceClearance(V, F)
-    clearance = sc.clearance(centre, r)
+    near = q.closest(centre, signed=True)  # exact, deep penetrations included
+    clearance = near.distance - r
     feed = motion[seg] == Motion.FEED
 
     def fail(i: int, what: str, depth: float) -> None:
@@ -541,7 +417,8 @@ def check_gouge(
     if prot is not None:
         touching = feed & (clearance <= tolerance_mm)
         if np.any(touching):
-            cp = sc.distance.nearest(centre[touching], r + 2 * tolerance_mm + 1e-9)
+            cp_face = near.face[touching]
+            cp_points = near.points[touching]
             # A touch counts on faces whose vertices are protected one edge deep: the ball
             # may touch a neighbour of its contact face at the region boundary.
             deep = prot > 0.5
@@ -550,21 +427,21 @@ def check_gouge(
             open_v[E[~deep[E[:, 0]], 1]] = True
             open_v[E[~deep[E[:, 1]], 0]] = True
             deep &= ~open_v
-            bad_t = np.all(deep[F[cp.face]], axis=1)
+            bad_t = np.all(deep[F[cp_face]], axis=1)
             if np.any(bad_t):
                 j = int(np.flatnonzero(bad_t)[0])
                 s = int(np.flatnonzero(touching)[j])
                 x, y, z = tip[seg[s]]
                 raise ToolpathGougeError(
                     f"move {int(seg[s])} (feed): cuts protected (undamaged) surface outside "
-                    f"the machining region, contact at ({cp.points[j][0]:.4f}, "
-                    f"{cp.points[j][1]:.4f}, {cp.points[j][2]:.4f}), tip at "
+                    f"the machining region, contact at ({cp_points[j][0]:.4f}, "
+                    f"{cp_points[j][1]:.4f}, {cp_points[j][2]:.4f}), tip at "
                     f"({x:.4f}, {y:.4f}, {z:.4f})"
                 )
     min_body = inf
     if check_body:
         poses = _body_poses(tip, axis, motion, spacing_mm=0.5 * tool.shank_radius_mm)
-        body, height = _body_clearance(tip[poses], axis[poses], tool, sc)
+        body, height = _body_clearance(tip[poses], axis[poses], tool, q)
         bad = body < -tolerance_mm
         if np.any(bad):
             j = int(np.flatnonzero(bad)[0])

@@ -1,34 +1,35 @@
-"""The one-shot adaptive repair flow: nominal + scan in, verified G-code out.
+"""The one-shot adaptive repair flow: nominal + scan in, verified G-code out, as named steps.
 
-Steps (each timed in the report):
+:func:`run_repair` runs these steps (each timed in the report, each a function here):
 
-1. read the nominal mesh (PLY/OBJ/STL/STEP) and the scan points;
-2. reconstruct the deformed blade with the nominal topology
-   (:func:`blade_cam.reconstruction.pipeline.reconstruct`, Su et al.);
-3. program the nominal toolpaths on the nominal mesh (strategies) or import them
-   (CLDATA / 3-axis G-code / a saved ``.npz`` bound path);
-4. transfer them onto the deformed model (same faces, axes turning with the surface);
-5. clip them to the deposit (scan points above the model) and link the pieces;
-6. gouge-check the program against the deformed model, the surface outside the deposit
-   region protected;
-7. simulate the cut (material left, gouge) and render ``simulation.png``;
-8. post: ``repair.cl`` (APT CLDATA, scan frame) and ``repair.ngc`` (machine G-code with
-   the kinematics solved by blade_cam), verified with LinuxCNC ``rs274`` when installed.
+1. :func:`read_inputs` — the nominal mesh (PLY/OBJ/STL/STEP) and the scan points;
+2. :func:`deformed_model` — reconstruct the deformed blade with the nominal topology
+   (:func:`blade_cam.reconstruction.pipeline.reconstruct`, Su et al.), or take one given;
+3. :func:`find_deposit` — the deposit region (scan above the model) and its height;
+4. :func:`prepare_nominal` — segmentation and nominal toolpaths (strategies) or imported
+   ones. It depends on the nominal only: a batch computes it once and passes it to every
+   blade's :func:`run_repair` as ``prepared=``;
+5. :func:`transfer_paths` — settle the balls on the deformed facets, transfer the paths;
+6. :func:`plan_setups` — clip to the deposit per machine set-up, leads and safe links;
+7. :func:`correct_programs` — correct the moves that would gouge (lift, tilt), check again,
+   drop only what cannot be corrected (named in the report);
+8. simulate (:func:`blade_cam.cam.simulation.simulate`) and render ``simulation.png``;
+9. :func:`post_programs` — ``repair.cl`` (APT CLDATA, scan frame) and ``repair.ngc``
+   (machine G-code), verified with LinuxCNC ``rs274`` when installed.
 
-A 3-axis machine gets two set-ups (:func:`blade_cam.cam.machines.machine_setups`: the part
-as placed and turned 180° about its span axis); each toolpath point goes to the set-up
-whose vertical tool reaches its axis (:mod:`blade_cam.cam.setups`), and each set-up is
-clipped, gouge-checked and posted on its own: ``repair_setup1.ngc`` / ``.cl``,
-``repair_setup2.ngc`` / ``.cl`` (CLDATA in that set-up's machine frame; the transform is
-in the header comments and in ``simulation.json`` under ``setups``). ``repair.cl`` then
+A 3-axis machine gets two set-ups (:func:`blade_cam.cam.machines.machine_setups`); each is
+clipped, checked and posted on its own: ``repair_setup1.ngc`` / ``.cl``,
+``repair_setup2.ngc`` / ``.cl`` (CLDATA in that set-up's machine frame); ``repair.cl`` then
 holds all set-ups in the scan frame and there is no ``repair.ngc``.
 
-Every output file is written atomically into ``outdir``: ``deformed.ply``,
-``repair.cl``, ``repair.ngc``, ``simulation.json``, ``simulation.png``.
+The output folder is one set: built under a temporary sibling name and renamed whole
+(:func:`blade_cam.io.atomic.atomic_directory`) — a failed or interrupted run leaves the
+previous set untouched and nothing of its own.
 """
 
 from __future__ import annotations
 
+import re
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -36,19 +37,48 @@ from pathlib import Path
 
 import numpy as np
 
+from blade_cam.cam.clipping import clip_to_region, region_value
+from blade_cam.cam.correction import correct_program
+from blade_cam.cam.deposit import deposit_excess, deposit_mask
+from blade_cam.cam.fouraxis import fourth_axis_geometry
+from blade_cam.cam.gouge import settle
+from blade_cam.cam.import_paths import import_toolpath
 from blade_cam.cam.kinematics import fit_axes_to_machine
 from blade_cam.cam.machines import Machine, Setup, get_machine, machine_setups
+from blade_cam.cam.posts.cldata import write_cldata
+from blade_cam.cam.posts.gcode import post_gcode_detailed
 from blade_cam.cam.program import ClProgram
-from blade_cam.cam.toolpath import BoundToolpath, concatenate_toolpaths
+from blade_cam.cam.program import concatenate as concat_programs
+from blade_cam.cam.rs274 import Rs274Error, find_rs274, rs274_readable, verify_posted
+from blade_cam.cam.setups import assign_setups, clear_columns, spindle_direction, vertical_geometry
+from blade_cam.cam.simulation import air_cut, simulate
+from blade_cam.cam.toolpath import BoundToolpath, concatenate_toolpaths, load_toolpath
 from blade_cam.cam.tools import BallEndMill, default_tool
+from blade_cam.cam.transfer import transfer
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.mesh_ops import vertex_normals
+from blade_cam.io import as_mesh, read_mesh, read_points, write_json, write_mesh
+from blade_cam.io.atomic import atomic_directory, check_output_folder, write_text_atomic
+from blade_cam.reconstruction.pipeline import reconstruct
+from blade_cam.tolerances import TOOLPATH
 
 __all__ = [
     "DEFAULT_STRATEGIES",
     "STRATEGIES",
+    "Deposit",
+    "PreparedNominal",
     "RepairResult",
+    "correct_programs",
+    "deformed_model",
+    "find_deposit",
     "nominal_toolpaths",
+    "plan_setups",
+    "post_programs",
+    "prepare_nominal",
+    "read_inputs",
     "run_repair",
+    "transfer_paths",
 ]
 
 #: Strategies ``run_repair`` can program on the nominal, in machining order.
@@ -60,6 +90,10 @@ Progress = Callable[[str, float], None]
 #: 4-axis machines: a rapid between two pieces whose tool axes differ by more than this
 #: goes round the clearance sphere instead of straight (degrees).
 _FOUR_AXIS_LINK_TURN_DEG = 30.0
+
+#: Names a repair output folder holds; an existing folder with anything else is refused
+#: (the whole folder is replaced by the new set).
+_SET_NAMES = re.compile(r"(deformed\.ply|repair(_setup\d+)?\.(cl|ngc)|simulation\.(json|png))\Z")
 
 
 @dataclass(frozen=True, eq=False)
@@ -74,7 +108,7 @@ class RepairResult:
         ``gcode`` is replaced by ``gcode_setup1``, ``gcode_setup2`` and there are
         ``cldata_setup1``, ``cldata_setup2`` (``cldata`` then holds all set-ups, scan frame).
     program : ClProgram
-        The clipped repair program (all set-ups one after the other), scan frame.
+        The repair program (all set-ups one after the other), scan frame.
     machine : Machine
     setup : Setup
         Scan frame to machine frame (the first set-up).
@@ -97,6 +131,49 @@ class RepairResult:
     report: dict = field(repr=False)
     setups: tuple = ()
     programs: tuple = ()
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedNominal:
+    """The nominal side of a repair, independent of any scan (compute once per nominal).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        The nominal mesh.
+    toolpath : BoundToolpath
+        Nominal toolpaths bound on it.
+    tool : BallEndMill
+        The toolpaths' cutter.
+    source : str
+        Where the toolpaths came from (for the report).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    toolpath: BoundToolpath
+    tool: BallEndMill
+    source: str
+
+
+@dataclass(frozen=True, eq=False)
+class Deposit:
+    """The deposit region of a deformed model.
+
+    Parameters
+    ----------
+    mask : (n,) bool
+        Vertices to machine.
+    excess : (n,) float
+        Deposit height above the model (mm), 0 outside the mask.
+    deposited_V : (n, 3) float
+        The part before machining: the model lifted by ``excess`` along its normals.
+    """
+
+    mask: np.ndarray
+    excess: np.ndarray
+    deposited_V: np.ndarray
 
 
 def nominal_toolpaths(
@@ -129,7 +206,10 @@ def nominal_toolpaths(
     -------
     BoundToolpath
     """
+    # strategies (H1) and segmentation are imported here: strategies imports cam.gouge,
+    # and the segmentation is only needed when no labels are given.
     from blade_cam.cam import strategies as strat
+    from blade_cam.segmentation.nominal_regions import segment_nominal
 
     unknown = [s for s in strategies if s not in STRATEGIES]
     if unknown or not strategies:
@@ -138,414 +218,157 @@ def nominal_toolpaths(
             + ", ".join(STRATEGIES)
         )
     if labels is None:
-        from blade_cam.segmentation.nominal_regions import segment_nominal
-
         labels = segment_nominal(V, F).labels
     kw = {} if scallop_mm is None else {"scallop_mm": float(scallop_mm)}
-    paths = []
-    for s in STRATEGIES:
-        if s not in strategies:
-            continue
-        if s == "roughing":
-            paths.append(strat.roughing_layers(V, F, labels, tool))
-        elif s == "finishing":
-            paths.append(strat.isoparametric_finishing(V, F, labels, tool, **kw))
-        else:
-            paths.append(strat.tip_finishing(V, F, labels, tool, **kw))
+    build = {
+        "roughing": lambda: strat.roughing_layers(V, F, labels, tool),
+        "finishing": lambda: strat.isoparametric_finishing(V, F, labels, tool, **kw),
+        "tip": lambda: strat.tip_finishing(V, F, labels, tool, **kw),
+    }
+    paths = [build[s]() for s in STRATEGIES if s in strategies]
     return concatenate_toolpaths(
         paths, name="+".join(s for s in STRATEGIES if s in strategies), V=V, F=F
     )
 
 
-def _load_nominal_paths(source, V, F, tool, max_distance_mm):
-    from blade_cam.cam.import_paths import import_toolpath
-    from blade_cam.cam.toolpath import load_toolpath
-
-    p = Path(source)
-    if p.suffix.lower() == ".npz":
-        return load_toolpath(p)
-    return import_toolpath(p, V, F, max_distance_mm=max_distance_mm, tool=tool)
-
-
-def run_repair(
-    nominal_path,
-    scan_path,
-    outdir,
+def prepare_nominal(
+    nominal,
     *,
-    machine="generic-5axis-ac-trt",
-    dialect: str | None = None,
     tool: BallEndMill | None = None,
     strategies: Sequence[str] = DEFAULT_STRATEGIES,
     scallop_mm: float | None = None,
     toolpaths=None,
     import_max_distance_mm: float = 0.05,
-    reconstruction_config=None,
-    deformed=None,
-    gouge_check: bool = True,
-    verify_rs274: bool = True,
-    coolant: bool = False,
-    program_number: int = 1000,
-    progress: Progress | None = None,
-) -> RepairResult:
-    """Run the whole adaptive repair flow and write its outputs to ``outdir``.
+) -> PreparedNominal:
+    """Segment the nominal and program (or import) its toolpaths: step 4, scan independent.
 
     Parameters
     ----------
-    nominal_path : str or Path
-        Nominal model (PLY, OBJ, STL, STEP).
-    scan_path : str or Path
-        Scan points of the welded blade (PLY, XYZ/TXT/CSV, NPY), any pose.
-    outdir : str or Path
-        Output folder (created).
-    machine : str or Path or Machine
-        Built-in machine name or machine JSON file.
-    dialect : {"linuxcnc", "fanuc"}, optional
-        Override the machine's dialect.
+    nominal : str or Path or tuple of ((n, 3), (m, 3))
+        Nominal model file or arrays.
     tool : BallEndMill, optional
-        Default :func:`blade_cam.cam.tools.default_tool`.
+        Default :func:`blade_cam.cam.tools.default_tool`; imported toolpaths bring theirs.
     strategies : sequence of str
-        Nominal strategies (see :func:`nominal_toolpaths`); ignored with ``toolpaths``.
+        See :func:`nominal_toolpaths`; ignored with ``toolpaths``.
     scallop_mm : float, optional
-        Finishing scallop height.
     toolpaths : str or Path or BoundToolpath, optional
-        Nominal toolpaths to use instead of programming them: a ``.npz`` bound path
-        (``blade-cam toolpaths``), APT CLDATA or 3-axis G-code in the nominal frame.
+        A ``.npz`` bound path, APT CLDATA or 3-axis G-code in the nominal frame.
     import_max_distance_mm : float
-        Largest gap allowed between imported cutter locations and the nominal surface.
-    reconstruction_config : ReconstructionConfig, optional
-    deformed : str or Path or tuple of ((n, 3), (m, 3)), optional
-        A deformed model already reconstructed (e.g. ``deformed.ply`` of ``blade-cam
-        reconstruct``), in the scan frame with the nominal's faces: skips the
-        reconstruction.
-    gouge_check : bool
-        Refuse the program if it gouges the deformed model or touches the sound surface
-        outside the deposit region (:func:`blade_cam.cam.gouge.check_gouge`).
-    verify_rs274 : bool
-        Interpret the G-code with LinuxCNC rs274 (when installed) and compare it with the
-        program within 1 µm; a mismatch raises.
-    coolant : bool
-        Flood coolant on in the G-code.
-    program_number : int
-        Fanuc ``O`` number.
-    progress : callable, optional
-        ``progress(step, fraction)``.
+        Largest gap between imported cutter locations and the nominal surface.
 
     Returns
     -------
-    RepairResult
-
-    Raises
-    ------
-    BladeCamInputError
-        Bad files or options, or no deposit to machine.
-    RegistrationError
-        The reconstruction failed.
-    ToolpathGougeError
-        The repair program would gouge the blade.
-    MachineLimitError
-        The program does not fit the machine.
+    PreparedNominal
     """
-    from blade_cam.cam.clipping import deposit_excess, deposit_mask
-    from blade_cam.cam.gouge import check_gouge, settle
-    from blade_cam.cam.posts.cldata import write_cldata
-    from blade_cam.cam.posts.gcode import post_gcode_detailed
-    from blade_cam.cam.program import concatenate as concat_programs
-    from blade_cam.cam.rs274 import Rs274Error, check_rs274, find_rs274, run_rs274
-    from blade_cam.cam.simulation import air_cut, simulate
-    from blade_cam.cam.transfer import transfer
-    from blade_cam.geometry.closest_point import MeshQuery
-    from blade_cam.geometry.mesh_ops import vertex_normals
-    from blade_cam.io import (
-        as_mesh,
-        atomic_output,
-        read_mesh,
-        read_points,
-        write_json,
-        write_mesh,
-        write_text_atomic,
-    )
-    from blade_cam.reconstruction.pipeline import reconstruct
-    from blade_cam.tolerances import TOOLPATH
-
-    t_all = time.perf_counter()
-    times: dict[str, float] = {}
-
-    def step(name: str, fraction: float) -> float:
-        if progress is not None:
-            progress(name, fraction)
-        return time.perf_counter()
-
-    mach = get_machine(machine, dialect=dialect)
     tool = default_tool() if tool is None else tool
     if not isinstance(tool, BallEndMill):
         raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
-    out = Path(outdir)
-    if out.exists() and not out.is_dir():
-        raise BladeCamInputError(f"{out}: output folder is a file")
-    out.mkdir(parents=True, exist_ok=True)
-    files = {
-        "deformed": out / "deformed.ply",
-        "cldata": out / "repair.cl",
-        "gcode": out / "repair.ngc",
-        "report": out / "simulation.json",
-        "png": out / "simulation.png",
-    }
+    V, F = read_mesh(nominal) if isinstance(nominal, str | Path) else as_mesh(*nominal)
+    if toolpaths is None:
+        path = nominal_toolpaths(V, F, tool, strategies=strategies, scallop_mm=scallop_mm)
+        source = "strategies: " + ", ".join(s for s in STRATEGIES if s in strategies)
+    elif isinstance(toolpaths, BoundToolpath):
+        path, source = toolpaths, "given BoundToolpath"
+    else:
+        p = Path(toolpaths)
+        if p.suffix.lower() == ".npz":
+            path = load_toolpath(p)
+        else:
+            path = import_toolpath(p, V, F, max_distance_mm=import_max_distance_mm, tool=tool)
+        source = str(toolpaths)
+    return PreparedNominal(V, F, path, path.tool, source)
 
-    t = step("read", 0.0)
+
+def read_inputs(nominal_path, scan_path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Step 1: the nominal mesh and the scan points, ``(V_nominal, F, P)``."""
     V_nom, F = read_mesh(nominal_path)
-    P = read_points(scan_path)
-    times["read_s"] = time.perf_counter() - t
+    return V_nom, F, read_points(scan_path)
 
-    t = step("reconstruct", 0.05)
+
+def deformed_model(V_nom, F, P, *, config=None, deformed=None) -> tuple[np.ndarray, dict]:
+    """Step 2: the deformed model with the nominal's faces, and its report entry.
+
+    Parameters
+    ----------
+    V_nom : (n, 3) float
+    F : (m, 3) int
+    P : (k, 3) float
+        Scan points.
+    config : ReconstructionConfig, optional
+    deformed : str or Path or tuple, optional
+        A model already reconstructed (same faces): used as it is.
+
+    Returns
+    -------
+    V : (n, 3) float
+    report : dict
+    """
     if deformed is None:
-        rec = reconstruct((V_nom, F), P, reconstruction_config)
-        V = np.asarray(rec.vertices, dtype=np.float64)
-        F = np.asarray(rec.faces, dtype=np.int64)
-        rec_report = {
+        rec = reconstruct((V_nom, F), P, config)
+        if not np.array_equal(np.asarray(rec.faces), F):
+            raise BladeCamInputError("reconstruction: the faces changed (internal error)")
+        return np.asarray(rec.vertices, dtype=np.float64), {
             "nominal_to_scan": np.asarray(rec.nominal_to_scan).tolist(),
             "report": rec.report,
         }
-    else:
-        V, F_d = read_mesh(deformed) if isinstance(deformed, str | Path) else deformed
-        V, F_d = as_mesh(V, F_d, name="deformed")
-        if F_d.shape != F.shape or not np.array_equal(F_d, F):
-            raise BladeCamInputError(
-                f"deformed: expected the nominal's {len(F)} faces (same topology), got "
-                f"{len(F_d)} different faces"
-            )
-        rec_report = {"given": str(deformed) if isinstance(deformed, str | Path) else "arrays"}
-    write_mesh(files["deformed"], V, F)
-    times["reconstruct_s"] = time.perf_counter() - t
+    V, F_d = read_mesh(deformed) if isinstance(deformed, str | Path) else deformed
+    V, F_d = as_mesh(V, F_d, name="deformed")
+    if F_d.shape != F.shape or not np.array_equal(F_d, F):
+        raise BladeCamInputError(
+            f"deformed: expected the nominal's {len(F)} faces (same topology), got "
+            f"{len(F_d)} different faces"
+        )
+    return V, {"given": str(deformed) if isinstance(deformed, str | Path) else "arrays"}
 
-    t = step("deposit", 0.45)
-    query = MeshQuery(V, F)
+
+def find_deposit(P, V, F, *, query: MeshQuery, where: str = "scan") -> Deposit:
+    """Step 3: the deposit region (raises when there is none to machine).
+
+    Outside the region the scan's excess is noise and glints: the deposited surface is
+    lifted inside it only.
+    """
     mask = deposit_mask(P, V, F, query=query)
     if not mask.any():
         raise BladeCamInputError(
-            f"{scan_path}: no deposit above the reconstructed blade (height > "
-            f"{TOOLPATH.excess_tolerance_mm} mm): nothing to machine; the deformed model is "
-            f"in {files['deformed']}"
+            f"{where}: no deposit above the reconstructed blade (height > "
+            f"{TOOLPATH.excess_tolerance_mm} mm): nothing to machine"
         )
-    # The deposit as the scan shows it, inside the machining region only (outside it the
-    # excess is scanner noise and glints).
-    excess = np.where(
-        mask,
-        np.maximum(
-            deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query),
-            0.0,
-        ),
-        0.0,
-    )
-    deposited_V = V + excess[:, None] * vertex_normals(V, F)
-    times["deposit_s"] = time.perf_counter() - t
-
-    t = step("toolpaths", 0.5)
-    if toolpaths is None:
-        nominal = nominal_toolpaths(V_nom, F, tool, strategies=strategies, scallop_mm=scallop_mm)
-        source = "strategies: " + ", ".join(s for s in STRATEGIES if s in strategies)
-    elif isinstance(toolpaths, BoundToolpath):
-        nominal, source = toolpaths, "given BoundToolpath"
-    else:
-        nominal = _load_nominal_paths(toolpaths, V_nom, F, tool, import_max_distance_mm)
-        source = str(toolpaths)
-    if nominal.tool != tool:
-        tool = nominal.tool
-    times["toolpaths_s"] = time.perf_counter() - t
-
-    t = step("transfer", 0.6)
-    # The balls were settled on the nominal's facets; settle them again on the deformed
-    # model's own facets (a local push-out, contacts unchanged) before transferring.
-    nominal = settle(nominal, V, F)
-    geometry = transfer(nominal, V, F)
-    times["transfer_s"] = time.perf_counter() - t
-
-    t = step("clip", 0.65)
-    setups = machine_setups(mach, V, F)
-    planned, four_axis = _clip_per_setup(
-        geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups
-    )
-    if not planned and four_axis is not None and four_axis["n_uncut"]:
-        raise BladeCamInputError(
-            f"machine {mach.name!r}: no point of the deposit region can be cut with a tool "
-            f"axis the A axis can hold without the tool body touching the part "
-            f"({four_axis['n_uncut']} points tried); use a 5-axis machine"
-        )
-    if not planned:
-        raise BladeCamInputError(
-            "toolpaths: no nominal toolpath point lies in the deposit region "
-            f"({int(mask.sum())} vertices); program the region ({source}) or use other "
-            "strategies"
-        )
-    multi = len(setups) > 1
-    if multi:
-        for number, _, _ in planned:
-            files[f"cldata_setup{number}"] = out / f"repair_setup{number}.cl"
-            files[f"gcode_setup{number}"] = out / f"repair_setup{number}.ngc"
-        del files["gcode"]
-    times["clip_s"] = time.perf_counter() - t
-
-    gouge_reports = None
-    if gouge_check:
-        t = step("gouge", 0.7)
-        gouge_reports = [
-            check_gouge(prog, V, F, tool, protected_mask=~mask, query=query)
-            for _, _, prog in planned
-        ]
-        times["gouge_s"] = time.perf_counter() - t
-
-    program = (
-        planned[0][2]
-        if not multi
-        else concat_programs(
-            [prog for _, _, prog in planned], name="blade_cam repair (all set-ups)"
-        )
-    )
-    t = step("simulate", 0.75)
-    sim = simulate(
-        program, V, F, tool, deposited_V=deposited_V, region_mask=mask, png_path=files["png"]
-    )
-    air = air_cut(program, deposited_V, F)
-    times["simulate_s"] = time.perf_counter() - t
-
-    t = step("post", 0.9)
-    write_text_atomic(files["cldata"], write_cldata(program))
-    posts = []
-    for number, setup, prog in planned:
-        notes = _setup_notes(number, len(planned), setup) if multi else ()
-        posted = post_gcode_detailed(
-            prog,
-            mach,
-            setup=setup,
-            program_number=program_number + (number - 1 if multi else 0),
-            coolant=coolant,
-            comment=f"blade_cam repair of {Path(nominal_path).name}",
-            header_comments=notes,
-        )
-        if multi:
-            write_text_atomic(
-                files[f"cldata_setup{number}"],
-                write_cldata(prog.transformed(setup.workpiece_to_machine), comments=notes),
-            )
-        posts.append(posted)
-    times["post_s"] = time.perf_counter() - t
-
-    # Each G-code is verified under its temporary name and published only if it passes.
-    rs274_reports = []
-    have_rs274 = verify_rs274 and find_rs274() is not None
-    if have_rs274:
-        step("rs274", 0.95)
-    t = time.perf_counter()
-    for (number, _, prog), posted in zip(planned, posts, strict=True):
-        target = files[f"gcode_setup{number}"] if multi else files["gcode"]
-        rep: dict = {"checked": False}
-        with atomic_output(target) as tmp_gcode:
-            tmp_gcode.write_text(posted.text, encoding="utf-8")
-            if have_rs274:
-                check = check_rs274(run_rs274(tmp_gcode), posted, prog)
-                rep = {"checked": True, **check.to_dict()}
-                if not check.ok:
-                    raise Rs274Error(
-                        f"{target}: rs274 verification failed, G-code not written: {check.message}"
-                    )
-        if verify_rs274 and not have_rs274:
-            rep["reason"] = "rs274 (LinuxCNC) is not installed"
-        rs274_reports.append(rep)
-    if have_rs274:
-        times["rs274_s"] = time.perf_counter() - t
-
-    times["total_s"] = time.perf_counter() - t_all
-    setup_entries = [
-        {
-            "number": number,
-            "label": setup.label,
-            "scan_to_machine": setup.workpiece_to_machine.tolist(),
-            "n_moves": int(len(prog)),
-            "n_feed_moves": int(np.count_nonzero(prog.motion == 1)),
-            "gouge": None if gouge_reports is None else gouge_reports[j].to_dict(),
-            "gcode": _gcode_summary(mach, posted),
-            "rs274": rs274_reports[j],
-            "files": {
-                "cldata": str(files.get(f"cldata_setup{number}", files["cldata"])),
-                "gcode": str(files.get(f"gcode_setup{number}", files.get("gcode"))),
-            },
-        }
-        for j, ((number, setup, prog), posted) in enumerate(zip(planned, posts, strict=True))
-    ]
-    report = {
-        "inputs": {"nominal": str(nominal_path), "scan": str(scan_path)},
-        "mesh": {"n_vertices": int(len(V)), "n_faces": int(len(F)), "n_scan_points": int(len(P))},
-        "reconstruction": rec_report,
-        "toolpaths": {
-            "source": source,
-            "name": nominal.name,
-            "n_points": int(len(nominal)),
-            "n_passes": int(nominal.n_passes),
-        },
-        "deposit": {
-            "n_vertices": int(mask.sum()),
-            "max_excess_mm": float(excess[mask].max()) if mask.any() else 0.0,
-        },
-        "program": {
-            "n_moves": int(len(program)),
-            "n_feed_moves": int(np.count_nonzero(program.motion == 1)),
-            "tool": tool.to_dict(),
-            "feed_length_mm": air.feed_length_mm,
-            "air_cut_fraction": air.air_fraction,
-        },
-        "gouge": None if gouge_reports is None else _worst_gouge(gouge_reports),
-        **({} if four_axis is None else {"four_axis": four_axis}),
-        "simulation": sim.to_dict(),
-        "machine": mach.to_dict(),
-        "setup": {"scan_to_machine": planned[0][1].workpiece_to_machine.tolist()},
-        "setups": setup_entries,
-        "gcode": setup_entries[0]["gcode"] if not multi else _merge_gcode(setup_entries),
-        "rs274": rs274_reports[0] if not multi else _merge_rs274(rs274_reports),
-        "seconds": times,
-        "files": {k: str(v) for k, v in files.items()},
-    }
-    write_json(files["report"], report)
-    step("done", 1.0)
-    return RepairResult(
-        outdir=out,
-        files=files,
-        program=program,
-        machine=mach,
-        setup=planned[0][1],
-        deposit_mask=mask,
-        report=report,
-        setups=tuple(setup for _, setup, _ in planned),
-        programs=tuple(prog for _, _, prog in planned),
-    )
+    height = deposit_excess(P, V, F, max_distance_mm=TOOLPATH.deposit_search_mm, query=query)
+    excess = np.where(mask, np.maximum(height, 0.0), 0.0)
+    return Deposit(mask, excess, V + excess[:, None] * vertex_normals(V, F))
 
 
-def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mach, setups):
-    """Clip the transferred path once per set-up: ``([(number, setup, program), ...], notes)``.
+def transfer_paths(prepared: PreparedNominal, V, F):
+    """Step 5: the balls settled on the deformed model's facets, then transferred.
+
+    Returns the settled bound path and its :class:`~blade_cam.cam.toolpath.PathGeometry`
+    on the deformed model.
+    """
+    nominal = settle(prepared.toolpath, V, F)
+    return nominal, transfer(nominal, V, F)
+
+
+def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
+    """Step 6: clip the transferred path once per set-up.
 
     One set-up (5-axis machines): the whole region, then
     :func:`~blade_cam.cam.kinematics.fit_axes_to_machine`. A 4-axis machine: the axes are
     first put in the plane A can turn and tilted within it until the tool body clears
     (:func:`~blade_cam.cam.fouraxis.fourth_axis_geometry`); the points no tilt clears are
-    left out, and ``notes`` is its summary (``None`` otherwise). Several set-ups (3-axis):
-    each point goes to the set-up that reaches its tool axis
-    (:func:`~blade_cam.cam.setups.assign_setups`), whose vertical tool it is clipped with;
-    set-ups with nothing to cut are left out.
-    """
-    from blade_cam.cam.clipping import clip_to_region, region_value
-    from blade_cam.cam.fouraxis import fourth_axis_geometry
-    from blade_cam.cam.setups import (
-        assign_setups,
-        clear_columns,
-        spindle_direction,
-        vertical_geometry,
-    )
-    from blade_cam.tolerances import TOOLPATH
+    left out. Several set-ups (3-axis): each point goes to the set-up that reaches its tool
+    axis (:func:`~blade_cam.cam.setups.assign_setups`), whose vertical tool it is clipped
+    with; set-ups with nothing to cut are left out.
 
-    common = {"deposited_V": deposited_V, "query": query}
+    Returns
+    -------
+    planned : list of (int, Setup, ClProgram)
+    four_axis : dict or None
+        Summary of the 4-axis fit.
+    """
+    mask = deposit.mask
+    common = {"deposited_V": deposit.deposited_V}
     inside = region_value(nominal, mask, F) >= TOOLPATH.mask_threshold - 1e-12
     if len(setups) == 1 and mach.kind == "xyza":
-        # The tool axes in the plane A can turn, tilted within it where the tool body would
-        # touch; points no tilt clears are left uncut. Leads and links are then computed
-        # for these axes.
         fit = fourth_axis_geometry(
             geometry, setups[0], tool, V, F, pass_id=nominal.pass_id, candidates=inside
         )
@@ -571,7 +394,6 @@ def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mac
         )
         if len(prog) == 0:
             return [], None
-        # 5-axis machines: the program as it is (fit_axes_to_machine leaves it unchanged).
         return [(1, setups[0], fit_axes_to_machine(prog, mach, setups[0]))], None
     which = assign_setups(
         geometry.axis,
@@ -604,6 +426,413 @@ def _clip_per_setup(geometry, nominal, mask, V, F, tool, deposited_V, query, mac
     return planned, None
 
 
+def correct_programs(planned, V, F, tool, deposit: Deposit, mach, *, query: MeshQuery):
+    """Step 7: correct every set-up's program where it would gouge, then check it again.
+
+    Returns
+    -------
+    planned : list of (int, Setup, ClProgram)
+        The corrected programs (axes still within the machine: refitted).
+    reports : list of CorrectionReport
+    """
+    out, reports = [], []
+    for number, setup, prog in planned:
+        fixed, rep = correct_program(
+            prog, V, F, tool, protected_mask=~deposit.mask, query=query, machine=mach, setup=setup
+        )
+        out.append((number, setup, fit_axes_to_machine(fixed, mach, setup)))
+        reports.append(rep)
+    return out, reports
+
+
+def post_programs(planned, mach, work: Path, names: dict, *, verify_rs274, **post_options):
+    """Step 9: post each set-up's G-code (verified by rs274 when installed) into ``work``.
+
+    Returns the posted programs and one rs274 report per set-up.
+
+    Raises
+    ------
+    Rs274Error
+        rs274 rejects a file or disagrees with the program.
+    """
+    multi = len(planned) > 1
+    posts, reports = [], []
+    have_rs274 = verify_rs274 and find_rs274() is not None
+    base_number = post_options.pop("program_number")
+    for number, setup, prog in planned:
+        notes = _setup_notes(number, len(planned), setup) if multi else ()
+        posted = post_gcode_detailed(
+            prog,
+            mach,
+            setup=setup,
+            program_number=base_number + (number - 1 if multi else 0),
+            header_comments=notes,
+            **post_options,
+        )
+        gname = names[f"gcode_setup{number}"] if multi else names["gcode"]
+        target = work / gname
+        target.write_text(posted.text, encoding="utf-8")
+        if multi:
+            write_text_atomic(
+                work / names[f"cldata_setup{number}"],
+                write_cldata(prog.transformed(setup.workpiece_to_machine), comments=notes),
+            )
+        rep: dict = {"checked": False}
+        if have_rs274 or (verify_rs274 and not rs274_readable(mach)):
+            check = verify_posted(target, posted, prog)  # rs274, or a read-back (G43.4 ...)
+            rep = {"checked": True, **check.to_dict()}
+            if not check.ok:
+                raise Rs274Error(f"{gname}: rs274 verification failed: {check.message}")
+        elif verify_rs274:
+            rep["reason"] = "rs274 (LinuxCNC) is not installed"
+        posts.append(posted)
+        reports.append(rep)
+    return posts, reports
+
+
+def _check_outdir(out: Path) -> None:
+    """The output folder may be new, empty, or hold a previous repair set only."""
+    check_output_folder(out, option="outdir")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if not _SET_NAMES.match(p.name))
+        if foreign:
+            raise BladeCamInputError(
+                f"{out}: output folder holds files that are not a repair set "
+                f"({', '.join(foreign[:3])}{', ...' if len(foreign) > 3 else ''}); the whole "
+                "folder is replaced by the new set: choose a new or empty folder"
+            )
+
+
+def run_repair(
+    nominal_path,
+    scan_path,
+    outdir,
+    *,
+    machine="generic-5axis-ac-trt",
+    dialect: str | None = None,
+    tool: BallEndMill | None = None,
+    strategies: Sequence[str] = DEFAULT_STRATEGIES,
+    scallop_mm: float | None = None,
+    toolpaths=None,
+    import_max_distance_mm: float = 0.05,
+    reconstruction_config=None,
+    deformed=None,
+    prepared: PreparedNominal | None = None,
+    gouge_check: bool = True,
+    verify_rs274: bool = True,
+    coolant: bool = False,
+    program_number: int = 1000,
+    progress: Progress | None = None,
+) -> RepairResult:
+    """Run the whole adaptive repair flow and write its outputs to ``outdir`` as one set.
+
+    Parameters
+    ----------
+    nominal_path : str or Path
+        Nominal model (PLY, OBJ, STL, STEP).
+    scan_path : str or Path
+        Scan points of the welded blade (PLY, XYZ/TXT/CSV, NPY), any pose.
+    outdir : str or Path
+        Output folder: new, empty or a previous repair set (replaced whole on success).
+    machine : str or Path or Machine
+        Built-in machine name or machine JSON file.
+    dialect : {"linuxcnc", "fanuc"}, optional
+        Override the machine's dialect.
+    tool : BallEndMill, optional
+        Default :func:`blade_cam.cam.tools.default_tool`.
+    strategies : sequence of str
+        Nominal strategies (see :func:`nominal_toolpaths`); ignored with ``toolpaths``.
+    scallop_mm : float, optional
+        Finishing scallop height.
+    toolpaths : str or Path or BoundToolpath, optional
+        Nominal toolpaths to use instead of programming them (see :func:`prepare_nominal`).
+    import_max_distance_mm : float
+        Largest gap allowed between imported cutter locations and the nominal surface.
+    reconstruction_config : ReconstructionConfig, optional
+    deformed : str or Path or tuple of ((n, 3), (m, 3)), optional
+        A deformed model already reconstructed, in the scan frame with the nominal's
+        faces: skips the reconstruction.
+    prepared : PreparedNominal, optional
+        :func:`prepare_nominal` of this nominal, computed once for many blades (then
+        ``tool``, ``strategies``, ``scallop_mm`` and ``toolpaths`` are not used).
+    gouge_check : bool
+        Correct and check the program against the deformed model and the sound surface
+        (:func:`blade_cam.cam.correction.correct_program`); ``False`` skips both.
+    verify_rs274 : bool
+        Interpret the G-code with LinuxCNC rs274 (when installed) and compare it with the
+        program within 1 µm; a mismatch raises.
+    coolant : bool
+        Flood coolant on in the G-code.
+    program_number : int
+        Fanuc ``O`` number.
+    progress : callable, optional
+        ``progress(step, fraction)``.
+
+    Returns
+    -------
+    RepairResult
+
+    Raises
+    ------
+    BladeCamInputError
+        Bad files or options, or no deposit to machine.
+    RegistrationError
+        The reconstruction failed.
+    ToolpathGougeError
+        No move of the program survives the correction (each refusal is named).
+    MachineLimitError
+        The program does not fit the machine.
+    """
+    t_all = time.perf_counter()
+    times: dict[str, float] = {}
+
+    def step(name: str, fraction: float) -> float:
+        if progress is not None:
+            progress(name, fraction)
+        return time.perf_counter()
+
+    mach = get_machine(machine, dialect=dialect)
+    if prepared is not None and not isinstance(prepared, PreparedNominal):
+        raise BladeCamInputError(
+            f"prepared: expected a PreparedNominal, got {type(prepared).__name__}"
+        )
+    tool = default_tool() if tool is None else tool
+    if not isinstance(tool, BallEndMill):
+        raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
+    out = Path(outdir)
+    _check_outdir(out)
+
+    t = step("read", 0.0)
+    V_nom, F, P = read_inputs(nominal_path, scan_path)
+    if prepared is not None and not np.array_equal(prepared.faces, F):
+        raise BladeCamInputError(
+            f"prepared: its nominal has other faces than {nominal_path} ({len(prepared.faces)} "
+            f"vs {len(F)})"
+        )
+    times["read_s"] = time.perf_counter() - t
+
+    t = step("reconstruct", 0.05)
+    V, rec_report = deformed_model(V_nom, F, P, config=reconstruction_config, deformed=deformed)
+    times["reconstruct_s"] = time.perf_counter() - t
+
+    t = step("deposit", 0.45)
+    query = MeshQuery(V, F)
+    deposit = find_deposit(P, V, F, query=query, where=str(scan_path))
+    times["deposit_s"] = time.perf_counter() - t
+
+    t = step("toolpaths", 0.5)
+    if prepared is None:
+        prepared = prepare_nominal(
+            (V_nom, F),
+            tool=tool,
+            strategies=strategies,
+            scallop_mm=scallop_mm,
+            toolpaths=toolpaths,
+            import_max_distance_mm=import_max_distance_mm,
+        )
+    tool = prepared.tool
+    times["toolpaths_s"] = time.perf_counter() - t
+
+    t = step("transfer", 0.6)
+    nominal, geometry = transfer_paths(prepared, V, F)
+    times["transfer_s"] = time.perf_counter() - t
+
+    t = step("clip", 0.65)
+    setups = machine_setups(mach, V, F)
+    planned, four_axis = plan_setups(geometry, nominal, deposit, V, F, tool, mach, setups)
+    _refuse_empty(planned, four_axis, mach, deposit, prepared.source)
+    times["clip_s"] = time.perf_counter() - t
+
+    corrections = None
+    if gouge_check:
+        t = step("correct", 0.7)
+        planned, corrections = correct_programs(planned, V, F, tool, deposit, mach, query=query)
+        times["correct_s"] = time.perf_counter() - t
+
+    multi = len(planned) > 1
+    program = (
+        planned[0][2]
+        if not multi
+        else concat_programs([p for _, _, p in planned], name="blade_cam repair (all set-ups)")
+    )
+    names = _file_names([number for number, _, _ in planned], multi)
+    files = {k: out / v for k, v in names.items()}
+    with atomic_directory(out) as work:
+        write_mesh(work / names["deformed"], V, F)
+        t = step("simulate", 0.75)
+        sim = simulate(
+            program,
+            V,
+            F,
+            tool,
+            deposited_V=deposit.deposited_V,
+            region_mask=deposit.mask,
+            png_path=work / names["png"],
+        )
+        air = air_cut(program, deposit.deposited_V, F)
+        times["simulate_s"] = time.perf_counter() - t
+
+        t = step("post", 0.9)
+        write_text_atomic(work / names["cldata"], write_cldata(program))
+        posts, rs274_reports = post_programs(
+            planned,
+            mach,
+            work,
+            names,
+            verify_rs274=verify_rs274,
+            program_number=program_number,
+            coolant=coolant,
+            comment=f"blade_cam repair of {Path(nominal_path).name}",
+        )
+        times["post_s"] = time.perf_counter() - t
+        times["total_s"] = time.perf_counter() - t_all
+        report = _report(
+            inputs={"nominal": str(nominal_path), "scan": str(scan_path)},
+            V=V,
+            F=F,
+            P=P,
+            rec_report=rec_report,
+            prepared=prepared,
+            nominal=nominal,
+            deposit=deposit,
+            program=program,
+            tool=tool,
+            air=air,
+            corrections=corrections,
+            four_axis=four_axis,
+            sim=sim,
+            mach=mach,
+            planned=planned,
+            posts=posts,
+            rs274_reports=rs274_reports,
+            files=files,
+            times=times,
+        )
+        write_json(work / names["report"], report)
+    step("done", 1.0)
+    return RepairResult(
+        outdir=out,
+        files=files,
+        program=program,
+        machine=mach,
+        setup=planned[0][1],
+        deposit_mask=deposit.mask,
+        report=report,
+        setups=tuple(setup for _, setup, _ in planned),
+        programs=tuple(prog for _, _, prog in planned),
+    )
+
+
+def _refuse_empty(planned, four_axis, mach, deposit, source) -> None:
+    if not planned and four_axis is not None and four_axis["n_uncut"]:
+        raise BladeCamInputError(
+            f"machine {mach.name!r}: no point of the deposit region can be cut with a tool "
+            f"axis the A axis can hold without the tool body touching the part "
+            f"({four_axis['n_uncut']} points tried); use a 5-axis machine"
+        )
+    if not planned:
+        raise BladeCamInputError(
+            "toolpaths: no nominal toolpath point lies in the deposit region "
+            f"({int(deposit.mask.sum())} vertices); program the region ({source}) or use "
+            "other strategies"
+        )
+
+
+def _file_names(numbers: list[int], multi: bool) -> dict[str, str]:
+    names = {
+        "deformed": "deformed.ply",
+        "cldata": "repair.cl",
+        "gcode": "repair.ngc",
+        "report": "simulation.json",
+        "png": "simulation.png",
+    }
+    if multi:
+        del names["gcode"]
+        for number in numbers:
+            names[f"cldata_setup{number}"] = f"repair_setup{number}.cl"
+            names[f"gcode_setup{number}"] = f"repair_setup{number}.ngc"
+    return names
+
+
+def _report(
+    *,
+    inputs,
+    V,
+    F,
+    P,
+    rec_report,
+    prepared,
+    nominal,
+    deposit,
+    program,
+    tool,
+    air,
+    corrections,
+    four_axis,
+    sim,
+    mach,
+    planned,
+    posts,
+    rs274_reports,
+    files,
+    times,
+):
+    """The ``simulation.json`` document."""
+    multi = len(planned) > 1
+    mask = deposit.mask
+    entries = [
+        {
+            "number": number,
+            "label": setup.label,
+            "scan_to_machine": setup.workpiece_to_machine.tolist(),
+            "n_moves": int(len(prog)),
+            "n_feed_moves": int(np.count_nonzero(prog.motion == 1)),
+            "gouge": None if corrections is None else corrections[j].gouge.to_dict(),
+            "correction": None if corrections is None else corrections[j].to_dict(),
+            "gcode": _gcode_summary(mach, posted),
+            "rs274": rs274_reports[j],
+            "files": {
+                "cldata": str(files.get(f"cldata_setup{number}", files["cldata"])),
+                "gcode": str(files.get(f"gcode_setup{number}", files.get("gcode"))),
+            },
+        }
+        for j, ((number, setup, prog), posted) in enumerate(zip(planned, posts, strict=True))
+    ]
+    return {
+        "inputs": inputs,
+        "mesh": {"n_vertices": int(len(V)), "n_faces": int(len(F)), "n_scan_points": int(len(P))},
+        "reconstruction": rec_report,
+        "toolpaths": {
+            "source": prepared.source,
+            "name": nominal.name,
+            "n_points": int(len(nominal)),
+            "n_passes": int(nominal.n_passes),
+        },
+        "deposit": {
+            "n_vertices": int(mask.sum()),
+            "max_excess_mm": float(deposit.excess[mask].max()) if mask.any() else 0.0,
+        },
+        "program": {
+            "n_moves": int(len(program)),
+            "n_feed_moves": int(np.count_nonzero(program.motion == 1)),
+            "tool": tool.to_dict(),
+            "feed_length_mm": air.feed_length_mm,
+            "air_cut_fraction": air.air_fraction,
+        },
+        "gouge": None if corrections is None else _worst_gouge([c.gouge for c in corrections]),
+        "correction": None if corrections is None else _merge_corrections(corrections),
+        **({} if four_axis is None else {"four_axis": four_axis}),
+        "simulation": sim.to_dict(),
+        "machine": mach.to_dict(),
+        "setup": {"scan_to_machine": planned[0][1].workpiece_to_machine.tolist()},
+        "setups": entries,
+        "gcode": entries[0]["gcode"] if not multi else _merge_gcode(entries),
+        "rs274": rs274_reports[0] if not multi else _merge_rs274(rs274_reports),
+        "seconds": times,
+        "files": {k: str(v) for k, v in files.items()},
+    }
+
+
 def _setup_notes(number: int, count: int, setup: Setup) -> tuple[str, ...]:
     """Header comment lines documenting a set-up and its transform."""
     T = setup.workpiece_to_machine
@@ -617,7 +846,7 @@ def _setup_notes(number: int, count: int, setup: Setup) -> tuple[str, ...]:
 
 def _gcode_summary(mach: Machine, posted) -> dict:
     return {
-        "dialect": mach.dialect,
+        "dialect": str(mach.dialect),
         "n_motion_lines": int(posted.joints.shape[0]),
         "joint_min": np.nanmin(posted.joints, axis=0).tolist(),
         "joint_max": np.nanmax(posted.joints, axis=0).tolist(),
@@ -645,6 +874,23 @@ def _merge_rs274(reports: list[dict]) -> dict:
         "max_tip_error_mm": max(r["max_tip_error_mm"] for r in reports),
         "n_programs": len(reports),
     }
+
+
+def _merge_corrections(reports) -> dict:
+    d = [r.to_dict() for r in reports]
+    if len(d) == 1:
+        return d[0]
+    merged = {"n_programs": len(d)}
+    for key, value in d[0].items():
+        if isinstance(value, list):
+            merged[key] = [x for r in d for x in r[key]]
+        elif isinstance(value, bool):
+            merged[key] = all(r[key] for r in d)
+        elif isinstance(value, int | float) and key.startswith("max_"):
+            merged[key] = max(r[key] for r in d)
+        elif isinstance(value, int | float):
+            merged[key] = sum(r[key] for r in d)
+    return merged
 
 
 def _worst_gouge(reports) -> dict:

@@ -19,11 +19,11 @@ import math
 
 import numpy as np
 
-from blade_cam.cam.gouge import SurfaceClearance
 from blade_cam.cam.machines import Machine, Setup
 from blade_cam.cam.toolpath import PathGeometry
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError, MachineLimitError
+from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.tolerances import TOOLPATH
 
 __all__ = ["assign_setups", "clear_columns", "spindle_direction", "vertical_geometry"]
@@ -92,7 +92,7 @@ def clear_columns(
         return out
     rho = max(tool.radius_mm, tool.shank_radius_mm)
     step = _COLUMN_SPACING * rho
-    sc = SurfaceClearance(V, F)
+    sc = MeshQuery(V, F)
     for j, setup in enumerate(setups):
         up = spindle_direction(setup)
         top = float((V @ up).max()) + clearance_mm + tool.radius_mm

@@ -21,10 +21,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from blade_cam.cam.gouge import BoundedDistance, sample_segments
+from blade_cam.cam.gouge import sample_segments
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.geometry.mesh_ops import edges, vertex_normals
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.tolerances import TOOLPATH
@@ -416,7 +417,7 @@ def air_cut(
     seg, st, sa = sample_segments(
         tip[feed - 1], tip[feed], axis[feed - 1], axis[feed], step_fraction * r
     )
-    d = BoundedDistance(V, F).nearest(st + r * sa, r).distance
+    d = MeshQuery(V, F).signed_distance(st + r * sa, upper_bound=r)
     cutting = np.zeros(feed.size)
     np.add.at(cutting, seg, (d < r - chip_mm).astype(np.float64))
     share = cutting / np.bincount(seg, minlength=feed.size)

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 from blade_cam.errors import BladeCamInputError
 
-__all__ = ["BallEndMill", "default_tool"]
+__all__ = ["BallEndMill", "default_tool", "tool_for_diameter"]
 
 
 def _positive(name: str, value: float) -> float:
@@ -146,3 +146,41 @@ def default_tool() -> BallEndMill:
         plunge_feed_mm_per_min=300.0,
         tool_number=1,
     )
+
+
+def tool_for_diameter(diameter_mm: float, **overrides) -> BallEndMill:
+    """The one rule for a ball-end mill given only its diameter: the default tool scaled.
+
+    Flutes 2 D, shank D, stick-out 10 D (the proportions of :func:`default_tool`); speeds,
+    feeds and tool number are the default tool's. The ``toolpaths`` / ``repair`` options and
+    the CLDATA importer (``CUTTER/d``) build their tools with it, so a Ø4 tool is the same
+    tool everywhere.
+
+    Parameters
+    ----------
+    diameter_mm : float
+    **overrides
+        Any other :class:`BallEndMill` field (e.g. ``flute_length_mm``, ``tool_number``).
+
+    Returns
+    -------
+    BallEndMill
+    """
+    base = default_tool()
+    d = _positive("diameter_mm", diameter_mm)
+    scale = d / base.diameter_mm
+    fields = {
+        "diameter_mm": d,
+        "flute_length_mm": base.flute_length_mm * scale,
+        "shank_diameter_mm": base.shank_diameter_mm * scale,
+        "overall_length_mm": base.overall_length_mm * scale,
+        "spindle_rpm": base.spindle_rpm,
+        "feed_mm_per_min": base.feed_mm_per_min,
+        "plunge_feed_mm_per_min": base.plunge_feed_mm_per_min,
+        "tool_number": base.tool_number,
+    }
+    unknown = set(overrides) - set(fields)
+    if unknown:
+        raise BladeCamInputError(f"tool: unknown field(s) {sorted(unknown)}")
+    fields.update({k: v for k, v in overrides.items() if v is not None})
+    return BallEndMill(**fields)

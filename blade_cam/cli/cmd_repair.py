@@ -144,6 +144,14 @@ def run(args: argparse.Namespace) -> int:
         f"simulation: material left max {sim['max_remaining_mm']:.3f} mm, scallop "
         f"{scallop}, gouge {sim['gouge_mm']:.4f} mm"
     )
+    corr = rep.get("correction")
+    if corr is not None:
+        print(
+            f"corrections: {corr['n_lifted']} balls lifted (max {corr['max_lift_mm']:.4f} mm), "
+            f"{corr['n_tilted']} axes tilted (max {corr['max_tilt_deg']:.0f} deg), "
+            f"{corr['n_links_rerouted']} links made safe, {corr['n_dropped']} points refused "
+            f"({corr['uncut_length_mm']:.1f} mm of feed left uncut; see simulation.json)"
+        )
     four = rep.get("four_axis")
     if four is not None:
         print(

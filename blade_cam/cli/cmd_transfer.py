@@ -74,7 +74,8 @@ def run(args: argparse.Namespace) -> int:
     if args.clip:
         import numpy as np
 
-        from blade_cam.cam.clipping import clip_to_region, deposit_excess, deposit_mask
+        from blade_cam.cam.clipping import clip_to_region
+        from blade_cam.cam.deposit import deposit_excess, deposit_mask
         from blade_cam.geometry.closest_point import MeshQuery
         from blade_cam.geometry.mesh_ops import vertex_normals
         from blade_cam.tolerances import TOOLPATH

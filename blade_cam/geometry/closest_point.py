@@ -1,38 +1,33 @@
-"""Exact closest points on a triangle mesh and ray casting, for many queries at once.
+"""Exact closest points, signed distances and ray casts on a triangle mesh: one structure.
 
-:meth:`MeshQuery.closest` has two search paths with the same exact answer:
+:class:`MeshQuery` is blade_cam's only spatial query on a mesh, shared by registration,
+reconstruction, the gouge check, clipping, links, set-ups and the simulation, so that they
+agree on what is inside the part. It stands on libigl's AABB tree (libigl 2.6, a required
+dependency):
 
-- **libigl** (when the optional ``igl`` wheel, libigl 2.6, is installed): its C++ AABB
-  tree picks each query's closest triangle; our exact point-triangle routine then
-  re-evaluates that triangle, so barycentric conventions (exact zeros outside the face
-  region, used by the sign test) are the same on both paths.
-- **NumPy/SciPy** otherwise: a KD-tree over sample points on the triangles (each
-  triangle's centroid, plus a grid of sub-triangle centroids on triangles much larger than
-  the median), so that every point of every triangle lies within one covering radius
-  ``cover`` of a sample of that triangle. A query
+- :meth:`MeshQuery.closest`: the tree picks each query's closest triangle; our exact
+  point-triangle routine (Ericson, *Real-Time Collision Detection*, 5.1.5) re-evaluates it,
+  so barycentric coordinates are exactly zero outside the face's Voronoi region, and the
+  sign is the angle-weighted pseudo-normal's (Bærentzen & Aanæs 2005) at the face, edge or
+  vertex the closest point lies on;
+- :meth:`MeshQuery.signed_distance`: the same sign rule, with an optional upper bound
+  (libigl's ``signed_distance`` prunes the tree walk beyond it);
+- :meth:`MeshQuery.clearance`: ``signed distance − need``, capped, for tool checks;
+- :meth:`MeshQuery.ray_hits`: libigl's ``AABB.intersect_ray_first`` (both directions on
+  request).
 
-  1. evaluates the exact point-triangle distance (Ericson, *Real-Time Collision
-     Detection*, 5.1.5) to the triangles of its nearest samples, cheapest lower bound
-     first, giving an upper bound ``d`` (or starts from ``hint_faces``);
-  2. if the distance of the last sample minus ``cover`` does not already prove ``d``
-     optimal, collects every sample within ``d + cover`` (any closer triangle has one),
-     drops the triangles whose bounding sphere, then whose plane-and-edges lower bound,
-     is farther than ``d``, and evaluates the rest.
-
-Queries are processed in a spatially coherent order (leaf order of a KD-tree on them),
-which makes both trees' walks cache-friendly. Ray casting marches each ray in intervals of
-``2 cover`` with the same covering argument and Möller–Trumbore tests.
-Measured (``benchmarks/bench_geometry.py``, 28.7k-vertex blade, CPU seconds on a shared
-2-core machine): 200k queries within 0.05 mm of the surface 0.4 s with libigl, 1.9 s
-without; 20k queries 5–20 mm away 0.3 s / 2.5 s; 28.7k rays of up to 10 mm 1.0 s.
+The former NumPy/SciPy fallback (a k-d tree over surface samples with a covering-radius
+search and a ray march) and the cam's own bounded-distance search are gone: measured on the
+tiny repair case (6.7k faces, 49.7k ball centres of ``repair.cl``, CPU seconds on a shared
+2-core machine), the bounded k-d search took 2.30 s, this query 0.28 s with the same
+distances (within 2e-14 mm) and signs.
 """
 
 from __future__ import annotations
 
-import functools
-import itertools
 from dataclasses import dataclass
 
+import igl
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -40,20 +35,10 @@ from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.mesh_ops import _mesh, _pair_keys, _unit
 from blade_cam.tolerances import GEOMETRY
 
-#: Largest number of (query, triangle) pairs evaluated at once (memory bound).
-_PAIR_CHUNK = 1_500_000
-#: Triangles larger than this many median centroid radii get extra samples.
-_COVER_FACTOR = 1.5
-#: Nearest samples evaluated for every query before the ball query.
-_FIRST_K = 2
-#: Queries per ball-query chunk near the surface.
-_NEAR_CHUNK = 5_000
-#: Use libigl's AABB tree (C++) for closest points when the ``igl`` package is installed.
-_USE_LIBIGL = True
 #: Barycentric coordinates this small count as zero in the sign test.
 _BARY_ZERO = 1e-12
-#: Queries per chunk of the first pass.
-_QUERY_CHUNK = 20_000
+#: Rays start this far behind their origin, so that libigl finds hits at t = 0 (mm).
+_RAY_BACKOFF_MM = 1e-7
 #: Above this many queries, they are processed in a spatially coherent order.
 _SORT_MIN = 4_096
 
@@ -103,16 +88,6 @@ class RayHits:
     barycentric: np.ndarray
     t: np.ndarray
     points: np.ndarray
-
-
-@functools.cache
-def _libigl():
-    """The ``igl`` module (libigl's wheel) if it is installed, else ``None``."""
-    try:
-        import igl
-    except ImportError:
-        return None
-    return igl
 
 
 def _coherent_order(P: np.ndarray) -> np.ndarray:
@@ -289,7 +264,7 @@ def interpolate(V: np.ndarray, F: np.ndarray, face: np.ndarray, bary: np.ndarray
 
 
 class MeshQuery:
-    """Precomputed closest-point and ray queries on one triangle mesh.
+    """Precomputed closest-point, signed-distance and ray queries on one triangle mesh.
 
     Parameters
     ----------
@@ -303,48 +278,34 @@ class MeshQuery:
         V, F = _mesh(V, F)
         if len(F) == 0:
             raise BladeCamInputError("faces: MeshQuery needs at least one triangle, got 0")
-        self.vertices = V.copy()
-        self.faces = F.copy()
+        self.vertices = np.ascontiguousarray(V, dtype=np.float64).copy()
+        self.faces = np.ascontiguousarray(F, dtype=np.int64).copy()
         self.vertices.setflags(write=False)
         self.faces.setflags(write=False)
-        tri = V[F]
+        tri = self.vertices[self.faces]
         self._a = tri[:, 0].copy()
         self._b = tri[:, 1].copy()
         self._c = tri[:, 2].copy()
-        centroid = tri.mean(axis=1)
-        radius = np.linalg.norm(tri - centroid[:, None, :], axis=2).max(axis=1)
-        self._centroid = centroid
-        self._centroid_radius = radius
-        self._sample_index: tuple[cKDTree, np.ndarray, float] | None = None
         self._face_normals: np.ndarray | None = None
         self._pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._planes: np.ndarray | None = None
         self._aabb = None
 
-    # ---- surface samples (NumPy search paths) ----------------------------------------
-    def _samples(self) -> tuple[cKDTree, np.ndarray, float]:
-        """k-d tree of surface samples, their faces, and the cover radius; built on first use.
+    def _tree(self):
+        """The AABB tree (libigl) of the mesh, built on first use."""
+        if self._aabb is None:
+            tree = igl.AABB()
+            tree.init(self.vertices, self.faces)
+            self._aabb = tree
+        return self._aabb
 
-        Only the NumPy closest-point search and the ray queries need them: with libigl's
-        AABB tree a query mesh costs no sampling (2 s saved per 100k-face model).
-        """
-        if self._sample_index is None:
-            tri = np.stack([self._a, self._b, self._c], axis=1)
-            samples, sample_face, cover = _face_samples(tri, self._centroid, self._centroid_radius)
-            self._sample_index = (cKDTree(samples), sample_face, cover)
-        return self._sample_index
-
-    @property
-    def _tree(self) -> cKDTree:
-        return self._samples()[0]
-
-    @property
-    def _sample_face(self) -> np.ndarray:
-        return self._samples()[1]
-
-    @property
-    def _cover(self) -> float:
-        return self._samples()[2]
+    @staticmethod
+    def _points(points, name: str = "points") -> np.ndarray:
+        P = np.asarray(points, dtype=np.float64)
+        if P.ndim != 2 or P.shape[1] != 3:
+            raise BladeCamInputError(f"{name}: expected (k, 3) query points, got {P.shape}")
+        if not np.all(np.isfinite(P)):
+            raise BladeCamInputError(f"{name}: query points contain NaN or inf")
+        return np.ascontiguousarray(P)
 
     # ---- closest points -------------------------------------------------------------
     def closest(
@@ -365,22 +326,15 @@ class MeshQuery:
             outward normals, i.e. inside a closed outward-oriented mesh), decided with
             angle-weighted pseudo-normals at vertices and edges (Bærentzen & Aanæs 2005).
         hint_faces : (k,) int, optional
-            A guess of each query's closest face (e.g. the answer of the previous ICP
-            iteration). It only seeds the upper bound of the NumPy search: the answer
-            stays exact whatever the hint, and a good hint makes the query faster. The
-            libigl path does not need it.
+            A guess of each query's closest face. Checked and accepted for the callers that
+            have one; the AABB tree does not need it (the answer is exact either way).
 
         Returns
         -------
         ClosestPoints
         """
-        P = np.asarray(points, dtype=np.float64)
-        if P.ndim != 2 or P.shape[1] != 3:
-            raise BladeCamInputError(f"points: expected (k, 3) query points, got {P.shape}")
-        if not np.all(np.isfinite(P)):
-            raise BladeCamInputError("points: query points contain NaN or inf")
+        P = self._points(points)
         k_total = len(P)
-        hint = None
         if hint_faces is not None:
             hint = np.asarray(hint_faces)
             if hint.shape != (k_total,) or not np.issubdtype(hint.dtype, np.integer):
@@ -390,233 +344,84 @@ class MeshQuery:
                 )
             if hint.size and (hint.min() < 0 or hint.max() >= len(self.faces)):
                 raise BladeCamInputError(f"hint_faces: indices must lie in [0, {len(self.faces)})")
-        aabb = self._aabb_tree()
-        if aabb is not None and k_total:
-            best_face, best_bary, best_d2 = self._closest_aabb(aabb, P)
-        else:
-            best_face, best_bary, best_d2 = self._closest_numpy(P, hint)
-        closest_pts = (
-            best_bary[:, :1] * self._a[best_face]
-            + best_bary[:, 1:2] * self._b[best_face]
-            + best_bary[:, 2:] * self._c[best_face]
-        )
-        distance = np.sqrt(best_d2)
+        if k_total == 0:
+            z = np.zeros((0, 3))
+            return ClosestPoints(z, np.zeros(0), np.zeros(0, np.int64), z.copy())
+        face = self._closest_faces(P)
+        pts, bary = closest_point_on_triangles(P, self._a[face], self._b[face], self._c[face])
+        distance = np.sqrt(np.sum((P - pts) ** 2, axis=1))
         if signed:
-            distance = distance * self._side(P, closest_pts, best_face, best_bary)
-        return ClosestPoints(
-            points=closest_pts, distance=distance, face=best_face, barycentric=best_bary
-        )
+            distance = distance * self._side(P, pts, face, bary)
+        return ClosestPoints(points=pts, distance=distance, face=face, barycentric=bary)
 
-    def _aabb_tree(self):
-        """The mesh's libigl AABB tree, built on first use; ``None`` without libigl."""
-        if not _USE_LIBIGL:
-            return None
-        if self._aabb is None:
-            igl = _libigl()
-            if igl is None:
-                return None
-            tree = igl.AABB()
-            tree.init(self.vertices, self.faces)
-            self._aabb = tree
-        return self._aabb
-
-    def _closest_aabb(self, aabb, P):
-        """Closest face from libigl's AABB tree, then our exact point-triangle evaluation.
-
-        Re-evaluating the face libigl picked gives the same barycentric conventions as the
-        NumPy path (exact zeros outside the Voronoi region), which the sign test needs.
-        """
+    def _closest_faces(self, P: np.ndarray) -> np.ndarray:
+        """Closest face of every query from libigl's AABB tree."""
         # A spatially coherent query order makes the tree walk cache-friendly (~2x).
         order = _coherent_order(P) if len(P) > _SORT_MIN else None
-        Q = P if order is None else P[order]
-        _, found, _ = aabb.squared_distance(self.vertices, self.faces, Q)
+        Q = P if order is None else np.ascontiguousarray(P[order])
+        _, found, _ = self._tree().squared_distance(self.vertices, self.faces, Q)
         face = np.empty(len(P), dtype=np.int64)
         if order is None:
             face[:] = found
         else:
             face[order] = found
-        pts, bary = closest_point_on_triangles(P, self._a[face], self._b[face], self._c[face])
-        d2 = np.sum((P - pts) ** 2, axis=1)
-        return face, bary, d2
+        return face
 
-    def _closest_numpy(self, P, hint):
-        """Sample-tree search in NumPy/SciPy (see the module docstring)."""
-        k_total = len(P)
-        best_d2 = np.full(k_total, np.inf)
-        best_face = np.zeros(k_total, dtype=np.int64)
-        best_bary = np.zeros((k_total, 3))
-        # Spatially coherent query order (leaf order of a KD-tree on the queries) makes the
-        # tree searches cache-friendly; results are scattered back by index.
-        if k_total > _SORT_MIN:
-            order = _coherent_order(P)
-        else:
-            order = np.arange(k_total)
-        skip = np.zeros(0, np.int64)
-        if hint is not None:
-            self._update(P, order, hint.astype(np.int64)[order], best_d2, best_face, best_bary)
-            # A hint already near its query goes straight to the complete ball pass.
-            near = best_d2[order] <= (2.0 * self._cover) ** 2
-            skip, order = order[near], order[~near]
-        n_samples = len(self._sample_face)
-        kk = min(_FIRST_K, n_samples)
-        unresolved = [skip]
-        for start in range(0, order.size, _QUERY_CHUNK):
-            idx = order[start : start + _QUERY_CHUNK]
-            sd, si = self._tree.query(P[idx], k=kk)
-            sd = sd.reshape(len(idx), kk)
-            si = si.reshape(len(idx), kk)
-            self._candidates(P, idx, self._sample_face[si], best_d2, best_face, best_bary)
-            if kk < n_samples:
-                proven = np.sqrt(best_d2[idx]) <= sd[:, -1] - self._cover
-                unresolved.append(idx[~proven])
-        rest = np.concatenate(unresolved)
-        # Second pass: every triangle closer than the current best has a sample within
-        # best + cover, so a ball query of that radius gives a complete candidate set.
-        if rest.size:
-            self._ball_pass(P, rest, best_d2, best_face, best_bary)
-        return best_face, best_bary, best_d2
-
-    def _lower_bound2(self, Q: np.ndarray, faces: np.ndarray) -> np.ndarray:
-        """Squared lower bound of the distance from ``Q[..., :]`` to triangles ``faces``.
-
-        With ``h`` the distance to the triangle's plane and ``g`` the largest signed
-        distance of the query to the three edge lines in that plane (zero inside), every
-        point of the triangle is at least ``sqrt(h² + g²)`` away: exact in the face and
-        edge regions, a little low in the corner regions. Degenerate triangles get 0. A
-        relative slack of 1e-9 keeps rounding from discarding the true closest triangle.
-        """
-        G = self._face_planes()[faces]  # (..., 18)
-        dv = Q - G[..., 0:3]
-        h = np.einsum("...i,...i->...", dv, G[..., 3:6])
-        g = np.einsum("...i,...i->...", dv, G[..., 6:9]) - G[..., 15]
-        np.maximum(g, np.einsum("...i,...i->...", dv, G[..., 9:12]) - G[..., 16], out=g)
-        np.maximum(g, np.einsum("...i,...i->...", dv, G[..., 12:15]) - G[..., 17], out=g)
-        np.maximum(g, 0.0, out=g)
-        return (h * h + g * g) * (1.0 - 1e-9)
-
-    def _face_planes(self) -> np.ndarray:
-        """Per face: centroid, unit normal, three in-plane outward edge normals, offsets."""
-        if self._planes is None:
-            n = self._normals()
-            corners = (self._a, self._b, self._c)
-            G = np.zeros((len(n), 18))
-            G[:, 0:3] = self._centroid
-            G[:, 3:6] = n
-            ok = np.linalg.norm(n, axis=1) > 0.5
-            for e in range(3):
-                p0, p1 = corners[e], corners[(e + 1) % 3]
-                m = _unit(np.cross(p1 - p0, n))  # outward for a counter-clockwise face
-                m[~ok] = 0.0
-                G[:, 6 + 3 * e : 9 + 3 * e] = m
-                G[:, 15 + e] = _dot(m, p0 - self._centroid)
-            G[~ok, 3:6] = 0.0
-            self._planes = G
-        return self._planes
-
-    def _candidates(self, P, idx, faces, best_d2, best_face, best_bary) -> None:
-        """Evaluate candidate faces ``faces[i, :]`` of queries ``idx[i]``, cheapest first.
-
-        The candidate with the smallest lower bound is evaluated first; the others only
-        where their lower bound beats the distance found.
-        """
-        lb2 = self._lower_bound2(P[idx, None, :], faces)
-        lb2 = np.where(lb2 < best_d2[idx, None], lb2, np.inf)
-        rows = np.arange(len(idx))
-        j = np.argmin(lb2, axis=1)
-        first = np.isfinite(lb2[rows, j])
-        self._update(P, idx[first], faces[rows, j][first], best_d2, best_face, best_bary)
-        lb2[rows, j] = np.inf
-        keep = lb2 < best_d2[idx, None]
-        r, c = np.nonzero(keep)
-        if r.size:
-            self._update(P, idx[r], faces[r, c], best_d2, best_face, best_bary)
-
-    def _ball_pass(self, P, rest, best_d2, best_face, best_bary) -> None:
-        """Ball query of radius ``best + cover``: the complete candidate set."""
-        radius = np.sqrt(best_d2[rest]) + self._cover + 1e-12
-        for idx, rad in self._ball_chunks(P, rest, radius):
-            lists = self._tree.query_ball_point(P[idx], r=rad, return_sorted=False)
-            lengths = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-            if lengths.sum() == 0:
-                continue
-            samples = np.fromiter(
-                itertools.chain.from_iterable(lists), dtype=np.int64, count=lengths.sum()
-            )
-            q_rep = np.repeat(idx, lengths)
-            f_rep = self._sample_face[samples]
-            # Cheap bounding-sphere test first, then the tight plane-and-edges bound.
-            lower = (
-                np.linalg.norm(P[q_rep] - self._centroid[f_rep], axis=1)
-                - self._centroid_radius[f_rep]
-            )
-            near = lower * np.abs(lower) < best_d2[q_rep]
-            q_rep, f_rep = q_rep[near], f_rep[near]
-            keep = self._lower_bound2(P[q_rep], f_rep) < best_d2[q_rep]
-            if np.any(keep):
-                self._update(P, q_rep[keep], f_rep[keep], best_d2, best_face, best_bary)
-
-    def _ball_chunks(self, P, rest, radius):
-        """Chunks of queries whose ball-query candidate lists have a bounded total size.
-
-        Queries with a ball of at most four cover radii (the usual case near the surface)
-        go in fixed chunks; the others are counted first and chunked by their counts.
-        """
-        near = radius <= 4.0 * self._cover
-        idx_near = np.flatnonzero(near)
-        for start in range(0, idx_near.size, _NEAR_CHUNK):
-            sel = idx_near[start : start + _NEAR_CHUNK]
-            yield rest[sel], radius[sel]
-        idx_far = np.flatnonzero(~near)
-        if idx_far.size == 0:
-            return
-        counts = self._tree.query_ball_point(
-            P[rest[idx_far]], r=radius[idx_far], return_length=True
-        )
-        cum = np.cumsum(counts)
-        start = 0
-        while start < idx_far.size:
-            base = cum[start - 1] if start else 0
-            stop = max(start + 1, int(np.searchsorted(cum, base + _PAIR_CHUNK, side="right")))
-            sel = idx_far[start:stop]
-            yield rest[sel], radius[sel]
-            start = stop
-
-    def _update(self, P, q_rep, f_rep, best_d2, best_face, best_bary) -> None:
-        """Evaluate (query, triangle) pairs and keep each query's nearest."""
-        pts, bary = closest_point_on_triangles(
-            P[q_rep], self._a[f_rep], self._b[f_rep], self._c[f_rep]
-        )
-        d2 = np.sum((P[q_rep] - pts) ** 2, axis=1)
-        # q_rep is grouped by query (runs of equal values): take each run's minimum.
-        starts = np.flatnonzero(np.r_[True, q_rep[1:] != q_rep[:-1]])
-        run_min = np.minimum.reduceat(d2, starts)
-        run_id = np.cumsum(np.r_[False, q_rep[1:] != q_rep[:-1]])
-        is_min = d2 == run_min[run_id]
-        # First minimum of each run.
-        cand = np.flatnonzero(is_min)
-        keep = np.r_[True, run_id[cand[1:]] != run_id[cand[:-1]]]
-        sel = cand[keep]
-        q = q_rep[sel]
-        better = d2[sel] < best_d2[q]
-        q = q[better]
-        sel = sel[better]
-        best_d2[q] = d2[sel]
-        best_face[q] = f_rep[sel]
-        best_bary[q] = bary[sel]
-
-    def signed_distance(self, points: np.ndarray) -> np.ndarray:
+    def signed_distance(
+        self, points: np.ndarray, *, upper_bound: float | None = None
+    ) -> np.ndarray:
         """Signed distance to the surface (negative behind the outward normals).
 
         Parameters
         ----------
         points : (k, 3) float
             Query points.
+        upper_bound : float, optional
+            Only distances up to this are needed: larger ones come back as
+            ``± upper_bound`` (libigl prunes its tree walk beyond it: faster for queries
+            far from the surface). Same pseudo-normal sign as :meth:`closest`.
 
         Returns
         -------
         (k,) float
         """
-        return self.closest(points, signed=True).distance
+        if upper_bound is None:
+            return self.closest(points, signed=True).distance
+        ub = float(upper_bound)
+        if not (np.isfinite(ub) and ub > 0):
+            raise BladeCamInputError(f"upper_bound: expected a positive length, got {upper_bound}")
+        P = self._points(points)
+        if len(P) == 0:
+            return np.zeros(0)
+        kind = igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
+        s, _, _, _ = igl.signed_distance(
+            P, self.vertices, self.faces, sign_type=kind, upper_bound=ub
+        )
+        return np.clip(s, -ub, ub)
+
+    def clearance(self, points: np.ndarray, need, *, cap_mm: float = 0.25) -> np.ndarray:
+        """``signed distance − need`` per point, exact up to ``cap_mm`` and capped there.
+
+        Parameters
+        ----------
+        points : (k, 3) float
+        need : float or (k,) float
+            Distance each point must keep (e.g. the ball radius for ball centres).
+        cap_mm : float
+            Clearances above this are reported as ``cap_mm`` (a lower bound).
+
+        Returns
+        -------
+        (k,) float
+            Negative where the point is closer than ``need`` (or inside the part).
+        """
+        P = self._points(points)
+        need = np.broadcast_to(np.asarray(need, dtype=np.float64), (len(P),))
+        if len(P) == 0:
+            return np.zeros(0)
+        bound = float(np.max(need)) + float(cap_mm)
+        d = self.signed_distance(P, upper_bound=max(bound, 1e-9))
+        return np.minimum(d - need, cap_mm)
 
     def _normals(self) -> np.ndarray:
         if self._face_normals is None:
@@ -675,12 +480,7 @@ class MeshQuery:
         max_distance: float,
         both_directions: bool = False,
     ) -> RayHits:
-        """Nearest intersection of each ray with the mesh (Möller–Trumbore, exact).
-
-        Rays are marched outwards from the origin in intervals; in each interval the
-        candidate triangles are those with a sample point within the interval's half length
-        plus the covering radius of its midpoint (then those whose bounding sphere meets the
-        segment), so no hit is missed.
+        """Nearest intersection of each ray with the mesh (libigl's AABB ray cast).
 
         Parameters
         ----------
@@ -707,71 +507,55 @@ class MeshQuery:
             raise BladeCamInputError(
                 f"max_distance: expected a positive finite length, got {max_distance}"
             )
+        if not np.all(np.isfinite(orig)):
+            raise BladeCamInputError("origins: contain NaN or inf")
         norm = np.linalg.norm(D, axis=1)
         if np.any(~np.isfinite(norm)) or np.any(norm < GEOMETRY.degenerate_length_mm):
             raise BladeCamInputError("directions: expected finite non-zero vectors")
-        D = D / norm[:, None]
-        k_total = len(orig)
-        best_t = np.full(k_total, np.inf)
-        best_face = np.full(k_total, -1, dtype=np.int64)
-        best_bary = np.zeros((k_total, 3))
-        # A hit point lies within ``cover`` of a sample of its triangle: a ball of radius
-        # half-interval + cover around the interval midpoint finds every candidate.
-        step = 2.0 * self._cover if self._cover > 0 else max_distance
-        active = np.arange(k_total)
-        t0 = 0.0
-        while active.size and t0 < max_distance:
-            t1 = min(t0 + step, max_distance)
-            intervals = [(t0, t1)]
-            if both_directions:
-                intervals.append((-t1, -t0))
-            for ta, tb in intervals:
-                if not active.size:
-                    break
-                centres = orig[active] + 0.5 * (ta + tb) * D[active]
-                lists = self._tree.query_ball_point(
-                    centres, r=0.5 * (tb - ta) + self._cover + 1e-12, return_sorted=False
-                )
-                counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(lists))
-                if counts.sum() == 0:
-                    continue
-                samples = np.fromiter(
-                    itertools.chain.from_iterable(lists), dtype=np.int64, count=counts.sum()
-                )
-                rays = np.repeat(active, counts)
-                faces = self._sample_face[samples]
-                # Keep the triangles whose bounding sphere meets the ray segment.
-                rel = self._centroid[faces] - orig[rays]
-                tc = np.clip(np.einsum("ij,ij->i", rel, D[rays]), ta, tb)
-                gap = np.linalg.norm(rel - tc[:, None] * D[rays], axis=1)
-                near = gap <= self._centroid_radius[faces] + 1e-12
-                rays, faces = rays[near], faces[near]
-                for s in range(0, len(rays), _PAIR_CHUNK):
-                    r = rays[s : s + _PAIR_CHUNK]
-                    f = faces[s : s + _PAIR_CHUNK]
-                    hit, t, bary = self._moller_trumbore(orig[r], D[r], f)
-                    ok = hit & (np.abs(t) <= max_distance)
-                    if not both_directions:
-                        ok &= t >= 0.0
-                    r, t, f, bary = r[ok], t[ok], f[ok], bary[ok]
-                    order = np.lexsort((np.abs(t), r))
-                    r, t, f, bary = r[order], t[order], f[order], bary[order]
-                    first = np.ones(len(r), dtype=bool)
-                    first[1:] = r[1:] != r[:-1]
-                    r, t, f, bary = r[first], t[first], f[first], bary[first]
-                    better = np.abs(t) < np.abs(best_t[r])
-                    best_t[r[better]] = t[better]
-                    best_face[r[better]] = f[better]
-                    best_bary[r[better]] = bary[better]
-            # Every hit with |t| <= t1 has been found: such rays are finished.
-            active = active[~(np.abs(best_t[active]) <= t1)]
-            t0 = t1
+        D = np.ascontiguousarray(D / norm[:, None])
+        orig = np.ascontiguousarray(orig)
+        k = len(orig)
+        best_t = np.full(k, np.inf)
+        best_face = np.full(k, -1, dtype=np.int64)
+        best_bary = np.zeros((k, 3))
+        if k == 0:
+            return RayHits(best_face >= 0, best_face, best_bary, best_t, np.zeros((0, 3)))
+        ways = (1.0, -1.0) if both_directions else (1.0,)
+        # libigl counts only hits strictly ahead of the origin: each ray starts a hair
+        # behind it, so that a triangle through the origin (t = 0) is hit as before.
+        back = _RAY_BACKOFF_MM
+        for sign in ways:
+            face, t, uv = self._tree().intersect_ray_first(
+                self.vertices,
+                self.faces,
+                np.ascontiguousarray(orig - back * sign * D),
+                np.ascontiguousarray(sign * D),
+                min_t=float(max_distance) + back,
+            )
+            t = np.maximum(t - back, 0.0)
+            ok = (face >= 0) & np.isfinite(t) & (t <= max_distance)
+            better = ok & (t < np.abs(best_t))
+            best_t[better] = sign * t[better]
+            best_face[better] = face[better]
+            best_bary[better] = np.stack(
+                [1.0 - uv[better, 0] - uv[better, 1], uv[better, 0], uv[better, 1]], axis=1
+            )
         hit = best_face >= 0
-        pts = np.full((k_total, 3), np.nan)
+        # libigl's hit parameters carry ~1e-8 rounding: re-evaluate the face it found in
+        # double precision (Möller–Trumbore), keeping libigl's where a hit on an edge
+        # falls just outside the face by rounding.
+        idx = np.flatnonzero(hit)
+        if idx.size:
+            ok, t, bary = self._moller_trumbore(orig[idx], D[idx], best_face[idx])
+            good = ok & (np.abs(t - best_t[idx]) < 1e-6)
+            best_t[idx[good]] = t[good]
+            best_bary[idx[good]] = bary[good]
+        pts = np.full((k, 3), np.nan)
         pts[hit] = orig[hit] + best_t[hit, None] * D[hit]
         return RayHits(hit=hit, face=best_face, barycentric=best_bary, t=best_t, points=pts)
 
     def _moller_trumbore(self, orig, D, f):
+        """Exact ray-triangle test of rays ``(orig, D)`` against faces ``f``, row by row."""
         a = self._a[f]
         e1 = self._b[f] - a
         e2 = self._c[f] - a
@@ -784,41 +568,6 @@ class MeshQuery:
         qvec = np.cross(tvec, e1)
         v = _dot(D, qvec) * inv
         t = _dot(e2, qvec) * inv
-        eps = 1e-12
+        eps = _BARY_ZERO
         hit = valid & (u >= -eps) & (v >= -eps) & (u + v <= 1.0 + eps)
-        bary = np.stack([1.0 - u - v, u, v], axis=1)
-        return hit, t, bary
-
-
-def _face_samples(
-    tri: np.ndarray, centroid: np.ndarray, radius: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, float]:
-    """Sample points on the triangles with a common covering radius.
-
-    Triangles whose centroid radius exceeds twice the median are subdivided (regular
-    barycentric grid of level ``s``, whose sub-triangle centroids cover the triangle within
-    ``radius / s``), so that large triangles do not inflate the bound for everyone.
-    """
-    target = max(_COVER_FACTOR * float(np.median(radius)), 1e-12)
-    levels = np.maximum(1, np.ceil(radius / target)).astype(np.int64)
-    levels = np.minimum(levels, 64)
-    samples = [centroid[levels == 1]]
-    sample_face = [np.flatnonzero(levels == 1)]
-    cover = float(radius[levels == 1].max()) if np.any(levels == 1) else 0.0
-    for s in np.unique(levels[levels > 1]):
-        idx = np.flatnonzero(levels == s)
-        # Sub-triangle centroids of the level-s subdivision, upward and downward ones.
-        grid = []
-        for i in range(s):
-            for j in range(s - i):
-                grid.append(((i + 1 / 3) / s, (j + 1 / 3) / s))
-                if i + j < s - 1:
-                    grid.append(((i + 2 / 3) / s, (j + 2 / 3) / s))
-        uv = np.asarray(grid)
-        bary = np.stack([1 - uv[:, 0] - uv[:, 1], uv[:, 0], uv[:, 1]], axis=1)  # (g, 3)
-        pts = np.einsum("gc,fcd->fgd", bary, tri[idx])  # (f, g, 3)
-        samples.append(pts.reshape(-1, 3))
-        sample_face.append(np.repeat(idx, len(uv)))
-        # Each sub-triangle is the triangle scaled by 1/s: its centroid radius is radius/s.
-        cover = max(cover, float(radius[idx].max()) / s)
-    return np.concatenate(samples), np.concatenate(sample_face), cover
+        return hit, t, np.stack([1.0 - u - v, u, v], axis=1)

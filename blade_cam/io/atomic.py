@@ -124,6 +124,8 @@ def check_output_file(
     label = _label(final, option)
     if not str(path).strip():
         raise _input_error(f"{option or 'output'}: empty file name")
+    if "\x00" in str(path):
+        raise _input_error(f"{option or 'output'} {str(path)!r}: a file name cannot hold NUL")
     if suffixes is not None and final.suffix.lower() not in suffixes:
         raise _input_error(
             f"{label}: unknown output format {final.suffix or '(none)'!r} "
@@ -164,6 +166,8 @@ def check_output_folder(path: str | os.PathLike, *, option: str | None = None) -
     label = _label(out, option)
     if not str(path).strip():
         raise _input_error(f"{option or 'output folder'}: empty folder name")
+    if "\x00" in str(path):
+        raise _input_error(f"{option or 'output folder'} {str(path)!r}: a name cannot hold NUL")
     if out.exists() and not out.is_dir():
         raise _input_error(f"{label}: exists and is not a folder")
     if out.is_dir():
@@ -197,3 +201,60 @@ def atomic_outputs(*paths: str | os.PathLike) -> Iterator[tuple[Path, ...]]:
     with contextlib.ExitStack() as stack:
         tmps = tuple(None if p is None else stack.enter_context(atomic_output(p)) for p in paths)
         yield tmps
+
+
+@contextlib.contextmanager
+def atomic_directory(path: str | os.PathLike) -> Iterator[Path]:
+    """Build a folder under a temporary sibling name and publish it whole.
+
+    The block writes into a new, empty temporary folder next to ``path`` (same parent,
+    so the renames stay on one file system). When the block succeeds, an existing
+    ``path`` is first renamed aside, the new folder renamed to ``path``, then the old one
+    removed: readers see the previous complete set or the new complete set, never a mix
+    (between the two renames, for microseconds, no folder at all). On any exception,
+    ``KeyboardInterrupt`` included (the CLI raises one for SIGTERM), the temporary folder
+    is removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : path-like
+        Final folder. Whatever it holds is replaced by the new set: callers check first that
+        it holds nothing else of value.
+
+    Yields
+    ------
+    pathlib.Path
+        The temporary folder to write into.
+    """
+    import shutil
+
+    final = Path(path)
+    parent = final.parent if str(final.parent) else Path(".")
+    if final.exists() and not final.is_dir():
+        raise _input_error(f"{final}: exists and is not a folder")
+    if not parent.is_dir():
+        raise _input_error(f"{final}: parent folder {parent} does not exist")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{final.name}.new-", dir=parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o777 & ~umask)  # mkdtemp makes 0700; give the folder normal permissions
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = None
+    try:
+        if final.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{final.name}.old-", dir=parent))
+            os.replace(final, old / final.name)
+        os.replace(tmp, final)
+    except BaseException:
+        if old is not None and not final.exists() and (old / final.name).exists():
+            os.replace(old / final.name, final)  # put the previous set back
+        shutil.rmtree(tmp, ignore_errors=True)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -1,0 +1,278 @@
+"""Safe links: no rapid of a program passes near the part with any part of the tool.
+
+:func:`safe_links` checks every rapid move of a cutter-location program — the ball and
+the whole tool body (flutes, then shank up to the holder face, :func:`body_heights`) swept
+along it — against the target model and, when given, the deposited part (the scan's
+deposit on the model). A rapid passes when the ball centre keeps ``r + clearance`` and
+each body point its radius ``+ clearance`` from both (exact signed distances,
+:class:`~blade_cam.geometry.closest_point.MeshQuery`, so a tool inside the part is never
+taken for one far outside). What fails is corrected:
+
+- an approach or retract (the rapid next to a feed point) that only comes close to the
+  part is slowed to the plunge feed: it is then a feed move, checked for gouges like the
+  cut itself;
+- a link that touches the part, or whose middle is not clear, is re-routed from the last
+  point before it to its end: out along that point's axis (at the plunge feed) to a
+  clearance sphere around the part (a fixed-axis program, 3-axis: up to the plane above
+  the part), around it as rapids, and in along the end point's axis at the plunge feed;
+  larger spheres are tried when that is not clear either.
+
+A link that no route clears is left and counted (the gouge check then refuses it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from blade_cam.cam.gouge import body_heights, sample_segments
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.tolerances import CORRECTION, TOOLPATH
+
+__all__ = ["rapid_clearance", "safe_links"]
+
+
+def _clearance(tips, axes, tool, queries, clearance_mm) -> np.ndarray:
+    """Smallest (distance − radius − clearance) of the ball and body at each pose."""
+    r = tool.radius_mm
+    h, rad = body_heights(tool, spacing=0.5)
+    body = (tips[:, None, :] + h[None, :, None] * axes[:, None, :]).reshape(-1, 3)
+    worst = np.full(len(tips), np.inf)
+    for q in queries:
+        ball = q.closest(tips + r * axes, signed=True).distance - r
+        b = q.closest(body, signed=True).distance.reshape(len(tips), -1) - rad[None, :]
+        worst = np.minimum(worst, np.minimum(ball, b.min(axis=1)))
+    return worst - clearance_mm
+
+
+def rapid_clearance(
+    program: ClProgram, queries, *, clearance_mm: float = TOOLPATH.rapid_clearance_mm
+) -> np.ndarray:
+    """Clearance of every move's swept tool (``inf`` for feed moves).
+
+    Parameters
+    ----------
+    program : ClProgram
+    queries : sequence of MeshQuery
+        The part (model, deposited part).
+    clearance_mm : float
+        Required gap; negative results are unsafe.
+
+    Returns
+    -------
+    (k,) float
+        Per move (from point i-1 to point i): smallest gap minus ``clearance_mm``.
+    """
+    k = len(program)
+    out = np.full(k, np.inf)
+    rapid = np.flatnonzero(program.motion == Motion.RAPID)
+    rapid = rapid[rapid > 0]
+    if rapid.size == 0:
+        return out
+    tool = program.tool
+    tip, axis = program.tip, program.axis
+    step = 0.5 * min(tool.radius_mm, tool.shank_radius_mm)
+    seg, st, sa = sample_segments(tip[rapid - 1], tip[rapid], axis[rapid - 1], axis[rapid], step)
+    c = _clearance(st, sa, tool, queries, clearance_mm)
+    worst = np.full(rapid.size, np.inf)
+    np.minimum.at(worst, seg, c)
+    out[rapid] = worst
+    return out
+
+
+def _chains(motion: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of rapid moves ``(first, last)`` (move i goes from point i-1 to point i)."""
+    rapid = motion == Motion.RAPID
+    rapid[0] = False
+    d = np.diff(np.r_[0, rapid.astype(np.int8), 0])
+    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1, strict=True))
+
+
+def _sphere_route(p, ap, q, aq, centre, radius, max_angle):
+    """Points (tips, axes) from p out along ap to the sphere, around, in along aq to q."""
+
+    def exit_point(x, a):
+        d = x - centre
+        b = d @ a
+        c = d @ d - radius**2
+        if c >= 0:
+            return x.copy()
+        return x + (-b + np.sqrt(b * b - c)) * a
+
+    p1, q1 = exit_point(p, ap), exit_point(q, aq)
+    u1 = (p1 - centre) / np.linalg.norm(p1 - centre)
+    u2 = (q1 - centre) / np.linalg.norm(q1 - centre)
+    big = max(np.linalg.norm(p1 - centre), np.linalg.norm(q1 - centre))
+    cosang = float(np.clip(u1 @ u2, -1.0, 1.0))
+    ang = float(np.arccos(cosang))
+    w = u2 - cosang * u1
+    if np.linalg.norm(w) < 1e-9:
+        w = np.cross(u1, [1.0, 0.0, 0.0])
+        if np.linalg.norm(w) < 1e-6:
+            w = np.cross(u1, [0.0, 1.0, 0.0])
+    w /= np.linalg.norm(w)
+    n = max(1, int(np.ceil(ang / max_angle)))
+    t = ang * np.arange(0, n + 1) / n
+    dirs = np.cos(t)[:, None] * u1 + np.sin(t)[:, None] * w
+    dirs[-1] = u2
+    tips = [p1, *(centre + big * dirs), q1, q]
+    axes = [ap, *dirs, aq, aq]
+    return np.asarray(tips), np.asarray(axes)
+
+
+def _plane_route(p, q, up, plane):
+    """Up along ``up`` to the plane ``x · up = plane``, across, down to q."""
+    p1 = p + max(0.0, plane - p @ up) * up
+    q1 = q + max(0.0, plane - q @ up) * up
+    return np.asarray([p1, q1, q]), np.asarray([up, up, up])
+
+
+def safe_links(
+    program: ClProgram,
+    V: np.ndarray,
+    F: np.ndarray,
+    *,
+    deposited_V: np.ndarray | None = None,
+    query: MeshQuery | None = None,
+    machine=None,
+    setup=None,
+    clearance_mm: float = TOOLPATH.rapid_clearance_mm,
+) -> tuple[ClProgram, int]:
+    """Make every rapid of a program keep the tool ``clearance_mm`` from the part.
+
+    Parameters
+    ----------
+    program : ClProgram
+    V : (n, 3) float
+    F : (m, 3) int
+        Target model.
+    deposited_V : (n, 3) float, optional
+        The part before machining (same faces).
+    query : MeshQuery, optional
+        Precomputed query of ``(V, F)``.
+    machine, setup : optional
+        Unused for the routes themselves (a fixed-axis program goes over the plane above
+        the part, others round the sphere); kept for the callers' symmetry.
+    clearance_mm : float
+
+    Returns
+    -------
+    program : ClProgram
+    n_changed : int
+        Rapids slowed to feed plus links re-routed.
+    """
+    del machine, setup
+    k = len(program)
+    if k < 2 or not np.any(program.motion[1:] == Motion.RAPID):
+        return program, 0
+    queries = [MeshQuery(V, F) if query is None else query]
+    parts = [np.asarray(V, dtype=np.float64)]
+    if deposited_V is not None:
+        queries.append(MeshQuery(deposited_V, F))
+        parts.append(np.asarray(deposited_V, dtype=np.float64))
+    clear = rapid_clearance(program, queries, clearance_mm=clearance_mm)
+    if np.all(clear >= 0):
+        return program, 0
+    tool = program.tool
+    tip, axis, motion = program.tip, program.axis, program.motion.copy()
+    feed = program.feed_mm_per_min.copy()
+    plunge = tool.plunge_feed_mm_per_min
+    everything = np.vstack(parts)
+    centre = 0.5 * (everything.min(axis=0) + everything.max(axis=0))
+    base_radius = float(np.linalg.norm(everything - centre, axis=1).max())
+    fixed_axis = bool(np.allclose(axis, axis[0], atol=1e-9))
+    changed = 0
+    inserts: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for first, last in _chains(program.motion):
+        bad = np.flatnonzero(clear[first : last + 1] < 0) + first
+        if bad.size == 0:
+            continue
+        # Approach / retract moves that only come near the part (the tool does not touch
+        # it): slowed down to the plunge feed.
+        touching = clear[bad] + clearance_mm < -TOOLPATH.gouge_tolerance_mm
+        if not np.any(touching) and np.all((bad == first) | (bad == last)):
+            motion[bad] = Motion.FEED
+            feed[bad] = plunge
+            changed += int(bad.size)
+            continue
+        # Otherwise the whole link goes another way, from the last point before it to its
+        # end (a retract end / approach start, or the feed points themselves).
+        route = _reroute(
+            tip,
+            axis,
+            first - 1,
+            last,
+            tool,
+            queries,
+            clearance_mm,
+            fixed_axis,
+            everything,
+            centre,
+            base_radius,
+        )
+        if route is not None:
+            inserts[first - 1] = route
+            changed += 1
+    if not inserts:
+        out = ClProgram(tip, axis, motion, feed, tool, program.name)
+        return out, changed
+    T, A, M, Fd = [], [], [], []
+    skip_to = -1
+    for i in range(k):
+        if i <= skip_to:
+            continue
+        T.append(tip[i : i + 1])
+        A.append(axis[i : i + 1])
+        M.append(motion[i : i + 1])
+        Fd.append(feed[i : i + 1])
+        if i in inserts:
+            rt, ra, end = inserts[i]
+            m = np.full(len(rt), Motion.RAPID, np.int8)
+            m[[0, -1]] = Motion.FEED  # off the part and back onto it at the plunge feed
+            T.append(rt)
+            A.append(ra)
+            M.append(m)
+            Fd.append(np.where(m == Motion.FEED, plunge, 0.0))
+            skip_to = end
+    return (
+        ClProgram(
+            tip=np.concatenate(T),
+            axis=np.concatenate(A),
+            motion=np.concatenate(M).astype(np.int8),
+            feed_mm_per_min=np.concatenate(Fd),
+            tool=tool,
+            name=program.name,
+        ),
+        changed,
+    )
+
+
+def _reroute(
+    tip, axis, p, q, tool, queries, clearance_mm, fixed_axis, everything, centre, base_radius
+):
+    """A clear route from point p to point q (both kept): ``(tips, axes, q)`` or None.
+
+    The route's points replace points p+1 .. q-1 and end at q (inclusive in ``tips``).
+    """
+    r = tool.radius_mm
+    for grow in CORRECTION.link_sphere_growth:
+        margin = (TOOLPATH.clearance_mm + r) * grow
+        if fixed_axis:
+            up = axis[p]
+            plane = float((everything @ up).max()) + margin
+            rt, ra = _plane_route(tip[p], tip[q], up, plane)
+        else:
+            radius = base_radius + margin + tool.overall_length_mm * (grow - 1.0)
+            max_angle = 2.0 * np.arccos(max(0.0, 1.0 - 0.5 * TOOLPATH.clearance_mm / radius))
+            rt, ra = _sphere_route(tip[p], axis[p], tip[q], axis[q], centre, radius, max_angle)
+        seq_t = np.vstack([tip[p], rt])
+        seq_a = np.vstack([axis[p], ra])
+        seg, st, sa = sample_segments(
+            seq_t[:-1], seq_t[1:], seq_a[:-1], seq_a[1:], 0.5 * min(r, tool.shank_radius_mm)
+        )
+        c = _clearance(st, sa, tool, queries, clearance_mm)
+        # Leaving p and arriving at q are feed moves near the part: they must not touch it.
+        ends = (seg == 0) | (seg == len(rt) - 1)
+        if np.all(np.where(ends, c + clearance_mm, c) >= 0):
+            return rt, ra, q
+    return None

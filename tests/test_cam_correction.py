@@ -1,0 +1,157 @@
+"""Correct, then check: lift, tilt, named refusals and re-routed links on plates and walls."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from blade_cam.cam.correction import correct_program
+from blade_cam.cam.gouge import check_gouge
+from blade_cam.cam.links import rapid_clearance, safe_links
+from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.sweep import sweep_verify
+from blade_cam.cam.tools import BallEndMill
+from blade_cam.errors import ToolpathGougeError
+from blade_cam.geometry.closest_point import MeshQuery
+
+TOOL = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=6.0)
+
+
+def boxes(*specs):
+    """Closed boxes (separate shells) from (centre, extents) pairs, finely triangulated."""
+    meshes = []
+    for centre, extents in specs:
+        m = trimesh.creation.box(extents=extents)
+        m.apply_translation(centre)
+        for _ in range(2):
+            m = m.subdivide()
+        meshes.append(m)
+    m = trimesh.util.concatenate(meshes)
+    return np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+
+
+def plate():
+    """40 x 40 x 10 mm, top at z = 0."""
+    return boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)))
+
+
+def program(tips, motion, axes=None, tool=TOOL):
+    tips = np.asarray(tips, dtype=float)
+    axes = np.tile([0.0, 0.0, 1.0], (len(tips), 1)) if axes is None else np.asarray(axes)
+    return ClProgram(
+        tip=tips,
+        axis=axes,
+        motion=np.asarray(motion, dtype=np.int8),
+        feed_mm_per_min=np.full(len(tips), 1000.0),
+        tool=tool,
+    )
+
+
+def dipping_pass(depth_mm, *, x0=-8.0, x1=8.0, n=33):
+    """A pass along x on the top, the middle points driven ``depth_mm`` into the plate."""
+    x = np.linspace(x0, x1, n)
+    z = np.where(np.abs(x) < 2.0, -depth_mm, 0.0)
+    tips = [(x0, 0.0, 10.0)] + [(xi, 0.0, zi) for xi, zi in zip(x, z, strict=True)]
+    tips += [(x1, 0.0, 10.0)]
+    motion = [Motion.RAPID] + [Motion.FEED] * n + [Motion.RAPID]
+    return program(tips, motion)
+
+
+def test_a_gouge_on_a_plate_is_corrected_by_lifting_the_balls():
+    V, F = plate()
+    prog = dipping_pass(0.05)
+    with pytest.raises(ToolpathGougeError):
+        check_gouge(prog, V, F)
+    fixed, rep = correct_program(prog, V, F)
+    assert rep.n_lifted > 0 and rep.n_dropped == 0
+    assert rep.max_lift_mm == pytest.approx(0.05, abs=2e-3)
+    assert rep.gouge.max_penetration_mm <= 0.005
+    # The independent sweep agrees: no gouge, and the lifted balls sit on the top.
+    sw = sweep_verify(fixed, V, F)
+    assert sw.gouge_mm <= 0.005
+    lifted = np.abs(prog.tip[:, 0]) < 2.0
+    assert np.allclose(fixed.tip[lifted, 2], 0.0, atol=2e-3)
+    # Points beyond the gouging moves stay where they were; their neighbours rise a little.
+    far = np.abs(prog.tip[:, 0]) > 2.6
+    assert np.array_equal(fixed.tip[far], prog.tip[far])
+    assert np.all(fixed.tip[~far & ~lifted, 2] - prog.tip[~far & ~lifted, 2] <= 0.052)
+
+
+def test_a_shank_touching_a_wall_is_corrected_by_tilting_the_axis():
+    # A wall (separate shell) 3.5 mm beside the pass; a shank of Ø10 above the flutes.
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)), ((7.0, 0.0, 15.5), (7.0, 40.0, 30.0)))
+    tool = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=10.0)
+    y = np.linspace(-5.0, 5.0, 11)
+    tips = [(0.0, y[0], 10.0)] + [(0.0, yi, 0.0) for yi in y] + [(0.0, y[-1], 10.0)]
+    # Start and end above the plate but clear of the wall (tilted like the cut).
+    motion = [Motion.FEED] + [Motion.FEED] * len(y) + [Motion.FEED]
+    prog = program(tips, motion, tool=tool)
+    with pytest.raises(ToolpathGougeError, match="tool body"):
+        check_gouge(prog, V, F)
+    fixed, rep = correct_program(prog, V, F)
+    assert rep.n_tilted > 0 and rep.n_dropped == 0
+    assert 0 < rep.max_tilt_deg <= 30.0
+    tilted = fixed.axis[1:-1]
+    assert np.all(tilted[:, 0] < 0.0)  # away from the wall at +x
+    # The ball centres did not move.
+    c0 = prog.tip + 3.0 * prog.axis
+    c1 = fixed.tip + 3.0 * fixed.axis
+    assert np.allclose(c0, c1, atol=1e-9)
+    assert sweep_verify(fixed, V, F).body_hits == ()
+
+
+def test_on_a_3axis_machine_the_tool_is_not_tilted_and_the_point_is_named():
+    from blade_cam.cam.machines import get_machine
+
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)), ((7.0, 0.0, 15.5), (7.0, 40.0, 30.0)))
+    tool = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=10.0)
+    tips = [(-8.0, 0.0, 10.0), (-8.0, 0.0, 0.0), (-4.0, 0.0, 0.0), (0.0, 0.0, 0.0)]
+    tips += [(-8.0, 0.0, 10.0)]
+    motion = [Motion.RAPID, Motion.FEED, Motion.FEED, Motion.FEED, Motion.FEED]
+    fixed, rep = correct_program(
+        program(tips, motion, tool=tool), V, F, machine=get_machine("generic-3axis")
+    )
+    assert rep.n_tilted == 0
+    assert rep.n_dropped == 1
+    (d,) = rep.dropped
+    assert d["move"] == 3 and d["tip"] == [0.0, 0.0, 0.0]
+    assert "tool body" in d["why"] and d["amount_mm"] > 0
+    assert rep.uncut_length_mm == pytest.approx(4.0 + 0.0, abs=1e-9) or rep.uncut_length_mm > 0
+    assert np.all(np.abs(fixed.tip[fixed.motion == Motion.FEED][:, 0]) > 1e-9)
+
+
+def test_an_uncorrectable_gouge_is_dropped_and_named_not_the_whole_program():
+    V, F = plate()
+    prog = dipping_pass(2.5)  # deeper than the largest lift (1 mm)
+    fixed, rep = correct_program(prog, V, F)
+    assert rep.n_dropped > 0
+    assert all("lift more than" in d["why"] for d in rep.dropped)
+    assert all(d["amount_mm"] > 1.0 for d in rep.dropped)
+    assert rep.uncut_length_mm > 0
+    assert rep.gouge.max_penetration_mm <= 0.005
+    assert sweep_verify(fixed, V, F).gouge_mm <= 0.005
+    # Every point deep: nothing is left, refused with the move named.
+    deep = program([(-8, 0, 10), (-8, 0, -2.5), (8, 0, -2.5), (8, 0, 10)], [0, 1, 1, 0])
+    with pytest.raises(ToolpathGougeError, match=r"move \d+ \(feed\).*no move"):
+        correct_program(deep, V, F)
+
+
+def test_a_link_that_would_cross_the_part_is_rerouted():
+    # Two cuts on either side of a tall block; the direct rapid between them crosses it.
+    V, F = boxes(((0.0, 0.0, -5.0), (60.0, 40.0, 10.0)), ((0.0, 0.0, 10.5), (6.0, 40.0, 20.0)))
+    tips = [
+        (-15, 0, 10), (-15, 0, 0), (-10, 0, 0), (-10, 0, 5),  # piece 1, retract
+        (10, 0, 5), (10, 0, 0), (15, 0, 0), (15, 0, 10),  # direct link, piece 2
+    ]
+    motion = [0, 1, 1, 1, 0, 1, 1, 0]
+    prog = program(tips, motion)
+    assert sweep_verify(prog, V, F).links_inside == (4,)
+    fixed, changed = safe_links(prog, V, F)
+    assert changed >= 1
+    q = MeshQuery(V, F)
+    assert np.all(rapid_clearance(fixed, [q]) >= 0)
+    sw = sweep_verify(fixed, V, F)
+    assert sw.links_inside == () and sw.gouge_mm <= 1e-9
+    # The cuts themselves are unchanged.
+    cut = fixed.tip[fixed.motion == Motion.FEED]
+    assert any(np.allclose(c, (-10, 0, 0)) for c in cut)
+    assert any(np.allclose(c, (15, 0, 0)) for c in cut)
