@@ -204,3 +204,18 @@ def test_npy_of_any_shape_and_dtype_is_refused_or_read(shape, dtype, poison):
         else:
             poisoned = poison is not None and dtype in ("f8", "f4")
             assert shape == (300, 3) and not poisoned and dtype in ("f8", "f4", "i4"), err
+
+
+@FUZZ
+@given(
+    name=st.one_of(st.text(min_size=0, max_size=40), st.sampled_from(["a\x00b", "\x00"])),
+    suffix=st.sampled_from(["", ".ply", ".PLY", ".obj", ".json", ".npz", ".txt"]),
+)
+def test_any_output_name_is_checked_in_one_line(name, suffix):
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        out = str(folder / name) + suffix if name else name + suffix
+        code, err = _cli(["reconstruct", folder / "n.ply", folder / "s.ply", "-o", out, "--quiet"])
+        _assert_clean_failure(code, err)
+        leftovers = [p for p in folder.rglob("*") if p.name.startswith(".")]
+        assert leftovers == []

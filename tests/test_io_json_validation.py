@@ -95,3 +95,10 @@ def test_output_checks(tmp_path):
     assert check_output_folder(tmp_path / "new") == tmp_path / "new"
     assert not (tmp_path / "new").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d.ply", "f"]
+
+
+def test_output_names_with_nul_are_refused():
+    with pytest.raises(BladeCamInputError, match="cannot hold NUL"):
+        check_output_file("a\x00.ply", option="-o")
+    with pytest.raises(BladeCamInputError, match="cannot hold NUL"):
+        check_output_folder("a\x00")

@@ -103,6 +103,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     error (one line; the traceback with ``BLADECAM_DEBUG=1``); 130 interrupted (Ctrl-C),
     143 terminated (SIGTERM); 141 the reader of the output went away (broken pipe).
     """
+    if argv is not None and any("\x00" in str(a) for a in argv):  # in-process callers only
+        return _fail("an argument holds a NUL character (not a valid file name or value)", 2)
     parser = build_parser()
     try:  # --help and --version print here
         args = parser.parse_args(argv)
