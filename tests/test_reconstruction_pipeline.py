@@ -72,8 +72,10 @@ def test_refined_reconstruction_is_accurate(case, result):
     assert rebuilt[case.damaged].mean() > 0.9
     assert np.all((rec.confidence >= 0) & (rec.confidence <= 1))
     assert rec.confidence[rebuilt].mean() < rec.confidence[~rebuilt].mean()
-    for step in ("rigid_alignment", "matching", "separation", "stitching", "refinement"):
+    for step in ("rigid_alignment", "refinement", "residual_check"):
         assert step in rec.report and not rec.report["trust"]["warnings"], step
+    # the default does not run the paper's matching (its result would be discarded)
+    assert "matching" not in rec.report and "stitching" not in rec.report
     assert [s for s, _ in steps][-1] == "done"
     assert all(0.0 <= f <= 1.0 for _, f in steps)
     assert rec.nominal_to_scan.shape == (4, 4)

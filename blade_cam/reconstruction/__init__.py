@@ -6,37 +6,39 @@ from blade_cam.reconstruction.config import (
     ReconstructionLabel,
 )
 from blade_cam.reconstruction.pipeline import Reconstruction, reconstruct
-from blade_cam.reconstruction.refinement import (
-    FieldFitConfig,
-    RefinementConfig,
-    RefinementResult,
-    refine,
-    refine_field,
+from blade_cam.reconstruction.residual_field import (
+    ResidualFieldConfig,
+    ThicknessPairs,
+    fit_residual_field,
+    plate_directions,
+    thickness_pairs,
 )
+from blade_cam.reconstruction.section_field import SectionFieldConfig, fit_section_field
 from blade_cam.reconstruction.separation import (
     Separation,
     SeparationConfig,
     separate,
     triangulate_flanks,
 )
-from blade_cam.reconstruction.stitching import StitchResult, extrapolate_field, stitch
+from blade_cam.reconstruction.stitching import StitchResult, stitch
 
 __all__ = [
     "METHODS",
-    "FieldFitConfig",
     "Reconstruction",
     "ReconstructionConfig",
     "ReconstructionLabel",
-    "RefinementConfig",
-    "RefinementResult",
+    "ResidualFieldConfig",
+    "SectionFieldConfig",
+    "ThicknessPairs",
     "Separation",
     "SeparationConfig",
     "StitchResult",
+    "fit_residual_field",
+    "fit_section_field",
+    "plate_directions",
     "reconstruct",
-    "refine",
-    "extrapolate_field",
-    "refine_field",
     "separate",
+    "thickness_pairs",
     "stitch",
     "triangulate_flanks",
 ]

@@ -19,6 +19,7 @@ blade, with exactly the nominal's faces, in the scan frame:
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -28,15 +29,19 @@ from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError, RegistrationError
 from blade_cam.geometry.closest_point import MeshQuery
-from blade_cam.geometry.mesh_ops import face_areas, vertex_adjacency
+from blade_cam.geometry.mesh_ops import face_areas
 from blade_cam.geometry.rigid import apply_transform, invert_transform
 from blade_cam.io.validation import as_mesh, as_points, as_seed
 from blade_cam.reconstruction.config import METHODS, ReconstructionConfig, ReconstructionLabel
 from blade_cam.reconstruction.deposit import deposit_mask, local_noise_mm
-from blade_cam.reconstruction.refinement import refine, refine_field
+from blade_cam.reconstruction.residual_field import (
+    fit_residual_field,
+    plate_directions,
+    thickness_pairs,
+)
 from blade_cam.reconstruction.section_field import fit_section_field
 from blade_cam.reconstruction.separation import separate, triangulate_flanks
-from blade_cam.reconstruction.stitching import extrapolate_field, stitch
+from blade_cam.reconstruction.stitching import stitch
 from blade_cam.reconstruction.trust import orient_nominal, root_coverage
 from blade_cam.regions import Region
 from blade_cam.registration.arap import MatchConfig, match_with_rigidity
@@ -49,8 +54,8 @@ from blade_cam.tolerances import IO, RECONSTRUCTION
 
 Progress = Callable[[str, float], None]
 
-#: Pipeline steps in order (names used in ``report`` and passed to ``progress``).
-STEPS = (
+#: Steps of ``method="paper"`` in order (names used in ``report`` and ``progress``).
+PAPER_STEPS = (
     "validate",
     "segment_nominal",
     "rigid_alignment",
@@ -58,9 +63,12 @@ STEPS = (
     "matching",
     "separation",
     "stitching",
-    "refinement",
     "residual_check",
 )
+#: Steps of ``method="refined"`` (default).
+REFINED_STEPS = ("validate", "segment_nominal", "rigid_alignment", "refinement", "residual_check")
+#: Every step name.
+STEPS = PAPER_STEPS[:-1] + ("refinement", "residual_check")
 
 
 @dataclass(frozen=True)
@@ -129,7 +137,7 @@ def _check_config(cfg: ReconstructionConfig) -> None:
         raise BladeCamInputError(
             f"config.span_axis: expected 'x', 'y', 'z' or None, got {cfg.span_axis!r}"
         )
-    for name in ("match_points", "refine_points"):
+    for name in ("match_points",):
         if getattr(cfg, name) < 100:
             raise BladeCamInputError(f"config.{name}: expected >= 100, got {getattr(cfg, name)}")
     if cfg.stitch_iterations < 0:
@@ -344,89 +352,82 @@ def _supported(X, used_pts):
     return tree.query(X, distance_upper_bound=3.0 * spacing)[0] < np.inf
 
 
-@dataclass(frozen=True)
-class _SectionFit:
-    """The parts of a section-field fit the report reads (as the other refinements)."""
+def _fit_points(Pn: np.ndarray, sec) -> np.ndarray:
+    """Indices of the scan points the refinement fits.
 
-    residual_history: list
-    used_points: np.ndarray
-    offset_mm: float
+    A uniform random subset of larger scans, not a voxel one: voxels keep every isolated
+    outlier (one per cell), so a 1M-point scan thinned to 200k would hold 5x the outlier
+    fraction, enough to pass for deposit along the edges.
+    """
+    cand = np.arange(len(Pn))
+    if len(Pn) > sec.points:
+        rng = np.random.default_rng(sec.seed)
+        cand = np.sort(rng.choice(len(Pn), size=sec.points, replace=False))
+    return cand
 
 
-def _refine(V, F, X, Pn, keep, frame, cfg):
-    # All points (edges and platform too; outliers are trimmed by the fit), except the
-    # deposit and its blend zone.
-    noise = local_noise_mm(Pn[keep], seed=cfg.seed)
-    if cfg.refine_model != "section":
-        cand = np.arange(len(Pn))
-        cand = cand[subsample_points(Pn[cand], cfg.refine_points, seed=cfg.seed + 1)]
-        sd = MeshQuery(X, F).closest(Pn[cand], signed=True).distance
-        dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
-        idx = cand[~dep]
-    if cfg.refine_model == "section":
-        sec = cfg.section_fit
-        # A uniform random subset, not a voxel one: voxels keep every isolated outlier
-        # (one per cell), so a 1M-point scan thinned to 200k would hold 5x the outlier
-        # fraction, enough to pass for deposit along the edges.
-        cand = np.arange(len(Pn))
-        if len(Pn) > sec.points:
-            rng = np.random.default_rng(sec.seed)
-            cand = np.sort(rng.choice(len(Pn), size=sec.points, replace=False))
-        fit_points = Pn[cand]
-        X_cur = X
-        rounds = max(sec.deposit_rounds, 1)
-        for r in range(rounds):
-            sd = MeshQuery(X_cur, F).closest(fit_points, signed=True).distance
-            dep = deposit_mask(fit_points, sd, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
-            pts = fit_points[~dep]
-            if r < rounds - 1 and len(pts) > sec.search_points:
-                # the rounds before the last only locate the deposit: a subsample will do
-                pts = pts[subsample_points(pts, sec.search_points, seed=sec.seed)]
-            X_cur, fit = fit_section_field(V, F, pts, frame=frame, config=sec)
-        idx = cand[~dep]
-        Xr = X_cur
-        used_pts = Pn[idx][fit["used_points"]]
-        supported = _supported(Xr, used_pts)
-        extrapolated = 0
-        res = _SectionFit(fit["residual_history_mm"], fit["used_points"], fit["offset_mm"])
-    elif cfg.refine_model == "field":
-        res = refine_field(V, F, Pn[idx], frame=frame, config=cfg.field_fit)
-        # The deposit mask again against the fitted model (closer than the stitched one).
-        for _ in range(cfg.deposit_rounds):
-            sd = MeshQuery(res.vertices, F).closest(Pn[cand], signed=True).distance
-            dep = deposit_mask(Pn[cand], sd, noise_mm=noise)
-            idx = cand[~dep]
-            res = refine_field(V, F, Pn[idx], frame=frame, config=cfg.field_fit)
-        Xr = res.vertices
-        used_pts = Pn[idx][res.used_points]
-        supported = _supported(Xr, used_pts)
-        extrapolated = 0
-    else:
-        start = V if cfg.refine_from == "nominal" else X
-        axis = np.asarray(frame.span_axis, dtype=np.float64)
-        res = refine(V, F, start, Pn[idx], span_axis=axis, config=cfg.refinement)
-        # Vertices with scan support (eroded: the rim next to the deposit is unreliable);
-        # the others (damaged tip) continue the fitted deformation field smoothly.
-        used_pts = Pn[idx][res.used_points]
-        supported = _supported(res.vertices, used_pts)
-        adj = vertex_adjacency(F, len(V))
-        for _ in range(cfg.support_erosion):
-            supported &= np.asarray(adj @ (~supported).astype(np.float64)).ravel() == 0
-        Xr = res.vertices
-        if (~supported).any() and supported.sum() >= 3:
-            Xr = extrapolate_field(V, F, supported, res.vertices[supported], band_mm=cfg.band_mm)
-        extrapolated = int((~supported).sum())
-    details = {
-        "model": cfg.refine_model,
-        "points": len(idx),
-        "deposit_points_excluded": int(dep.sum()),
-        "residual_history_mm": [float(r) for r in res.residual_history],
-        "used_points": int(res.used_points.sum()),
-        "scanner_offset_mm": res.offset_mm,
-        "supported_vertices": int(supported.sum()),
-        "extrapolated_vertices": extrapolated,
-    }
-    return (Xr, used_pts, supported), details
+def _max_thickness_mm(V, labels, frame) -> float:
+    """Longest thickness ray: a third of the airfoil's chord extent."""
+    ec = np.asarray(frame.chord_axis, dtype=np.float64)
+    air = labels != int(Region.PLATFORM)
+    c = V[air if air.any() else slice(None)] @ (ec / np.linalg.norm(ec))
+    return max(float(np.ptp(c)) / 3.0, 1e-6)
+
+
+def _refine(V, F, Pn, labels, frame, query, cfg):
+    """Section field (global motion) + thin-plate residual field, the deposit excluded.
+
+    1. the section field from the nominal on a subsample of all points (no deposit mask:
+       the annealed trimming drops the deposit, which stands far off the nominal);
+    2. the deposit (large connected excess outside that model, with a margin) is masked;
+    3. the section field again on all the other points, from the first fit;
+    4. the local residual field (:mod:`~blade_cam.reconstruction.residual_field`) on
+       the same points: dents, curl, higher modes; C1 into the rebuilt tip.
+    """
+    sec = cfg.section_fit
+    noise = local_noise_mm(Pn, seed=cfg.seed)
+    cand = _fit_points(Pn, sec)
+    fit_points = Pn[cand]
+    search = fit_points
+    if len(search) > sec.search_points:
+        search = search[subsample_points(search, sec.search_points, seed=sec.seed)]
+    X0, _ = fit_section_field(V, F, search, frame=frame, config=sec)
+    sd = MeshQuery(X0, F).closest(fit_points, signed=True).distance
+    dep = deposit_mask(fit_points, sd, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
+    pts = fit_points[~dep]
+    final = dataclasses.replace(sec, iterations=sec.final_iterations)
+    X, fit = fit_section_field(
+        V, F, pts, frame=frame, config=final, start=X0, anneal_from=sec.iterations
+    )
+    offset, used, history = fit["offset_mm"], fit["used_points"], fit["residual_history_mm"]
+    details: dict = {"model": "section+residual" if cfg.residual_field else "section"}
+    if cfg.residual_field:
+        pairs = thickness_pairs(
+            V, F, max_thickness_mm=_max_thickness_mm(V, labels, frame), query=query
+        )
+        dirs = plate_directions(V, F, pairs, thickness_axis=np.asarray(frame.thickness_axis))
+        X, res = fit_residual_field(
+            V, F, X, pts, noise_mm=noise, directions=dirs, pairs=pairs, config=cfg.residual
+        )
+        offset, used = res["offset_mm"], res["used_points"]
+        history = history + res["residual_history_mm"]
+        details["section_offset_mm"] = fit["offset_mm"]
+        details["smoothing_length_mm"] = res["smoothing_length_mm"]
+        details["thickness_pairs"] = res["thickness_pairs"]
+    used_pts = pts[used]
+    supported = _supported(X, used_pts)
+    details.update(
+        {
+            "points": len(pts),
+            "noise_mm": noise,
+            "deposit_points_excluded": int(dep.sum()),
+            "residual_history_mm": [float(r) for r in history],
+            "used_points": int(used.sum()),
+            "scanner_offset_mm": float(offset),
+            "supported_vertices": int(supported.sum()),
+        }
+    )
+    return (X, used_pts, supported), details
 
 
 def _residual_check(X, F, support, cfg):
@@ -508,7 +509,7 @@ def reconstruct(
     cfg = ReconstructionConfig() if config is None else config
     _check_config(cfg)
     report: dict = {"method": cfg.method}
-    steps = STEPS if cfg.method == "refined" else tuple(s for s in STEPS if s != "refinement")
+    steps = REFINED_STEPS if cfg.method == "refined" else PAPER_STEPS
     run = _Steps(progress, report, steps)
     t_start = time.perf_counter()
     V, F, P = run.run("validate", _validate, nominal, scan)
@@ -520,26 +521,29 @@ def reconstruct(
     axis, s_root, span = _span_coordinate(V, labels, frame)
     coverage = root_coverage(V, F, Pn, axis, s_root, span, root_fraction=cfg.root_fraction)
     report["trust"].update(coverage.to_dict())
-    keep, normals = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
-    idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
-    sep = run.run(
-        "separation",
-        _separate_and_stitch_inputs,
-        V,
-        F,
-        labels,
-        frame,
-        matched,
-        Pn[idx],
-        query,
-        cfg,
-    )
-    st = run.run("stitching", _stitch, V, F, sep, cfg)
-    X = st.vertices
-    support = Pn[idx]
-    undamaged = sep.undamaged
     if cfg.method == "refined":
-        X, support, undamaged = run.run("refinement", _refine, V, F, X, Pn, keep, frame, cfg)
+        # The refinement starts from the rigidly aligned nominal and finds the deposit
+        # itself: the paper's segmentation, matching and stitching are not run.
+        X, support, undamaged = run.run("refinement", _refine, V, F, Pn, labels, frame, query, cfg)
+    else:
+        keep, normals = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
+        idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
+        sep = run.run(
+            "separation",
+            _separate_and_stitch_inputs,
+            V,
+            F,
+            labels,
+            frame,
+            matched,
+            Pn[idx],
+            query,
+            cfg,
+        )
+        st = run.run("stitching", _stitch, V, F, sep, cfg)
+        X = st.vertices
+        support = Pn[idx]
+        undamaged = sep.undamaged
     try:
         run.run("residual_check", _residual_check, X, F, support, cfg)
     except RegistrationError as exc:  # say what the scan is missing (trust.py)

@@ -45,7 +45,10 @@ class SectionFieldConfig:
     span_segments : int
         Cubic B-spline segments along the span (root to tip).
     iterations : int
-        Closest-point refreshes (one small dense least-squares solve each).
+        Closest-point refreshes (one small dense least-squares solve each) of a fit from
+        the nominal.
+    final_iterations : int
+        Refreshes of the final fit (started from the first, on all points).
     points : int
         Scan points used (a uniform random subset of larger scans): all of a usual scan,
         since the noise of the extrapolated tip falls with the number of points on the
@@ -66,8 +69,6 @@ class SectionFieldConfig:
         by 0.35 per iteration).
     deposit_margin_mm : float
         Scan points within this distance of the detected deposit are not fitted.
-    deposit_rounds : int
-        Times the deposit is detected against the current model and the field refitted.
     edge_weight : float
         Extra weight of points whose normal lies along the chord (LE/TE), 0 for none.
     seed : int
@@ -75,6 +76,7 @@ class SectionFieldConfig:
 
     span_segments: int = 12
     iterations: int = 8
+    final_iterations: int = 3
     points: int = 200000
     search_points: int = 40000
     roughness: float = 1e-2
@@ -83,7 +85,6 @@ class SectionFieldConfig:
     min_trim_mm: float = 0.02
     max_distance_mm: float = 1.5
     deposit_margin_mm: float = 1.0
-    deposit_rounds: int = 2
     edge_weight: float = 0.0
     seed: int = 0
 
@@ -192,21 +193,6 @@ def section_field_basis(
     return (M[:, :, None, :] * Bs[:, None, :, None]).reshape(len(V), 3, -1)
 
 
-def _normal_rows(
-    points: np.ndarray, normals: np.ndarray, frame: BladeFrame, span_segments: int, scales
-) -> np.ndarray:
-    """Point-to-plane rows ``n . basis`` of the full basis at ``points``: (k, b + 6).
-
-    Built from the factors (``(n . mode) x spline``), never the (k, 3, b) tensor: a
-    200k-point fit stays a few hundred MB and a fraction of a second.
-    """
-    Bs, M = _section_factors(points, frame, span_segments=span_segments, scales=scales)
-    nM = np.einsum("kd,kdj->kj", normals, M)
-    field = (Bs[:, :, None] * nM[:, None, :]).reshape(len(points), -1)
-    rigid = np.einsum("kd,kdb->kb", normals, _rigid_basis(points, scales))
-    return np.concatenate([field, rigid], axis=1)
-
-
 def _rigid_basis(V: np.ndarray, scales: _BasisScales) -> np.ndarray:
     """Small rigid motion ``t + w x (v - centre)`` as (n, 3, 6)."""
     r = (V - scales.centre) / scales.size
@@ -236,8 +222,10 @@ def _normal_equations(
 ) -> tuple[np.ndarray, np.ndarray]:
     """``A^T A`` and ``A^T b`` of the point-to-plane rows ``[n . basis(q0), 1]``.
 
-    Accumulated over chunks of points: the rows of a 200k-point scan are never held at
-    once (fresh large arrays cost more in page faults here than the products themselves).
+    A point's row is non-zero only on the (at most 4) cubic splines of its span segment,
+    times the 7 section modes, plus the 6 rigid and the offset columns: 35 values. Points
+    are grouped by their spline window and each group adds a 35 x 35 product to its block
+    (6.6x fewer flops than the dense 91-column rows, which took 60 % of the pipeline).
 
     Parameters
     ----------
@@ -257,17 +245,36 @@ def _normal_equations(
     Atb = None
     for s in range(0, len(q0), chunk):
         sl = slice(s, s + chunk)
-        A = _normal_rows(q0[sl], normals[sl], frame, span_segments, scales)
-        A = np.concatenate([A, np.ones((len(A), 1))], axis=1)
+        Bs, M = _section_factors(q0[sl], frame, span_segments=span_segments, scales=scales)
+        nspl, nmodes = Bs.shape[1], M.shape[2]
+        nb = nspl * nmodes
+        if AtA is None:
+            AtA, Atb = np.zeros((nb + 7, nb + 7)), np.zeros(nb + 7)
+        width = min(4, nspl)
+        k = len(Bs)
+        win = np.minimum(np.argmax(Bs != 0, axis=1), nspl - width)
+        loc = Bs[np.arange(k)[:, None], win[:, None] + np.arange(width)]
+        nM = np.einsum("kd,kdj->kj", normals[sl], M)
+        rigid = np.einsum("kd,kdb->kb", normals[sl], _rigid_basis(q0[sl], scales))
+        A = np.concatenate(
+            [(loc[:, :, None] * nM[:, None, :]).reshape(k, -1), rigid, np.ones((k, 1))], axis=1
+        )
         b = rhs[sl]
         if weights is not None:
             A, b = A * weights[sl, None], b * weights[sl]
         A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
-        if AtA is None:
-            AtA, Atb = A.T @ A, A.T @ b
-        else:
-            AtA += A.T @ A
-            Atb += A.T @ b
+        tail = nb + np.arange(7)
+        order = np.argsort(win, kind="stable")
+        A, b, win = A[order], b[order], win[order]
+        starts = np.flatnonzero(np.r_[True, win[1:] != win[:-1]])
+        for lo, hi in zip(starts, np.r_[starts[1:], k], strict=True):
+            w0 = int(win[lo])
+            Ag = A[lo:hi]
+            cols = np.concatenate([np.arange(w0 * nmodes, (w0 + width) * nmodes), tail])
+            # einsum, not Ag.T @ Ag: OpenBLAS spins its threads on these thin products
+            # (measured 0.047 s against 0.012 s of CPU for 16k x 35 on this machine)
+            AtA[np.ix_(cols, cols)] += np.einsum("ki,kj->ij", Ag, Ag)
+            Atb[cols] += np.einsum("ki,k->i", Ag, b[lo:hi])
     return AtA, Atb
 
 
@@ -278,6 +285,8 @@ def fit_section_field(
     *,
     frame: BladeFrame,
     config: SectionFieldConfig | None = None,
+    start: np.ndarray | None = None,
+    anneal_from: int = 0,
 ) -> tuple[np.ndarray, dict]:
     """Fit the section-rigid + camber field of the nominal to scan points (point-to-plane).
 
@@ -290,6 +299,11 @@ def fit_section_field(
         Scan points without the deposit (outliers are trimmed).
     frame : BladeFrame
     config : SectionFieldConfig, optional
+    start : (n, 3) float, optional
+        Model whose closest points start the fit (a previous fit); default the nominal.
+    anneal_from : int
+        Iteration at which the trimming annealing starts (a close ``start`` needs no wide
+        first trimming).
 
     Returns
     -------
@@ -299,6 +313,10 @@ def fit_section_field(
         ``offset_mm`` (scanner offset along the normal), ``residual_history_mm``,
         ``used_points`` ((k,) bool: points used in the last iteration).
     """
+    if start is not None and np.shape(start) != np.shape(nominal_V):
+        raise BladeCamInputError(
+            f"start: expected shape {np.shape(nominal_V)}, got {np.shape(start)}"
+        )
     cfg = config or SectionFieldConfig()
     if cfg.iterations < 1 or cfg.span_segments < 1:
         raise BladeCamInputError("config: expected iterations >= 1 and span_segments >= 1")
@@ -323,7 +341,7 @@ def fit_section_field(
     D2 = np.diff(np.eye(nspl), n=cfg.roughness_order, axis=0)
     R = np.zeros((nb_field + 7, nb_field + 7))
     R[:nb_field, :nb_field] = np.kron(D2.T @ D2, np.eye(nmodes))
-    X = V0.copy()
+    X = V0.copy() if start is None else np.asarray(start, dtype=np.float64)
     face = None
     history: list[float] = []
     offset = 0.0
@@ -334,7 +352,7 @@ def fit_section_field(
             F,
             P,
             face,
-            iteration=it,
+            iteration=it + anneal_from,
             max_distance_mm=cfg.max_distance_mm,
             trim_sigma=cfg.trim_sigma,
             min_trim_mm=cfg.min_trim_mm,

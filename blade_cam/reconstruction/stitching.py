@@ -15,7 +15,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.mesh_ops import vertex_adjacency
@@ -148,95 +147,3 @@ def stitch(
     return StitchResult(
         vertices=current, energy_history=np.asarray(history), initial_vertices=initial
     )
-
-
-def _poly_basis(U: np.ndarray, degree: int) -> np.ndarray:
-    """Monomials of the three coordinates of ``U`` up to ``degree`` (total), (k, b)."""
-    cols = [np.ones(len(U))]
-    for d in range(1, degree + 1):
-        for a in range(d + 1):
-            for b in range(d + 1 - a):
-                c = d - a - b
-                cols.append(U[:, 0] ** a * U[:, 1] ** b * U[:, 2] ** c)
-    return np.column_stack(cols)
-
-
-def extrapolate_field(
-    nominal_V: np.ndarray,
-    nominal_F: np.ndarray,
-    supported: np.ndarray,
-    supported_positions: np.ndarray,
-    *,
-    band_mm: float = 15.0,
-    degree: int = 2,
-) -> np.ndarray:
-    """Continue a smooth deformation field from supported vertices into unsupported ones.
-
-    For each connected unsupported region, the displacement ``u = q' - q`` of the supported
-    vertices within ``band_mm`` of it is fitted by a polynomial of total ``degree`` in the
-    three coordinates (bending, untwist and camber change are smooth fields of position)
-    and evaluated on the region; the gap left at the rim is spread into the region by the
-    Laplacian starting guess of :func:`stitch` (``min ||L r||^2``), so the result matches
-    every supported vertex exactly and has no seam. Unlike ARAP or Laplacian stitching,
-    this continues a growing bend or untwist instead of freezing its last rotation.
-
-    Parameters
-    ----------
-    nominal_V : (n, 3) float
-    nominal_F : (m, 3) int
-    supported : (n,) bool
-        Vertices whose positions are known.
-    supported_positions : (s, 3) float
-        Their positions (order of ``np.flatnonzero(supported)``).
-    band_mm : float
-        Supported vertices within this distance of a connected unsupported region are
-        used for that region's fit (mm).
-    degree : int
-        Total polynomial degree.
-
-    Returns
-    -------
-    (n, 3) float
-        All vertices: supported ones at their positions, the others extrapolated.
-    """
-    V, F = as_mesh(nominal_V, nominal_F, name="nominal")
-    sup = np.asarray(supported, dtype=bool)
-    if sup.shape != (len(V),):
-        raise BladeCamInputError(f"supported: expected a ({len(V)},) mask, got {sup.shape}")
-    idx = np.flatnonzero(sup)
-    pos = np.asarray(supported_positions, dtype=np.float64)
-    if pos.shape != (len(idx), 3):
-        raise BladeCamInputError(
-            f"supported_positions: expected ({len(idx)}, 3), got shape {pos.shape}"
-        )
-    out = V.copy()
-    out[idx] = pos
-    free = np.flatnonzero(~sup)
-    if len(free) == 0 or len(idx) == 0:
-        return out
-    field = V.copy()
-    gap = np.zeros_like(V)
-    adj = vertex_adjacency(F, len(V))
-    sub = adj[free][:, free]
-    ncomp, comp = connected_components(sub, directed=False)
-    for c in range(ncomp):
-        members = free[comp == c]
-        d, _ = cKDTree(V[members]).query(V[idx], distance_upper_bound=band_mm)
-        band = idx[np.isfinite(d)]
-        if len(band) == 0:
-            d, _ = cKDTree(V[members]).query(V[idx])
-            band = idx[np.argsort(d)[: min(len(idx), 20)]]
-        centre = V[band].mean(axis=0)
-        scale = max(float(np.abs(V[band] - centre).max()), 1e-9)
-        deg = degree
-        while deg > 0 and len(band) < 3 * _poly_basis(V[band[:1]], deg).shape[1]:
-            deg -= 1
-        basis_band = _poly_basis((V[band] - centre) / scale, deg)
-        coef, *_ = np.linalg.lstsq(basis_band, out[band] - V[band], rcond=None)
-        field[members] = V[members] + _poly_basis((V[members] - centre) / scale, deg) @ coef
-        # Misfit of the polynomial on its band, spread into the region below.
-        gap[band] = out[band] - V[band] - basis_band @ coef
-    solver = ArapSolver(V, faces=F, fixed=idx)
-    resid = solver.initial_guess(V[idx] + gap[idx]) - V
-    out[free] = field[free] + resid[free]
-    return out

@@ -1,0 +1,402 @@
+"""Local residual deformation: a thin-plate field on the nominal surface, thickness kept.
+
+The section field (:mod:`~blade_cam.reconstruction.section_field`) carries the global
+motion of the blade (bending, untwist, camber). What it cannot represent — a plate dent of
+a few millimetres, a curled edge corner, higher span modes — is left in the point-to-plane
+residuals. This module fits that residual as a displacement ``u_i = w_i d_i`` of the
+current model ``X`` along the blade's local plate normal ``d`` (the direction across the
+thickness, the same on both faces; the motion a thin plate makes — dents, curl, flap and
+torsion modes — and, at the edges, tangential to the surface, so the edges follow the
+flanks):
+
+    min_{w, delta}  sum_j (n_j . B_j (w d) + delta - r_j)^2              data (trimmed)
+                  + sum_i lam_i ((L w)_i)^2 / m_i                      thin plate (Δ²)
+                  + kappa sum_(i, i') (n_i . (u_i - u_i'))^2            thickness kept
+
+A scalar field (one unknown per vertex, not three): its factorisation costs about a tenth
+of a vector field's (measured 6.9 s against 78 s wall for 35k vertices on the loaded
+machine), and the residual of a thin blade is along its plate normal.
+
+``r_j = n_j . (p_j - q_j)`` the residual of scan point ``p_j`` at its closest point ``q_j``
+(barycentric ``B_j``) on ``X``, ``delta`` the scanner offset (joined to the section field's),
+``L`` the cotangent Laplacian and ``m`` the Voronoi areas of the nominal, ``(i, i')`` a vertex
+and the point of the opposite face across the blade (ray along the inward normal).
+
+Choice of the smoothness from the data. With point density ``rho`` (points / mm²) and noise
+``sigma``, the thin-plate smoother with weight ``lam`` has the cut-off length
+``l = (lam / rho)^(1/4)`` and leaves a noise of standard deviation ``sigma / (4 l sqrt(rho))``
+in the field (its transfer function ``1 / (1 + (l k)^4)`` integrated over the plane). The
+weight is set per vertex so that this residual noise equals ``target_noise_mm``:
+``lam_i = sigma^4 / (256 target^4 rho_i)``: dense, quiet data resolve small dents, sparse or
+noisy data are smoothed more. Where there is no data (the damaged tip, hidden faces) the
+density is floored, so the field there is the biharmonic continuation of its surroundings:
+C1 across the damage line. The thickness term makes both faces of the blade move together
+(a dent moves a thin plate, it does not thin it); a biased scanner therefore cannot thicken
+the blade and goes into ``delta``.
+
+One sparse Cholesky factorisation (CHOLMOD via ``factor_spd``) per closest-point refresh
+serves the two right-hand sides of the offset's Schur complement.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.laplacian import cotangent_laplacian, mass_matrix
+from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
+from blade_cam.io.validation import as_mesh, as_points
+from blade_cam.reconstruction.refinement import trimmed_matches
+from blade_cam.registration.nonrigid_icp import factor_spd
+from blade_cam.tolerances import RECONSTRUCTION
+
+__all__ = [
+    "ResidualFieldConfig",
+    "ThicknessPairs",
+    "fit_residual_field",
+    "plate_directions",
+    "thickness_pairs",
+]
+
+
+@dataclass(frozen=True)
+class ResidualFieldConfig:
+    """Options of :func:`fit_residual_field`.
+
+    Attributes
+    ----------
+    target_noise_mm : float
+        Standard deviation of the scan noise left in the field; sets the local
+        thin-plate weight from the point density and the noise.
+    thickness_weight : float
+        Weight of the thickness-change penalty relative to the mean data weight of a
+        vertex.
+    density_floor : float
+        Fraction of the median point density below which the density is floored (regions
+        without data get the smoothness of sparse data, not an infinite one).
+    relative_noise : float
+        Local resolution from the data: after the first solve the noise target of each
+        vertex becomes ``relative_noise`` times the fitted residual displacement there
+        (within ``[target_noise_mm, max_noise_mm]``), and the system is factored again:
+        a dent or a curled corner is resolved sharply (less bias), flat regions keep the
+        strong averaging. 0 disables it.
+    max_noise_mm : float
+        Largest local noise target.
+    iterations : int
+        Closest-point refreshes; the first two factor the matrix (the second with the
+        local targets of ``relative_noise``), later ones reuse it.
+    trim_sigma, min_trim_mm, max_distance_mm : float
+        Trimming of the matches (as the section field's final iterations).
+    """
+
+    target_noise_mm: float = RECONSTRUCTION.residual_target_noise_mm
+    thickness_weight: float = 100.0
+    density_floor: float = 0.25
+    relative_noise: float = 0.05
+    max_noise_mm: float = 0.005
+    iterations: int = 2
+    trim_sigma: float = 3.0
+    min_trim_mm: float = 0.02
+    max_distance_mm: float = 1.5
+
+
+@dataclass(frozen=True)
+class ThicknessPairs:
+    """Each vertex and the point across the blade's thickness from it.
+
+    Attributes
+    ----------
+    vertex : (p,) int
+    face : (p,) int
+        Face of the opposite point.
+    barycentric : (p, 3) float
+    normal : (p, 3) float
+        Unit outward normal at the vertex.
+    thickness_mm : (p,) float
+    """
+
+    vertex: np.ndarray
+    face: np.ndarray
+    barycentric: np.ndarray
+    normal: np.ndarray
+    thickness_mm: np.ndarray
+
+
+def thickness_pairs(
+    V: np.ndarray, F: np.ndarray, *, max_thickness_mm: float, query: MeshQuery | None = None
+) -> ThicknessPairs:
+    """Pair every vertex with the opposite face point along its inward normal.
+
+    Only the geometry is used (no rings or section structure of the mesher): a ray from
+    each vertex along ``-normal`` to the first face whose normal opposes it, within
+    ``max_thickness_mm`` (at the leading/trailing edges the ray runs along the chord and
+    finds nothing that close, so edge vertices are not paired).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+        Outward-oriented closed (or nearly closed) surface.
+    max_thickness_mm : float
+    query : MeshQuery, optional
+        Query of ``(V, F)``, reused if given.
+
+    Returns
+    -------
+    ThicknessPairs
+    """
+    V, F = as_mesh(V, F, name="mesh")
+    if not max_thickness_mm > 0:
+        raise BladeCamInputError(f"max_thickness_mm: expected > 0, got {max_thickness_mm}")
+    q = query or MeshQuery(V, F)
+    nrm = vertex_normals(V, F)
+    good = np.linalg.norm(nrm, axis=1) > 0.5
+    idx = np.flatnonzero(good)
+    eps = RECONSTRUCTION.thickness_ray_start_mm
+    hits = q.ray_hits(V[idx] - eps * nrm[idx], -nrm[idx], max_distance=max_thickness_mm)
+    ok = hits.hit
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    face = np.where(ok, hits.face, 0)
+    opposed = np.einsum("kd,kd->k", fn[face], nrm[idx]) < -0.5
+    # a hit on a face touching the vertex itself is not the other side
+    touches = (F[face] == idx[:, None]).any(axis=1)
+    ok &= opposed & ~touches
+    return ThicknessPairs(
+        vertex=idx[ok],
+        face=hits.face[ok],
+        barycentric=hits.barycentric[ok],
+        normal=nrm[idx[ok]],
+        thickness_mm=hits.t[ok] + eps,
+    )
+
+
+def plate_directions(
+    V: np.ndarray, F: np.ndarray, pairs: ThicknessPairs, *, thickness_axis: np.ndarray
+) -> np.ndarray:
+    """Unit plate normal at every vertex, the same direction on both faces of the blade.
+
+    Paired vertices: ``n_i - n_i'`` (own normal minus the opposite face's), oriented along
+    ``thickness_axis``; the others (edges, caps, platform) take the harmonic continuation
+    of their neighbours' directions (pulled weakly towards their own oriented normal where
+    no paired vertex is near).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    pairs : ThicknessPairs
+    thickness_axis : (3,) float
+        Rough thickness direction of the blade, for the orientation only.
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    n = len(V)
+    et = np.asarray(thickness_axis, dtype=np.float64)
+    et = et / np.linalg.norm(et)
+    nrm = vertex_normals(V, F)
+    own = nrm * np.where(nrm @ et < 0, -1.0, 1.0)[:, None]
+    if len(pairs.vertex) == 0:
+        return own
+    opp = np.einsum("kc,kcd->kd", pairs.barycentric, nrm[F[pairs.face]])
+    m = pairs.normal - opp
+    m /= np.maximum(np.linalg.norm(m, axis=1, keepdims=True), 1e-12)
+    m *= np.where(m @ et < 0, -1.0, 1.0)[:, None]
+    d = own.copy()
+    d[pairs.vertex] = m
+    free = np.ones(n, dtype=bool)
+    free[pairs.vertex] = False
+    if free.any():
+        L = cotangent_laplacian(V, F, clamp_negative=True)
+        area = mass_matrix(V, F).diagonal()
+        eps = 1e-3 * float(np.median(np.asarray(L.diagonal())[free]) / np.median(area))
+        Lff = L[free][:, free] + sp.diags(eps * area[free])
+        rhs = -(L[free][:, ~free] @ d[~free]) + eps * area[free, None] * own[free]
+        d[free] = factor_spd(Lff.tocsr())(rhs)
+    return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
+
+
+def _data_matrix(F, n, face, bary, normal, direction) -> sp.csr_matrix:
+    """Point-to-plane rows ``D[j, v] = b_jv (n_j . d_v)``: (k, n)."""
+    k = len(face)
+    rows = np.repeat(np.arange(k), 3)
+    cols = F[face].reshape(-1)
+    vals = (bary * np.einsum("kd,kcd->kc", normal, direction[F[face]])).reshape(-1)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(k, n))
+
+
+def _thickness_matrix(F, n, pairs: ThicknessPairs, direction) -> sp.csr_matrix:
+    """Rows ``n_i . (w_i d_i - sum_c beta_c w_c d_c)`` of the thickness change: (p, n)."""
+    p = len(pairs.vertex)
+    verts = np.column_stack([pairs.vertex, F[pairs.face]])  # (p, 4)
+    coef = np.column_stack([np.ones(p), -pairs.barycentric])  # (p, 4)
+    vals = coef * np.einsum("kd,kcd->kc", pairs.normal, direction[verts])
+    rows = np.repeat(np.arange(p), 4)
+    return sp.csr_matrix((vals.reshape(-1), (rows, verts.reshape(-1))), shape=(p, n))
+
+
+def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
+    """Points per mm² around each vertex, smoothed over two rings and floored."""
+    count = np.bincount(F[face].ravel(), weights=bary.ravel(), minlength=n)
+    A = adjacency + sp.identity(n, format="csr")
+    c, a = count, area
+    for _ in range(2):
+        c, a = A @ c, A @ a
+    rho = c / np.maximum(a, 1e-300)
+    seen = rho[count > 0]
+    floor = floor_fraction * float(np.median(seen)) if len(seen) else 1.0
+    return np.maximum(rho, max(floor, 1e-12))
+
+
+def _local_targets(w: np.ndarray, adjacency, cfg: ResidualFieldConfig) -> np.ndarray:
+    """Per-vertex noise target from the first residual field ``w`` (smoothed, clipped)."""
+    A = adjacency + sp.identity(len(w), format="csr")
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    mag = np.abs(w)
+    for _ in range(3):
+        mag = (A @ mag) / deg
+    return np.clip(cfg.relative_noise * mag, cfg.target_noise_mm, cfg.max_noise_mm)
+
+
+def fit_residual_field(
+    rest_V: np.ndarray,
+    F: np.ndarray,
+    model_V: np.ndarray,
+    points: np.ndarray,
+    *,
+    noise_mm: float,
+    directions: np.ndarray | None = None,
+    pairs: ThicknessPairs | None = None,
+    config: ResidualFieldConfig | None = None,
+) -> tuple[np.ndarray, dict]:
+    """Fit a local thin-plate displacement of ``model_V`` to the scan (see module doc).
+
+    Parameters
+    ----------
+    rest_V : (n, 3) float
+        Nominal vertices (the smoothness and the areas are taken on it).
+    F : (m, 3) int
+    model_V : (n, 3) float
+        Current model (e.g. the section field fit), same frame as ``points``.
+    points : (k, 3) float
+        Scan points without the deposit.
+    noise_mm : float
+        Scan noise (standard deviation along the normal).
+    directions : (n, 3) float, optional
+        Unit displacement direction per vertex (:func:`plate_directions`); default the
+        vertex normals of ``rest_V``.
+    pairs : ThicknessPairs, optional
+        Vertices paired across the thickness (:func:`thickness_pairs`); None: no thickness
+        term (a single-sided surface).
+    config : ResidualFieldConfig, optional
+
+    Returns
+    -------
+    vertices : (n, 3) float
+        ``model_V + w d``.
+    details : dict
+        ``offset_mm`` (the scanner offset: residuals are taken to ``model_V`` itself),
+        ``residual_history_mm``, ``used_points`` ((k,) bool), ``smoothing_length_mm``
+        (median cut-off length ``l``), ``support`` ((n,) float: used points around
+        each vertex, barycentric weights), ``thickness_pairs``.
+    """
+    cfg = config or ResidualFieldConfig()
+    if cfg.iterations < 1 or not cfg.target_noise_mm > 0:
+        raise BladeCamInputError(
+            "config: expected iterations >= 1 and target_noise_mm > 0, got "
+            f"{cfg.iterations}, {cfg.target_noise_mm}"
+        )
+    V0, F = as_mesh(rest_V, F, name="nominal")
+    X0 = as_points(model_V, name="model_V")
+    if X0.shape != V0.shape:
+        raise BladeCamInputError(f"model_V: expected shape {V0.shape}, got {X0.shape}")
+    P = as_points(points, name="points", min_count=100)
+    n = len(V0)
+    d = vertex_normals(V0, F) if directions is None else np.asarray(directions, float)
+    if d.shape != V0.shape:
+        raise BladeCamInputError(f"directions: expected shape {V0.shape}, got {d.shape}")
+    sigma = max(float(noise_mm), 1e-6)
+    area = np.maximum(mass_matrix(V0, F).diagonal(), 1e-12)
+    L = cotangent_laplacian(V0, F)
+    adj = vertex_adjacency(F, n)
+    T = None
+    if pairs is not None and len(pairs.vertex):
+        T = _thickness_matrix(F, n, pairs, d)
+    X = X0.copy()
+    face = None
+    offset = 0.0
+    history: list[float] = []
+    details: dict = {}
+    solve = None
+    w = np.zeros(n)
+    for it in range(cfg.iterations):
+        face, bary, nrm, used, med = trimmed_matches(
+            X,
+            F,
+            P,
+            face,
+            # first a wide trimming (0.18 mm: a dent's own points stay in), then its final
+            # width (3 robust sigmas)
+            iteration=2 if it == 0 else 8,
+            max_distance_mm=cfg.max_distance_mm,
+            trim_sigma=cfg.trim_sigma,
+            min_trim_mm=cfg.min_trim_mm,
+            offset=offset,
+            min_points=100,
+        )
+        history.append(med)
+        fu, bu, nu = face[used], bary[used], nrm[used]
+        # Linearised at X, in the total displacement w: n . B (X0 + w d) + delta = n . p.
+        q = np.einsum("kc,kcd->kd", bu, X0[F[fu]])
+        r = np.einsum("kd,kd->k", nu, P[used] - q)
+        D = _data_matrix(F, n, fu, bu, nu, d)
+        adapt = it == 1 and cfg.relative_noise > 0
+        if solve is None or it == 1:
+            # Factored on the first matches (and once more with the local targets); the
+            # other refreshes only change the right-hand side (the matches move by a
+            # fraction of the residual, the matrix hardly changes).
+            rho = _density(F, n, fu, bu, area, adj, cfg.density_floor)
+            tau = np.full(n, cfg.target_noise_mm)
+            if adapt:
+                tau = _local_targets(w, adj, cfg)
+            lam = sigma**4 / (256.0 * tau**4 * rho)
+            Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
+            support = np.bincount(F[fu].ravel(), minlength=n)
+            per_vertex = len(fu) / max(int((support > 0).sum()), 1)
+            H = D.T @ D + Wm
+            if T is not None:
+                H = H + cfg.thickness_weight * per_vertex * (T.T @ T)
+            H = (H + 1e-9 * per_vertex * sp.identity(n, format="csr")).tocsr()
+            solve = factor_spd(H)
+            a = np.asarray(D.T @ np.ones(len(fu))).ravel()
+            z = solve(a)
+            schur = max(len(fu) - a @ z, 1e-12)
+            details["smoothing_length_mm"] = float(np.median((lam / rho) ** 0.25))
+            details["min_smoothing_length_mm"] = float(np.min((lam / rho) ** 0.25))
+            details["support"] = np.bincount(F[fu].ravel(), weights=bu.ravel(), minlength=n)
+        # Newton step from (w, delta) on the energy of these matches, with the matrix
+        # factored once (the offset through its Schur complement).
+        e = r - D @ w - offset
+        g = D.T @ e - Wm @ w
+        if T is not None:
+            g -= cfg.thickness_weight * per_vertex * (T.T @ (T @ w))
+        y = solve(g)
+        step = (float(e.sum()) - a @ y) / schur
+        w = w + y - z * step
+        offset += step
+        X = X0 + w[:, None] * d
+    details.update(
+        {
+            "offset_mm": offset,
+            "residual_history_mm": history,
+            "used_points": used,
+            "thickness_pairs": 0 if T is None else int(T.shape[0]),
+        }
+    )
+    return X, details

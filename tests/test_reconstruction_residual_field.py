@@ -1,0 +1,124 @@
+"""Local residual field: a dent on a plate, a thickness bias, the continuation into a hole."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from blade_cam.errors import BladeCamInputError
+from blade_cam.reconstruction.residual_field import (
+    ResidualFieldConfig,
+    fit_residual_field,
+    plate_directions,
+    thickness_pairs,
+)
+
+_THICK = 2.0
+
+
+@pytest.fixture(scope="module")
+def plate():
+    """A closed 40 x 20 x 2 mm plate (both faces and the rim), ~1 mm triangles."""
+    m = trimesh.creation.box(extents=[40.0, 20.0, _THICK]).subdivide_to_size(1.0)
+    V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    pairs = thickness_pairs(V, F, max_thickness_mm=5.0)
+    dirs = plate_directions(V, F, pairs, thickness_axis=np.array([0.0, 0.0, 1.0]))
+    return V, F, pairs, dirs
+
+
+def _dent(X, *, centre=(0.0, 0.0), depth=0.08, radius=3.0):
+    """Both faces pushed down by a Gaussian dent (a thin plate's motion)."""
+    r2 = (X[:, 0] - centre[0]) ** 2 + (X[:, 1] - centre[1]) ** 2
+    u = np.zeros_like(X)
+    u[:, 2] = -depth * np.exp(-r2 / (2.0 * (radius / 2.0) ** 2))
+    return u
+
+
+def _scan(V, F, n, *, mean, std, seed, keep=None):
+    m = trimesh.Trimesh(V, F, process=False)
+    P, fi = trimesh.sample.sample_surface(m, n, seed=seed)
+    rng = np.random.default_rng(seed)
+    P = P + m.face_normals[fi] * rng.normal(mean, std, (n, 1))
+    return P if keep is None else P[keep(P)]
+
+
+def test_thickness_pairs_and_directions(plate):
+    V, F, pairs, dirs = plate
+    faces = np.abs(np.abs(V[:, 2]) - _THICK / 2) < 1e-9
+    inner = faces & (np.abs(V[:, 0]) < 19.5) & (np.abs(V[:, 1]) < 9.5)
+    paired = np.zeros(len(V), bool)
+    paired[pairs.vertex] = True
+    assert paired[inner].all()  # every face vertex off the rim finds the other face
+    np.testing.assert_allclose(pairs.thickness_mm[inner[pairs.vertex]], _THICK, atol=1e-6)
+    # the plate normal is the same (+z) on both faces
+    np.testing.assert_allclose(dirs[inner], np.tile([0.0, 0.0, 1.0], (inner.sum(), 1)), atol=1e-6)
+
+
+def test_a_dent_is_recovered_on_a_plate_with_a_biased_scanner(plate):
+    V, F, pairs, dirs = plate
+    truth = V + _dent(V)
+    P = _scan(truth, F, 30000, mean=0.02, std=0.02, seed=1)
+    X, info = fit_residual_field(V, F, V, P, noise_mm=0.02, directions=dirs, pairs=pairs)
+    err = np.linalg.norm(X - truth, axis=1)
+    # measured: 0.0011 mm mean, 0.0065 mm max; the dent is 0.08 mm deep
+    assert err.mean() < 0.003 and err.max() < 0.015
+    centre = np.flatnonzero((np.hypot(V[:, 0], V[:, 1]) < 0.8) & (np.abs(V[:, 2]) > 0.9))
+    assert np.all(truth[centre, 2] - V[centre, 2] < -0.065)
+    np.testing.assert_allclose(X[centre], truth[centre], atol=0.01)
+    # the strong averaging alone (no local resolution) flattens the dent
+    flat, _ = fit_residual_field(
+        V,
+        F,
+        V,
+        P,
+        noise_mm=0.02,
+        directions=dirs,
+        pairs=pairs,
+        config=ResidualFieldConfig(relative_noise=0.0),
+    )
+    assert np.linalg.norm(flat - truth, axis=1).max() > 1.5 * err.max()
+    assert abs(info["offset_mm"] - 0.02) < 0.002
+    assert info["used_points"].mean() > 0.95 and info["thickness_pairs"] > 0
+    assert 0.2 < info["smoothing_length_mm"] < 5.0
+
+
+def test_a_pure_thickness_bias_goes_to_the_offset(plate):
+    V, F, pairs, dirs = plate
+    P = _scan(V, F, 20000, mean=0.03, std=0.005, seed=2)  # every point 0.03 mm outside
+    X, info = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs)
+    assert abs(info["offset_mm"] - 0.03) < 0.002
+    assert np.abs(X - V).max() < 0.005  # not a thicker plate
+    # without the thickness term and the offset... the faces themselves would move out
+    Xf, _ = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=None)
+    top = V[:, 2] > 0.99 * _THICK / 2
+    assert np.abs(X[top, 2] - V[top, 2]).max() < np.abs(Xf[top, 2] - V[top, 2]).max() + 1e-9
+
+
+def test_the_field_continues_c1_into_a_region_without_data(plate):
+    V, F, pairs, dirs = plate
+    truth = V + _dent(V, centre=(-2.0, 0.0), radius=6.0, depth=0.1)
+    P = _scan(truth, F, 30000, mean=0.0, std=0.01, seed=3, keep=lambda P: P[:, 0] < 0.0)
+    X, _ = fit_residual_field(V, F, V, P, noise_mm=0.01, directions=dirs, pairs=pairs)
+    w = X[:, 2] - V[:, 2]
+    line = (V[:, 2] > 0.9) & (np.abs(V[:, 1]) < 0.6)
+    x, wl = V[line, 0], w[line]
+    left, right = (x > -3.0) & (x <= 0.0), (x >= 0.0) & (x < 3.0)
+    pl, pr = np.polyfit(x[left], wl[left], 2), np.polyfit(x[right], wl[right], 2)
+    slope = np.abs(np.polyval(np.polyder(pl), x[left])).max()
+    assert slope > 5e-3  # the field is not flat at the damage line
+    assert abs(np.polyval(pl, 0.0) - np.polyval(pr, 0.0)) < 2e-3  # C0
+    assert abs(np.polyval(np.polyder(pl), 0.0) - np.polyval(np.polyder(pr), 0.0)) < 0.2 * slope
+    # and it stays bounded beyond (no data for x > 0): a smooth continuation
+    assert np.abs(w[V[:, 0] > 0]).max() < 0.15
+
+
+def test_bad_inputs(plate):
+    V, F, pairs, dirs = plate
+    P = _scan(V, F, 1000, mean=0.0, std=0.01, seed=4)
+    with pytest.raises(BladeCamInputError, match="iterations"):
+        fit_residual_field(V, F, V, P, noise_mm=0.01, config=ResidualFieldConfig(iterations=0))
+    with pytest.raises(BladeCamInputError, match="model_V"):
+        fit_residual_field(V, F, V[:-1], P, noise_mm=0.01)
+    with pytest.raises(BladeCamInputError, match="max_thickness_mm"):
+        thickness_pairs(V, F, max_thickness_mm=0.0)
