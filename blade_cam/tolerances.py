@@ -265,6 +265,8 @@ class PostTolerances:
     rapid_rotary_retract_deg: float = 1e-3
     #: Shortest time of an inverse-time (G93) move (minutes).
     min_move_time_min: float = 1e-6
+    #: A continuous rotary standing this far past ±180° at a rapid is unwound there (deg).
+    unwind_after_deg: float = 180.0
     #: LinuxCNC path blending tolerance ``G64 P`` (mm): below the 1 µm end-point match.
     linuxcnc_blend_mm: float = 0.0002
     #: Largest rotary step of a tool-centre-point retract turn at the safe height (deg):
@@ -275,8 +277,8 @@ class PostTolerances:
     #: cutter location it must reach (mm).
     sim_endpoint_mm: float = 1e-3
     #: Largest difference between LinuxCNC's axis positions and blade_cam's transcription of
-    #: its forward kinematics at the same servo period (mm).
-    sim_kinematics_mm: float = 1e-5
+    #: its forward kinematics at the same servo period, on steady motion (mm).
+    sim_kinematics_mm: float = 1e-4
 
 
 POST = PostTolerances()

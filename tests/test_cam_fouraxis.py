@@ -184,3 +184,40 @@ def test_fourth_axis_geometry_rejects_bad_options(cylinder):
         fourth_axis_geometry(g, Setup.identity(), TOOL, V, F, candidates=np.ones(3, bool))
     with pytest.raises(BladeCamInputError, match="axis: expected"):
         plane_axes(np.zeros((2, 2)), [1.0, 0.0, 0.0])
+
+
+def test_a_axis_is_unwound_on_retracts_of_a_spiral():
+    """Loops round the A axis linked by rapids that do not turn A: A stays bounded."""
+    from blade_cam.cam.kinematics import forward
+    from blade_cam.cam.machines import get_machine
+    from blade_cam.cam.posts.gcode import post_gcode_detailed
+    from blade_cam.cam.program import ClProgram, Motion
+    from blade_cam.cam.tools import default_tool
+
+    loops, k = 10, 72
+    phi = np.linspace(0.0, 2 * np.pi * loops, loops * k, endpoint=False)
+    x = np.linspace(0.0, 40.0, phi.size)
+    axis = np.column_stack([np.zeros_like(phi), np.sin(phi), np.cos(phi)])
+    tip = np.column_stack([x, 20.0 * axis[:, 1], 20.0 * axis[:, 2]])
+    # Each loop starts with a rapid along X: same tool axis as the point before.
+    starts = np.arange(0, phi.size, k)[1:]
+    tip[starts] = tip[starts - 1] + [0.5, 0.0, 0.0]
+    axis[starts] = axis[starts - 1]
+    motion = np.full(phi.size, Motion.FEED, np.int8)
+    motion[0] = Motion.RAPID
+    motion[starts] = Motion.RAPID
+    prog = ClProgram(tip, axis, motion, np.where(motion == 1, 800.0, 0.0), default_tool())
+    m = get_machine("generic-4axis-a")
+    posted = post_gcode_detailed(prog, m)
+    a = posted.joints[posted.move_line, 3]
+    # Without unwinding A would reach 10 turns; a rapid more than one turn from 0 unwinds.
+    assert np.abs(a).max() <= 2 * 360.0 + 1e-6
+    assert np.abs(a[starts]).max() <= 360.0 + 5.0 + 1e-6
+    t, ax = forward(m, posted.joints[posted.move_line])
+    np.testing.assert_allclose(t, prog.tip, atol=1e-4)
+    # The unwinding turns happen at the safe height, never during a cut.
+    J = posted.joints
+    turn = np.zeros(len(J), bool)
+    turn[1:] = np.abs(np.diff(J[:, 3])) > 90.0
+    assert turn.sum() >= 2 and np.all(posted.rapid[turn])
+    np.testing.assert_allclose(J[turn, 2], m.safe_z_mm)

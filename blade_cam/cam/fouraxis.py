@@ -4,7 +4,9 @@ A 4-axis machine holds the blade's stacking axis on its rotary A axis (machine X
 can only tilt the tool within the plane normal to it. A ball-end mill tilted about its
 ball centre cuts the same surface (:func:`blade_cam.cam.kinematics.fit_axes_to_machine`)
 while the contact stays on the ball's lower half, so :func:`plane_axes` projects each
-programmed axis into that plane, keeping the ball centres. The flutes and shank then sit
+programmed axis into that plane (:func:`blade_cam.cam.kinematics.plane_axes`, the one
+projection the posts' :func:`~blade_cam.cam.kinematics.fit_axes_to_machine` uses too),
+keeping the ball centres. The flutes and shank then sit
 elsewhere: over the tip cap (where the programmed axis runs along A and the ball cuts with
 its side), near the leading and trailing edges or at the platform fillet they can touch the
 part. :func:`fourth_axis_geometry` tests the tool body of every point to be cut and, where
@@ -22,13 +24,14 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
 
-from blade_cam.cam.gouge import SurfaceClearance, body_heights
+from blade_cam.cam.gouge import body_heights
+from blade_cam.cam.kinematics import plane_axes
 from blade_cam.cam.machines import Setup
 from blade_cam.cam.toolpath import PathGeometry
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry import MeshQuery
 from blade_cam.tolerances import GEOMETRY, TOOLPATH
 
 __all__ = [
@@ -39,8 +42,6 @@ __all__ = [
     "plane_axes",
 ]
 
-#: Programmed axes closer than this to the A axis have no stable projection (degrees).
-NEAR_A_AXIS_DEG = 10.0
 #: Spacing of the lead / lag angles tried, all round the plane (degrees; divides 360).
 _TILT_STEP_DEG = 10.0
 #: Points each side of a point whose tool touches that are tried at every angle too (the
@@ -70,7 +71,7 @@ class FourAxisFit:
         Lead / lag angle of each axis from the projected one, about the A axis (degrees);
         0 where untilted and for non-candidates.
     near_a_axis : (k,) bool
-        Points whose programmed axis lies within ``NEAR_A_AXIS_DEG`` of the A axis (their
+        Points whose programmed axis lies within ``kinematics.NEAR_A_AXIS_DEG`` of A (their
         projection is taken from the previous point of the path).
     """
 
@@ -120,92 +121,30 @@ def a_axis_direction(setup: Setup) -> np.ndarray:
     return setup.machine_axis(0)
 
 
-def plane_axes(
-    axis: np.ndarray,
-    a_dir: np.ndarray,
-    *,
-    near_deg: float = NEAR_A_AXIS_DEG,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Tool axes projected into the plane normal to the A axis.
-
-    Parameters
-    ----------
-    axis : (k, 3) float
-        Programmed unit tool axes, workpiece frame.
-    a_dir : (3,) float
-        Unit A-axis direction, same frame (:func:`a_axis_direction`).
-    near_deg : float
-        An axis within this angle of ±A has no stable projection: it takes the projected
-        axis of the previous point (+Z of the plane before the first one).
-
-    Returns
-    -------
-    axes : (k, 3) float
-        Unit axes normal to ``a_dir``.
-    near : (k,) bool
-        Axes that were within ``near_deg`` of the A axis.
-    """
-    A = np.asarray(axis, dtype=np.float64)
-    if A.ndim != 2 or A.shape[1] != 3:
-        raise BladeCamInputError(f"axis: expected (k, 3) tool axes, got {A.shape}")
-    a = np.asarray(a_dir, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    P = A - np.outer(A @ a, a)
-    norm = np.linalg.norm(P, axis=1)
-    near = norm < math.sin(math.radians(near_deg))
-    P[~near] /= norm[~near, None]
-    if np.any(near):
-        good = np.flatnonzero(~near)
-        prev = np.searchsorted(good, np.flatnonzero(near)) - 1
-        default = _any_normal(a)
-        fill = np.tile(default, (int(near.sum()), 1))
-        fill[prev >= 0] = P[good[prev[prev >= 0]]]
-        P[near] = fill
-    return P, near
-
-
-def _any_normal(a: np.ndarray) -> np.ndarray:
-    """A unit vector normal to unit ``a``: workpiece +Z made normal (+Y when ``a`` ~ Z)."""
-    e = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    v = e - (e @ a) * a
-    return v / np.linalg.norm(v)
-
-
 class _BodyTest:
     """Whether the tool body (flutes, shank) at ball centres along axes clears a mesh.
 
     Check spheres of :func:`blade_cam.cam.gouge.body_heights` (those of
-    :func:`blade_cam.cam.gouge.check_gouge`), each clear when it keeps ``margin_mm`` from
-    the mesh (a tangent sphere, e.g. the flutes on a flat tip cap, is clear); a vertex
-    KD-tree skips the spheres that are certainly clear (nearest vertex farther than the
-    radius plus the longest edge).
+    :func:`blade_cam.cam.gouge.check_gouge`), each clear when its centre's signed distance
+    (:class:`blade_cam.geometry.MeshQuery`) keeps its radius plus ``margin_mm`` (a tangent
+    sphere, e.g. the flutes on a flat tip cap, is clear).
     """
 
     def __init__(self, V: np.ndarray, F: np.ndarray, tool: BallEndMill, margin_mm: float):
-        self.sc = SurfaceClearance(V, F, exact_within_mm=0.05)
-        self.tree = cKDTree(V)
-        e = V[F] - V[np.roll(F, 1, axis=1)]
-        self.reach = float(np.linalg.norm(e, axis=2).max())
+        self.query = MeshQuery(V, F)
         self.h, self.rad = body_heights(tool)
         self.r = tool.radius_mm
         self.margin = float(margin_mm)
 
     def __call__(self, centre: np.ndarray, axis: np.ndarray) -> np.ndarray:
         k = len(centre)
-        ok = np.ones(k, dtype=bool)
         if k == 0:
-            return ok
+            return np.ones(0, dtype=bool)
         tip = centre - self.r * axis
         pts = (tip[:, None, :] + self.h[None, :, None] * axis[:, None, :]).reshape(-1, 3)
         need = np.tile(self.rad + self.margin, k)
-        d, _ = self.tree.query(pts, distance_upper_bound=float(need.max()) + self.reach)
-        near = d <= need + self.reach
-        if np.any(near):
-            c = self.sc.clearance(pts[near], need[near])
-            bad = np.zeros(len(pts), dtype=bool)
-            bad[np.flatnonzero(near)[c < -GEOMETRY.coincident_mm]] = True
-            ok &= ~bad.reshape(k, -1).any(axis=1)
-        return ok
+        bad = self.query.signed_distance(pts) - need < -GEOMETRY.coincident_mm
+        return ~bad.reshape(k, -1).any(axis=1)
 
 
 def body_clear(
@@ -407,7 +346,7 @@ def fourth_axis_geometry(
     if cand.shape != (k,) or pid.shape != (k,):
         raise BladeCamInputError(f"candidates, pass_id: expected ({k},) arrays")
     a = a_axis_direction(setup)
-    axes, near = plane_axes(geometry.axis, a)
+    axes, near = plane_axes(geometry.axis, a, default=setup.machine_axis(2))
     centre, normal = geometry.centre, geometry.normal
     test = _BodyTest(np.asarray(V, np.float64), np.asarray(F, np.int64), tool, margin_mm)
 

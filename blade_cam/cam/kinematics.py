@@ -33,7 +33,15 @@ from blade_cam.cam.machines import Machine, MachineKind
 from blade_cam.errors import BladeCamInputError, MachineLimitError
 from blade_cam.tolerances import POST
 
-__all__ = ["check_joint_limits", "fit_axes_to_machine", "forward", "inverse", "joints_at"]
+__all__ = [
+    "NEAR_A_AXIS_DEG",
+    "check_joint_limits",
+    "fit_axes_to_machine",
+    "forward",
+    "inverse",
+    "joints_at",
+    "plane_axes",
+]
 
 
 def _rx(a: np.ndarray) -> np.ndarray:
@@ -348,7 +356,59 @@ def check_joint_limits(machine: Machine, joints, *, move_index=None) -> None:
 
 
 #: Tool axes closer than this to the A axis have no stable projection (degrees).
-_NEAR_A_AXIS_DEG = 10.0
+NEAR_A_AXIS_DEG = 10.0
+
+
+def plane_axes(axis, a_dir, *, near_deg: float = NEAR_A_AXIS_DEG, default=None):
+    """Tool axes projected into the plane normal to a 4th (A) axis: the one projection.
+
+    Parameters
+    ----------
+    axis : (k, 3) float
+        Programmed unit tool axes.
+    a_dir : (3,) float
+        Unit A-axis direction, same frame
+        (:meth:`blade_cam.cam.machines.Setup.machine_axis` ``(0)`` in the workpiece frame).
+    near_deg : float
+        An axis within this angle of ±A has no stable projection: it takes the projected
+        axis of the previous point (``default`` before the first one), so that the ball
+        cuts with its side.
+    default : (3,) float, optional
+        Axis before the first usable one, made normal to ``a_dir`` (default: +Z made
+        normal, or +Y when ``a_dir`` is near Z); pass the spindle axis (machine +Z).
+
+    Returns
+    -------
+    axes : (k, 3) float
+        Unit axes normal to ``a_dir``.
+    near : (k,) bool
+        Axes that were within ``near_deg`` of the A axis.
+    """
+    A = np.asarray(axis, dtype=np.float64)
+    if A.ndim != 2 or A.shape[1] != 3:
+        raise BladeCamInputError(f"axis: expected (k, 3) tool axes, got {A.shape}")
+    a = np.asarray(a_dir, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    P = A - np.outer(A @ a, a)
+    norm = np.linalg.norm(P, axis=1)
+    near = norm < math.sin(math.radians(near_deg))
+    P[~near] /= norm[~near, None]
+    if np.any(near):
+        good = np.flatnonzero(~near)
+        prev = np.searchsorted(good, np.flatnonzero(near)) - 1
+        fill = np.tile(_normal_to(a, default), (int(near.sum()), 1))
+        fill[prev >= 0] = P[good[prev[prev >= 0]]]
+        P[near] = fill
+    return P, near
+
+
+def _normal_to(a: np.ndarray, default) -> np.ndarray:
+    """Unit vector normal to unit ``a``: ``default`` (or +Z, +Y near Z) made normal."""
+    e = None if default is None else np.asarray(default, dtype=np.float64)
+    if e is None or np.linalg.norm(e - (e @ a) * a) < 1e-6:
+        e = np.array([0.0, 0.0, 1.0]) if abs(a[2]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    v = e - (e @ a) * a
+    return v / np.linalg.norm(v)
 
 
 def fit_axes_to_machine(program, machine: Machine, setup=None):
@@ -393,28 +453,13 @@ def fit_axes_to_machine(program, machine: Machine, setup=None):
         return program
     if setup is None:
         setup = Setup.identity()
-    R = setup.workpiece_to_machine[:3, :3]
     r = program.tool.radius_mm
     centre = program.tip + r * program.axis
-    axis_m = program.axis @ R.T
+    spindle = setup.machine_axis(2)  # machine +Z in the workpiece frame
     if machine.kind == "xyz":
-        new_m = np.tile([0.0, 0.0, 1.0], (len(program), 1))
+        new_axis = np.tile(spindle, (len(program), 1))
     else:
-        new_m = axis_m.copy()
-        new_m[:, 0] = 0.0
-        norm = np.linalg.norm(new_m, axis=1)
-        bad = norm < math.sin(math.radians(_NEAR_A_AXIS_DEG))
-        new_m[~bad] /= norm[~bad, None]
-        if np.any(bad):
-            # Axes (nearly) along A: the ball cuts with its side; keep the previous usable
-            # axis (continuity), or +Z before the first one.
-            good_idx = np.flatnonzero(~bad)
-            prev = np.searchsorted(good_idx, np.flatnonzero(bad)) - 1
-            fill = np.tile([0.0, 0.0, 1.0], (int(bad.sum()), 1))
-            has = prev >= 0
-            fill[has] = new_m[good_idx[prev[has]]]
-            new_m[bad] = fill
-    new_axis = new_m @ R  # back to the workpiece frame
+        new_axis, _ = plane_axes(program.axis, setup.machine_axis(0), default=spindle)
     return ClProgram(
         tip=centre - r * new_axis,
         axis=new_axis,

@@ -64,6 +64,16 @@ _KINS = {MachineKind.XYZAC_TRT: "xyzac-trt", MachineKind.XYZBC_TRT: "xyzbc-trt"}
 #: Sampled channels: 5 joints, world X Y Z, program line, motion type.
 _SAMPLER_CFG = "ffffffffss"
 _BIG_MM = 100000.0
+#: Servo (and sampling) period of the simulator (ns): 0.1 ms.
+_SERVO_PERIOD_NS = 100000
+#: Axis speed and acceleration limits of the simulated machine (mm/s, mm/s², deg/s,
+#: deg/s²): fast enough for a short run (the proof is about where the tool goes, not how
+#: fast), low enough that the sampled polyline stays within ``a dt² / 8`` of the path where
+#: it turns (0.1 ms samples: 0.13 µm linear, 0.11 µm per 100 mm from a rotary axis).
+_SIM_LINEAR_MM_S = 2000.0
+_SIM_LINEAR_MM_S2 = 100000.0
+_SIM_ANGULAR_DEG_S = 3600.0
+_SIM_ANGULAR_DEG_S2 = 50000.0
 
 
 class LinuxcncSimError(BladeCamError, RuntimeError):
@@ -144,12 +154,12 @@ def _finite(lo: float, hi: float) -> tuple[float, float]:
 
 def _axes_sections(machine: Machine, mode: KinematicsMode, letters: str) -> str:
     lim = machine.joint_limits
-    lin_vel = machine.max_feed_mm_per_min / 60.0 * 4.0
-    ang_vel = machine.max_rotary_deg_per_min / 60.0 * 4.0
+    lin_vel, ang_vel = _SIM_LINEAR_MM_S, _SIM_ANGULAR_DEG_S
+    lin_acc, ang_acc = _SIM_LINEAR_MM_S2, _SIM_ANGULAR_DEG_S2
     out = []
     for j, letter in enumerate(letters):
         lo, hi = _finite(float(lim[j, 0]), float(lim[j, 1]))
-        vel, acc = (lin_vel, lin_vel * 20) if j < 3 else (ang_vel, ang_vel * 20)
+        vel, acc = (lin_vel, lin_acc) if j < 3 else (ang_vel, ang_acc)
         kind = "LINEAR" if j < 3 else "ANGULAR"
         out.append(
             f"[JOINT_{j}]\nTYPE = {kind}\nHOME = 0\nMAX_VELOCITY = {vel:g}\n"
@@ -166,7 +176,7 @@ def _axes_sections(machine: Machine, mode: KinematicsMode, letters: str) -> str:
 
 
 def write_sim_config(
-    machine: Machine, mode, directory, *, tool_numbers=(1,), feed_override: float = 4.0
+    machine: Machine, mode, directory, *, tool_numbers=(1,), feed_override: float = 2.0
 ) -> Path:
     """Write a LinuxCNC simulator configuration for a trunnion machine.
 
@@ -221,9 +231,10 @@ def write_sim_config(
         feed_override=f"{feed_override:g}",
         kins_parm=" sparm=identityfirst" if mode == KinematicsMode.JOINT else "",
         coordinates=letters,
-        lin_vel=f"{machine.max_feed_mm_per_min / 60.0 * 4.0:g}",
-        lin_acc=f"{machine.max_feed_mm_per_min / 60.0 * 80.0:g}",
+        lin_vel=f"{_SIM_LINEAR_MM_S:g}",
+        lin_acc=f"{_SIM_LINEAR_MM_S2:g}",
         sampler_cfg=_SAMPLER_CFG,
+        servo_period_ns=str(_SERVO_PERIOD_NS),
         sampler_nets="\n".join(nets),
         axes=_axes_sections(machine, mode, letters),
         **{k.replace("-", "_"): f"{v:.9f}" for k, v in pins.items()},
@@ -301,7 +312,7 @@ def run_simulation(
     *,
     mode,
     timeout_s: float = 600.0,
-    feed_override: float = 4.0,
+    feed_override: float = 2.0,
     tool_numbers=(1,),
     workdir=None,
 ) -> SimResult:
@@ -476,32 +487,28 @@ def _point_polyline_distance(p: np.ndarray, P: np.ndarray) -> float:
     return float(np.linalg.norm(q - p, axis=1).min())
 
 
-#: Samples whose joint second difference (mm or deg per period²) stays below this within
-#: ±4 periods are steady: LinuxCNC's servo interpolation adds nothing there.
-_STEADY = 1e-4
+#: Samples over which joints and axes must not change for a standstill.
+_STILL = 8
 
 
 def _kinematics_error(world_from_joints: np.ndarray, J: np.ndarray, W: np.ndarray) -> float:
     """Largest difference between the axis positions and the ones rebuilt from the joints.
 
-    The joint commands trail the axis commands by a whole number of servo periods (the
-    lag, found here, is 2 on LinuxCNC 2.9), and the servo interpolation rounds them where
-    the acceleration changes, so the comparison is made on steady samples.
+    The joint commands trail the axis commands by a few servo periods (2 on LinuxCNC 2.9)
+    and the servo interpolation rounds them where the acceleration changes, so the
+    comparison is made where the machine stands still (joints and axes unchanged over
+    ``_STILL`` samples): the program's start and end, exact stops, reversals.
     """
-    from scipy.ndimage import maximum_filter1d
-
     n = len(J)
-    best = math.inf
-    for lag in range(5):
-        if n - lag < 8:
-            break
-        a, b, jj = world_from_joints[lag:], W[: n - lag], J[lag:]
-        d2 = np.ones(len(jj))
-        d2[1:-1] = np.abs(jj[2:] - 2.0 * jj[1:-1] + jj[:-2]).max(axis=1)
-        steady = maximum_filter1d(d2, 9) < _STEADY
-        if np.any(steady):
-            best = min(best, float(np.abs(a[steady] - b[steady]).max()))
-    return best
+    if n <= _STILL:
+        return math.inf
+    still = np.zeros(n, dtype=bool)
+    still[_STILL:] = (np.abs(J[_STILL:] - J[:-_STILL]).max(axis=1) == 0.0) & (
+        np.abs(W[_STILL:] - W[:-_STILL]).max(axis=1) == 0.0
+    )
+    if not np.any(still):
+        return math.inf
+    return float(np.abs(world_from_joints[still] - W[still]).max())
 
 
 def _motion_line_numbers(posted) -> np.ndarray:
@@ -556,7 +563,6 @@ def prove_program(
     pins = machine.linuxcnc_pins()
     running = sim.program_line > 0
     J = sim.joints[running]
-    W = sim.world[running]
     lines = sim.program_line[running]
     mtype = sim.motion_type[running]
     nan = math.nan
@@ -577,7 +583,11 @@ def prove_program(
             "the simulator recorded no motion",
         )
     tip_t, axis_t = controller_forward(machine.kind, pins, J)
-    kin_err = _kinematics_error(tip_t if mode == KinematicsMode.TCP else J[:, :3], J, W)
+    # The kinematics at every standstill, the simulator's start and end included.
+    all_tips = controller_forward(machine.kind, pins, sim.joints)[0]
+    kin_err = _kinematics_error(
+        all_tips if mode == KinematicsMode.TCP else sim.joints[:, :3], sim.joints, sim.world
+    )
     T = posted.setup.workpiece_to_machine
     R, t = T[:3, :3], T[:3, 3]
     tip = (tip_t - t) @ R
@@ -605,12 +615,12 @@ def prove_program(
         q = int(posted.move_line[i])
         lo_line = file_line[q]
         hi_line = file_line[q + 1] if q + 1 < n_lines else np.iinfo(np.int64).max
-        a = int(np.searchsorted(lines, lo_line, side="left"))
-        b = int(np.searchsorted(lines, hi_line, side="right"))
-        a = max(a - 1, 0)
-        if b <= a:
-            err[i] = math.inf
-            continue
+        # From the previous sampled line to the next sampled one after the move's: the
+        # planner may merge short segments into the next one, whose line it reports.
+        a0 = int(np.searchsorted(lines, lo_line, side="left"))
+        a = int(np.searchsorted(lines, lines[a0 - 1], side="left")) if a0 > 0 else 0
+        b0 = int(np.searchsorted(lines, hi_line, side="right"))
+        b = int(np.searchsorted(lines, lines[b0], side="right")) if b0 < len(lines) else b0
         err[i] = _point_polyline_distance(program.tip[i], tip[a:b])
     r = program.tool.radius_mm
     centre = tip + r * axis
@@ -625,7 +635,10 @@ def prove_program(
         sd = MeshQuery(*mesh).signed_distance(centre) - r
         feed = mtype >= 2
         gouge = float(max(0.0, -sd[feed].min())) if np.any(feed) else 0.0
-        clearance = float(sd[mtype == 1].min()) if np.any(mtype == 1) else nan
+        # Rapids from the first retract on (the simulator starts at its home position).
+        after = np.arange(len(lines)) >= np.searchsorted(lines, file_line[0], side="right")
+        rapid = (mtype == 1) & after
+        clearance = float(sd[rapid].min()) if np.any(rapid) else nan
     worst = float(err.max()) if len(err) else 0.0
     problems = []
     if worst > tol:

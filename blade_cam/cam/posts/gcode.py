@@ -277,7 +277,11 @@ def post_gcode_detailed(
         if dia.comment(text):
             lines.append(dia.comment(text))
     emit("G17 G21 G40 G49 G80 G90 G94")
-    if dia.blend_tolerance_mm is not None:
+    if dia.blend_tolerance_mm is not None and n > 3:
+        # LinuxCNC's G64 P bounds the blend in X Y Z only; with the tip depending on the
+        # rotaries too, exact path mode is what reaches every cutter location.
+        emit("G61")
+    elif dia.blend_tolerance_mm is not None:
         emit(f"G64 P{dia.blend_tolerance_mm:g}")
     motion_line(
         0,
@@ -404,6 +408,9 @@ def _rewrap_continuous_rotaries(machine: Machine, joints: np.ndarray, motion) ->
     A rapid that turns a rotary axis goes through the safe Z, where a continuous axis may
     take any 360° turn: each run of moves between such retracts is shifted by whole turns so
     that it starts within ±180°, instead of winding up over many passes around the blade.
+    A rapid that does not turn it is shifted too (the post then retracts there) once the
+    axis stands more than ``POST.unwind_after_deg`` past ±180°. Axes with finite limits are
+    left to :func:`blade_cam.cam.kinematics.inverse`, which keeps them inside.
     """
     n = machine.n_joints
     limits = machine.joint_limits
@@ -413,14 +420,19 @@ def _rewrap_continuous_rotaries(machine: Machine, joints: np.ndarray, motion) ->
     rot = joints[:, 3:n]
     change = np.zeros(len(joints), dtype=bool)
     change[1:] = np.any(np.abs(np.diff(rot, axis=0)) > POST.rapid_rotary_retract_deg, axis=1)
-    start = (np.asarray(motion) == Motion.RAPID) & change
-    start[0] = True
-    run = np.cumsum(start) - 1
-    first = np.flatnonzero(start)
+    rapid = np.asarray(motion) == Motion.RAPID
     out = joints.copy()
     for j in cols:
-        turns = np.round(joints[first, j] / 360.0)
-        out[:, j] -= 360.0 * turns[run]
+        # Every rapid that turns the tables retracts anyway: restart within ±180°. A rapid
+        # that does not turn them gets a retract to unwind only once the axis has wound a
+        # whole turn past ±180° (a spiral over many loops, linked by rapids).
+        shift = 0.0
+        for i in np.flatnonzero(rapid | (np.arange(len(joints)) == 0)).tolist():
+            want = -360.0 * round(joints[i, j] / 360.0)
+            wound = abs(joints[i, j] + shift) > 180.0 + POST.unwind_after_deg
+            if i == 0 or change[i] or wound:
+                shift = want
+            out[i:, j] = joints[i:, j] + shift
     return out
 
 
