@@ -31,6 +31,15 @@ def cylinder(radius=10.0, height=40.0, sections=128, rings=41):
     return V, F, labels
 
 
+def _smooth_normals(path, V, F):
+    """Interpolated unit vertex normals at the contacts (the balls sit on the facets)."""
+    from blade_cam.geometry.closest_point import interpolate
+    from blade_cam.geometry.mesh_ops import vertex_normals
+
+    n = interpolate(vertex_normals(V, F), F, path.face, path.barycentric)
+    return n / np.linalg.norm(n, axis=1)[:, None]
+
+
 def pass_levels(path, g, axis=2):
     return np.array([g.contact[path.pass_id == k, axis].mean() for k in range(path.n_passes)])
 
@@ -67,8 +76,8 @@ def test_isoparametric_loops_on_a_cylinder_have_the_flat_stepover_and_lie_on_it(
     assert np.all(path.motion[first] == Motion.RAPID) and np.all(path.motion[~first] == Motion.FEED)
     t = np.diff(g.contact, axis=0)[~last[:-1]]
     assert np.all(np.cross(g.contact[:-1][~last[:-1]], t)[:, 2] > 0)
-    # Tool axis: the normal tilted by 10 degrees towards the tip (+z).
-    ang = np.degrees(np.arccos(np.einsum("ij,ij->i", g.axis, g.normal)))
+    # Tool axis: the (smooth) normal tilted by 10 degrees towards the tip (+z).
+    ang = np.degrees(np.arccos(np.einsum("ij,ij->i", g.axis, _smooth_normals(path, V, F))))
     np.testing.assert_allclose(ang, 10.0, atol=1e-6)
     assert np.all(g.axis[:, 2] > 0)
     # About 4 points per mm along the loops.
@@ -96,7 +105,7 @@ def test_span_range_in_mm_direction_and_axis_orientation():
     z = pass_levels(down, g)
     # The axis is turned to point from the platform (bottom) to the tip: mm from z = -20.
     assert z[0] == pytest.approx(-15.0) and z[-1] == pytest.approx(-10.0)
-    np.testing.assert_allclose(g.axis, g.normal, atol=1e-9)
+    np.testing.assert_allclose(g.axis, _smooth_normals(down, V, F), atol=1e-9)
     first = np.r_[True, np.diff(down.pass_id) != 0]
     t = np.diff(g.contact, axis=0)[~first[1:]]
     assert np.all(np.cross(g.contact[:-1][~first[1:]], t)[:, 2] < 0)  # clockwise
@@ -232,8 +241,8 @@ def test_strategies_reject_bad_input():
         isoparametric_finishing(V, F, lab, tool, span_axis=(0, 0, 0))
     with pytest.raises(BladeCamInputError, match="labels: no vertex carries"):
         isoparametric_finishing(V, F, np.zeros(len(V), np.int8), tool, **kw)
-    with pytest.raises(BladeCamInputError, match="no triangle touches a TIP vertex"):
-        tip_finishing(V, F, np.ones(len(V), np.int8), tool, **kw)
+    with pytest.raises(BladeCamInputError, match="labels: no tip cap found"):
+        tip_finishing(V, F, np.zeros(len(V), np.int8), tool, **kw)
     with pytest.raises(BladeCamInputError, match="tool: expected a BallEndMill"):
         isoparametric_finishing(V, F, lab, "tool", **kw)
 
@@ -267,3 +276,82 @@ def test_blade_loops_are_gouge_free_and_follow_the_deformed_blade(tiny_case):
     frame_span = np.array([0.0, 0.0, 1.0])
     np.testing.assert_allclose(gt.axis @ frame_span, 1.0, atol=1e-9)
     assert gt.contact[:, 2].min() > V[:, 2].max() - 1.0
+
+
+def _material_left(points, centres, r):
+    """Upper bound of the material left at surface points by the balls at ``centres``.
+
+    The distance from a point to the nearest ball surface: the discrete balls are part of
+    the swept volume, so the true height left is never larger.
+    """
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(centres).query(points)
+    return d - r
+
+
+def _surface_samples(V, F, faces, per_mm2, seed=0):
+    from blade_cam.geometry.mesh_ops import face_areas
+
+    rng = np.random.default_rng(seed)
+    area = face_areas(V, F[faces])
+    k = rng.poisson(area * per_mm2)
+    f = np.repeat(faces, k)
+    u = rng.random((len(f), 2))
+    flip = u.sum(axis=1) > 1
+    u[flip] = 1 - u[flip]
+    tri = V[F[f]]
+    return tri[:, 0] + u[:, :1] * (tri[:, 1] - tri[:, 0]) + u[:, 1:] * (tri[:, 2] - tri[:, 0])
+
+
+@pytest.mark.parametrize("kind", ["capless", "remesh", "decimate", "cad", "gmsh", "rotated"])
+def test_strategies_on_foreign_nominals_hold_scallop_and_clear_the_nominal(kind):
+    """Tip and finishing passes on nominals blade_cam's mesher did not make."""
+    from _foreign_fixtures import tiny_foreign_case
+
+    from blade_cam.geometry.closest_point import MeshQuery
+    from blade_cam.segmentation.nominal_regions import face_regions, segment_nominal
+
+    fc = tiny_foreign_case(kind)
+    V, F = fc.nominal_vertices, fc.nominal_faces
+    seg = segment_nominal(V, F)
+    tool = default_tool()
+    r, h = tool.radius_mm, 0.01
+    query = MeshQuery(V, F)
+    up = np.asarray(seg.frame.span_axis)
+    regions = face_regions(V, F, seg.labels, frame=seg.frame)
+
+    # the tip cap, with or without vertices of its own
+    tip = tip_finishing(V, F, seg.labels, tool, scallop_mm=h, frame=seg.frame)
+    gt = evaluate(tip, V, F)
+    np.testing.assert_allclose(gt.axis @ up, 1.0, atol=1e-9)
+    assert query.closest(gt.centre, signed=True).distance.min() > r - 1e-3
+    assert np.all(regions[tip.face] == Region.TIP)
+    # scallop held between the first and the last pass (chordwise), inside the cap
+    cap = np.flatnonzero(regions == Region.TIP)
+    P = _surface_samples(V, F, cap, 40.0)
+    chord = np.asarray(seg.frame.chord_axis)
+    ends = [gt.contact[tip.pass_id == k] @ chord for k in (0, tip.n_passes - 1)]
+    lo, hi = sorted([np.median(ends[0]), np.median(ends[1])])
+    inner = (P @ chord > lo) & (P @ chord < hi)
+    left = _material_left(P[inner], gt.centre, r)
+    assert np.quantile(left, 0.99) <= h + 2e-3
+
+    # finishing loops over a band of the span
+    fin = isoparametric_finishing(
+        V, F, seg.labels, tool, scallop_mm=h, span_range=(0.5, 0.6), frame=seg.frame
+    )
+    gf = evaluate(fin, V, F)
+    assert query.closest(gf.centre, signed=True).distance.min() > r - 1e-3
+    # the axis is the smooth normal tilted by 10° towards the tip; the ball touches on
+    # its lower hemisphere (the centre direction less than 90° from the axis)
+    smooth = _smooth_normals(fin, V, F)
+    tilt = np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", gf.axis, smooth), -1, 1)))
+    np.testing.assert_allclose(tilt, 10.0, atol=1e-6)
+    assert np.einsum("ij,ij->i", gf.axis, gf.normal).min() > 0.1
+    airfoil = np.flatnonzero(np.isin(regions, [1, 2, 3, 4]))
+    P = _surface_samples(V, F, airfoil, 20.0)
+    levels = gf.contact @ up
+    band = (P @ up > np.quantile(levels, 0.05)) & (P @ up < np.quantile(levels, 0.95))
+    left = _material_left(P[band], gf.centre, r)
+    assert np.quantile(left, 0.99) <= h + 2e-3

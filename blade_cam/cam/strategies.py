@@ -23,7 +23,7 @@ blade surface), computed by slicing the mesh with planes normal to the span axis
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -33,11 +33,12 @@ from blade_cam.cam.toolpath import (
     BoundToolpath,
     MeshFingerprint,
     concatenate_toolpaths,
+    evaluate,
     face_frames,
 )
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.closest_point import interpolate
+from blade_cam.geometry.closest_point import MeshQuery, interpolate
 from blade_cam.geometry.mesh_ops import face_normals, vertex_normals
 from blade_cam.io.validation import as_mesh
 from blade_cam.regions import Region
@@ -66,6 +67,8 @@ _FLAT_CURVATURE = 1e-9
 _MIN_INCLINATION = 0.1
 #: Smallest span step as a fraction of the flat-surface stepover.
 _MIN_STEP_FRACTION = 0.05
+#: Penetration of a programmed ball into its own nominal left as it is (mm).
+_CLEARANCE_TOLERANCE_MM = 1e-4
 #: Tip cap triangles face within this angle of the span axis (degrees).
 _TIP_CAP_ANGLE_DEG = 45.0
 
@@ -308,6 +311,65 @@ def _resample(
     return poly.face[k], bary
 
 
+def _rolling_resample(
+    poly: _Polyline, step: float, face_normals_: np.ndarray, radius: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Points about ``step`` apart along the ball-centre curve of a section on the facets.
+
+    The ball touches the facets where it is programmed: along a segment (inside one face)
+    its centre lies along that face's normal; at a node (on an edge) of a convex turn it
+    rolls over the edge, its direction turning from one face normal to the next (the
+    normal cone of the edge), so the contact stays at the edge. Interpolated vertex
+    normals instead tilt the ball into the face it touches by ``r (1 − cos α)`` (α half
+    the turn between facets: 0.1 mm with a 6 mm ball on a trailing edge of six facets),
+    and pushing it out leaves that much material. A concave turn jumps (the ball cannot
+    touch there; :func:`blade_cam.cam.gouge.settle` lifts it out).
+
+    Returns
+    -------
+    face : (k,) int
+    bary : (k, 3) float
+    direction : (k, 3) float
+        Unit direction from the contact to the ball centre.
+    """
+    p = len(poly.face)
+    n = face_normals_[poly.face]
+    seg = np.diff(poly.nodes, axis=0)
+    seg_len = np.linalg.norm(seg, axis=1)
+    nxt = np.r_[np.arange(1, p), 0 if poly.closed else p - 1]
+    n_next = n[nxt]
+    angle = np.arccos(np.clip(np.einsum("ij,ij->i", n, n_next), -1.0, 1.0))
+    convex = np.einsum("ij,ij->i", n_next - n, seg) > 0
+    angle = np.where(convex, angle, 0.0)
+    if not poly.closed:
+        angle[-1] = 0.0
+    piece = np.empty(2 * p)
+    piece[0::2] = seg_len
+    piece[1::2] = radius * angle
+    cum = np.r_[0.0, np.cumsum(piece)]
+    total = cum[-1]
+    count = max(2, int(np.ceil(total / step)) + 1)
+    target = np.linspace(0.0, total, count)
+    j = np.clip(np.searchsorted(cum, target, side="right") - 1, 0, 2 * p - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(piece[j] > 0, (target - cum[j]) / piece[j], 0.0)
+    u = np.clip(u, 0.0, 1.0)
+    k = j // 2
+    arc = (j % 2) == 1
+    u_seg = np.where(arc, 1.0, u)
+    bary = (1 - u_seg)[:, None] * poly.bary_start[k] + u_seg[:, None] * poly.bary_end[k]
+    theta = angle[k]
+    u_arc = np.where(arc, u, 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sin_t = np.sin(theta)
+        small = sin_t < 1e-9
+        w0 = np.where(small, 1.0 - u_arc, np.sin((1.0 - u_arc) * theta) / sin_t)
+        w1 = np.where(small, u_arc, np.sin(u_arc * theta) / sin_t)
+    direction = w0[:, None] * n[k] + w1[:, None] * n_next[k]
+    direction /= np.linalg.norm(direction, axis=1)[:, None]
+    return poly.face[k], bary, direction
+
+
 # ---- curvature across the passes --------------------------------------------------------
 
 
@@ -362,6 +424,76 @@ def _span_axis(V, F, lab, frame, span_axis) -> np.ndarray:
     if np.any(platform) and np.any(blade) and (V[platform] @ a).mean() > (V[blade] @ a).mean():
         a = -a  # point from the root (platform) to the tip
     return a
+
+
+def _region_faces(V, F, lab, a, regions) -> np.ndarray:
+    """Triangles whose face region (:func:`~blade_cam.segmentation.face_regions`) is wanted.
+
+    Per face, not per vertex: a triangle of the tip cap or the platform that only touches
+    an airfoil vertex (a cap strip joining the flanks' last ring, long thin CAD triangles)
+    is not sliced with the airfoil.
+    """
+    from blade_cam.segmentation.nominal_regions import face_regions
+
+    wanted = np.isin(face_regions(V, F, lab, span_axis=a), [int(x) for x in regions])
+    return np.flatnonzero(wanted)
+
+
+def _group_normals(V, F, faces) -> np.ndarray:
+    """Unit vertex normals from the triangles ``faces`` only (all triangles elsewhere).
+
+    A vertex on a crease between the machined surface and another one (the tip rim between
+    the flank and the cap, the airfoil root) gets the normal of the machined side, not the
+    average across the crease, which would tilt the ball into the surface (by up to
+    ``r (1 − cos 45°)`` on a 90° rim); the tip cap's interpolated normals stay its own.
+    """
+    N = vertex_normals(V, F)
+    sub = vertex_normals(V, F[faces])
+    own = np.linalg.norm(sub, axis=1) > 0.5
+    N[own] = sub[own]
+    return N
+
+
+def _clear_of_nominal(path: BoundToolpath, V, F, *, iterations: int = 6) -> BoundToolpath:
+    """Lift the balls that still cut the nominal anywhere, out to a ball radius.
+
+    :func:`blade_cam.cam.gouge.settle` searches the triangles around each contact (one
+    vertex ring); a long thin CAD triangle, or a ball that reaches over a crease, can cut
+    a triangle beyond it (measured 0.007 mm on a CadQuery tessellation). Here every centre
+    closer than ``r`` (less ``_CLEARANCE_TOLERANCE_MM``) to the whole mesh
+    (:class:`~blade_cam.geometry.closest_point.MeshQuery`, signed) is pushed out from its
+    closest point, a few times over (concave corners); the correction is stored as
+    :func:`settle` stores its own (``centre_local`` and ``offset_mm``).
+    """
+    if len(path) == 0:
+        return path
+    query = MeshQuery(V, F)
+    r = path.tool.radius_mm
+    g = evaluate(path, V, F)
+    c = g.centre.copy()
+    moved = np.zeros(len(c), dtype=bool)
+    for _ in range(iterations):
+        cp = query.closest(c, signed=True)
+        bad = cp.distance < r - _CLEARANCE_TOLERANCE_MM
+        if not np.any(bad):
+            break
+        v = c[bad] - cp.points[bad]
+        lv = np.maximum(np.linalg.norm(v, axis=1), 1e-300)[:, None]
+        outward = np.where((cp.distance[bad] >= 0)[:, None], v / lv, -v / lv)
+        c[bad] = cp.points[bad] + (r + 0.5 * _CLEARANCE_TOLERANCE_MM) * outward
+        moved |= bad
+    if not np.any(moved):
+        return path
+    surface = interpolate(V, F, path.face, path.barycentric)
+    v = c - surface
+    length = np.linalg.norm(v, axis=1)
+    frames = face_frames(V, F, path.face)
+    centre_local = np.einsum("kjd,kd->kj", frames, v / length[:, None])
+    return replace(
+        path,
+        centre_local=centre_local,
+        offset_mm=np.where(moved, length - r, path.offset_mm),
+    )
 
 
 def _check_tool(tool) -> BallEndMill:
@@ -437,10 +569,17 @@ def _march(slicer: _Slicer, lo: float, hi: float, max_sections: int) -> list[tup
         level = nxt
 
 
-def _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, offset=None) -> BoundToolpath:
+def _fingerprinted(
+    V, F, face, bary, axes, pass_id, tool, name, offset=None, centre_dirs=None
+) -> BoundToolpath:
+    """A bound path; with ``centre_dirs`` (k, 3) its ball centres lie along them."""
     frames = face_frames(V, F, face)
     local = np.einsum("kjd,kd->kj", frames, axes)
     local /= np.linalg.norm(local, axis=1)[:, None]
+    centre_local = None
+    if centre_dirs is not None:
+        centre_local = np.einsum("kjd,kd->kj", frames, centre_dirs)
+        centre_local /= np.linalg.norm(centre_local, axis=1)[:, None]
     motion = np.full(len(face), int(Motion.FEED), np.int8)
     first = np.r_[True, pass_id[1:] != pass_id[:-1]]
     motion[first] = int(Motion.RAPID)
@@ -455,6 +594,7 @@ def _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, offset=None) -> 
         name=name,
         offset_mm=offset,
         topology=MeshFingerprint.of(len(V), F),
+        centre_local=centre_local,
     )
 
 
@@ -574,13 +714,14 @@ def isoparametric_finishing(
         )
     h = V @ a
     lo, hi = _range(h, span_range, span_units, h[blade_v].min(), h[blade_v].max())
-    faces = np.flatnonzero(blade_v[F].any(axis=1))
-    N = vertex_normals(V, F)
+    faces = _region_faces(V, F, lab, a, regions)
+    N = _group_normals(V, F, faces)
     S = _face_shape_operators(V, F, N)
     slicer = _Slicer(V, F, faces, a, N, S, tool.radius_mm, scallop_mm, 1.0 / points_per_mm)
     sections = _march(slicer, lo, hi, max_passes)
 
-    faces_out, bary_out, pid_out = [], [], []
+    faces_out, bary_out, pid_out, dir_out = [], [], [], []
+    fn = face_normals(V, F)
     prev_start = None
     for k, (_, poly, _) in enumerate(sections):
         if direction == "cw":
@@ -594,19 +735,27 @@ def isoparametric_finishing(
                 j = int(np.argmin(np.linalg.norm(starts - prev_start, axis=1)))
             poly = _rotate(poly, j)
             prev_start = poly.nodes[0]
-        f, b = _resample(poly, 1.0 / points_per_mm, F=F, N=N, radius=tool.radius_mm)
+        f, b, d = _rolling_resample(poly, 1.0 / points_per_mm, fn, tool.radius_mm)
         faces_out.append(f)
         bary_out.append(b)
+        dir_out.append(d)
         pid_out.append(np.full(len(f), k, np.int64))
     face = np.concatenate(faces_out)
     bary = np.concatenate(bary_out)
     pass_id = np.concatenate(pid_out)
-    axes = _iso_axes(V, F, N, face, bary, pass_id, a, tilt_deg, lead_deg)
-    path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name)
-    return settle(path, V, F) if settle_balls else path
+    dirs = np.concatenate(dir_out)
+    axes = _iso_axes(N, V, F, face, bary, pass_id, a, tilt_deg, lead_deg)
+    path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, centre_dirs=dirs)
+    return _clear_of_nominal(settle(path, V, F), V, F) if settle_balls else path
 
 
-def _iso_axes(V, F, N, face, bary, pass_id, a, tilt_deg, lead_deg) -> np.ndarray:
+def _iso_axes(N, V, F, face, bary, pass_id, a, tilt_deg, lead_deg) -> np.ndarray:
+    """Tool axes: the interpolated vertex normals ``N`` tilted towards ``a`` (and led).
+
+    Smooth normals, not the facets' (on which the balls sit, see
+    :func:`_rolling_resample`): a coarse or sliver facet at an edge may face 30° off the
+    surface, the axis must not follow it.
+    """
     n = interpolate(N, F, face, bary)
     n /= np.linalg.norm(n, axis=1)[:, None]
     cross = a[None, :] - (n @ a)[:, None] * n
@@ -626,6 +775,36 @@ def _iso_axes(V, F, N, face, bary, pass_id, a, tilt_deg, lead_deg) -> np.ndarray
     return axes / np.linalg.norm(axes, axis=1)[:, None]
 
 
+def _tip_faces(V, F, lab, a) -> np.ndarray:
+    """Tip cap triangles: TIP faces (:func:`~blade_cam.segmentation.face_regions`) facing ``a``.
+
+    Found from faces, so a cap without a vertex of its own (a strip of triangles joining
+    the flanks' last ring, long thin CAD triangles) is found too.
+    """
+    from blade_cam.segmentation.nominal_regions import face_regions
+
+    up = face_normals(V, F) @ a > np.cos(np.radians(_TIP_CAP_ANGLE_DEG))
+    faces = np.flatnonzero((face_regions(V, F, lab, span_axis=a) == int(Region.TIP)) & up)
+    if faces.size == 0:
+        raise BladeCamInputError(
+            "labels: no tip cap found (no triangle facing the span direction at the tip "
+            "end of the airfoil, nor touching a TIP vertex)"
+        )
+    return faces
+
+
+def _has_tip(V, F, labels, options) -> bool:
+    """Whether the mesh has a tip cap for :func:`tip_finishing` (see :func:`_tip_faces`)."""
+    V, F = as_mesh(V, F, name="nominal mesh")
+    lab = _labels(labels, len(V))
+    a = _span_axis(V, F, lab, options.get("frame"), options.get("span_axis"))
+    try:
+        _tip_faces(V, F, lab, a)
+    except BladeCamInputError:
+        return False
+    return True
+
+
 def tip_finishing(
     V: np.ndarray,
     F: np.ndarray,
@@ -643,8 +822,9 @@ def tip_finishing(
 ) -> BoundToolpath:
     """Zig-zag passes across the blade tip top surface, tool axis along the span.
 
-    The tip cap (triangles touching a TIP vertex whose normal is within 45° of the span
-    axis) is sliced with planes normal to the chord direction, spaced by the
+    The tip cap (TIP triangles of :func:`blade_cam.segmentation.nominal_regions.face_regions`
+    whose normal is within 45° of the span axis; found from faces, so a cap without
+    interior vertices counts) is sliced with planes normal to the chord direction, spaced by the
     scallop-limited stepover; consecutive passes run in opposite directions.
 
     Parameters
@@ -666,15 +846,7 @@ def tip_finishing(
     _positive("points_per_mm", points_per_mm)
     stepover_for_scallop(tool.radius_mm, scallop_mm)
     a = _span_axis(V, F, lab, frame, span_axis)
-    tip_v = lab == int(Region.TIP)
-    # The tip cap: triangles touching a TIP vertex that face the span direction (the cap's
-    # rim vertices usually carry the flank labels).
-    up = face_normals(V, F) @ a > np.cos(np.radians(_TIP_CAP_ANGLE_DEG))
-    faces = np.flatnonzero(tip_v[F].any(axis=1) & up)
-    if faces.size == 0:
-        raise BladeCamInputError(
-            "labels: no triangle touches a TIP vertex and faces the span direction"
-        )
+    faces = _tip_faces(V, F, lab, a)
     if chord_axis is not None:
         c = _unit_vector(chord_axis, name="chord_axis")
     elif frame is not None and getattr(frame, "chord_axis", None) is not None:
@@ -690,27 +862,31 @@ def tip_finishing(
     s_flat = stepover_for_scallop(tool.radius_mm, scallop_mm)
     lo = proj.min() + min(0.5 * s_flat, 0.25 * np.ptp(proj))
     hi = proj.max() - min(0.5 * s_flat, 0.25 * np.ptp(proj))
-    N = vertex_normals(V, F)
+    N = _group_normals(V, F, faces)
     S = _face_shape_operators(V, F, N)
     slicer = _Slicer(V, F, faces, c, N, S, tool.radius_mm, scallop_mm, 1.0 / points_per_mm)
     sections = _march(slicer, lo, hi, max_passes)
-    faces_out, bary_out, pid_out = [], [], []
+    faces_out, bary_out, pid_out, dir_out = [], [], [], []
+    fn = face_normals(V, F)
     for k, (_, poly, _) in enumerate(sections):
         # Make pass 0 run along +a×c, then alternate.
         if (poly.nodes[-1] - poly.nodes[0]) @ np.cross(a, c) < 0:
             poly = _reverse(poly)
         if k % 2:
             poly = _reverse(poly)
-        f, b = _resample(poly, 1.0 / points_per_mm, F=F, N=N, radius=tool.radius_mm)
+        f, b, d = _rolling_resample(poly, 1.0 / points_per_mm, fn, tool.radius_mm)
         faces_out.append(f)
         bary_out.append(b)
+        dir_out.append(d)
         pid_out.append(np.full(len(f), k, np.int64))
     face = np.concatenate(faces_out)
     bary = np.concatenate(bary_out)
     pass_id = np.concatenate(pid_out)
     axes = np.tile(a, (len(face), 1))
-    path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name)
-    return settle(path, V, F) if settle_balls else path
+    path = _fingerprinted(
+        V, F, face, bary, axes, pass_id, tool, name, centre_dirs=np.concatenate(dir_out)
+    )
+    return _clear_of_nominal(settle(path, V, F), V, F) if settle_balls else path
 
 
 def roughing_layers(
@@ -750,7 +926,7 @@ def roughing_layers(
     scallop_mm : float
         Scallop target of the roughing loops.
     tip : bool
-        Also rough the tip cap (skipped when no vertex is labelled TIP).
+        Also rough the tip cap (skipped when the mesh has none, see :func:`tip_finishing`).
     name : str
     **finishing_options
         Passed to :func:`isoparametric_finishing` (``span_range``, ``tilt_deg``, …);
@@ -773,7 +949,7 @@ def roughing_layers(
     base = isoparametric_finishing(
         V, F, labels, tool, scallop_mm=scallop_mm, name=name, **finishing_options
     )
-    if tip and np.any(np.asarray(labels) == int(Region.TIP)):
+    if tip and _has_tip(V, F, labels, finishing_options):
         shared = ("frame", "span_axis", "max_passes", "settle_balls")
         opts = {key: finishing_options[key] for key in shared if key in finishing_options}
         cap = tip_finishing(V, F, labels, tool, scallop_mm=scallop_mm, name=name, **opts)

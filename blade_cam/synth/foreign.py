@@ -119,7 +119,9 @@ def foreign_nominal(case, kind, *, size_mm: float | None = None, **options) -> F
         capless mesh's spanwise ring spacing; default span / 60. Unused by ``decimate``,
         ``cad`` and ``rotated``.
     **options
-        ``decimate``: ``fraction`` of the faces kept (default 0.3); ``cad``:
+        ``remesh`` and ``decimate``: ``of`` (``"structured"``, default, or ``"capless"``:
+        the two-shell capless mesh), ``decimate``: ``fraction`` of the faces kept (default
+        0.3); ``cad``:
         ``tolerance_mm`` (0.05) and ``angular_tolerance`` (0.5); ``capless``: ``n_side``
         (chord stations per side, 60); ``rotated``: ``rotation`` (3, 3) (default: span
         along +x, turned 30° about it).
@@ -147,7 +149,8 @@ def foreign_nominal(case, kind, *, size_mm: float | None = None, **options) -> F
         ForeignKind.ROTATED: _rotated,
     }
     allowed = {
-        ForeignKind.DECIMATE: {"fraction"},
+        ForeignKind.REMESH: {"of"},
+        ForeignKind.DECIMATE: {"fraction", "of"},
         ForeignKind.CAD: {"tolerance_mm", "angular_tolerance"},
         ForeignKind.CAPLESS: {"n_side"},
         ForeignKind.ROTATED: {"rotation"},
@@ -256,35 +259,46 @@ def _orient_shells(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return np.asarray(mesh.vertices), np.asarray(mesh.faces, dtype=np.int64)
 
 
-def _meshset(case):
+#: Meshes :func:`foreign_nominal` can remesh or decimate (option ``of``).
+_BASES = ("structured", "capless")
+
+
+def _meshset(case, of: str):
+    """A pymeshlab MeshSet holding the structured nominal or the capless two-shell mesh."""
     import pymeshlab
 
+    if of not in _BASES:
+        raise BladeCamInputError(f"of: expected one of {', '.join(_BASES)}, got {of!r}")
+    if of == "capless":
+        V, F, _, _ = _capless(case, _default_size(case))
+    else:
+        V, F = case.nominal_vertices, case.nominal_faces
     ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(case.nominal_vertices, case.nominal_faces))
+    ms.add_mesh(pymeshlab.Mesh(np.asarray(V, dtype=np.float64), np.asarray(F, dtype=np.int32)))
     return ms
 
 
-def _remesh(case, size: float):
+def _remesh(case, size: float, *, of: str = "structured"):
     import pymeshlab
 
-    ms = _meshset(case)
+    ms = _meshset(case, of)
     ms.meshing_isotropic_explicit_remeshing(
         targetlen=pymeshlab.PureValue(size), iterations=6, featuredeg=30.0
     )
     m = ms.current_mesh()
-    return m.vertex_matrix(), m.face_matrix(), np.eye(4), {"edge_mm": size}
+    return m.vertex_matrix(), m.face_matrix(), np.eye(4), {"edge_mm": size, "of": of}
 
 
-def _decimate(case, size: float, *, fraction: float = 0.3):
+def _decimate(case, size: float, *, fraction: float = 0.3, of: str = "structured"):
     if not (0.0 < float(fraction) < 1.0):
         raise BladeCamInputError(f"fraction: expected a fraction in (0, 1), got {fraction}")
-    ms = _meshset(case)
-    target = max(100, int(fraction * len(case.nominal_faces)))
+    ms = _meshset(case, of)
+    target = max(100, int(fraction * ms.current_mesh().face_number()))
     ms.meshing_decimation_quadric_edge_collapse(
         targetfacenum=target, preservenormal=True, preservetopology=True, qualitythr=0.1
     )
     m = ms.current_mesh()
-    return m.vertex_matrix(), m.face_matrix(), np.eye(4), {"fraction": float(fraction)}
+    return m.vertex_matrix(), m.face_matrix(), np.eye(4), {"fraction": float(fraction), "of": of}
 
 
 def _cad(case, size: float, *, tolerance_mm: float = 0.05, angular_tolerance: float = 0.5):
