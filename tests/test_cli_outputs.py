@@ -41,6 +41,7 @@ OUTPUT_CASES = [
     (["make-case", "/proc/mc"], "cannot write in folder /proc"),
     (["make-case", "{t}/afile"], "exists and is not a folder"),
     (["demo", "{t}/afile"], "exists and is not a folder"),
+    (["demo", "{t}"], "holds files that are not demo outputs (afile, isdir.ply)"),
     (["toolpaths", "n.ply", "-o", "/proc/p.npz"], "cannot write in folder /proc"),
     (["toolpaths", "n.ply", "-o", "{t}/p.npz", "--cldata", "{t}/nodir/x.cl"], "output folder"),
     (["toolpaths", "n.ply", "-o", "{t}/p.txt"], "expected .npz"),

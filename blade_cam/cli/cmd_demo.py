@@ -37,8 +37,46 @@ def _progress(step: str, fraction: float) -> None:
     print(f"  [{fraction:4.0%}] {step}", file=sys.stderr, flush=True)
 
 
+#: What a demo folder holds; an existing OUTDIR with anything else is refused, not replaced.
+DEMO_FILES = frozenset(
+    {
+        "case",
+        "repair",
+        "deviation_table.txt",
+        "deviation.json",
+        "deviation_nominal.png",
+        "deviation_deformed.png",
+        "simulation_truth.png",
+        "simulation_truth.json",
+    }
+)
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run the demo; print the deviation table and where the files are."""
+    """Run the demo; print the deviation table and where the files are.
+
+    OUTDIR is written as one set (:func:`blade_cam.io.atomic.atomic_directory`): an error or
+    an interrupt leaves it as it was (a previous demo run stays complete).
+    """
+    from blade_cam.errors import BladeCamInputError
+    from blade_cam.io.atomic import atomic_directory, check_output_folder
+
+    out = check_output_folder(args.outdir, option="OUTDIR")
+    if out.is_dir():
+        foreign = sorted(p.name for p in out.iterdir() if p.name not in DEMO_FILES)
+        if foreign:
+            raise BladeCamInputError(
+                f"OUTDIR {out}: holds files that are not demo outputs ({', '.join(foreign[:3])}"
+                f"{', ...' if len(foreign) > 3 else ''}); choose an empty or new folder"
+            )
+    t0 = time.perf_counter()
+    with atomic_directory(out) as work:
+        _demo(args, work, out, t0)
+    return 0
+
+
+def _demo(args: argparse.Namespace, out: Path, shown: Path, t0: float) -> None:
+    """The demo's work, written into ``out`` (a staging folder shown as ``shown``)."""
     import numpy as np
 
     from blade_cam.cam.repair import run_repair
@@ -46,12 +84,8 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.inspection.colormap import render_deviation_png
     from blade_cam.inspection.deviation import comparison_table, deviation_report
     from blade_cam.io import read_mesh, write_json, write_mesh
-    from blade_cam.io.atomic import check_output_folder
     from blade_cam.synth.case import make_case, write_case
 
-    out = check_output_folder(args.outdir, option="OUTDIR")
-    out.mkdir(exist_ok=True)
-    t0 = time.perf_counter()
     print(f"1/3 making the {args.preset} case (size {args.size}, seed {args.seed})", flush=True)
     case = make_case(args.preset, seed=args.seed, size=args.size)
     case_dir = write_case(case, out / "case")
@@ -97,11 +131,10 @@ def run(args: argparse.Namespace) -> int:
     for key, value in cam.items():
         print(f"  {key:<38s}{value:8.4f}")
     print(
-        f"\nfiles in {out}/: case/, repair/ (deformed.ply, repair.cl, repair.ngc, "
+        f"\nfiles in {shown}/: case/, repair/ (deformed.ply, repair.cl, repair.ngc, "
         f"simulation.json, simulation.png), deviation_*.png, deviation.json"
     )
     print(f"done in {time.perf_counter() - t0:.1f} s")
-    return 0
 
 
 def _simulate_against_truth(result, deformed, case, out: Path) -> dict:
