@@ -199,3 +199,35 @@ def test_plane_scan_is_refused_in_one_line_and_leaves_nothing(tmp_path, capsys, 
     assert len(err) == 1 and err[0].startswith("blade-cam: error: "), err
     assert "(expected >= 50%)" not in err[0] or "only 50%" not in err[0]
     assert list(out.iterdir()) == []
+
+
+def test_interrupted_repair_keeps_the_previous_set_whole(tmp_path, tiny_case_dir):
+    out = tmp_path / "R"
+    out.mkdir()
+    old = {"deformed.ply": "old", "repair.ngc": "old D6", "simulation.json": "{}"}
+    for name, text in old.items():
+        (out / name).write_text(text)
+    argv = [
+        sys.executable,
+        "-m",
+        "blade_cam",
+        "repair",
+        str(tiny_case_dir / "nominal.ply"),
+        str(tiny_case_dir / "scan.ply"),
+        "-o",
+        str(out),
+        "--no-rs274",
+    ]
+    with subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO
+    ) as proc:
+        for line in proc.stdout:  # progress lines: interrupt once the work is under way
+            if "reconstruct" in line:
+                break
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        rest = proc.stderr.read()
+        assert proc.wait(timeout=120) == 130, rest
+    assert "Traceback" not in rest
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["R"]  # no staging folder left
+    assert {p.name: p.read_text() for p in out.iterdir()} == old
