@@ -265,6 +265,9 @@ class PostTolerances:
     rapid_rotary_retract_deg: float = 1e-3
     #: Shortest time of an inverse-time (G93) move (minutes).
     min_move_time_min: float = 1e-6
+    #: Joint posts split a feed move whose tip strays more than this from its straight
+    #: segment while the rotaries turn (mm).
+    linearize_mm: float = 1e-3
     #: A continuous rotary standing this far past ±180° at a rapid is unwound there (deg).
     unwind_after_deg: float = 180.0
     #: LinuxCNC path blending tolerance ``G64 P`` (mm): below the 1 µm end-point match.

@@ -112,8 +112,11 @@ def test_inverse_time_feed_is_one_over_minutes():
     lines = posted.text.splitlines()
     start = lines.index("G93")
     f_values = [float(re.search(r"F([\d.]+)", s).group(1)) for s in lines[start + 1 : start + 20]]
-    chord = 2 * 20.0 * math.sin(math.pi / 100)  # tip distance on the part between moves
-    np.testing.assert_allclose(f_values, 800.0 / chord, rtol=1e-6)
+    # Each 3.6 deg C step sweeps a sagitta of 9.9 µm > 1 µm: split into n = 4 moves.
+    n = math.ceil(math.sqrt(20.0 * (1 - math.cos(math.pi / 100)) / 1e-3))
+    assert n == 4
+    chord = 2 * 20.0 * math.sin(math.pi / 100) / n  # tip distance on the part between lines
+    np.testing.assert_allclose(f_values, 800.0 / chord, rtol=1e-3)
 
 
 def test_three_axis_post_uses_g94_only_and_refuses_tilt():
@@ -200,9 +203,12 @@ def test_cldata_round_trip_random_programs(tmp_path):
 
 def test_midpoint_deviation_is_the_sagitta_of_a_c_turn():
     # Tips on a circle about the C axis: only C moves, the tool sweeps the arc, not the chord.
+    # The post splits each 3.6 deg move in 4 (sagitta 9.9 µm > 1 µm): a 0.9 deg one is left.
     posted = post_gcode_detailed(ring_program(k=100, rapid_at=(0,)), "generic-5axis-ac-trt")
-    sagitta = 20.0 * (1 - math.cos(math.pi / 100))
+    sagitta = 20.0 * (1 - math.cos(math.pi / 400))
     assert posted.max_midpoint_deviation_mm == pytest.approx(sagitta, abs=5e-5)  # joints rounded
+    assert posted.max_midpoint_deviation_mm < 1e-3
+    assert np.count_nonzero(posted.source_move == -1) >= 3 * 98
     assert post_gcode_detailed(flat_program(), "generic-3axis").max_midpoint_deviation_mm == 0.0
 
 

@@ -647,7 +647,11 @@ def prove_program(
     if kin_err > POST.sim_kinematics_mm:
         problems.append(f"kinematics transcription differs from LinuxCNC by {kin_err:.3g} mm")
     if not math.isnan(gouge) and gouge > gtol:
-        problems.append(f"the sampled ball sweep gouges the mesh by {gouge:.4f} mm")
+        where = np.flatnonzero(feed)[int(sd[feed].argmin())]
+        problems.append(
+            f"the sampled ball sweep gouges the mesh by {gouge:.4f} mm (program line "
+            f"{int(lines[where])})"
+        )
     return SimProof(
         ok=not problems,
         mode=mode.value,

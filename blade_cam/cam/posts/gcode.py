@@ -196,6 +196,7 @@ def post_gcode_detailed(
     R, t = T[:3, :3], T[:3, 3]
     tip_m = program.tip @ R.T + t
     axis_m = program.axis @ R.T
+    tip_m, axis_m, motion, feed, src = _linearize(machine, tip_m, axis_m, motion, feed)
     joints = _rewrap_continuous_rotaries(machine, inverse(machine, tip_m, axis_m), motion)
     dec = POST.gcode_decimals
     joints = np.round(joints, dec)
@@ -300,7 +301,7 @@ def post_gcode_detailed(
     # ---- moves ----
     # After move i - 1 the machine stands exactly at joints[i - 1] (the approach of a rapid
     # ends at the move itself), so the per-move deltas can be computed up front.
-    k = len(program)
+    k = len(tip_m)
     rot_tol = POST.rapid_rotary_retract_deg
     rot_delta = np.zeros(k)
     if n > 3 and k > 1:
@@ -311,7 +312,7 @@ def post_gcode_detailed(
     dist = np.zeros(k)
     mdist = np.zeros(k)
     if k > 1:
-        dist[1:] = np.linalg.norm(np.diff(program.tip, axis=0), axis=1)
+        dist[1:] = np.linalg.norm(np.diff(tip_m, axis=0), axis=1)
         mdist[1:] = np.linalg.norm(np.diff(joints[:, :3], axis=0), axis=1)
     minutes = np.maximum.reduce(
         [
@@ -336,9 +337,11 @@ def post_gcode_detailed(
     feed_l = feed.tolist()
     minutes_l = minutes.tolist()
     RAPID = int(Motion.RAPID)
+    src_l = src.tolist()
     for i in range(k):
         vals = vals_all[i]
         wds = rows[i]
+        s_i = src_l[i]
         if mot[i] == RAPID or i == 0:
             if rotary_change[i] or i == 0:
                 # Retract, turn the tables at safe Z, move over the target, descend.
@@ -354,22 +357,23 @@ def post_gcode_detailed(
                 over_w = [wds[0], wds[1], safe_z_word, *wds[3:]]
                 motion_line(0, over_v, over_w, -1)
             if mot[i] == RAPID:
-                motion_line(0, vals, wds, i)
+                motion_line(0, vals, wds, s_i)
             else:
                 set_feed_mode(94)
                 f = feed_l[i] if plunge is None else min(feed_l[i], float(plunge))
                 f_w = feed_word(f)
-                if motion_line(1, vals, wds, i, f_word=f_w if state["f"] != f_w else None):
+                if motion_line(1, vals, wds, s_i, f_word=f_w if state["f"] != f_w else None):
                     state["f"] = f_w
         elif rotary_change[i]:
             set_feed_mode(93)
-            motion_line(1, vals, wds, i, f_word=_fmt_feed(1.0 / minutes_l[i]))
+            motion_line(1, vals, wds, s_i, f_word=_fmt_feed(1.0 / minutes_l[i]))
         else:
             set_feed_mode(94)
             f_w = feed_word(feed_l[i])
-            if motion_line(1, vals, wds, i, f_word=f_w if state["f"] != f_w else None):
+            if motion_line(1, vals, wds, s_i, f_word=f_w if state["f"] != f_w else None):
                 state["f"] = f_w
-        move_line[i] = len(motion_joints) - 1
+        if s_i >= 0:
+            move_line[s_i] = len(motion_joints) - 1
 
     # ---- end ----
     set_feed_mode(94)
@@ -400,6 +404,57 @@ def post_gcode_detailed(
         machine=machine,
         max_midpoint_deviation_mm=deviation,
     )
+
+
+def _linearize(machine: Machine, tip_m, axis_m, motion, feed):
+    """Split feed moves whose joint-space interpolation leaves the straight tip segment.
+
+    Between two cutter locations the controller interpolates the joints linearly; where
+    the rotaries turn, the tip then runs on a curve. A feed move whose tip strays more than
+    ``POST.linearize_mm`` from the segment (measured at a quarter, half and three quarters)
+    gets ``n - 1`` intermediate cutter locations (tip on the segment, axis interpolated)
+    with ``n = ceil(sqrt(deviation / tolerance))`` (the deviation falls as ``1 / n²``).
+
+    Returns
+    -------
+    tip_m, axis_m, motion, feed : arrays of the expanded program
+    src : (k',) int
+        Program move each row is (-1 for an inserted one).
+    """
+    k = len(tip_m)
+    src = np.arange(k)
+    if machine.n_joints == 3 or k < 2:
+        return tip_m, axis_m, motion, feed, src
+    J = inverse(machine, tip_m, axis_m)
+    cand = np.flatnonzero(
+        (motion[1:] == Motion.FEED)
+        & (np.abs(np.diff(J[:, 3:], axis=0)).max(axis=1) > POST.rapid_rotary_retract_deg)
+    )
+    i = cand + 1
+    dev = np.zeros(i.size)
+    for f in (0.25, 0.5, 0.75):
+        tip_f, _ = forward(machine, (1 - f) * J[i - 1] + f * J[i])
+        want = (1 - f) * tip_m[i - 1] + f * tip_m[i]
+        dev = np.maximum(dev, np.linalg.norm(tip_f - want, axis=1))
+    n_sub = np.minimum(np.ceil(np.sqrt(dev / POST.linearize_mm)), 1000).astype(np.int64)
+    split = n_sub > 1
+    if not np.any(split):
+        return tip_m, axis_m, motion, feed, src
+    reps = np.ones(k, dtype=np.int64)
+    reps[i[split]] = n_sub[split]
+    row = np.repeat(np.arange(k), reps)  # the move each expanded row belongs to
+    last = np.r_[row[1:] != row[:-1], True]
+    frac = np.ones(row.size)
+    for m, n in zip(i[split].tolist(), n_sub[split].tolist(), strict=True):
+        at = np.flatnonzero(row == m)
+        frac[at] = np.arange(1, n + 1) / n
+    prev = np.maximum(row - 1, 0)
+    tip2 = (1 - frac)[:, None] * tip_m[prev] + frac[:, None] * tip_m[row]
+    ax2 = (1 - frac)[:, None] * axis_m[prev] + frac[:, None] * axis_m[row]
+    ax2 /= np.linalg.norm(ax2, axis=1)[:, None]
+    exact = frac == 1.0
+    tip2[exact], ax2[exact] = tip_m[row[exact]], axis_m[row[exact]]
+    return tip2, ax2, motion[row], feed[row], np.where(last, row, -1)
 
 
 def _rewrap_continuous_rotaries(machine: Machine, joints: np.ndarray, motion) -> np.ndarray:
