@@ -113,7 +113,7 @@ def test_pipeline_rewinds_the_nominal_and_flags_a_scan_without_platform(case):
         return
     trust = rec.report["trust"]
     assert trust["reoriented_faces"] == len(F[::2])
-    np.testing.assert_array_equal(rec.faces, F)
+    np.testing.assert_array_equal(rec.faces, bad)  # the nominal's faces as given
     assert trust["root_coverage"] < 0.6 and len(trust["warnings"]) == 1
     assert rec.confidence.max() <= trust["root_coverage"] + 1e-12
 

@@ -513,6 +513,7 @@ def reconstruct(
     run = _Steps(progress, report, steps)
     t_start = time.perf_counter()
     V, F, P = run.run("validate", _validate, nominal, scan)
+    F_given = F  # the output keeps the nominal's faces as given (same rows, same winding)
     F, report["trust"] = orient_nominal(V, F)  # input trust (trust.py): winding repaired
     report["trust"]["warnings"] = []
     labels, frame = run.run("segment_nominal", _segment_nominal, V, F, cfg.span_axis)
@@ -561,7 +562,7 @@ def reconstruct(
     vertices = apply_transform(nominal_to_scan, X)
     return Reconstruction(
         vertices=vertices,
-        faces=F.copy(),
+        faces=F_given.copy(),
         labels=out_labels,
         confidence=confidence,
         nominal_to_scan=nominal_to_scan,

@@ -5,8 +5,11 @@ Two failures gave a wrong blade with exit 0 and no warning (issue 13):
 - a nominal whose triangles are not consistently wound (half the faces reversed gave a
   0.78 mm vertex error against 0.05 mm for the same mesh oriented): the curvature signs that
   segment it and the normals of every fit are then wrong. :func:`orient_nominal` repairs the
-  winding (libigl's ``bfs_orient`` per orientable patch, then ``orient_outward``) or refuses
-  a mesh that cannot be oriented.
+  winding (libigl's ``bfs_orient`` per orientable patch, then ``orient_outward``) for the
+  fit, or refuses a mesh that cannot be oriented; the reconstruction still returns the
+  nominal's faces as given (``report["trust"]["reoriented_faces"]`` says how many were
+  wound against their neighbours). Callers that need normals of such a nominal (toolpath
+  programming) call :func:`orient_nominal` themselves.
 - a scan that does not cover the root/platform region: the rigid alignment is seeded at the
   root, and without it nothing fixes where the blade sits along its span (0.65 mm max error,
   the whole blade shifted, while the residual check passed). :func:`root_coverage` measures
