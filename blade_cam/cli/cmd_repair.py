@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from blade_cam.cli.cmd_toolpaths import add_scallop_argument, add_tool_arguments, tool_from_args
 
@@ -135,6 +136,9 @@ def run(args: argparse.Namespace) -> int:
     )
     rep = result.report
     sim = rep["simulation"]
+    trust = (rep.get("reconstruction") or {}).get("report", {}).get("trust", {})
+    for warning in trust.get("warnings", []):  # an honest fit that is not fully trusted
+        print(f"blade-cam: warning: {warning}", file=sys.stderr, flush=True)
     print(
         f"repair program: {rep['program']['n_moves']} moves over {rep['deposit']['n_vertices']} "
         f"deposit vertices (max deposit {rep['deposit']['max_excess_mm']:.2f} mm)"
