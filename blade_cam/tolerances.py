@@ -398,6 +398,11 @@ class ReconstructionTrustTolerances:
     coverage_spacing_factor: float = 4.0
     #: ... or within this distance (mm), whichever is larger.
     coverage_floor_mm: float = 0.5
+    #: Weakest relative constraint of the covered root region before a warning (tiny case:
+    #: 1.0 complete, 0.72 one flank missing, 0.004 platform missing).
+    min_root_constraint: float = 0.25
+    #: Ridge added to the complete region's normal matrix (fraction of its trace).
+    constraint_ridge: float = 1e-9
 
 
 RECONSTRUCTION_TRUST = ReconstructionTrustTolerances()

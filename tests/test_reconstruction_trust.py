@@ -84,14 +84,16 @@ def test_complete_scan_covers_the_root(case):
     P = apply_transform(case.scan_to_blade, case.scan_points)
     cov = _coverage(case, P)
     assert cov.fraction > 0.95 and cov.warning is None and cov.n_vertices > 100
+    assert cov.constraint > 0.9
 
 
 def test_scan_without_platform_is_flagged(case):
     P = apply_transform(case.scan_to_blade, case.scan_points)
     s_root = float(case.nominal_vertices[case.nominal_vertices[:, 2] > 0.5, 2].min())
     cov = _coverage(case, P[P[:, 2] > s_root])
-    assert cov.fraction < 0.6
-    assert "covers only" in cov.warning and "root/platform region" in cov.warning
+    assert cov.fraction < 0.6 and cov.constraint < 0.05
+    assert abs(cov.weak_direction[2]) > 0.9  # free to slide along the span
+    assert "root/platform region" in cov.warning and "position along the span" in cov.warning
     no_root = _coverage(case, P[P[:, 2] > 15.0])
     assert no_root.fraction == 0.0
 
@@ -109,7 +111,7 @@ def test_pipeline_rewinds_the_nominal_and_flags_a_scan_without_platform(case):
     try:
         rec = reconstruct((V, bad), scan[::2], ReconstructionConfig(method="paper"))
     except RegistrationError as exc:  # refused: the message must say what is missing
-        assert "covers only" in str(exc) and "root/platform region" in str(exc)
+        assert "root/platform region" in str(exc) and "along the span" in str(exc)
         return
     trust = rec.report["trust"]
     assert trust["reoriented_faces"] == len(F[::2])
@@ -122,3 +124,12 @@ def test_unreferenced_nominal_vertices_are_named_not_a_scale_mismatch(case):
     V = np.vstack([case.nominal_vertices, [[500.0, 500.0, 500.0]]])
     with pytest.raises(BladeCamInputError, match=r"1 of \d+ vertices belong to no face"):
         orient_nominal(V, case.nominal_faces)
+
+
+def test_scan_without_one_flank_still_fixes_the_root(case):
+    from scipy.spatial import cKDTree
+
+    P = apply_transform(case.scan_to_blade, case.scan_points)
+    nearest = cKDTree(case.nominal_vertices).query(P)[1]
+    cov = _coverage(case, P[case.labels[nearest] != 1])  # no suction-face points
+    assert cov.warning is None and 0.5 < cov.constraint < 0.95

@@ -86,21 +86,31 @@ def orient_nominal(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, dict]:
 
 @dataclass(frozen=True)
 class RootCoverage:
-    """How much of the nominal's root region the (aligned) scan covers.
+    """How much of the nominal's root region the (aligned) scan covers, and what it fixes.
 
     Attributes
     ----------
     fraction : float
         Covered fraction of the root-region vertices, in [0, 1].
+    constraint : float
+        In [0, 1]: how well the covered root region still fixes the blade's position in its
+        weakest direction, relative to a complete root region. The smallest generalised
+        eigenvalue of ``sum n nᵀ`` over the covered vertices against the same sum over all
+        of them (the point-to-plane normal matrix of the translation; cf. Gelfand et al.
+        2003, geometrically stable sampling for ICP): 1 complete, 0 free to slide.
+    weak_direction : (3,) float
+        Unit direction (nominal frame) of that weakest constraint.
     n_vertices : int
         Root-region vertices considered.
     radius_mm : float
         A vertex is covered when a scan point lies within this distance.
     warning : str or None
-        The message to show when ``fraction`` is below the trusted minimum.
+        The message to show when the root region is not trusted.
     """
 
     fraction: float
+    constraint: float
+    weak_direction: np.ndarray
     n_vertices: int
     radius_mm: float
     warning: str | None
@@ -109,6 +119,8 @@ class RootCoverage:
         """Report entry."""
         return {
             "root_coverage": self.fraction,
+            "root_constraint": self.constraint,
+            "root_weak_direction": [float(x) for x in self.weak_direction],
             "root_vertices": self.n_vertices,
             "coverage_radius_mm": self.radius_mm,
         }
@@ -124,13 +136,15 @@ def root_coverage(
     *,
     root_fraction: float,
 ) -> RootCoverage:
-    """Fraction of the nominal's root region that has scan points on it.
+    """How much of the nominal's root region has scan points on it, and what that fixes.
 
     The root region is the band of the span from ``root_margin_fraction`` below the airfoil
     root (the platform top) to ``root_fraction`` above it, restricted to vertices whose
     outward normal does not point away from the tip (the platform's underside and a
     fir-tree root are never scanned). A vertex is covered when a scan point lies within
-    ``max(coverage_spacing_factor x scan spacing, coverage_floor_mm)``.
+    ``max(coverage_spacing_factor x scan spacing, coverage_floor_mm)``. On the tiny case a
+    complete scan gives coverage 1.0 and constraint 1.0; without the platform 0.4 and
+    0.004 (free along the span); without one flank 0.87 and 0.72.
 
     Parameters
     ----------
@@ -150,29 +164,42 @@ def root_coverage(
     -------
     RootCoverage
     """
+    from scipy.linalg import eigh
+
     tol = RECONSTRUCTION_TRUST
+    axis = np.asarray(axis, dtype=np.float64)
     s = V @ axis
-    up = vertex_normals(V, F) @ axis
+    normals = vertex_normals(V, F)
     region = (
         (s >= s_root - tol.root_margin_fraction * span)
         & (s <= s_root + root_fraction * span)
-        & (up > -tol.root_normal_cos)
+        & (normals @ axis > -tol.root_normal_cos)
     )
     tree = cKDTree(points)
     probe = points[:: max(1, len(points) // 5000)]
     spacing = float(np.median(tree.query(probe, k=2)[0][:, 1]))
     radius = max(tol.coverage_spacing_factor * spacing, tol.coverage_floor_mm)
     if not region.any():
-        return RootCoverage(1.0, 0, radius, None)
+        return RootCoverage(1.0, 1.0, axis, 0, radius, None)
     d, _ = tree.query(V[region], distance_upper_bound=radius)
-    fraction = float(np.mean(np.isfinite(d)))
+    covered = np.isfinite(d)
+    fraction = float(np.mean(covered))
+    n = normals[region]
+    full = n.T @ n
+    seen = n[covered].T @ n[covered]
+    lam, vec = eigh(seen, full + tol.constraint_ridge * np.trace(full) * np.eye(3))
+    constraint = float(np.clip(lam[0], 0.0, 1.0))
+    weak = vec[:, 0] / np.linalg.norm(vec[:, 0])
     warning = None
-    if fraction < tol.min_root_coverage:
+    if fraction < tol.min_root_coverage or constraint < tol.min_root_constraint:
+        where = "along the span" if abs(float(weak @ axis)) > 0.7 else "across the span"
         warning = (
-            f"the scan covers only {100 * fraction:.0f}% of the root/platform region (the "
-            f"first {100 * root_fraction:.0f}% of the span and the platform top; expected "
-            f">= {100 * tol.min_root_coverage:.0f}%): nothing fixes where the blade sits "
-            f"along its span, so the deformation is uncertain as a whole; confidence capped "
-            f"at {fraction:.2f}. Scan the platform/root region to trust the result"
+            f"the scan covers {100 * fraction:.0f}% of the root/platform region (the first "
+            f"{100 * root_fraction:.0f}% of the span and the platform top) and fixes the "
+            f"blade's position {where} to {100 * constraint:.0f}% of what a complete scan "
+            f"does (expected >= {100 * tol.min_root_coverage:.0f}% covered and "
+            f">= {100 * tol.min_root_constraint:.0f}% fixed): the deformation is uncertain "
+            f"as a whole; confidence capped at {fraction:.2f}. Scan the platform/root region "
+            "to trust the result"
         )
-    return RootCoverage(fraction, int(region.sum()), radius, warning)
+    return RootCoverage(fraction, constraint, weak, int(region.sum()), radius, warning)
