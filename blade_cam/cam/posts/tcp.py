@@ -241,10 +241,11 @@ def post_tcp(
     prog_axis_m = program.axis @ R.T
 
     def place(jt: np.ndarray, source: int, rapid: bool, feed: float | None) -> None:
-        tip, ax = forward(machine, jt[None, :])
         if source >= 0:  # a program move: its own tip and axis, not the rounded rebuild
-            tip, ax = tip_m[source : source + 1], prog_axis_m[source : source + 1]
-        w.move(values_of(tip[0], jt[3:5], ax[0]), jt, rapid=rapid, source=source, feed=feed)
+            tip, ax = tip_m[source], prog_axis_m[source]
+        else:
+            tip, ax = (v[0] for v in forward(machine, jt[None, :]))
+        w.move(values_of(tip, jt[3:5], ax), jt, rapid=rapid, source=source, feed=feed)
 
     k = len(program)
     move_line = np.empty(k, dtype=np.int64)
