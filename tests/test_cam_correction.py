@@ -139,8 +139,14 @@ def test_a_link_that_would_cross_the_part_is_rerouted():
     # Two cuts on either side of a tall block; the direct rapid between them crosses it.
     V, F = boxes(((0.0, 0.0, -5.0), (60.0, 40.0, 10.0)), ((0.0, 0.0, 10.5), (6.0, 40.0, 20.0)))
     tips = [
-        (-15, 0, 10), (-15, 0, 0), (-10, 0, 0), (-10, 0, 5),  # piece 1, retract
-        (10, 0, 5), (10, 0, 0), (15, 0, 0), (15, 0, 10),  # direct link, piece 2
+        (-15, 0, 10),
+        (-15, 0, 0),
+        (-10, 0, 0),
+        (-10, 0, 5),  # piece 1, retract
+        (10, 0, 5),
+        (10, 0, 0),
+        (15, 0, 0),
+        (15, 0, 10),  # direct link, piece 2
     ]
     motion = [0, 1, 1, 1, 0, 1, 1, 0]
     prog = program(tips, motion)
@@ -155,3 +161,20 @@ def test_a_link_that_would_cross_the_part_is_rerouted():
     cut = fixed.tip[fixed.motion == Motion.FEED]
     assert any(np.allclose(c, (-10, 0, 0)) for c in cut)
     assert any(np.allclose(c, (15, 0, 0)) for c in cut)
+
+
+def test_on_a_3axis_machine_a_shank_touch_is_corrected_by_a_shift_across_the_axis():
+    from blade_cam.cam.machines import get_machine
+
+    # A ledge (separate shell) from z = 10.5 up, 3.5 mm beside the pass; shank Ø8.
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)), ((7.0, 0.0, 20.5), (7.0, 40.0, 20.0)))
+    tool = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=8.0)
+    y = np.linspace(-5.0, 5.0, 11)
+    tips = [(0.0, y[0], 0.0)] + [(0.0, yi, 0.0) for yi in y]
+    prog = program(tips, [Motion.FEED] * len(tips), tool=tool)
+    fixed, rep = correct_program(prog, V, F, machine=get_machine("generic-3axis"))
+    assert rep.n_tilted == 0 and rep.n_dropped == 0 and rep.n_lifted > 0
+    assert rep.max_lift_mm == pytest.approx(0.5, abs=0.01)
+    np.testing.assert_allclose(fixed.axis, prog.axis)  # still vertical
+    np.testing.assert_allclose(fixed.tip[:, 0], -0.5, atol=0.01)  # moved away from the ledge
+    assert sweep_verify(fixed, V, F).body_hits == ()

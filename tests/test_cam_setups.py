@@ -79,7 +79,8 @@ def test_each_side_goes_to_the_setup_that_faces_it(plate):
 def test_a_point_no_setup_reaches_is_a_clear_error(plate):
     V, F, tool, path, g, setups = plate
     machine = replace(get_machine("generic-3axis"), vertical_reach_deg=60.0)
-    side = np.flatnonzero(np.abs(g.normal[:, 1]) > 0.99)[0]
+    side = int(np.argmin(np.abs(g.axis[:, 2])))  # the most horizontal tool axis
+    assert abs(g.axis[side, 2]) < 0.5  # more than 60 deg from both spindles
     with pytest.raises(MachineLimitError, match=r"toolpath point \d+ \(pass \d+\) at contact"):
         assign_setups(g.axis, setups, machine, tool, pass_id=path.pass_id, contact=g.contact)
     with pytest.raises(MachineLimitError, match="reachable in no set-up"):
@@ -89,6 +90,11 @@ def test_a_point_no_setup_reaches_is_a_clear_error(plate):
     blocked[:, 1] = True
     with pytest.raises(MachineLimitError, match="tool collides"):
         assign_setups(g.axis, setups, get_machine("generic-3axis"), tool, clear=blocked)
+    # Or left out (-1), for the repair to name them and cut the rest.
+    which = assign_setups(
+        g.axis, setups, machine, tool, pass_id=path.pass_id, refuse_unreachable=False
+    )
+    assert which[side] == -1 and np.any(which >= 0)
 
 
 def test_each_setup_program_is_vertical_gouge_free_and_posts_exactly(plate, tmp_path):

@@ -159,6 +159,52 @@ def _body_touch(tip, axis, poses, tool, query):
     return worst, away
 
 
+def _body_need(tip, axis, motion, tool, query, tol, moves):
+    """Per point: how far the tool body cuts into the part along the moves, and which way.
+
+    The feed moves in ``moves`` (move i from point i-1 to point i) are sampled every
+    quarter of the smaller tool radius of travel (tip plus axis turn at the holder); at
+    each pose the body (:func:`body_heights`) is measured; a pose cutting in by more than
+    ``tol`` asks the nearer end of its move for that depth, with the direction from the
+    part's closest point to the touching body point.
+    """
+    k = len(tip)
+    need = np.zeros(k)
+    away = np.zeros((k, 3))
+    idx = np.flatnonzero(moves & (motion == Motion.FEED))
+    idx = idx[idx > 0]
+    if idx.size == 0:
+        return need, away
+    spacing = 0.25 * min(tool.radius_mm, tool.shank_radius_mm)
+    seg, st, sa = sample_segments(tip[idx - 1], tip[idx], axis[idx - 1], axis[idx], spacing)
+    travel = np.r_[0.0, np.linalg.norm(np.diff(st, axis=0), axis=1)]
+    turn = np.r_[0.0, np.linalg.norm(np.diff(sa, axis=0), axis=1)] * tool.overall_length_mm
+    bucket = np.floor(np.cumsum(travel + turn) / spacing).astype(np.int64)
+    pick = np.r_[True, (bucket[1:] != bucket[:-1]) | (seg[1:] != seg[:-1])]
+    seg, st, sa = seg[pick], st[pick], sa[pick]
+    worst, push = _body_touch(st, sa, np.arange(len(st)), tool, query)
+    bad = worst < -tol
+    if not np.any(bad):
+        return need, away
+    moves_of = idx[seg[bad]]
+    depth = -worst[bad]
+    push = push[bad]
+    # The end of the move nearer the touching pose is asked (both when it is midway).
+    d_end = np.linalg.norm(st[bad] - tip[moves_of], axis=1)
+    d_start = np.linalg.norm(st[bad] - tip[moves_of - 1], axis=1)
+    near_end = d_end <= d_start + 1e-9
+    near_start = d_start <= d_end + 1e-9
+    ends = np.r_[moves_of[near_end], moves_of[near_start] - 1]
+    depth = np.r_[depth[near_end], depth[near_start]]
+    push = np.vstack([push[near_end], push[near_start]])
+    order = np.lexsort((depth, ends))
+    last = np.r_[ends[order][1:] != ends[order][:-1], True]
+    pick = order[last]
+    need[ends[pick]] = depth[pick]
+    away[ends[pick]] = push[pick]
+    return need, away
+
+
 def _rotate(v, k, ang):
     """Rotate unit vectors ``v`` about unit axes ``k`` by ``ang`` radians (Rodrigues)."""
     c, s = np.cos(ang), np.sin(ang)
@@ -352,21 +398,30 @@ def correct_program(
         todo = np.flatnonzero(lift > 0)
         body_bad = np.zeros(0, np.int64)
         if check_body:
-            cand = np.flatnonzero(dirty & ~dropped)
+            moves = dirty | np.r_[dirty[1:], False]  # moves into and out of changed points
             dirty[:] = False
-            if cand.size:
-                worst, away = _body_touch(tip, axis, cand, tool, q)
-                bad = worst < -tolerance_mm
-                body_bad = cand[bad]
-                if body_bad.size:
-                    ok, deg = _tilt(
-                        tip, axis, body_bad, away[bad], tool, q, machine, setup, max_tilt_deg
-                    )
-                    tilted[body_bad[ok]] = np.maximum(tilted[body_bad[ok]], deg[ok])
-                    for i in body_bad[~ok]:
-                        dropped[i] = True
-                        amount[i] = float(-worst[bad][np.flatnonzero(body_bad == i)[0]])
-                        why[int(i)] = "tool body touches the part, no tilt within limits clears it"
+            need_b, away_b = _body_need(tip, axis, motion, tool, q, tolerance_mm, moves)
+            body_bad = np.flatnonzero((need_b > 0) & feed & ~dropped)
+            if body_bad.size:
+                ok, deg = _tilt(
+                    tip, axis, body_bad, away_b[body_bad], tool, q, machine, setup, max_tilt_deg
+                )
+                tilted[body_bad[ok]] = np.maximum(tilted[body_bad[ok]], deg[ok])
+                # No tilt (3-axis, limits): the tool moves away across its axis instead.
+                rest = body_bad[~ok]
+                a = axis[rest]
+                w = away_b[rest] - np.einsum("ij,ij->i", away_b[rest], a)[:, None] * a
+                nw = np.linalg.norm(w, axis=1)
+                w = np.where((nw > 1e-9)[:, None], w / np.maximum(nw, 1e-300)[:, None], 0.0)
+                shift = need_b[rest] + CORRECTION.lift_margin_mm
+                far = (lifted[rest] + shift > max_lift_mm) | (nw <= 1e-9)
+                for i, sh in zip(rest[far], shift[far], strict=True):
+                    dropped[i] = True
+                    amount[i] = float(sh)
+                    why[int(i)] = "tool body touches the part, no tilt or shift within limits"
+                move = rest[~far]
+                tip[move] += shift[~far, None] * w[~far]
+                lifted[move] += shift[~far]
         if todo.size == 0 and body_bad.size == 0:
             break
         total = lifted[todo] + lift[todo]

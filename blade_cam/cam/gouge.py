@@ -347,7 +347,7 @@ def check_gouge(
         Sample spacing along the moves as a fraction of the tool radius.
     check_body : bool
         Also check the flutes and shank: at every rapid end and wherever the tip has moved
-        half a shank radius (or the axis 2°) since the last checked pose.
+        a quarter of the smaller tool radius (or the axis 2°) since the last checked pose.
     query : MeshQuery, optional
         Precomputed query of ``(V, F)`` (built here otherwise).
 
@@ -440,7 +440,9 @@ def check_gouge(
                 )
     min_body = inf
     if check_body:
-        poses = _body_poses(tip, axis, motion, spacing_mm=0.5 * tool.shank_radius_mm)
+        # A quarter of the smaller radius: flutes beside a steep wall touch between poses
+        # half a shank radius apart (0.058 mm missed on the tiny case's 3-axis set-ups).
+        poses = _body_poses(tip, axis, motion, spacing_mm=0.25 * min(r, tool.shank_radius_mm))
         body, height = _body_clearance(tip[poses], axis[poses], tool, q)
         bad = body < -tolerance_mm
         if np.any(bad):

@@ -362,8 +362,8 @@ def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
     Returns
     -------
     planned : list of (int, Setup, ClProgram)
-    four_axis : dict or None
-        Summary of the 4-axis fit.
+    notes : dict or None
+        Summary of the 4-axis fit, or of the 3-axis points no set-up reaches (left uncut).
     """
     mask = deposit.mask
     common = {"deposited_V": deposit.deposited_V}
@@ -395,16 +395,26 @@ def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
         if len(prog) == 0:
             return [], None
         return [(1, setups[0], fit_axes_to_machine(prog, mach, setups[0]))], None
-    which = assign_setups(
-        geometry.axis,
-        setups,
-        mach,
-        tool,
-        pass_id=nominal.pass_id,
-        candidates=inside,
-        contact=geometry.contact,
-        clear=clear_columns(geometry.centre, setups, V, F, tool, candidates=inside),
-    )
+    kw = {
+        "pass_id": nominal.pass_id,
+        "candidates": inside,
+        "contact": geometry.contact,
+        "clear": clear_columns(geometry.centre, setups, V, F, tool, candidates=inside),
+    }
+    which = assign_setups(geometry.axis, setups, mach, tool, refuse_unreachable=False, **kw)
+    unreachable = np.flatnonzero(inside & (which < 0))
+    if unreachable.size == np.count_nonzero(inside):
+        assign_setups(geometry.axis, setups, mach, tool, **kw)  # raises, naming a point
+    notes = None
+    if unreachable.size:
+        # Left uncut, named: a vertical tool reaches them in no set-up (or collides).
+        notes = {
+            "n_unreachable": int(unreachable.size),
+            "unreachable": [
+                {"point": int(i), "contact": [float(x) for x in geometry.contact[i]]}
+                for i in unreachable[:20]
+            ],
+        }
     planned = []
     for j, setup in enumerate(setups):
         if not np.any(which == j):
@@ -423,7 +433,7 @@ def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
         )
         if len(prog):
             planned.append((j + 1, setup, fit_axes_to_machine(prog, mach, setup)))
-    return planned, None
+    return planned, notes
 
 
 def correct_programs(planned, V, F, tool, deposit: Deposit, mach, *, query: MeshQuery):
@@ -640,7 +650,9 @@ def run_repair(
     t = step("clip", 0.65)
     setups = machine_setups(mach, V, F)
     planned, four_axis = plan_setups(geometry, nominal, deposit, V, F, tool, mach, setups)
-    _refuse_empty(planned, four_axis, mach, deposit, prepared.source)
+    _refuse_empty(
+        planned, four_axis if mach.kind == "xyza" else None, mach, deposit, prepared.source
+    )
     times["clip_s"] = time.perf_counter() - t
 
     corrections = None
@@ -821,7 +833,7 @@ def _report(
         },
         "gouge": None if corrections is None else _worst_gouge([c.gouge for c in corrections]),
         "correction": None if corrections is None else _merge_corrections(corrections),
-        **({} if four_axis is None else {"four_axis": four_axis}),
+        **({} if four_axis is None else {_notes_key(mach): four_axis}),
         "simulation": sim.to_dict(),
         "machine": mach.to_dict(),
         "setup": {"scan_to_machine": planned[0][1].workpiece_to_machine.tolist()},
@@ -831,6 +843,11 @@ def _report(
         "seconds": times,
         "files": {k: str(v) for k, v in files.items()},
     }
+
+
+def _notes_key(mach: Machine) -> str:
+    """Report key of :func:`plan_setups`' notes: the 4-axis fit, or 3-axis reach."""
+    return "four_axis" if mach.kind == "xyza" else "setup_reach"
 
 
 def _setup_notes(number: int, count: int, setup: Setup) -> tuple[str, ...]:

@@ -120,6 +120,7 @@ def assign_setups(
     contact: np.ndarray | None = None,
     clear: np.ndarray | None = None,
     gouge_tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
+    refuse_unreachable: bool = True,
 ) -> np.ndarray:
     """Set-up that machines each point of a path with a vertical tool.
 
@@ -144,11 +145,14 @@ def assign_setups(
         part (:func:`clear_columns`); default everywhere.
     gouge_tolerance_mm : float
         Allowed penetration; sets the ball slack beyond the reach.
+    refuse_unreachable : bool
+        Raise for a candidate no set-up reaches; ``False`` gives it -1 (left uncut).
 
     Returns
     -------
     (k,) int
-        Index into ``setups`` (-1 for non-candidates).
+        Index into ``setups`` (-1 for non-candidates and, with ``refuse_unreachable``
+        false, for the unreachable ones).
 
     Raises
     ------
@@ -180,7 +184,9 @@ def assign_setups(
         blocked = ok_stay & ~cl
         ok_stay = ok_stay & cl
     bad = cand & ~ok_stay.any(axis=1)
-    if np.any(bad):
+    if np.any(bad) and not refuse_unreachable:
+        cand = cand & ~bad
+    elif np.any(bad):
         i = int(np.flatnonzero(bad)[0])
         where = ""
         if contact is not None:
