@@ -58,9 +58,11 @@ def addon_run(tmp_path_factory):
     case.mkdir()
     sphere.export(case / "nominal.ply")
     trimesh.PointCloud(points).export(case / "scan.ply")
-    (case / "case.json").write_text("{}", encoding="utf-8")
+    (case / "case.json").write_text('{"format": "blade_cam repair case 1"}', encoding="utf-8")
+    (root / "fem_mesh.json").write_text('{"Nodes": [], "Elements": []}', encoding="utf-8")
     env = {
         "BLADECAM_CASE_JSON": str(case / "case.json"),
+        "BLADECAM_FOREIGN_JSON": str(root / "fem_mesh.json"),
         "BLADECAM_STEP": str(root / "box.step"),
         "BLADECAM_NOT_MESH": str(root / "not_a_mesh.ply"),
         "BLADECAM_NOT_POINTS": str(root / "not_points.xyz"),
@@ -191,10 +193,8 @@ def test_step_nominal_is_tessellated_for_display(addon_run):
 def test_bad_files_are_refused_with_their_name(addon_run):
     results, _, _, _ = addon_run
     bad = harness.value(results, "bad_files")
-    assert re.search(
-        r"not_a_mesh\.ply: (cannot read the nominal model|nominal model has no)",
-        bad["nominal_not_mesh"],
-    )
+    # Read by blade_cam's reader (through the engine): its one-line message.
+    assert re.search(r"EngineError: blade-cam: error: .*not_a_mesh\.ply", bad["nominal_not_mesh"])
     assert re.search(r"repair\.cl: expected a nominal model file", bad["nominal_suffix"])
     assert re.search(r"blade-cam: error: .*not_points\.xyz", bad["scan_not_points"])
     assert bad["objects"] == []
@@ -209,3 +209,4 @@ def test_case_json_opens_and_vertex_colours(addon_run):
     assert info["first"] == pytest.approx([0.0, 0.0, 1.0])  # 0 -> blue
     assert info["last"][0] > 0.95 and info["last"][2] == 0.0  # near the max -> red
     assert re.search(r"values: expected \d+ \(one per vertex\), got 1", info["wrong"])
+    assert re.search(r"fem_mesh\.json: not a BladeCAM case file", info["foreign"])

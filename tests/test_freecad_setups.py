@@ -177,7 +177,7 @@ def test_one_path_feature_per_setup(setups_run):
         assert info["gcode"] == str(folder / f"repair_setup{n}.ngc")
         assert info["cldata"] == str(folder / f"repair_setup{n}.cl")
         assert info["moves"] == entry["n_moves"] > 10
-        assert info["tc"] == "TC_BallEnd"
+        assert info["tc"] == ("TC_BallEnd" if n == 1 else "TC_BallEnd001")  # one per Job
         assert info["ab_words"] == 0  # vertical tool in its own set-up: plain XYZ
         T = np.array(entry["scan_to_machine"])
         assert np.allclose(info["scan_to_machine"], T, atol=1e-6)
@@ -279,7 +279,8 @@ def test_one_path_job_per_setup_in_its_machine_frame(setups_run):
     assert [j["op"] for j in jobs] == flow["setup_paths"]
     assert [j["label"] for j in jobs] == [f"RepairToolpath Job set-up {n}" for n in (1, 2)]
     for job in jobs:
-        assert job["tools"] == ["TC_BallEnd"]
+        # Each Job owns its ToolController: the same 6 mm ball, copied for set-up 2.
+        assert job["tools"] == [job["op_tc"]] and job["op_tc_diameter"] == pytest.approx(6.0)
         lo, hi = np.array(job["stock"][:3]), np.array(job["stock"][3:])
         # The ball (radius 3 mm) cuts the deposit inside the stock of this set-up's frame.
         assert (np.array(job["feeds_min"]) >= lo - 3.0).all()

@@ -17,7 +17,7 @@ except ImportError:  # pragma: no cover - older FreeCAD
         return text
 
 
-from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES, WorkbenchInputError
+from .importers import WorkbenchInputError, mesh_suffixes, point_suffixes
 
 __all__ = ["COMMANDS", "MENU", "TOOLBAR", "register", "report_failure"]
 
@@ -105,7 +105,7 @@ class ImportNominal(_Command):
     NEEDS_DOC = False
 
     def run(self):
-        path = _open_file("Nominal model", STEP_SUFFIXES + MESH_SUFFIXES)
+        path = _open_file("Nominal model", mesh_suffixes())
         if path:
             flow.import_nominal(_doc(), path)
 
@@ -121,7 +121,7 @@ class ImportScan(_Command):
     NEEDS_DOC = False
 
     def run(self):
-        path = _open_file("Scan points", POINT_SUFFIXES)
+        path = _open_file("Scan points", point_suffixes())
         if path:
             flow.import_scan(_doc(), path)
 

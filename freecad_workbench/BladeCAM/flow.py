@@ -227,10 +227,8 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         the set-up Paths, empty for a one-program machine) and ``jobs`` (the Path Jobs:
         one per set-up, or one; see :mod:`BladeCAM.job`).
     """
-    nominal_file = importers._check_file(
-        nominal_path, importers.STEP_SUFFIXES + importers.MESH_SUFFIXES, "nominal model"
-    )
-    scan_file = importers._check_file(scan_path, importers.POINT_SUFFIXES, "scan")
+    nominal_file = importers._check_file(nominal_path, importers.mesh_suffixes(), "nominal model")
+    scan_file = importers._check_file(scan_path, importers.point_suffixes(), "scan")
     name = features.unique_name(doc, "RepairToolpath")
     folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
     files = features.compute_repair(

@@ -1,9 +1,10 @@
 """Bring the nominal model and the scan into a FreeCAD document.
 
-The nominal becomes a ``Mesh::Feature`` (STEP is tessellated by FreeCAD for display only:
-the engine reads the STEP file itself), the scan a ``Points::Feature``. Both remember their
-file in a ``SourceFile`` property so that the engine works on the original data, in its
-original vertex order. Objects made otherwise (no ``SourceFile``) are exported to a
+Both are read by blade_cam's own readers through the engine (``blade-cam convert``), in
+the formats the engine lists (``blade-cam --capabilities``): the nominal becomes a
+``Mesh::Feature`` (STEP tessellated by the engine), the scan a ``Points::Feature``. Both
+remember their file in a ``SourceFile`` property so that the engine works on the original
+data, in its original vertex order. Objects made otherwise (no ``SourceFile``) are exported to a
 temporary file by :func:`engine_file`.
 """
 
@@ -16,24 +17,65 @@ from pathlib import Path
 import FreeCAD
 
 __all__ = [
-    "MESH_SUFFIXES",
-    "POINT_SUFFIXES",
-    "STEP_SUFFIXES",
     "WorkbenchInputError",
+    "capabilities",
     "engine_file",
     "import_nominal",
     "import_scan",
+    "mesh_suffixes",
+    "point_suffixes",
 ]
 
-STEP_SUFFIXES = (".step", ".stp")
-MESH_SUFFIXES = (".ply", ".stl", ".obj")
-POINT_SUFFIXES = (".ply", ".xyz", ".txt", ".csv", ".npy")
-_STEP_LINEAR_DEFLECTION_MM = 0.05
-_STEP_ANGULAR_DEFLECTION_RAD = 0.3
+#: ``blade-cam --capabilities`` per engine (formats, machines, dialects, strategies).
+_CAPABILITIES: dict[tuple, dict] = {}
 
 
 class WorkbenchInputError(ValueError):
     """A file or object the user gave cannot be used (message names it)."""
+
+
+def capabilities() -> dict:
+    """The engine's ``blade-cam --capabilities`` JSON (asked once per engine and session).
+
+    The one list of formats, machines, dialects and strategies is the engine's
+    (:mod:`blade_cam.io.formats`); the workbench keeps none of its own.
+    """
+    import json
+
+    from . import engine as _engine
+    from . import jobs
+
+    found = jobs.current_engine()
+    key = (found.mode, found.argv)
+    if key not in _CAPABILITIES:
+        result = _engine.run_engine(found, ["--capabilities"], timeout_s=120)
+        text = "\n".join(result.lines)
+        try:
+            _CAPABILITIES[key] = json.loads(text[text.index("{") :])
+        except ValueError:
+            raise jobs.EngineError(
+                "blade-cam: error: --capabilities printed no JSON (engine too old?)"
+            ) from None
+    return _CAPABILITIES[key]
+
+
+def _suffixes(kind: str) -> tuple[str, ...]:
+    return tuple(
+        suffix
+        for fmt in capabilities().get("formats", [])
+        if kind in fmt.get("reads", [])
+        for suffix in fmt.get("suffixes", [])
+    )
+
+
+def mesh_suffixes() -> tuple[str, ...]:
+    """Suffixes the engine reads as a nominal model (meshes and STEP)."""
+    return _suffixes("mesh")
+
+
+def point_suffixes() -> tuple[str, ...]:
+    """Suffixes the engine reads as a scan."""
+    return _suffixes("points")
 
 
 def _check_file(path: str, suffixes: tuple[str, ...], what: str) -> Path:
@@ -48,6 +90,24 @@ def _check_file(path: str, suffixes: tuple[str, ...], what: str) -> Path:
     return file
 
 
+def _engine_arrays(kind: str, file: Path, label: str) -> dict:
+    """``blade-cam convert KIND FILE``: the file read by blade_cam's own reader, as arrays.
+
+    FreeCAD's readers are not used: a malformed PLY makes FreeCAD 0.20's ``Points.insert``
+    throw a C++ exception that takes the application down, and the engine must see the same
+    data as the document.
+    """
+    import numpy as np
+
+    from . import jobs
+
+    with tempfile.TemporaryDirectory(prefix="bladecam_read_") as tmp:
+        out = os.path.join(tmp, f"{kind}.npz")
+        jobs.blade_cam(["convert", kind, str(file), "-o", out], label=label)
+        with np.load(out, allow_pickle=False) as data:
+            return {key: np.asarray(data[key]) for key in data.files}
+
+
 def _add_source(obj, file: Path, kind: str) -> None:
     obj.addProperty(
         "App::PropertyFile", "SourceFile", "BladeCAM", f"{kind} file the engine reads"
@@ -56,7 +116,10 @@ def _add_source(obj, file: Path, kind: str) -> None:
 
 
 def import_nominal(doc, path: str, *, name: str = "Nominal"):
-    """Add the nominal model (STEP, PLY, STL, OBJ, OFF) as a ``Mesh::Feature``.
+    """Add the nominal model (any mesh or STEP format the engine reads) as a ``Mesh::Feature``.
+
+    The file is read by blade_cam (``blade-cam convert mesh``; STEP tessellated by the
+    engine, as the engine itself will see it); a file it refuses adds nothing.
 
     Parameters
     ----------
@@ -75,26 +138,15 @@ def import_nominal(doc, path: str, *, name: str = "Nominal"):
     ------
     WorkbenchInputError
         Missing file, unsupported suffix, or a file that holds no triangles.
+    EngineError
+        The engine refused the file (its ``blade-cam: error: ...`` line).
     """
     import Mesh
 
-    file = _check_file(path, STEP_SUFFIXES + MESH_SUFFIXES, "nominal model")
-    try:
-        if file.suffix.lower() in STEP_SUFFIXES:
-            import MeshPart
-            import Part
-
-            shape = Part.read(str(file))
-            mesh = MeshPart.meshFromShape(
-                Shape=shape,
-                LinearDeflection=_STEP_LINEAR_DEFLECTION_MM,
-                AngularDeflection=_STEP_ANGULAR_DEFLECTION_RAD,
-                Relative=False,
-            )
-        else:
-            mesh = Mesh.Mesh(str(file))
-    except Exception as exc:  # FreeCAD raises Base.FreeCADError / RuntimeError subclasses
-        raise WorkbenchInputError(f"{file}: cannot read the nominal model ({exc})") from None
+    file = _check_file(path, mesh_suffixes(), "nominal model")
+    arrays = _engine_arrays("mesh", file, "read the nominal model")
+    corners = arrays["vertices"][arrays["faces"].reshape(-1)]
+    mesh = Mesh.Mesh([tuple(map(float, p)) for p in corners])  # 3 points a triangle
     if mesh.CountFacets == 0:
         raise WorkbenchInputError(f"{file}: nominal model has no triangles")
     obj = doc.addObject("Mesh::Feature", name)
@@ -102,23 +154,6 @@ def import_nominal(doc, path: str, *, name: str = "Nominal"):
     obj.Label = name
     _add_source(obj, file, "nominal model")
     return obj
-
-
-def _engine_points(file: Path):
-    """The scan's points read by blade_cam (``blade-cam convert points``), (k, 3) array.
-
-    FreeCAD's own point readers are not used: a malformed PLY makes FreeCAD 0.20's
-    ``Points.insert`` throw a C++ exception that takes the application down.
-    """
-    import numpy as np
-
-    from . import jobs
-
-    with tempfile.TemporaryDirectory(prefix="bladecam_scan_") as tmp:
-        out = os.path.join(tmp, "points.npz")
-        jobs.blade_cam(["convert", "points", str(file), "-o", out], label="read the scan")
-        with np.load(out, allow_pickle=False) as data:
-            return np.asarray(data["points"], dtype=float)
 
 
 def import_scan(doc, path: str, *, name: str = "Scan"):
@@ -136,8 +171,8 @@ def import_scan(doc, path: str, *, name: str = "Scan"):
     """
     import Points
 
-    file = _check_file(path, POINT_SUFFIXES, "scan")
-    arr = _engine_points(file)
+    file = _check_file(path, point_suffixes(), "scan")
+    arr = _engine_arrays("points", file, "read the scan")["points"]
     obj = doc.addObject("Points::Feature", name)
     obj.Points = Points.Points([FreeCAD.Vector(*map(float, p)) for p in arr])
     obj.Label = name

@@ -9,7 +9,8 @@ set-up's Path in its machine frame. Each Job has
   in the same frame, plus a margin;
 - SetupSheet: clearance and safe heights above the stock (``ClearanceHeightOffset``,
   ``SafeHeightOffset``), which FreeCAD's post uses for its fixture move;
-- Tools: the repair's ToolController (FreeCAD's own default one is removed).
+- Tools: the repair's ToolController (FreeCAD's own default one is removed; a second
+  set-up's Job gets a copy, since a ToolController belongs to one Job).
 
 The module names moved between versions (``PathScripts.PathJob`` in 0.20/0.21,
 ``Path.Main.Job`` in 1.x); they are looked up, never assumed.
@@ -23,6 +24,8 @@ import os
 import tempfile
 
 import FreeCAD
+
+from . import toolcontroller
 
 __all__ = [
     "CLEARANCE_OFFSET_MM",
@@ -130,7 +133,9 @@ def make_jobs(doc, repair_obj) -> list:
     base = repair_obj.Label
     jobs = []
     if setups:
-        for op in setups:
+        for index, op in enumerate(setups):
+            if index:  # one Job, one owner of a ToolController: the same tool, copied
+                op.ToolController = toolcontroller.copy_tool_controller(doc, tc) or tc
             jobs.append(
                 _make_job(
                     doc,
@@ -140,7 +145,7 @@ def make_jobs(doc, repair_obj) -> list:
                     points,
                     op.ScanToMachine,
                     [op],
-                    tc,
+                    op.ToolController,
                 )
             )
     else:

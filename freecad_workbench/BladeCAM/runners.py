@@ -16,7 +16,7 @@ import FreeCAD
 
 from . import jobs, preferences
 from . import setups as _setups
-from .importers import WorkbenchInputError
+from .importers import WorkbenchInputError, capabilities
 
 __all__ = [
     "DIALECTS",
@@ -35,7 +35,6 @@ __all__ = [
 ]
 
 DIALECTS = ["linuxcnc", "fanuc"]
-_HELP_CACHE: dict[tuple, str] = {}
 
 
 def output_folder(doc, obj_name: str, override: str = "") -> str:
@@ -99,19 +98,6 @@ def convert_program(cl_file: str, folder: str) -> str:
     out = os.path.join(folder, os.path.splitext(os.path.basename(cl_file))[0] + ".program.npz")
     jobs.blade_cam(["convert", "cldata", cl_file, "-o", out], label="read the CLDATA")
     return out
-
-
-def _subcommand_help(subcommand: str) -> str:
-    """``blade-cam SUBCOMMAND --help`` text (cached per engine), "" if it fails."""
-    engine = jobs.current_engine()
-    key = (engine.mode, engine.argv, subcommand)
-    if key not in _HELP_CACHE:
-        try:
-            result = jobs._engine.run_engine(engine, [subcommand, "--help"], timeout_s=120)
-            _HELP_CACHE[key] = "\n".join(result.lines)
-        except jobs.EngineError:
-            _HELP_CACHE[key] = ""
-    return _HELP_CACHE[key]
 
 
 def summarise(report: dict, *, limit: int = 10) -> str:
@@ -182,30 +168,14 @@ def read_json(path: str) -> dict:
 # ---- engine steps (no document access) ----
 
 
-def _with_options(args: list, subcommand: str, options: dict) -> tuple[list, list]:
-    """Append ``--flag value`` for the options the engine's subcommand knows (from --help).
-
-    Options it does not know are left out with one warning, so a workbench newer than its
-    engine still runs (on the engine's defaults).
-    """
-    help_text = _subcommand_help(subcommand)
+def _with_options(args: list, options: dict) -> list:
+    """``args`` plus ``--flag value`` for every option that is set (None/"" left out)."""
     args = list(args)
-    ignored = []
     for flag, value in options.items():
         if value is None or value == "":
             continue
-        if flag in help_text:
-            args += [flag, f"{float(value):g}" if isinstance(value, float) else str(value)]
-        else:
-            ignored.append(flag)
-    if ignored and ("warned", subcommand, *ignored) not in _HELP_CACHE:
-        _HELP_CACHE[("warned", subcommand, *ignored)] = ""
-        FreeCAD.Console.PrintWarning(
-            f"BladeCAM: this engine's '{subcommand}' has no "
-            + ", ".join(ignored)
-            + " option; it uses its own defaults\n"
-        )
-    return args, ignored
+        args += [flag, f"{float(value):g}" if isinstance(value, float) else str(value)]
+    return args
 
 
 def compute_toolpaths(
@@ -229,9 +199,7 @@ def compute_toolpaths(
     args = ["toolpaths", nominal_file, "-o", npz, "--cldata", cl]
     for strategy in strategies:
         args += ["--strategy", strategy]
-    args, _ = _with_options(
-        args, "toolpaths", {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm}
-    )
+    args = _with_options(args, {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm})
     result = jobs.blade_cam(args, label="nominal toolpaths")
     for path in (npz, cl):
         if not os.path.isfile(path):
@@ -310,8 +278,6 @@ def compute_repair(
     ``deformed_file``: a deformed model already reconstructed (``--deformed``), so the
     engine does not reconstruct again.
 
-    Tool diameter and scallop are passed when the engine's ``repair`` accepts
-    ``--tool-diameter`` / ``--scallop`` (read from its ``--help``).
 
     Returns
     -------
@@ -319,15 +285,16 @@ def compute_repair(
         ``folder``, ``mesh`` (deformed.ply), ``cldata`` (repair.cl), ``gcode`` (repair.ngc,
         "" on a 3-axis machine), ``simulation_file``, ``simulation_png`` ("" when absent),
         ``report`` (dict), ``setups`` (list of :class:`BladeCAM.setups.SetupInfo`, empty
-        when the engine wrote one program), ``seconds``, ``ignored_options`` (list of str).
+        when the engine wrote one program), ``seconds``.
 
     Raises
     ------
     EngineError
         The engine failed or wrote no CLDATA.
     """
-    if dialect not in DIALECTS:
-        raise WorkbenchInputError(f"dialect: expected one of {DIALECTS}, got {dialect!r}")
+    known = capabilities().get("dialects") or DIALECTS
+    if dialect not in known:
+        raise WorkbenchInputError(f"dialect: expected one of {known}, got {dialect!r}")
     args = ["repair", nominal_file, scan_file, "-o", folder, "--dialect", dialect]
     if machine:
         args += ["--machine", machine]
@@ -337,9 +304,7 @@ def compute_repair(
         args += ["--deformed", deformed_file]
     if not gouge_check:
         args.append("--no-gouge-check")
-    args, ignored = _with_options(
-        args, "repair", {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm}
-    )
+    args = _with_options(args, {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm})
     result = jobs.blade_cam(args, label="repair: reconstruct, transfer, clip, simulate, post")
     files = {
         "folder": folder,
@@ -377,5 +342,4 @@ def compute_repair(
             f"blade-cam: error: {files['simulation_file']}: set-up files listed but not found"
         )
     files["seconds"] = result.seconds
-    files["ignored_options"] = ignored
     return files

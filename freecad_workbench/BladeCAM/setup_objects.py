@@ -81,8 +81,9 @@ def _fill_setup(path_obj, info, parent, first) -> None:
     """Set a set-up Path::Feature from its SetupInfo (Path in its machine frame)."""
     _add_properties(path_obj, _SETUP_PROPS)
     prog = program.load_program(convert_program(info.cldata, os.path.dirname(info.cldata)))
-    path_obj.ToolController = parent.ToolController
-    tool_change = parent.ToolController is None
+    if path_obj.ToolController is None:  # a set-up Job may hold a copy of the tool
+        path_obj.ToolController = parent.ToolController
+    tool_change = path_obj.ToolController is None
     commands = program.to_commands(
         prog, rotary="auto", tool_change=tool_change, safe_z=_safe_z(parent, prog)
     )

@@ -10,7 +10,7 @@ import FreeCADGui
 from PySide import QtGui as QtWidgets  # FreeCAD's shim: widgets are in QtGui
 
 from . import flow, jobs, preferences
-from .importers import MESH_SUFFIXES, POINT_SUFFIXES, STEP_SUFFIXES
+from .importers import mesh_suffixes, point_suffixes
 
 __all__ = ["FlowTaskPanel", "MACHINES", "machine_hint", "result_text"]
 
@@ -22,6 +22,17 @@ _HINTS = {
     "generic-4axis-a": "4-axis: one set-up, one G-code (repair.ngc)",
     "generic-5axis-ac-trt": "5-axis: one set-up, one G-code (repair.ngc)",
 }
+
+
+def _machines() -> list[str]:
+    """The engine's machines (``--capabilities``), the workbench's three first."""
+    try:
+        from .importers import capabilities
+
+        known = list(capabilities().get("machines") or [])
+    except (jobs.EngineError, OSError):
+        known = []
+    return MACHINES + [m for m in known if m not in MACHINES]
 
 
 def machine_hint(machine: str) -> str:
@@ -49,8 +60,8 @@ class FlowTaskPanel:
         self.form = QtWidgets.QWidget()
         self.form.setWindowTitle("BladeCAM repair flow")
         layout = QtWidgets.QFormLayout(self.form)
-        self.nominal = self._file_row(layout, "Nominal model", STEP_SUFFIXES + MESH_SUFFIXES)
-        self.scan = self._file_row(layout, "Scan points", POINT_SUFFIXES)
+        self.nominal = self._file_row(layout, "Nominal model", mesh_suffixes())
+        self.scan = self._file_row(layout, "Scan points", point_suffixes())
         self.tool = QtWidgets.QDoubleSpinBox()
         self.tool.setRange(0.1, 50.0)
         self.tool.setDecimals(3)
@@ -67,7 +78,7 @@ class FlowTaskPanel:
         layout.addRow("Scallop", self.scallop)
         self.machine = QtWidgets.QComboBox()
         self.machine.setEditable(True)
-        self.machine.addItems(MACHINES)
+        self.machine.addItems(_machines())
         self.machine.setEditText(str(prefs["Machine"]) or MACHINES[0])
         self.machine.setToolTip("Machine name or machine JSON file for blade-cam --machine")
         layout.addRow("Machine", self.machine)

@@ -11,7 +11,12 @@ from __future__ import annotations
 import importlib
 import os
 
-__all__ = ["BALL_END_BIT", "make_tool_controller", "update_tool_controller"]
+__all__ = [
+    "BALL_END_BIT",
+    "copy_tool_controller",
+    "make_tool_controller",
+    "update_tool_controller",
+]
 
 #: FreeCAD's shipped ball-end bit definition (relative to the Path module folder).
 BALL_END_BIT = os.path.join("Tools", "Bit", "6mm_Ball_End.fctb")
@@ -75,6 +80,10 @@ def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
             bit_mod.Factory = gui_factory
         if active is not None and active.Name != doc.Name:
             FreeCAD.setActiveDocument(active.Name)
+    # FreeCAD 0.20 saves a ToolController proxy without state as "{}" and reports
+    # "setAttr failed" when the document is reopened: give it one attribute to save.
+    if not getattr(tc.Proxy, "__dict__", None):
+        tc.Proxy.Type = "Path::ToolController"
     # FreeCAD 0.20's fanuc post reads Tool.ToolType (legacy tools) on M3: give it one.
     if "ToolType" not in bit.PropertiesList:
         bit.addProperty("App::PropertyString", "ToolType", "Base", "legacy tool type")
@@ -110,3 +119,24 @@ def update_tool_controller(
         if obj is not None:
             obj.recompute()
             obj.purgeTouched()
+
+
+def copy_tool_controller(doc, tc):
+    """A new ToolController with ``tc``'s tool number, ball diameter, spindle and feeds.
+
+    A Path Job owns its ToolControllers (an object sits in one Job's Tools group only), so
+    the second set-up's Job gets a copy of the same physical tool.
+    """
+    copy = make_tool_controller(doc, name=tc.Name, number=int(tc.ToolNumber))
+    if copy is None:
+        return None
+    diameter = tc.Tool.Diameter.Value if hasattr(tc.Tool, "Diameter") else 0.0
+    spindle = float(tc.SpindleSpeed) * (-1.0 if getattr(tc, "SpindleDir", "") == "Reverse" else 1.0)
+    update_tool_controller(
+        copy,
+        number=int(tc.ToolNumber),
+        diameter_mm=diameter,
+        spindle_rpm=spindle,
+        feed_mm_per_min=float(tc.HorizFeed.Value) * 60.0,
+    )
+    return copy

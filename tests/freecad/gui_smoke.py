@@ -57,6 +57,11 @@ def step_workbench():
     mw = FreeCADGui.getMainWindow()
     mw.showMaximized()
     preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
+    # The Path/CAM workbench warns (a modal box) about a unit schema without minutes.
+    for group in ("Mod/Path", "Mod/CAM"):
+        FreeCAD.ParamGet(f"User parameter:BaseApp/Preferences/{group}").SetBool(
+            "WarningSuppressVelocity", True
+        )
     for dock in mw.findChildren(QtWidgets.QDockWidget):
         if dock.objectName() in ("Report view", "Combo View"):
             dock.show()

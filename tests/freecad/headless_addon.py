@@ -236,7 +236,13 @@ def _case_import_and_colours():
         wrong = ""
     except ValueError as exc:
         wrong = str(exc)
+    try:
+        module.open(os.environ["BLADECAM_FOREIGN_JSON"])
+        foreign = ""
+    except Exception as exc:
+        foreign = str(exc)
     return {
+        "foreign": foreign,
         "module": module.__name__,
         "objects": sorted(o.Name for o in doc.Objects),
         "colours": len(nominal.VertexColors),

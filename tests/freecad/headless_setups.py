@@ -115,6 +115,8 @@ def _jobs():
                 "feeds_min": [min(f[i] for f in feeds) for i in range(3)],
                 "feeds_max": [max(f[i] for f in feeds) for i in range(3)],
                 "tools": [tc.Name for tc in job.Tools.Group],
+                "op_tc": op.ToolController.Name,
+                "op_tc_diameter": op.ToolController.Tool.Diameter.Value,
             }
         )
     return out
