@@ -175,7 +175,7 @@ def _tool_clear(
     rapid margin when ``margin`` >= 0.14 × radius (the default 0.5 mm for a Ø6 tool).
     """
     r = tool.radius_mm
-    h, rad = body_heights(tool, spacing=1.0)
+    h, rad = body_heights(tool, spacing=1.0, flute_sliver_mm=None)  # within the margin
     ok = np.ones(len(tips), dtype=bool)
     if not len(tips):
         return ok

@@ -111,25 +111,37 @@ def sample_segments(
     return seg, tips, ax / n[:, None]
 
 
-def body_heights(tool: BallEndMill, *, spacing: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def body_heights(
+    tool: BallEndMill,
+    *,
+    spacing: float = 0.5,
+    flute_sliver_mm: float | None = TOOLPATH.gouge_tolerance_mm,
+) -> tuple[np.ndarray, np.ndarray]:
     """Heights above the tip (mm) and radii of the tool-body check spheres.
 
-    Spheres of the body radius centred on the axis, ``spacing`` × the smaller body radius
-    apart from the ball centre up to the holder: a cylinder is covered to within
-    ``1 − √(1 − spacing²/4)`` of its radius (3 % at 0.5, 13 % at 1; the last sphere reaches
-    one radius beyond the holder face: conservative).
+    Spheres of the body radius centred on the axis. Between two spheres of radius ``R``
+    ``s`` apart, the cylinder they stand for is covered to within the sliver
+    ``R − √(R² − s²/4) ≈ s² / (8 R)``. The flutes cut: their spheres are spaced so that the
+    sliver stays below ``flute_sliver_mm`` (0.35 mm apart for r = 3 mm and 5 µm: a vertical
+    tool beside a steep wall touches it with the flutes just above the ball, where spheres
+    1.5 mm apart missed 0.08 mm); ``None`` uses ``spacing`` there too. The shank (it must
+    not touch at all) has spheres ``spacing`` × the smaller radius apart, a sphere exactly
+    at the step from flutes to shank of the larger radius, and one at the holder face.
     """
     r = tool.radius_mm
+    rs = tool.shank_radius_mm
     fl = tool.flute_length_mm
-    step = max(spacing * min(r, tool.shank_radius_mm), 0.25)
-    h = np.arange(r + step, tool.overall_length_mm + 1e-9, step)
-    # A sphere exactly at the step from flutes to shank, of the larger radius: the spheres
-    # either side cover the shank's bottom rim only to about half a step (a wall beside a
-    # Ø10 shank above Ø6 flutes went 0.03 mm into it while the spheres cleared 0.14 mm).
-    h = np.unique(np.r_[h, fl, tool.overall_length_mm])
+    step = max(spacing * min(r, rs), 0.25)
+    flute_step = step if flute_sliver_mm is None else min(step, np.sqrt(8.0 * r * flute_sliver_mm))
+    h_flute = np.arange(r + flute_step, fl, flute_step)
+    h_shank = np.arange(fl + step, tool.overall_length_mm + 1e-9, step)
+    # The step from flutes to shank: the spheres either side cover the shank's bottom rim
+    # only to about half a step (a wall beside a Ø10 shank above Ø6 flutes went 0.03 mm
+    # into it while the spheres cleared 0.14 mm).
+    h = np.unique(np.r_[h_flute, fl, h_shank, tool.overall_length_mm])
     h = h[h > r]
-    rad = np.where(h < fl, r, tool.shank_radius_mm)
-    rad = np.where(np.isclose(h, fl), max(r, tool.shank_radius_mm), rad)
+    rad = np.where(h < fl, r, rs)
+    rad = np.where(np.isclose(h, fl), max(r, rs), rad)
     return h, rad
 
 

@@ -35,7 +35,7 @@ __all__ = ["rapid_clearance", "safe_links"]
 def _clearance(tips, axes, tool, queries, clearance_mm) -> np.ndarray:
     """Smallest (distance − radius − clearance) of the ball and body at each pose."""
     r = tool.radius_mm
-    h, rad = body_heights(tool, spacing=0.5)
+    h, rad = body_heights(tool, spacing=0.5, flute_sliver_mm=None)  # within the margin
     body = (tips[:, None, :] + h[None, :, None] * axes[:, None, :]).reshape(-1, 3)
     worst = np.full(len(tips), np.inf)
     for q in queries:

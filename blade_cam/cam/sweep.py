@@ -49,6 +49,8 @@ __all__ = ["SweepReport", "sweep_poses", "sweep_verify"]
 _QUERY_CHUNK = 500_000
 #: Clearances of the tool are exact up to this much beyond the required one (mm).
 _LINK_REACH_MM = 5.0
+#: Sliver of the flute cylinder left between the axis samples of the flute check (mm).
+_FLUTE_SLIVER_MM = 0.001
 #: Largest number of surface samples on the region (spacing grows to stay below).
 _MAX_SURFACE_SAMPLES = 2_000_000
 
@@ -407,7 +409,15 @@ def sweep_verify(
     )
 
 
-def _body_points(poses: SweepPoses, which: np.ndarray, tool: BallEndMill, lo: float, hi: float):
+def _body_points(
+    poses: SweepPoses,
+    which: np.ndarray,
+    tool: BallEndMill,
+    lo: float,
+    hi: float,
+    *,
+    along_mm: float | None = None,
+):
     """Axis points from height ``lo`` to ``hi`` above the tip for poses thinned to spacing.
 
     Poses are thinned so that consecutive kept poses are about ``s`` apart (tip travel plus
@@ -425,15 +435,19 @@ def _body_points(poses: SweepPoses, which: np.ndarray, tool: BallEndMill, lo: fl
     keep = np.r_[True, bucket[1:] != bucket[:-1]]
     keep[-1] = True
     idx = idx[keep]
-    h = np.arange(lo, hi + 1e-9, s)
+    h = np.arange(lo, hi + 1e-9, s if along_mm is None else along_mm)
     pts = poses.tip[idx, None, :] + h[None, :, None] * poses.axis[idx, None, :]
     return pts.reshape(-1, 3), np.repeat(idx, len(h)), s
 
 
 def _body_depth(V, F, poses, tool, which, *, flutes: bool):
-    """Deepest reach of the flute cylinder below the surface and the pose where it occurs."""
+    """Deepest reach of the flute cylinder below the surface and the pose where it occurs.
+
+    Axis points ``√(8 r · 1 µm)`` apart (spheres of radius r cover the cylinder to 1 µm).
+    """
     r = tool.radius_mm
-    pts, pose, _ = _body_points(poses, which, tool, r + 0.25 * r, tool.flute_length_mm)
+    along = float(np.sqrt(8.0 * r * _FLUTE_SLIVER_MM))
+    pts, pose, _ = _body_points(poses, which, tool, r + along, tool.flute_length_mm, along_mm=along)
     if len(pts) == 0:
         return -np.inf, -1
     sd = _signed_distance(V, F, pts, upper_mm=2.0 * r)
