@@ -224,3 +224,18 @@ def test_make_case_with_each_kind(name, kw):
     assert 0.02 < d.max() < 0.5
     assert np.all(d[base.labels == int(Region.PLATFORM)] == 0.0)
     assert case.parameters["deformation_kinds"]["kinds"][0]["kind"] == KINDS[name].kind
+
+
+def test_make_case_cli_takes_repeated_deformation_kinds(capsys):
+    import argparse
+
+    from blade_cam.cli import cmd_make_case
+
+    parser = argparse.ArgumentParser(prog="blade-cam")
+    cmd_make_case.register(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(["make-case", "x", "--deformation", "mixed", "--deformation", "fem"])
+    assert args.deformation == ["mixed", "fem"]
+    assert DeformationSpec.parse(args.deformation).fem is not None
+    with pytest.raises(SystemExit):
+        parser.parse_args(["make-case", "x", "--deformation", "bump"])
+    assert "invalid choice: 'bump'" in capsys.readouterr().err
