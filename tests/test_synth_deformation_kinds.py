@@ -239,3 +239,21 @@ def test_make_case_cli_takes_repeated_deformation_kinds(capsys):
     with pytest.raises(SystemExit):
         parser.parse_args(["make-case", "x", "--deformation", "bump"])
     assert "invalid choice: 'bump'" in capsys.readouterr().err
+
+
+def test_frames_from_triangles_when_vertex_rings_are_oblique():
+    """Rings not at constant height (as Rotor 37's): the plane cuts of the triangles."""
+    n_span, n_chord, span, chord = 30, 40, 50.0, 20.0
+    pts, _, _ = _twisted_plate(n_span=n_span, n_chord=n_chord, span=span, chord=chord)
+    s = np.tile(np.linspace(0.0, 1.0, n_chord), 2 * n_span)
+    pts = pts.copy()
+    pts[:, 2] += 4.0 * (s - 0.5)  # each ring rises 4 mm from LE to TE
+    faces = []
+    for side in range(2):
+        for i in range(n_span - 1):
+            a = (2 * i + side) * n_chord + np.arange(n_chord - 1)
+            b = a + 2 * n_chord
+            faces += [np.column_stack([a, a + 1, b + 1]), np.column_stack([a, b + 1, b])]
+    frames = section_frames(pts, span_mm=span, faces=np.vstack(faces))
+    _, _, _, c = frames.at(np.array([15.0, 35.0]))
+    np.testing.assert_allclose(c, chord, rtol=0.01)

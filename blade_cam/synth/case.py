@@ -329,7 +329,7 @@ def make_case(
     if not spec.family:
         deformed = nominal.copy()
     if spec.kinds:
-        extra = spec.build(local, span_mm=span)
+        extra = spec.build(local, span_mm=span, faces=mesh.faces)
         deformed = deformed + extra.displacement(local)
         kinds_doc = {**spec.to_dict(), "anchored": extra.to_dict()}
         if spec.fem is not None:
@@ -339,6 +339,7 @@ def make_case(
                 _case_solid(geometry),
                 spec.fem,
                 nominal_vertices=local,
+                nominal_faces=mesh.faces,
                 span_mm=span,
                 shift=shift,
                 hub_radius_mm=root_z if root_z > 0 else None,

@@ -360,7 +360,9 @@ class DeformationSpec:
             family=bool(d.get("family", True)),
         )
 
-    def build(self, nominal_vertices: np.ndarray, *, span_mm: float) -> LocalDeformation:
+    def build(
+        self, nominal_vertices: np.ndarray, *, span_mm: float, faces: np.ndarray | None = None
+    ) -> LocalDeformation:
         """Anchor the analytic kinds to a nominal blade.
 
         Parameters
@@ -368,12 +370,15 @@ class DeformationSpec:
         nominal_vertices : (n, 3) float
             Points of the nominal surface in the blade frame (platform top at z = 0).
         span_mm : float
+        faces : (m, 3) int, optional
+            Triangles of the nominal: the sections are then cut exactly (see
+            :func:`section_frames`).
 
         Returns
         -------
         LocalDeformation
         """
-        frames = section_frames(nominal_vertices, span_mm=span_mm)
+        frames = section_frames(nominal_vertices, span_mm=span_mm, faces=faces)
         fields_ = tuple(_anchor(k, frames, nominal_vertices) for k in self.analytic)
         return LocalDeformation(frames=frames, fields=fields_)
 
@@ -465,13 +470,28 @@ def _slab(v: np.ndarray, z: float, span: float) -> np.ndarray:
     )
 
 
+def _plane_cut(v: np.ndarray, edges: np.ndarray, z: float) -> np.ndarray:
+    """Points where the mesh edges cross the plane at height z (the section polygon)."""
+    z0, z1 = v[edges[:, 0], 2], v[edges[:, 1], 2]
+    cross = (z0 - z) * (z1 - z) < 0
+    a, b = v[edges[cross, 0]], v[edges[cross, 1]]
+    t = (z - a[:, 2]) / (b[:, 2] - a[:, 2])
+    return a + t[:, None] * (b - a)
+
+
 def section_frames(
-    nominal_vertices: np.ndarray, *, span_mm: float, n_stations: int = 16
+    nominal_vertices: np.ndarray,
+    *,
+    span_mm: float,
+    n_stations: int = 16,
+    faces: np.ndarray | None = None,
 ) -> SectionFrames:
-    """Section frames of a nominal blade from its points alone.
+    """Section frames of a nominal blade from its surface points (or triangles).
 
     At ``n_stations`` heights between 8 % and 95 % of the span the section's LE and TE are the
-    farthest pair of the nearby points (in xy); the LE is the blunter end (thicker at 5 % of
+    farthest pair (in xy) of the section's points: the plane cut of the triangles when
+    ``faces`` are given (exact on any mesh, also one whose vertex rings are not at constant
+    height), else the vertices in a thin slab. The LE is the blunter end (thicker at 5 % of
     chord from the end); a cubic in z is fitted to each. The suction side is the side of the
     chord line the sections bulge to (mean offset of the points).
 
@@ -480,6 +500,8 @@ def section_frames(
     nominal_vertices : (n, 3) float
         Nominal surface points, blade frame (platform top at z = 0).
     span_mm : float
+    n_stations : int
+    faces : (m, 3) int, optional
 
     Returns
     -------
@@ -491,10 +513,17 @@ def section_frames(
     if not (np.isfinite(span_mm) and span_mm > 0):
         raise BladeCamInputError(f"span_mm: expected a positive span in mm, got {span_mm}")
     zs = np.linspace(0.08, 0.95, n_stations) * span_mm
-    v = v[v[:, 2] > 0.04 * span_mm]  # never the platform, fillet or root
+    edges = None
+    if faces is not None:
+        from blade_cam.geometry.mesh_ops import edges as mesh_edges
+        from blade_cam.io.validation import as_mesh
+
+        edges = mesh_edges(as_mesh(v, faces, name="nominal")[1])
+    above = v[v[:, 2] > 0.04 * span_mm]  # never the platform, fillet or root
     a_pts, b_pts, votes, bulge = [], [], 0.0, 0.0
     for z in zs:
-        sel = _slab(v, z, span_mm)[:, :2]
+        cut = _plane_cut(v, edges, z) if edges is not None else np.empty((0, 3))
+        sel = (cut if len(cut) >= 12 else _slab(above, z, span_mm))[:, :2]
         a, b = _farthest_pair(sel)
         if a_pts and np.linalg.norm(a - a_pts[-1]) > np.linalg.norm(b - a_pts[-1]):
             a, b = b, a  # the same end as the station below

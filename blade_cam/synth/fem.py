@@ -322,6 +322,7 @@ def fem_deformation(
     *,
     nominal_vertices: np.ndarray,
     span_mm: float,
+    nominal_faces: np.ndarray | None = None,
     shift=(0.0, 0.0, 0.0),
     hub_radius_mm: float | None = None,
 ) -> FemField:
@@ -336,6 +337,9 @@ def fem_deformation(
         Nominal surface points in the blade frame (platform top at z = 0): they locate the
         sections' pressure sides.
     span_mm : float
+    nominal_faces : (m, 3) int, optional
+        The nominal's triangles (exact section cuts, see
+        :func:`~blade_cam.synth.deformation_kinds.section_frames`).
     shift : (3,) float
         Nominal frame minus blade frame (the platform-top centre).
     hub_radius_mm : float, optional
@@ -347,7 +351,7 @@ def fem_deformation(
         ``info`` has the node and tetrahedron counts, the unscaled tip displacements and the
         scale factors.
     """
-    frames = section_frames(nominal_vertices, span_mm=span_mm)
+    frames = section_frames(nominal_vertices, span_mm=span_mm, faces=nominal_faces)
     mesh = tet_mesh_of_solid(solid, mesh_size_mm=load.mesh_size_mm, shift=shift, cut_z=0.0)
     hub = 4.0 * span_mm if hub_radius_mm is None else float(hub_radius_mm)
     pressure = _pressure_shape(load, frames)
