@@ -311,65 +311,6 @@ def _resample(
     return poly.face[k], bary
 
 
-def _rolling_resample(
-    poly: _Polyline, step: float, face_normals_: np.ndarray, radius: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Points about ``step`` apart along the ball-centre curve of a section on the facets.
-
-    The ball touches the facets where it is programmed: along a segment (inside one face)
-    its centre lies along that face's normal; at a node (on an edge) of a convex turn it
-    rolls over the edge, its direction turning from one face normal to the next (the
-    normal cone of the edge), so the contact stays at the edge. Interpolated vertex
-    normals instead tilt the ball into the face it touches by ``r (1 − cos α)`` (α half
-    the turn between facets: 0.1 mm with a 6 mm ball on a trailing edge of six facets),
-    and pushing it out leaves that much material. A concave turn jumps (the ball cannot
-    touch there; :func:`blade_cam.cam.gouge.settle` lifts it out).
-
-    Returns
-    -------
-    face : (k,) int
-    bary : (k, 3) float
-    direction : (k, 3) float
-        Unit direction from the contact to the ball centre.
-    """
-    p = len(poly.face)
-    n = face_normals_[poly.face]
-    seg = np.diff(poly.nodes, axis=0)
-    seg_len = np.linalg.norm(seg, axis=1)
-    nxt = np.r_[np.arange(1, p), 0 if poly.closed else p - 1]
-    n_next = n[nxt]
-    angle = np.arccos(np.clip(np.einsum("ij,ij->i", n, n_next), -1.0, 1.0))
-    convex = np.einsum("ij,ij->i", n_next - n, seg) > 0
-    angle = np.where(convex, angle, 0.0)
-    if not poly.closed:
-        angle[-1] = 0.0
-    piece = np.empty(2 * p)
-    piece[0::2] = seg_len
-    piece[1::2] = radius * angle
-    cum = np.r_[0.0, np.cumsum(piece)]
-    total = cum[-1]
-    count = max(2, int(np.ceil(total / step)) + 1)
-    target = np.linspace(0.0, total, count)
-    j = np.clip(np.searchsorted(cum, target, side="right") - 1, 0, 2 * p - 1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(piece[j] > 0, (target - cum[j]) / piece[j], 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    k = j // 2
-    arc = (j % 2) == 1
-    u_seg = np.where(arc, 1.0, u)
-    bary = (1 - u_seg)[:, None] * poly.bary_start[k] + u_seg[:, None] * poly.bary_end[k]
-    theta = angle[k]
-    u_arc = np.where(arc, u, 0.0)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        sin_t = np.sin(theta)
-        small = sin_t < 1e-9
-        w0 = np.where(small, 1.0 - u_arc, np.sin((1.0 - u_arc) * theta) / sin_t)
-        w1 = np.where(small, u_arc, np.sin(u_arc * theta) / sin_t)
-    direction = w0[:, None] * n[k] + w1[:, None] * n_next[k]
-    direction /= np.linalg.norm(direction, axis=1)[:, None]
-    return poly.face[k], bary, direction
-
-
 # ---- curvature across the passes --------------------------------------------------------
 
 
@@ -570,15 +511,16 @@ def _march(slicer: _Slicer, lo: float, hi: float, max_sections: int) -> list[tup
 
 
 def _fingerprinted(
-    V, F, face, bary, axes, pass_id, tool, name, offset=None, centre_dirs=None
+    V, F, face, bary, axes, pass_id, tool, name, offset=None, normals=None
 ) -> BoundToolpath:
-    """A bound path; with ``centre_dirs`` (k, 3) its ball centres lie along them."""
+    """A bound path; with vertex ``normals`` (n, 3) its ball centres lie along them."""
     frames = face_frames(V, F, face)
     local = np.einsum("kjd,kd->kj", frames, axes)
     local /= np.linalg.norm(local, axis=1)[:, None]
     centre_local = None
-    if centre_dirs is not None:
-        centre_local = np.einsum("kjd,kd->kj", frames, centre_dirs)
+    if normals is not None:
+        n = interpolate(normals, F, face, bary)
+        centre_local = np.einsum("kjd,kd->kj", frames, n)
         centre_local /= np.linalg.norm(centre_local, axis=1)[:, None]
     motion = np.full(len(face), int(Motion.FEED), np.int8)
     first = np.r_[True, pass_id[1:] != pass_id[:-1]]
@@ -720,8 +662,7 @@ def isoparametric_finishing(
     slicer = _Slicer(V, F, faces, a, N, S, tool.radius_mm, scallop_mm, 1.0 / points_per_mm)
     sections = _march(slicer, lo, hi, max_passes)
 
-    faces_out, bary_out, pid_out, dir_out = [], [], [], []
-    fn = face_normals(V, F)
+    faces_out, bary_out, pid_out = [], [], []
     prev_start = None
     for k, (_, poly, _) in enumerate(sections):
         if direction == "cw":
@@ -735,27 +676,20 @@ def isoparametric_finishing(
                 j = int(np.argmin(np.linalg.norm(starts - prev_start, axis=1)))
             poly = _rotate(poly, j)
             prev_start = poly.nodes[0]
-        f, b, d = _rolling_resample(poly, 1.0 / points_per_mm, fn, tool.radius_mm)
+        f, b = _resample(poly, 1.0 / points_per_mm, F=F, N=N, radius=tool.radius_mm)
         faces_out.append(f)
         bary_out.append(b)
-        dir_out.append(d)
         pid_out.append(np.full(len(f), k, np.int64))
     face = np.concatenate(faces_out)
     bary = np.concatenate(bary_out)
     pass_id = np.concatenate(pid_out)
-    dirs = np.concatenate(dir_out)
     axes = _iso_axes(N, V, F, face, bary, pass_id, a, tilt_deg, lead_deg)
-    path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, centre_dirs=dirs)
+    path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, normals=N)
     return _clear_of_nominal(settle(path, V, F), V, F) if settle_balls else path
 
 
 def _iso_axes(N, V, F, face, bary, pass_id, a, tilt_deg, lead_deg) -> np.ndarray:
-    """Tool axes: the interpolated vertex normals ``N`` tilted towards ``a`` (and led).
-
-    Smooth normals, not the facets' (on which the balls sit, see
-    :func:`_rolling_resample`): a coarse or sliver facet at an edge may face 30° off the
-    surface, the axis must not follow it.
-    """
+    """Tool axes: the interpolated vertex normals ``N`` tilted towards ``a`` (and led)."""
     n = interpolate(N, F, face, bary)
     n /= np.linalg.norm(n, axis=1)[:, None]
     cross = a[None, :] - (n @ a)[:, None] * n
@@ -866,26 +800,22 @@ def tip_finishing(
     S = _face_shape_operators(V, F, N)
     slicer = _Slicer(V, F, faces, c, N, S, tool.radius_mm, scallop_mm, 1.0 / points_per_mm)
     sections = _march(slicer, lo, hi, max_passes)
-    faces_out, bary_out, pid_out, dir_out = [], [], [], []
-    fn = face_normals(V, F)
+    faces_out, bary_out, pid_out = [], [], []
     for k, (_, poly, _) in enumerate(sections):
         # Make pass 0 run along +a×c, then alternate.
         if (poly.nodes[-1] - poly.nodes[0]) @ np.cross(a, c) < 0:
             poly = _reverse(poly)
         if k % 2:
             poly = _reverse(poly)
-        f, b, d = _rolling_resample(poly, 1.0 / points_per_mm, fn, tool.radius_mm)
+        f, b = _resample(poly, 1.0 / points_per_mm, F=F, N=N, radius=tool.radius_mm)
         faces_out.append(f)
         bary_out.append(b)
-        dir_out.append(d)
         pid_out.append(np.full(len(f), k, np.int64))
     face = np.concatenate(faces_out)
     bary = np.concatenate(bary_out)
     pass_id = np.concatenate(pid_out)
     axes = np.tile(a, (len(face), 1))
-    path = _fingerprinted(
-        V, F, face, bary, axes, pass_id, tool, name, centre_dirs=np.concatenate(dir_out)
-    )
+    path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, normals=N)
     return _clear_of_nominal(settle(path, V, F), V, F) if settle_balls else path
 
 
