@@ -101,3 +101,26 @@ def test_frame_of_rotor37():
     # The mid-span chord lies nearly in the x-y plane (sections on cylinders).
     assert abs(fr.chord_axis[2]) < 0.1
     assert 60.0 < fr.span_length_mm < 80.0
+
+
+@pytest.mark.parametrize(
+    ("kind", "scale"),
+    [("capless", 1.0), ("rotated", 1.0), ("decimate", 0.35), ("capless", 5.0), ("cad", 1.0)],
+)
+def test_frame_of_foreign_nominals_any_axis_and_size(kind, scale):
+    """Span along another axis, blades of 21-300 mm, separate shells, CAD triangles."""
+    from _foreign_fixtures import tiny_case
+
+    from blade_cam.synth.foreign import foreign_case, scale_case
+
+    case = tiny_case() if scale == 1.0 else scale_case(tiny_case(), scale)
+    fc = foreign_case(case, kind)
+    T = np.asarray(fc.parameters["nominal_mesh"]["to_case"])
+    fr = estimate_blade_frame(fc.nominal_vertices, fc.nominal_faces)
+    span = np.linalg.inv(T)[:3, :3] @ np.array([0.0, 0.0, 1.0])  # case z in the mesh frame
+    assert _angle_deg(fr.span_axis, span) < 0.5
+    assert fr.has_platform
+    assert fr.span_length_mm == pytest.approx(60.0 * scale, rel=0.02)
+    # the platform top (z = 0 in the case frame) is the root level
+    root = apply_transform(T, (fr.origin + fr.root_level * fr.span_axis)[None])[0]
+    assert abs(root[2]) < 0.01 * 60.0 * scale
