@@ -105,10 +105,11 @@ def test_frame_of_rotor37():
 
 @pytest.mark.parametrize(
     ("kind", "scale"),
-    [("capless", 1.0), ("rotated", 1.0), ("decimate", 0.35), ("capless", 5.0), ("cad", 1.0)],
+    [("capless", 1.0), ("rotated", 1.0), ("decimate", 0.35), ("capless", 5.0)],
 )
 def test_frame_of_foreign_nominals_any_axis_and_size(kind, scale):
-    """Span along another axis, blades of 21-300 mm, separate shells, CAD triangles."""
+    """Span along another axis, blades of 21-300 mm, separate shells (CAD triangles and
+    gmsh meshes are framed in the segmentation tests)."""
     from _foreign_fixtures import tiny_case
 
     from blade_cam.synth.foreign import foreign_case, scale_case
