@@ -350,6 +350,7 @@ def run_simulation(
     if not program_path.is_file():
         raise BladeCamInputError(f"{program_path}: no such G-code file")
     tmp = None
+    lock = _session_lock()  # one LinuxCNC session per machine: HAL is machine-wide
     if workdir is None:
         tmp = tempfile.mkdtemp(prefix="blade_cam_lcnc_")
         workdir = tmp
@@ -412,8 +413,22 @@ def run_simulation(
             log=log,
         )
     finally:
+        lock.close()
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _session_lock():
+    """Wait for, and hold, the machine-wide simulator lock.
+
+    A second ``linuxcnc`` session would clean up the running session's HAL and end it.
+    """
+    import fcntl
+
+    path = Path(tempfile.gettempdir()) / "blade_cam_linuxcnc_sim.lock"
+    f = open(path, "a+")  # noqa: SIM115 - held until the run ends
+    fcntl.flock(f, fcntl.LOCK_EX)
+    return f
 
 
 # ---------------------------------------------------------------------------------------

@@ -32,12 +32,28 @@ def finish():
     sys.exit(0)
 
 
+def realtime_alive():
+    """Whether the realtime process (rtapi_app, set-uid root) still runs."""
+    probe = subprocess.run(["pgrep", "-x", "rtapi_app"], stdout=subprocess.DEVNULL)
+    return probe.returncode == 0
+
+
 def wait(predicate, what, limit=30.0):
     """Poll the status until ``predicate`` holds; give up (and finish) after ``limit`` s."""
     s = linuxcnc.stat()
     t0 = time.time()
+    checked = t0
     while time.time() - t0 < limit:
-        s.poll()
+        if time.time() - checked > 2.0:
+            checked = time.time()
+            if not realtime_alive():
+                result["errors"].append(f"LinuxCNC's realtime process ended during {what}")
+                finish()
+        try:
+            s.poll()
+        except linuxcnc.error:  # a status buffer caught mid-update: read it again
+            time.sleep(0.01)
+            continue
         if predicate(s):
             return s
         drain_errors()
