@@ -56,3 +56,24 @@ def test_step_output_needs_a_step_nominal(nominal, tmp_path):
     with pytest.raises(BladeCamInputError, match=r"expected a \.step or \.stp output"):
         write_deformed_step(tmp_path / "x.ply", d / "nominal.step", V, V, F)
     assert not (tmp_path / "x.step").exists()
+
+
+def test_cli_step_output_refused_up_front_for_a_mesh_nominal(tmp_path, capsys):
+    from blade_cam.cli.main import main
+    from blade_cam.io import write_mesh, write_points
+
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    write_mesh(tmp_path / "n.ply", V, np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]))
+    write_points(tmp_path / "s.xyz", V)
+    code = main(
+        [
+            "reconstruct",
+            str(tmp_path / "n.ply"),
+            str(tmp_path / "s.xyz"),
+            "-o",
+            str(tmp_path / "d.step"),
+        ]
+    )
+    assert code == 2
+    assert "a STEP output (d.step) needs a STEP nominal" in capsys.readouterr().err
+    assert not (tmp_path / "d.step").exists()

@@ -1,7 +1,9 @@
 """Many blades against one nominal on a Dask cluster: one task per blade.
 
-The nominal is prepared once and shared: for a repair its toolpaths are programmed in one
-Dask task whose result every blade task receives (Dask copies it to each worker once);
+The nominal is prepared once and shared: for a repair its segmentation and toolpaths
+(:func:`blade_cam.cam.repair.prepare_nominal`) are computed in one Dask task whose result
+every blade task receives as ``run_repair(..., prepared=...)`` (Dask copies it to each
+worker once);
 for ``reconstruct_only`` the nominal mesh is read once and scattered to every worker. Each
 blade writes ``OUTDIR/<scan stem>/`` as ``blade-cam repair`` (or ``reconstruct``) does; a
 failing blade is a row with ``status: failed`` and its one-line error, never a stop.
@@ -152,18 +154,16 @@ def _readable(p: Path, what: str) -> None:
 # ---- tasks (run on the workers; module-level so they pickle by reference) ----
 
 
-def _prepare_repair(nominal: str, repair_options: dict):
-    """The nominal's toolpaths, programmed once for every blade."""
-    from blade_cam.cam.repair import DEFAULT_STRATEGIES, nominal_toolpaths
-    from blade_cam.cam.tools import default_tool
-    from blade_cam.io import read_mesh
+#: ``run_repair`` options that ``prepare_nominal`` takes instead (the shared preparation).
+_PREPARE_KEYS = ("tool", "strategies", "scallop_mm", "toolpaths", "import_max_distance_mm")
 
-    V, F = read_mesh(nominal)
-    tool = repair_options.get("tool") or default_tool()
-    strategies = repair_options.get("strategies") or DEFAULT_STRATEGIES
-    return nominal_toolpaths(
-        V, F, tool, strategies=strategies, scallop_mm=repair_options.get("scallop_mm")
-    )
+
+def _prepare_repair(nominal: str, repair_options: dict):
+    """The nominal's segmentation and toolpaths, prepared once for every blade."""
+    from blade_cam.cam.repair import prepare_nominal
+
+    kw = {k: repair_options[k] for k in _PREPARE_KEYS if repair_options.get(k) is not None}
+    return prepare_nominal(nominal, **kw)
 
 
 def _read_nominal(nominal: str):
@@ -186,14 +186,14 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def _repair_blade(nominal: str, scan: str, outdir: str, toolpaths, options: dict) -> dict:
+def _repair_blade(nominal: str, scan: str, outdir: str, prepared, options: dict) -> dict:
     """Repair one blade into ``outdir``; never raises (a failure is a row)."""
     t0 = time.perf_counter()
     try:
         from blade_cam.cam.repair import run_repair
 
-        opts = {k: v for k, v in options.items() if k not in ("strategies",)}
-        res = run_repair(nominal, scan, outdir, toolpaths=toolpaths, **opts)
+        opts = {k: v for k, v in options.items() if k not in _PREPARE_KEYS}
+        res = run_repair(nominal, scan, outdir, prepared=prepared, **opts)
         rep = res.report
         rec = rep.get("reconstruction", {}).get("report", {})
         figures = {

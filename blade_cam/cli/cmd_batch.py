@@ -14,8 +14,8 @@ def register(subparsers) -> argparse.ArgumentParser:
         "batch",
         help="repair (or reconstruct) many scanned blades against one nominal on Dask",
         description="Run 'repair' (or, with --reconstruct-only, 'reconstruct') for every "
-        "SCAN against NOMINAL, one Dask task per blade; the nominal's toolpaths are "
-        "programmed once and shared. Each blade is written to OUTDIR/<scan stem>/; "
+        "SCAN against NOMINAL, one Dask task per blade; the nominal's segmentation and "
+        "toolpaths are prepared once and shared. Each blade is written to OUTDIR/<scan stem>/; "
         "OUTDIR/summary.json and summary.csv hold one row per blade (status, error, key "
         "figures, seconds, worker). A failing blade never stops the others. Exit status: "
         "0 all ok, 1 any blade failed, 2 usage errors. With --scheduler the files must be "

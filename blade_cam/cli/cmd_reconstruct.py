@@ -31,7 +31,14 @@ def register(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("nominal", metavar="NOMINAL", help="nominal blade: STEP/STP, PLY, OBJ or STL")
     p.add_argument("scan", metavar="SCAN", help="scan points: PLY, XYZ/TXT/CSV or NPY (mm)")
-    p.add_argument("-o", "--output", required=True, metavar="OUT", help="output mesh PLY/OBJ/STL")
+    p.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        metavar="OUT",
+        help="output: a mesh (.ply, .obj, .stl) or, for a STEP nominal, the deformed solid "
+        "(.step, .stp: the nominal B-rep mapped through the fit)",
+    )
     p.add_argument("--report", metavar="REPORT.json", default=None, help="write the step report")
     p.add_argument(
         "--method",
@@ -84,13 +91,26 @@ def run(args: argparse.Namespace) -> int:
         0 on success.
     """
     import dataclasses
+    from pathlib import Path
 
     from blade_cam.cli._options import MESH_SUFFIXES, check_outputs_apart
-    from blade_cam.io import read_mesh, read_points, write_json, write_mesh
+    from blade_cam.errors import BladeCamInputError
+    from blade_cam.io import read_mesh, write_json, write_mesh
     from blade_cam.io.atomic import atomic_outputs, check_output_file
+    from blade_cam.io.formats import Kind, write_suffixes
+    from blade_cam.io.points_io import read_scan
     from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
+    from blade_cam.reconstruction.step_export import write_deformed_step
 
-    out = check_output_file(args.output, suffixes=MESH_SUFFIXES, option="-o/--output")
+    solid_suffixes = write_suffixes(Kind.SOLID)
+    out = check_output_file(
+        args.output, suffixes=MESH_SUFFIXES + solid_suffixes, option="-o/--output"
+    )
+    step_out = out.suffix.lower() in solid_suffixes
+    if step_out and Path(args.nominal).suffix.lower() not in solid_suffixes:
+        raise BladeCamInputError(
+            f"-o/--output: a STEP output ({out.name}) needs a STEP nominal, got {args.nominal}"
+        )
     if args.report is not None:
         check_output_file(args.report, suffixes=(".json",), option="--report")
     check_outputs_apart(
@@ -105,7 +125,9 @@ def run(args: argparse.Namespace) -> int:
     say(f"reading {args.nominal}")
     V, F = read_mesh(args.nominal, step_tolerance_mm=args.step_tolerance)
     say(f"reading {args.scan}")
-    P = read_points(args.scan)
+    scan = read_scan(args.scan)
+    P = scan.points
+    say(scan.note)
     cfg = ReconstructionConfig(method=args.method, span_axis=args.span_axis, seed=args.seed)
     if args.match_points is not None:
         cfg = dataclasses.replace(cfg, match_points=args.match_points)
@@ -129,7 +151,17 @@ def run(args: argparse.Namespace) -> int:
             "steps": rec.report,
         }
     with atomic_outputs(out, args.report) as (mesh_tmp, report_tmp):
-        write_mesh(mesh_tmp, rec.vertices, rec.faces)
+        if step_out:
+            write_deformed_step(
+                mesh_tmp,
+                args.nominal,
+                V,
+                rec.vertices,
+                rec.faces,
+                nominal_to_scan=rec.nominal_to_scan,
+            )
+        else:
+            write_mesh(mesh_tmp, rec.vertices, rec.faces)
         if report_tmp is not None:
             write_json(report_tmp, doc)
     for warning in rec.report.get("trust", {}).get("warnings", []):
