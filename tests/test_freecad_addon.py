@@ -131,6 +131,17 @@ def test_linuxcnc_post_output_passes_rs274(addon_run):
     assert "SET_FEED_RATE(600.0000)" in proc.stdout
 
 
+def test_multi_axis_program_previews_tips_and_draws_the_axis(addon_run):
+    results, _, _, _ = addon_run
+    info = harness.value(results, "multi_axis_auto")
+    assert info["multi_axis"] and info["ab_words"] == 0  # no A/B swirl in the preview
+    assert info["axes_edges"] == 3  # one segment per feed move (3 here)
+    # 10 mm along each feed move's axis: (0, .6, .8), (.6, 0, .8), +Z
+    expected = [[0.0, 6.0, 8.0], [6.0, 0.0, 8.0], [0.0, 0.0, 10.0]]
+    assert np.allclose(info["axes"], expected, atol=1e-6)
+    assert "multi-axis program; FreeCAD's posts cannot carry its tool axis" in info["refused"]
+
+
 def test_repair_as_a_path_job_posts_through_freecad(addon_run):
     results, _, _, _ = addon_run
     job = harness.value(results, "job")

@@ -85,7 +85,7 @@ def test_flow_creates_the_expected_objects(flow_run):
     assert flow["setup_paths"] == flow["returned_setups"] == flow["setups_text"] == []
 
 
-def test_repair_is_a_path_job_posted_from_a_safe_height(flow_run):
+def test_repair_is_a_path_job_and_multi_axis_is_shown_and_posted_right(flow_run):
     results, _, _, _ = flow_run
     info = harness.value(results, "job")
     (job,) = info["jobs"]  # 5-axis: one program, one Job
@@ -95,15 +95,15 @@ def test_repair_is_a_path_job_posted_from_a_safe_height(flow_run):
     # The stock holds the whole scan (the deposited blade) with a 1 mm margin.
     np.testing.assert_allclose(job["stock"][:3], np.array(info["scan"][:3]) - 1.0, atol=1e-6)
     np.testing.assert_allclose(job["stock"][3:], np.array(info["scan"][3:]) + 1.0, atol=1e-6)
-    path = Path(info["post_file"])
-    proc = harness.rs274(path)
+    # Multi-axis: the preview is the cutter locations on the blade (no A/B swirl), the axis
+    # drawn beside; posting the Job writes the engine's G-code for the machine.
+    assert info["multi_axis"] and info["ab_words"] == 0 and info["axes_edges"] > 10
+    lo, hi = np.array(info["deformed"][:3]), np.array(info["deformed"][3:])
+    assert (np.array(info["feeds_min"]) >= lo - 3.5).all()  # ball radius 3 mm
+    assert (np.array(info["feeds_max"]) <= hi + 3.5).all()
+    assert info["post_is_engine_gcode"]
+    proc = harness.rs274(Path(info["post_file"]))
     assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
-    lines = path.read_text().splitlines()
-    tool_change = next(i for i, line in enumerate(lines) if re.match(r"M6 T\d+", line))
-    moves = [line for line in lines[tool_change:] if re.match(r"G[01] ", line)]
-    first_z = float(re.match(r"G0 Z(-?[\d.]+)\s*$", moves[0]).group(1))
-    zs = [float(m) for line in moves[1:] for m in re.findall(r"Z(-?[\d.]+)", line)]
-    assert first_z >= max(zs)  # straight up after M6, above everything the program does
 
 
 def test_step_commands_reconstruct_toolpaths_transfer_deviation(flow_run):
@@ -129,7 +129,8 @@ def test_linuxcnc_post_export_passes_rs274(flow_run):
     exported = harness.value(results, "export")
     for name, entry in exported.items():
         text = Path(entry["file"]).read_text()
-        assert "(Post Processor: PathScripts.post.linuxcnc_post)" in text or "linuxcnc" in text
+        if name == "transfer":  # Rotary 'ab': FreeCAD's own post, A/B tilt words
+            assert "linuxcnc_post" in text and re.search(r"^G1 .* A-?\d", text, re.MULTILINE)
         proc = harness.rs274(Path(entry["file"]))
         assert proc.returncode == 0, f"{name}: {proc.stdout[-1500:]}{proc.stderr[-1500:]}"
         assert len(re.findall(r"STRAIGHT_FEED", proc.stdout)) > 0

@@ -69,7 +69,10 @@ def test_tilt_angles_reproduce_the_axis():
 
 def test_rotary_modes(prog):
     auto = program.to_commands(prog)
-    assert any("A" in p for n, p in auto if n == "G1")  # tilted: A/B in auto
+    # auto: the tips only, even when tilted (FreeCAD would draw A/B as rotary positions)
+    assert all("A" not in p and "B" not in p for _, p in auto)
+    ab = program.to_commands(prog, rotary="ab")
+    assert [p["A"] for n, p in ab if n == "G1"][1] == pytest.approx(-36.8699, abs=1e-4)
     with pytest.raises(program.RotaryRefused, match=r"Rotary 'none': move 3 has tool axis"):
         program.to_commands(prog, rotary="none")
     with pytest.raises(ValueError, match=r"rotary: expected one of"):
@@ -110,3 +113,15 @@ def test_preferences_defaults_and_unknown_key():
     assert values["EngineMode"] == "auto" and values["Dialect"] == "linuxcnc"
     with pytest.raises(KeyError, match=r"BladeCAM preference 'Colour'"):
         preferences.save({"Colour": "red"})
+
+
+def test_axis_segments_follow_the_tool_axis(prog):
+    segments = program.axis_segments(prog, length_mm=10.0, most=100)
+    feeds = prog.tip[prog.motion == 1]
+    assert segments.shape == (len(feeds), 2, 3)
+    np.testing.assert_allclose(segments[:, 0], feeds)
+    np.testing.assert_allclose(
+        np.linalg.norm(segments[:, 1] - segments[:, 0], axis=1), 10.0, rtol=1e-9
+    )
+    np.testing.assert_allclose(segments[1, 1] - segments[1, 0], [0.0, 6.0, 8.0], atol=1e-9)
+    assert program.axis_segments(prog, length_mm=10.0, most=2).shape[0] <= 2

@@ -285,3 +285,22 @@ def test_one_path_job_per_setup_in_its_machine_frame(setups_run):
         # The ball (radius 3 mm) cuts the deposit inside the stock of this set-up's frame.
         assert (np.array(job["feeds_min"]) >= lo - 3.0).all()
         assert (np.array(job["feeds_max"]) <= hi + 3.0).all()
+
+
+@pytest.mark.freecad
+@pytest.mark.slow
+def test_setup_job_posted_by_freecad_from_a_safe_height(setups_run):
+    # Each set-up Job through FreeCAD's own Job post: accepted by rs274, and after the tool
+    # change the first move is a rapid straight up, above everything the program does.
+    results, _ = setups_run
+    for job in harness.value(results, "jobs"):
+        path = Path(job["post_file"])
+        proc = harness.rs274(path)
+        assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
+        lines = path.read_text().splitlines()
+        tool_change = next(i for i, line in enumerate(lines) if re.match(r"M6 T\d+", line))
+        moves = [line for line in lines[tool_change:] if re.match(r"G[01] ", line)]
+        first = re.match(r"G0 Z(-?[\d.]+)\s*$", moves[0])
+        assert first is not None, moves[:3]
+        zs = [float(z) for line in moves[1:] for z in re.findall(r"Z(-?[\d.]+)", line)]
+        assert float(first.group(1)) >= max(zs)

@@ -36,7 +36,7 @@ import FreeCAD
 
 from . import jobs, toolcontroller
 from .importers import WorkbenchInputError, engine_file
-from .pathing import apply_program, render_program
+from .pathing import apply_program, ensure_tool_axes, render_program
 from .props import (
     _RECONSTRUCTION_PROPS,
     _REPAIR_PROPS,
@@ -318,9 +318,11 @@ class ViewProvider:
 
     def claimChildren(self):
         obj = getattr(self, "Object", None)
+        axes = getattr(obj, "ToolAxes", None) if obj is not None else None
         if obj is None or getattr(getattr(obj, "Proxy", None), "Type", "") != Repair.TYPE:
-            return []
+            return [axes] if axes is not None else []
         kids = [obj.Deformed] if obj.Deformed is not None else []
+        kids += [axes] if axes is not None else []
         # Set-up paths in a Path Job belong to its Operations (one parent in the tree).
         return kids + [
             o
@@ -404,6 +406,9 @@ def _finish(obj, fill, extra=()) -> None:
         fill()
         # The engine ran for these inputs already: a recompute with them runs no engine.
         obj.InputsKey = obj.Proxy.key(obj, obj.Proxy.folder(obj))
+    if "ToolAxes" in obj.PropertiesList:
+        ensure_tool_axes(obj)
+        extra = (*extra, obj.ToolAxes)
     for item in (obj, *extra):
         if item is not None:
             item.purgeTouched()

@@ -27,7 +27,7 @@ import tempfile
 
 import FreeCAD
 
-from . import colours, features, importers, jobs, posts, runners
+from . import colours, features, importers, jobs, pathing, posts, runners
 from . import job as path_job
 from .importers import WorkbenchInputError
 
@@ -337,6 +337,39 @@ def _warn_setups(objects) -> None:
         )
 
 
+def _multi_axis_export(objects, path: str, post: str) -> str | None:
+    """A tilted program (Rotary auto) is not FreeCAD's to post: its engine G-code, or None.
+
+    FreeCAD's posts write XYZ (or A/B words they do not turn into a machine's rotary
+    positions): a Repair with the engine's G-code for its 4/5-axis machine exports that file
+    (with a note); anything else tilted is refused, naming what to do.
+    """
+    refused = pathing.refuse_freecad_post(objects)
+    if not refused:
+        return None
+    gcode = getattr(refused[0], "GcodeFile", "")
+    if len(objects) == 1 and gcode and os.path.isfile(gcode):
+        with open(gcode, encoding="utf-8") as handle:
+            text = handle.read()
+        if path != "-":
+            with open(path, "w", encoding="utf-8") as out:
+                out.write(text)
+        FreeCAD.Console.PrintWarning(
+            f"BladeCAM: {refused[0].Label} is a multi-axis program: FreeCAD's {post} post "
+            "cannot carry its tool axis; wrote the engine's G-code for the machine "
+            f"({os.path.basename(gcode)}, kinematics done, checked with rs274)"
+            + (f" to {path}" if path != "-" else "")
+            + "\n"
+        )
+        return text
+    names = ", ".join(o.Label for o in refused)
+    raise WorkbenchInputError(
+        f"export G-code: {names}: multi-axis program; FreeCAD's posts cannot carry its tool "
+        "axis: export the engine's G-code (Simulate / Repair flow), or set Rotary to 'ab' "
+        "for A/B tilt words"
+    )
+
+
 def export_setups(repair_obj, path: str, *, post: str = "linuxcnc", args: str = "") -> list:
     """Export each set-up Path of a Repair object to its own file.
 
@@ -388,6 +421,9 @@ def export_gcode(objects, path: str = "-", *, post: str = "linuxcnc", args: str 
     objects = list(objects)
     if not objects or not all(hasattr(o, "Path") for o in objects):
         raise WorkbenchInputError("export G-code: select one or more Path objects")
+    engine_text = _multi_axis_export(objects, path, post)
+    if engine_text is not None:
+        return engine_text
     _warn_setups(objects)
     module = post_module(post)
     ordered = []
@@ -419,7 +455,14 @@ def export_gcode(objects, path: str = "-", *, post: str = "linuxcnc", args: str 
 
 
 def export_job(job, path: str = "-", *, post: str = "linuxcnc") -> str:
-    """Post a Path Job with FreeCAD's own Job post machinery (see :func:`job.export_job`)."""
+    """Post a Path Job with FreeCAD's own Job post machinery (see :func:`job.export_job`).
+
+    A Job whose operation is a multi-axis program (Rotary auto) exports the engine's G-code
+    instead, with a note (see :func:`export_gcode`).
+    """
+    engine_text = _multi_axis_export(list(job.Operations.Group), path, post)
+    if engine_text is not None:
+        return engine_text
     text = path_job.export_job(job, path, post=post)
     if not text:
         raise WorkbenchInputError(f"export G-code: the {post} post produced no output")

@@ -161,11 +161,12 @@ def make_jobs(doc, repair_obj) -> list:
                 tc,
             )
         )
-        if any(("A" in c.Parameters or "B" in c.Parameters) for c in repair_obj.Path.Commands):
+        if getattr(repair_obj, "MultiAxis", False):
             FreeCAD.Console.PrintWarning(
-                f"BladeCAM: {jobs[0].Label}: the Path carries A/B tool tilts in the part frame; "
-                "FreeCAD's posts and simulator do not turn them into this machine's rotary "
-                f"positions: use the engine's G-code {repair_obj.GcodeFile or '(repair.ngc)'}\n"
+                f"BladeCAM: {jobs[0].Label}: a multi-axis program (the tips in the part frame, "
+                "the tool axis drawn beside): FreeCAD's posts and simulator cannot carry its "
+                "tool axis; posting the Job (flow.export_job) writes the engine's G-code "
+                f"{os.path.basename(repair_obj.GcodeFile) or '(repair.ngc)'} for the machine\n"
             )
     for item in jobs:
         for obj in (item, *item.Model.Group, item.Stock):

@@ -9,7 +9,19 @@ from . import jobs, program, toolcontroller
 from .props import CLEARANCE_MM
 from .runners import convert_program
 
-__all__ = ["apply_program", "render_program", "safe_z"]
+__all__ = [
+    "AXIS_LENGTH_MM",
+    "apply_program",
+    "axes_shape",
+    "ensure_tool_axes",
+    "refuse_freecad_post",
+    "render_program",
+    "safe_z",
+]
+
+#: Drawn tool-axis segments: length (mm) and most per program.
+AXIS_LENGTH_MM = 10.0
+AXIS_SEGMENTS = 400
 
 
 def _safe_z(obj, prog) -> float | None:
@@ -37,13 +49,63 @@ def _commands(obj, prog, *, rotary: str, tool_change: bool):
         )
 
 
+def axes_shape(prog):
+    """A compound of tool-axis segments of a program (``Part``), or None when vertical."""
+    if program.tilted_moves(prog).size == 0:
+        return None
+    import FreeCAD
+    import Part
+
+    edges = [
+        Part.LineSegment(FreeCAD.Vector(*map(float, a)), FreeCAD.Vector(*map(float, b))).toShape()
+        for a, b in program.axis_segments(prog, length_mm=AXIS_LENGTH_MM, most=AXIS_SEGMENTS)
+    ]
+    return Part.makeCompound(edges)
+
+
+def ensure_tool_axes(obj) -> None:
+    """Add (outside a recompute) the Part object that draws a multi-axis program's axis."""
+    if not getattr(obj, "MultiAxis", False) or obj.ToolAxes is not None:
+        return
+    shape = axes_shape(program.load_program(obj.ProgramData))
+    if shape is None:
+        return
+    axes = obj.Document.addObject("Part::Feature", f"{obj.Name}ToolAxes")
+    axes.Label = f"{obj.Label} tool axis"
+    axes.Shape = shape
+    obj.ToolAxes = axes
+    view = getattr(axes, "ViewObject", None)
+    if view is not None and hasattr(view, "LineColor"):
+        view.LineColor = (0.1, 0.35, 0.9)
+    axes.purgeTouched()
+
+
 def render_program(obj):
-    """Set ``obj.Path`` from its ``ProgramData`` (no engine run); return the program."""
+    """Set ``obj.Path`` from its ``ProgramData`` (no engine run); return the program.
+
+    A tilted program is previewed as its tips in the part frame (Rotary auto), its axis
+    drawn by ``ToolAxes``; FreeCAD would draw A/B words as rotary positions.
+    """
     prog = program.load_program(obj.ProgramData)
     tc = obj.ToolController
     obj.Path = program.to_path(_commands(obj, prog, rotary=obj.Rotary, tool_change=tc is None))
     obj.Moves = prog.moves
+    if "MultiAxis" in obj.PropertiesList:
+        obj.MultiAxis = bool(program.tilted_moves(prog).size)
+        axes = obj.ToolAxes
+        if axes is not None:
+            shape = axes_shape(prog)
+            if shape is not None:
+                axes.Shape = shape
+            axes.purgeTouched()
     return prog
+
+
+def refuse_freecad_post(objects) -> list:
+    """The objects whose Path a FreeCAD post would write without their tool axis."""
+    return [
+        o for o in objects if getattr(o, "MultiAxis", False) and getattr(o, "Rotary", "") != "ab"
+    ]
 
 
 def apply_program(obj, cl_file: str, seconds: float, *, tool_diameter_mm: float = 0.0):

@@ -15,6 +15,7 @@ import numpy as np
 
 __all__ = [
     "ROTARY",
+    "axis_segments",
     "ProgramArrays",
     "RotaryRefused",
     "load_program",
@@ -133,9 +134,12 @@ def to_commands(
     ----------
     program : ProgramArrays
     rotary : {"auto", "none", "ab"}
-        ``"none"``: XYZ only (refused when an axis is not vertical); ``"ab"``: always the
-        tilt angles A, B (degrees, :func:`tilt_angles_deg`); ``"auto"``: ``"none"`` when
-        every axis is +Z, else ``"ab"``.
+        ``"auto"``: the tips, XYZ only, whatever the tool axis (the Path previews the
+        cutter locations in the part frame; the caller draws the axis and must not hand a
+        tilted program to a 3-axis post); ``"none"``: XYZ only, refused when an axis is
+        not vertical; ``"ab"``: also the tilt angles A, B (degrees,
+        :func:`tilt_angles_deg`) on every move, for a post that reads them as tilts (FreeCAD
+        draws them as rotary positions).
     tool_change : bool
         Start with ``M6 T<n>`` and the spindle (when no ToolController does it).
     safe_z : float, optional
@@ -164,7 +168,7 @@ def to_commands(
             f"({', '.join(f'{v:.3f}' for v in program.axis[first])}), not +Z; keep 'auto' or "
             "'ab', or use the engine's G-code for the machine"
         )
-    use_ab = rotary == "ab" or (rotary == "auto" and tilted.size > 0)
+    use_ab = rotary == "ab"
     commands: list[tuple[str, dict[str, float]]] = []
     if program.name:
         commands.append((_comment(program.name), {}))
@@ -196,3 +200,20 @@ def to_path(commands):
     import Path  # FreeCAD module, only available inside FreeCAD
 
     return Path.Path([Path.Command(name, dict(params)) for name, params in commands])
+
+
+def axis_segments(program: ProgramArrays, *, length_mm: float, most: int) -> np.ndarray:
+    """Tool-axis segments to draw: tip to ``tip + length * axis`` on spread feed moves.
+
+    Returns
+    -------
+    (s, 2, 3) float
+        At most ``most`` segments, on evenly spaced feed moves (all of them when fewer).
+    """
+    feeds = np.flatnonzero(program.motion == _FEED)
+    if feeds.size == 0 or most <= 0:
+        return np.zeros((0, 2, 3))
+    step = max(1, int(np.ceil(feeds.size / most)))
+    pick = feeds[::step]
+    tips = program.tip[pick]
+    return np.stack([tips, tips + length_mm * program.axis[pick]], axis=1)

@@ -85,11 +85,29 @@ _PATH = [
         "App::PropertyEnumeration",
         "Rotary",
         "Path",
-        "Tool axis in the Path: auto (XYZ when vertical, else A/B tilt), none, ab",
+        "Tool axis in the Path: auto (the tips, XYZ; a tilted axis is drawn by ToolAxes and "
+        "posted by the engine), none (XYZ, refused when tilted), ab (A/B tilt words, which "
+        "FreeCAD draws as rotary positions)",
         ROTARY,
         False,
     ),
     *_POST_PROPS,
+    (
+        "App::PropertyBool",
+        "MultiAxis",
+        "Results",
+        "The tool axis is not always +Z: FreeCAD's posts cannot carry it (Rotary auto)",
+        False,
+        True,
+    ),
+    (
+        "App::PropertyLink",
+        "ToolAxes",
+        "Results",
+        "The tool axis drawn on spread moves (multi-axis programs)",
+        None,
+        True,
+    ),
     (
         "App::PropertyDistance",
         "ClearanceOffset",

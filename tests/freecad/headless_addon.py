@@ -81,7 +81,9 @@ def _repair_from_engine_files():
         "seconds": 0.0,
     }
     with flow.transaction(doc, "repair"):
-        obj = features.make_repair(doc, nominal, scan, files=files, tool_diameter_mm=6.0)
+        obj = features.make_repair(
+            doc, nominal, scan, files=files, tool_diameter_mm=6.0, rotary="ab"
+        )
     commands = obj.Path.Commands
     feeds = [c.Parameters["F"] for c in commands if c.Name == "G1"]
     tc = obj.ToolController
@@ -116,6 +118,36 @@ def _repair_from_engine_files():
     }
 
 
+@check("multi_axis_auto")
+def _multi_axis_auto():
+    # Rotary auto on a tilted program: the tips in the Path, the axis drawn beside, and no
+    # FreeCAD post (it would drop the axis).
+    from BladeCAM import features, flow
+
+    doc = FreeCAD.getDocument("CL")
+    files = {"mesh": os.environ["BLADECAM_MESH"], "cldata": os.environ["BLADECAM_CLDATA"]}
+    files.update(gcode="", simulation_file="", simulation_png="", report={}, seconds=0.0)
+    with flow.transaction(doc, "auto"):
+        obj = features.make_repair(
+            doc, doc.getObject("Nominal"), doc.getObject("Scan"), files=files, name="Auto"
+        )
+    try:
+        flow.export_gcode([obj], "-", post="linuxcnc")
+        refused = ""
+    except flow.WorkbenchInputError as exc:
+        refused = str(exc)
+    axes = obj.ToolAxes
+    return {
+        "multi_axis": obj.MultiAxis,
+        "ab_words": sum(1 for c in obj.Path.Commands if "A" in c.Parameters),
+        "axes_edges": len(axes.Shape.Edges) if axes is not None else 0,
+        "first_axis": [list(e.Vertexes[1].Point - e.Vertexes[0].Point) for e in axes.Shape.Edges][1]
+        if axes is not None
+        else [],
+        "refused": refused,
+    }
+
+
 @check("job")
 def _job():
     # The Repair object as a Path Job posted by FreeCAD's own Job post machinery.
@@ -123,7 +155,7 @@ def _job():
     from BladeCAM import job as path_job
 
     doc = FreeCAD.getDocument("CL")
-    repair = next(o for o in doc.Objects if getattr(o, "Proxy", None) and o.Name.startswith("Rep"))
+    repair = doc.getObject("RepairToolpath")
     with flow.transaction(doc, "job"):
         jobs = path_job.make_jobs(doc, repair)
     target = os.path.join(WORK, "job_linuxcnc.ngc")

@@ -99,7 +99,16 @@ def _job():
             }
         )
     target = os.path.join(WORK, "job_linuxcnc.ngc")
-    flow.export_job(jobs[0], target, post="linuxcnc")
+    text = flow.export_job(jobs[0], target, post="linuxcnc")
+    repair = STATE["repair"]
+    with open(repair.GcodeFile, encoding="utf-8") as handle:
+        engine_text = handle.read()
+    xyz = [
+        [c.Parameters[k] for k in "XYZ"]
+        for c in repair.Path.Commands
+        if c.Name == "G1" and {"X", "Y", "Z"} <= set(c.Parameters)
+    ]
+    box = repair.Deformed.Mesh.BoundBox
     return {
         "jobs": out,
         "scan": [scan_box.XMin, scan_box.YMin, scan_box.ZMin]
@@ -107,6 +116,13 @@ def _job():
         "tc": STATE["repair"].ToolController.Name,
         "repair": STATE["repair"].Name,
         "post_file": target,
+        "post_is_engine_gcode": text == engine_text,
+        "multi_axis": repair.MultiAxis,
+        "ab_words": sum(1 for c in repair.Path.Commands if "A" in c.Parameters),
+        "feeds_min": [min(p[i] for p in xyz) for i in range(3)],
+        "feeds_max": [max(p[i] for p in xyz) for i in range(3)],
+        "deformed": [box.XMin, box.YMin, box.ZMin, box.XMax, box.YMax, box.ZMax],
+        "axes_edges": len(repair.ToolAxes.Shape.Edges) if repair.ToolAxes else 0,
     }
 
 
@@ -203,6 +219,12 @@ def _no_rerun():
 
 @check("export")
 def _export():
+    # The 5-axis repair exports the engine's G-code (FreeCAD's post cannot carry the tool
+    # axis); the transfer, with Rotary 'ab', goes through FreeCAD's post with A/B words.
+    moved = STATE.get("transfer")
+    if moved is not None:
+        moved.Rotary = "ab"
+        moved.Document.recompute()
     out = {}
     for name, obj in (("repair", STATE["repair"]), ("transfer", STATE.get("transfer"))):
         if obj is None:

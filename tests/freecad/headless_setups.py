@@ -99,7 +99,9 @@ def _jobs():
     # One Path Job per set-up: its op, and a Stock in that set-up's machine frame around
     # the set-up's feed moves.
     out = []
-    for job in STATE["jobs"]:
+    for number, job in enumerate(STATE["jobs"], 1):
+        post_file = os.path.join(WORK, f"job_setup{number}.ngc")
+        flow.export_job(job, post_file, post="linuxcnc")  # FreeCAD's Job post machinery
         (op,) = job.Operations.Group
         feeds = [
             [c.Parameters["X"], c.Parameters["Y"], c.Parameters["Z"]]
@@ -115,6 +117,7 @@ def _jobs():
                 "feeds_min": [min(f[i] for f in feeds) for i in range(3)],
                 "feeds_max": [max(f[i] for f in feeds) for i in range(3)],
                 "tools": [tc.Name for tc in job.Tools.Group],
+                "post_file": post_file,
                 "op_tc": op.ToolController.Name,
                 "op_tc_diameter": op.ToolController.Tool.Diameter.Value,
             }
