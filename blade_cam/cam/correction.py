@@ -143,19 +143,27 @@ def _ball_need(tip, axis, motion, r, query, prot_face, tol, step):
 
 
 def _body_touch(tip, axis, poses, tool, query):
-    """Per pose (index into tip): body clearance and the touching point's push direction."""
+    """Per pose (index into tip): body clearance and the touching point's push direction.
+
+    Distances are bounded (most body points are far from the part: libigl prunes them);
+    the closest point, for the direction, is found only where the body touches.
+    """
     h, rad = body_heights(tool)
     pts = tip[poses, None, :] + h[None, :, None] * axis[poses, None, :]
-    cp = query.closest(pts.reshape(-1, 3), signed=True)
-    clear = cp.distance.reshape(len(poses), -1) - rad[None, :]
+    flat = pts.reshape(-1, 3)
+    d = query.signed_distance(flat, upper_bound=float(rad.max()) + 1.0)
+    clear = d.reshape(len(poses), -1) - rad[None, :]
     j = np.argmin(clear, axis=1)
     rows = np.arange(len(poses))
     worst = clear[rows, j]
-    body_pt = pts[rows, j]
-    near = cp.points.reshape(len(poses), -1, 3)[rows, j]
-    away = body_pt - near
-    inside = cp.distance.reshape(len(poses), -1)[rows, j] < 0
-    away[inside] *= -1.0
+    away = np.zeros((len(poses), 3))
+    touch = np.flatnonzero(worst < 0)
+    if touch.size:
+        body_pt = pts[touch, j[touch]]
+        cp = query.closest(body_pt, signed=True)
+        v = body_pt - cp.points
+        v[cp.distance < 0] *= -1.0
+        away[touch] = v
     return worst, away
 
 

@@ -38,9 +38,10 @@ def _clearance(tips, axes, tool, queries, clearance_mm) -> np.ndarray:
     h, rad = body_heights(tool, spacing=0.5, flute_sliver_mm=None)  # within the margin
     body = (tips[:, None, :] + h[None, :, None] * axes[:, None, :]).reshape(-1, 3)
     worst = np.full(len(tips), np.inf)
+    cap = clearance_mm + 1.0  # exact below it; links far from the part need no more
     for q in queries:
-        ball = q.closest(tips + r * axes, signed=True).distance - r
-        b = q.closest(body, signed=True).distance.reshape(len(tips), -1) - rad[None, :]
+        ball = q.clearance(tips + r * axes, r, cap_mm=cap)
+        b = q.clearance(body, np.tile(rad, len(tips)), cap_mm=cap).reshape(len(tips), -1)
         worst = np.minimum(worst, np.minimum(ball, b.min(axis=1)))
     return worst - clearance_mm
 
