@@ -1,0 +1,32 @@
+"""The one default-tool rule and the declared blade_cam.cam API."""
+
+import pytest
+
+import blade_cam.cam as cam
+from blade_cam.cam.tools import BallEndMill, default_tool, tool_for_diameter
+from blade_cam.errors import BladeCamInputError
+
+
+def test_tool_for_diameter_scales_the_default_tool_below_and_above_6mm():
+    assert tool_for_diameter(6.0) == default_tool()
+    for d in (2.0, 4.0, 10.0):
+        t = tool_for_diameter(d)
+        assert t.flute_length_mm == pytest.approx(2 * d)
+        assert t.shank_diameter_mm == pytest.approx(d)
+        assert t.overall_length_mm == pytest.approx(10 * d)
+        assert t.feed_mm_per_min == default_tool().feed_mm_per_min
+    t = tool_for_diameter(4.0, flute_length_mm=12.0, tool_number=3)
+    assert t.flute_length_mm == 12.0 and t.tool_number == 3
+    with pytest.raises(BladeCamInputError, match="unknown field"):
+        tool_for_diameter(4.0, corner_radius_mm=1.0)
+    with pytest.raises(BladeCamInputError, match="diameter_mm"):
+        tool_for_diameter(-1.0)
+
+
+def test_the_cam_api_is_declared_and_every_name_resolves():
+    for name in cam.__all__:
+        assert getattr(cam, name) is not None, name
+    assert cam.BallEndMill is BallEndMill
+    assert {"run_repair", "prepare_nominal", "sweep_verify", "correct_program"} <= set(cam.__all__)
+    with pytest.raises(AttributeError):
+        cam.no_such_name  # noqa: B018
