@@ -49,6 +49,7 @@ def _check_outputs(case, d: Path, out: Path) -> dict:
     assert "PLY header declares 5000 vertex" in rows[1]["error"]
     assert rows[0]["worker"].startswith("tcp://127.0.0.1:")
     assert summary["n_ok"] == 1 and summary["n_failed"] == 1
+    assert 0.0 < float(rows[0]["median_distance_mm"]) < 0.1 and rows[0]["n_warnings"] == "0"
     V, F = read_mesh(out / "blade1" / "deformed.ply")
     np.testing.assert_array_equal(F, case.nominal_faces)
     assert np.linalg.norm(V - case.reference_vertices, axis=1).mean() < 0.1

@@ -54,6 +54,8 @@ SUMMARY_COLUMNS = (
     "worker",
     "n_vertices",
     "mean_confidence",
+    "median_distance_mm",
+    "n_warnings",
     "deposit_vertices",
     "max_excess_mm",
     "n_moves",
@@ -79,8 +81,9 @@ class BladeOutcome:
     worker : str
         Address of the Dask worker that ran it.
     figures : dict
-        Key figures: ``n_vertices``, ``mean_confidence`` (reconstruction), and for a
-        repair ``deposit_vertices``, ``max_excess_mm``, ``n_moves``.
+        Key figures: ``n_vertices``, ``median_distance_mm`` (scan to model),
+        ``n_warnings`` (the fit's trust warnings), ``mean_confidence`` (reconstruct only),
+        and for a repair ``deposit_vertices``, ``max_excess_mm``, ``n_moves``.
     """
 
     scan: str
@@ -198,7 +201,7 @@ def _repair_blade(nominal: str, scan: str, outdir: str, prepared, options: dict)
         rec = rep.get("reconstruction", {}).get("report", {})
         figures = {
             "n_vertices": rep["mesh"]["n_vertices"],
-            "mean_confidence": rec.get("mean_confidence", ""),
+            **_fit_figures(rec),
             "deposit_vertices": rep["deposit"]["n_vertices"],
             "max_excess_mm": rep["deposit"]["max_excess_mm"],
             "n_moves": rep["program"]["n_moves"],
@@ -232,10 +235,23 @@ def _reconstruct_blade(nominal_mesh, scan: str, outdir: str, options: dict) -> d
                 "steps": rec.report,
             },
         )
-        figures = {"n_vertices": int(len(V)), "mean_confidence": float(rec.confidence.mean())}
+        figures = {
+            "n_vertices": int(len(V)),
+            "mean_confidence": float(rec.confidence.mean()),
+            **_fit_figures(rec.report),
+        }
         return _outcome(scan, outdir, "ok", "", t0, figures)
     except Exception as exc:
         return _outcome(scan, outdir, "failed", _one_line(exc), t0, {})
+
+
+def _fit_figures(report: dict) -> dict:
+    """Scan-to-model median distance and the number of trust warnings of a fit report."""
+    trust = report.get("trust") or {}
+    return {
+        "median_distance_mm": (report.get("residual_check") or {}).get("median_distance_mm", ""),
+        "n_warnings": len(trust.get("warnings", [])) if isinstance(trust, dict) else "",
+    }
 
 
 def _outcome(scan, outdir, status, error, t0, figures) -> dict:
