@@ -8,6 +8,11 @@ exactly where it is) to its full value at the tip with the weight ``w = (z / spa
 - camber change: a displacement normal to a reference chord direction, parabolic along the
   chord (``camber_change_tip_mm * w * (1 - (s / camber_half_chord_mm)^2)``), i.e. the
   sections bow a little more.
+
+This family is the one the reconstruction's section field represents exactly. Kinds beyond it
+(plate dents, tip-corner curl, higher span modes, chordwise bending, an FEM solve of the
+solid) are in :mod:`blade_cam.synth.deformation_kinds` and :mod:`blade_cam.synth.fem`
+(``make_case(deformation=...)``).
 """
 
 from __future__ import annotations
