@@ -1,260 +1,250 @@
-"""Benchmark of the deformed-blade reconstruction (Su et al. Table 1 and beyond).
+"""Benchmark of the deformed-blade reconstruction on every deformation kind (issue 9).
 
-One synthetic repair case, every method on the same scan, one run each:
+Per deformation kind (``make_case(deformation=...)``: the preset's untwist/bend/camber
+family alone, then each new kind added to it, ``mixed`` = issue 9's reference, ``fem`` =
+the linear-elastic FEM deformation), one case and one scan, measured in the same run:
 
-* nominal best fit: coarse alignment only (rigid);
-* rigid ICP: coarse alignment + root-seeded trimmed rigid ICP;
-* ``trimesh.registration.nricp_amberg`` (template = nominal after rigid ICP, target = scan);
-* blade_cam, ARAP off (plain non-rigid ICP matching, Laplacian stitching only);
-* blade_cam paper mode (Su et al. as published);
-* blade_cam refined mode (default), also on a zero-mean-noise scan.
+* blade_cam refined, section field only (``residual_field=False``: the model of the
+  previous default);
+* blade_cam refined (default: section field + thin-plate residual field);
+* blade_cam ``--method paper`` (Su et al. as published);
+* ``trimesh.registration.nricp_amberg`` (template = the nominal after the rigid ICP, target
+  = 30k scan points; slow, so only with ``--amberg`` and few steps, on the small size).
 
-Accuracy against the case's reference (deformed, undamaged) blade in the scan frame with
-:func:`blade_cam.inspection.deviation_report`; then the time of the default pipeline versus
-the scan size. Prints markdown tables.
+Columns: surface deviation of the model's vertices from the true (deformed, undamaged)
+surface, max over the intact vertices and over the rebuilt (damaged) ones, mean over all;
+the distance of the true surface's vertices to the model (truth->model); the estimated
+scanner offset (the paper noise has a 0.02 mm mean); wall and process CPU seconds (the
+machine is shared: CPU time is the steadier figure).
 
-Then, blade_cam refined on other nominals of the same blade (the STEP tessellated by
-CadQuery: an irregular CAD triangulation with its own topology; a fir-tree root and a
-separate platform shell), more seeds, and optionally NASA Rotor 37.
+Then timing and memory of the default method versus the scan size (each run in its own
+process, so its peak RSS is its own), and the default on other nominals (fir-tree root with
+a separate platform shell, a pymeshlab isotropic remesh, Rotor 37), other seeds.
 
-Usage: ``python benchmarks/bench_reconstruction.py [--size default|small|tiny]
-[--sweep 50000,200000,1000000] [--no-amberg] [--seeds 1,2,3] [--rotor37 DIR]
-[--no-variants]``
+Usage: ``python benchmarks/bench_reconstruction.py [--size small|default|tiny]
+[--kinds family,dent,curl,...] [--seeds 0] [--amberg] [--sweep 200000,1000000]
+[--variants] [--rotor37 DIR]``
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
+import json
+import resource
+import subprocess
+import sys
 import time
 
 import numpy as np
 
 from blade_cam.geometry.closest_point import MeshQuery
-from blade_cam.geometry.mesh_ops import face_normals
 from blade_cam.geometry.rigid import apply_transform, invert_transform
-from blade_cam.inspection.deviation import deviation_report
 from blade_cam.reconstruction import ReconstructionConfig, reconstruct
-from blade_cam.registration.coarse import coarse_align
 from blade_cam.registration.nonrigid_icp import subsample_points
-from blade_cam.registration.rigid_icp import rigid_icp
 from blade_cam.synth.case import make_case
-from blade_cam.synth.scanner import ScanParams, simulate_scan
+
+KINDS = ("family", "dent", "curl", "le_curl", "mode2", "torsion2", "chordwise", "mixed", "fem")
 
 
-def rescan(case, *, n_points: int, noise: str, seed: int = 1) -> np.ndarray:
-    """A new scan of the case's deposited blade (platform underside not visible)."""
-    V, F = case.nominal_vertices, case.nominal_faces
-    fn = face_normals(V, F)
-    bottom = (V[F][:, :, 2].max(axis=1) <= V[:, 2].min() + 1e-6) & (fn[:, 2] < -0.9)
-    outliers = 0.01 if noise == "paper" else 0.0
-    res = simulate_scan(
-        case.deposited_vertices,
-        F,
-        visible=~bottom,
-        labels=case.labels,
-        params=ScanParams(n_points=n_points, noise=noise, outlier_fraction=outliers),
-        rng=np.random.default_rng(seed),
+def case_of(kind: str, *, size: str, seed: int, **kw):
+    """The case of one deformation kind (``family``: the preset's field alone)."""
+    return make_case(
+        "paper", seed=seed, size=size, deformation=None if kind == "family" else kind, **kw
     )
-    return res.points
 
 
-def score(case, V_scan_frame: np.ndarray) -> dict:
-    rep = deviation_report(
-        V_scan_frame,
-        case.reference_vertices,
-        case.nominal_faces,
-        labels=case.labels,
-        damaged=case.damaged,
-    ).to_dict()
-    sd, ve = rep["surface_deviation"], rep["vertex_error"]
+def score(case, V: np.ndarray) -> dict:
+    """Deviation of model vertices ``V`` (scan frame, nominal topology) from the truth."""
+    F = case.nominal_faces
+    d = MeshQuery(case.reference_vertices, F).closest(V).distance
+    back = MeshQuery(V, F).closest(case.reference_vertices).distance
+    dmg = np.asarray(case.damaged, dtype=bool)
     return {
-        "surf_max": sd["all"]["max_mm"],
-        "surf_mean": sd["all"]["mean_mm"],
-        "dmg_max": sd["damaged"]["max_mm"],
-        "dmg_mean": sd["damaged"]["mean_mm"],
-        "vert_max": ve["all"]["max_mm"],
-        "vert_mean": ve["all"]["mean_mm"],
+        "intact_max": float(d[~dmg].max()),
+        "rebuilt_max": float(d[dmg].max()) if dmg.any() else float("nan"),
+        "mean": float(d.mean()),
+        "back_max": float(back.max()),
     }
 
 
-def run_rigid(case, P):
-    V, F = case.nominal_vertices, case.nominal_faces
-    q = MeshQuery(V, F)
-    t = time.perf_counter()
-    ca = coarse_align(P, V, F, query=q)
-    t_coarse = time.perf_counter() - t
-    coarse = apply_transform(invert_transform(ca.transform), V)
-    root = float(V[:, 2].min()) + 0.2 * float(np.ptp(V[:, 2]))
-    ri = rigid_icp(P, q, init=ca.transform, root_mask=lambda X: X[:, 2] <= root)
-    t_icp = time.perf_counter() - t
-    return (coarse, t_coarse), (apply_transform(invert_transform(ri.transform), V), t_icp), ri
+def run_blade_cam(case, cfg: ReconstructionConfig):
+    t, c = time.perf_counter(), time.process_time()
+    rec = reconstruct((case.nominal_vertices, case.nominal_faces), case.scan_points, cfg)
+    return rec, time.perf_counter() - t, time.process_time() - c
 
 
-def run_amberg(case, P, rigid_T, *, steps):
+def run_amberg(case, rigid_T, *, steps: int):
     import trimesh
     from trimesh.registration import nricp_amberg
 
     V, F = case.nominal_vertices, case.nominal_faces
-    t = time.perf_counter()
-    target = apply_transform(rigid_T, P)
+    t, c = time.perf_counter(), time.process_time()
+    target = apply_transform(rigid_T, case.scan_points)
     target = target[subsample_points(target, 30000, seed=0)]
-    mesh = trimesh.Trimesh(V, F, process=False)
-    out = nricp_amberg(mesh, target, steps=steps, distance_threshold=0.05, use_faces=False)
-    return apply_transform(invert_transform(rigid_T), np.asarray(out)), time.perf_counter() - t
+    sched = [[ws, 0.0, 0.5, 5] for ws in np.geomspace(0.02, 0.002, steps)]
+    out = nricp_amberg(
+        trimesh.Trimesh(V, F, process=False),
+        target,
+        steps=sched,
+        distance_threshold=0.05,
+        use_faces=False,
+    )
+    Vs = apply_transform(invert_transform(rigid_T), np.asarray(out))
+    return Vs, time.perf_counter() - t, time.process_time() - c
 
 
-def run_blade_cam(case, P, cfg):
-    t = time.perf_counter()
-    rec = reconstruct((case.nominal_vertices, case.nominal_faces), P, cfg)
-    return rec.vertices, time.perf_counter() - t, rec
+HEAD = (
+    "| method | intact max (mm) | rebuilt max (mm) | mean (mm) | truth->model max (mm) "
+    "| offset (mm) | wall s | CPU s |\n|---|---|---|---|---|---|---|---|"
+)
 
 
-def score_surface(case, V: np.ndarray, F: np.ndarray) -> dict:
-    """Surface deviation of a model with its own topology (both directions) to the truth."""
-    to_truth = MeshQuery(case.reference_vertices, case.nominal_faces).closest(V).distance
-    to_model = MeshQuery(V, F).closest(case.reference_vertices).distance
-    return {
-        "surf_max": float(to_truth.max()),
-        "surf_mean": float(to_truth.mean()),
-        "back_max": float(to_model.max()),
-        "back_mean": float(to_model.mean()),
-    }
-
-
-def variants(args) -> None:
-    """blade_cam refined on other nominals and seeds: one row each."""
-    import tempfile
-    from pathlib import Path
-
-    from blade_cam.io import read_mesh
-    from blade_cam.synth.case import write_case
-
-    print("\n## Other nominals and seeds (blade_cam refined, default config, paper noise)\n")
-    print(
-        "| nominal | vertices | scan points | surface max (mm) | surface mean (mm) "
-        "| truth->model max (mm) | vertex max (mm) | seconds |\n|---|---|---|---|---|---|---|---|"
+def row(name, s, offset, wall, cpu) -> str:
+    off = f"{offset:.4f}" if offset is not None else "-"
+    return (
+        f"| {name} | {s['intact_max']:.4f} | {s['rebuilt_max']:.4f} | {s['mean']:.4f} | "
+        f"{s['back_max']:.4f} | {off} | {wall:.1f} | {cpu:.1f} |"
     )
 
-    def row(name, case, V, F, sec, vertex_max):
-        s = score_surface(case, V, F)
-        vm = f"{vertex_max:.3f}" if vertex_max is not None else "n/a (own topology)"
+
+def kind_table(kind: str, args) -> None:
+    for seed in args.seeds:
+        case = case_of(kind, size=args.size, seed=seed)
         print(
-            f"| {name} | {len(V)} | {len(case.scan_points)} | {s['surf_max']:.3f} | "
-            f"{s['surf_mean']:.4f} | {s['back_max']:.3f} | {vm} | {sec:.1f} |",
+            f"\n### {kind} (size {args.size}, seed {seed}: {len(case.nominal_vertices)} "
+            f"vertices, {len(case.scan_points)} points, {int(case.damaged.sum())} damaged)\n"
+        )
+        print(HEAD)
+        rec = None
+        for name, cfg in (
+            (
+                "refined, section field only (previous model)",
+                ReconstructionConfig(residual_field=False),
+            ),
+            ("refined (default)", ReconstructionConfig()),
+            ("paper (Su et al.)", ReconstructionConfig(method="paper")),
+        ):
+            r, wall, cpu = run_blade_cam(case, cfg)
+            off = r.report.get("refinement", {}).get("scanner_offset_mm")
+            print(row(name, score(case, r.vertices), off, wall, cpu), flush=True)
+            rec = r if name.startswith("refined (") else rec
+        if args.amberg:
+            T = invert_transform(rec.nominal_to_scan)
+            Vs, wall, cpu = run_amberg(case, T, steps=args.amberg_steps)
+            print(
+                row(
+                    f"trimesh nricp_amberg ({args.amberg_steps} steps)",
+                    score(case, Vs),
+                    None,
+                    wall,
+                    cpu,
+                )
+            )
+
+
+def _timed_child(n_points: int, size: str) -> dict:
+    """One default reconstruction in a fresh process: wall, CPU, peak RSS."""
+    code = (
+        "import json, resource, time, numpy as np\n"
+        "from blade_cam.synth.case import make_case\n"
+        "from blade_cam.synth.scanner import ScanParams, simulate_scan\n"
+        "from blade_cam.geometry.mesh_ops import face_normals\n"
+        "from blade_cam.reconstruction import reconstruct\n"
+        f"c = make_case('paper', size={size!r}, deformation='mixed')\n"
+        "V, F = c.nominal_vertices, c.nominal_faces\n"
+        "fn = face_normals(V, F)\n"
+        "bottom = (V[F][:, :, 2].max(axis=1) <= V[:, 2].min() + 1e-6) & (fn[:, 2] < -0.9)\n"
+        f"P = simulate_scan(c.deposited_vertices, F, visible=~bottom, labels=c.labels,"
+        f" params=ScanParams(n_points={n_points}), rng=np.random.default_rng(2)).points\n"
+        "r0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss\n"
+        "t, cp = time.perf_counter(), time.process_time()\n"
+        "rec = reconstruct((V, F), P)\n"
+        "out = dict(wall=time.perf_counter() - t, cpu=time.process_time() - cp,\n"
+        "           rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,\n"
+        "           before_mb=r0 / 1024, vertices=len(V), points=len(P),\n"
+        "           steps={k: v['seconds'] for k, v in rec.report.items()\n"
+        "                  if isinstance(v, dict) and 'seconds' in v})\n"
+        "print(json.dumps(out))\n"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def sweep(args) -> None:
+    print("\n## Time and memory of the default method (mixed kind, one process per run)\n")
+    print(
+        "| vertices | scan points | wall s | CPU s | peak RSS (MB) | steps (wall s) |\n"
+        "|---|---|---|---|---|---|"
+    )
+    for n in args.sweep:
+        r = _timed_child(n, "default")
+        steps = ", ".join(f"{k} {v:.1f}" for k, v in r["steps"].items())
+        print(
+            f"| {r['vertices']} | {r['points']} | {r['wall']:.1f} | {r['cpu']:.1f} | "
+            f"{r['rss_mb']:.0f} | {steps} |",
             flush=True,
         )
 
-    case = make_case("paper", seed=args.seed, size=args.size)
-    with tempfile.TemporaryDirectory() as tmp:
-        write_case(case, Path(tmp) / "case")
-        V, F = read_mesh(Path(tmp) / "case" / "nominal.step")
-    t = time.perf_counter()
-    rec = reconstruct((V, F), case.scan_points)
-    row(
-        "STEP, CadQuery tessellation (irregular)",
-        case,
-        rec.vertices,
-        F,
-        time.perf_counter() - t,
-        None,
-    )
-    for label, kw in (
-        ("fir-tree root + separate platform shell", dict(root="fir_tree", platform="separate")),
-        *((f"structured, seed {sd}", dict(seed=sd)) for sd in args.seeds),
-        *((("NASA Rotor 37", dict(rotor37=args.rotor37)),) if args.rotor37 else ()),
-    ):
-        kw = {"seed": args.seed, "size": args.size, **kw}
-        c = make_case("paper", **kw)
-        V, t, _ = run_blade_cam(c, c.scan_points, ReconstructionConfig())
-        vm = score(c, V)["vert_max"]
-        row(label, c, V, c.nominal_faces, t, vm)
 
+def variants(args) -> None:
+    from blade_cam.synth.foreign import foreign_case
 
-def table(rows: list[tuple[str, dict, float]]) -> str:
-    head = (
-        "| method | surface max (mm) | surface mean (mm) | damaged max (mm) | damaged mean (mm) "
-        "| vertex max (mm) | vertex mean (mm) | seconds |\n|---|---|---|---|---|---|---|---|"
-    )
-    lines = [head]
-    for name, s, sec in rows:
-        lines.append(
-            f"| {name} | {s['surf_max']:.3f} | {s['surf_mean']:.4f} | {s['dmg_max']:.3f} | "
-            f"{s['dmg_mean']:.4f} | {s['vert_max']:.3f} | {s['vert_mean']:.4f} | {sec:.1f} |"
+    print(f"\n## Other nominals (default method, mixed kind, size {args.size})\n")
+    print(HEAD.replace("| method |", "| nominal |"))
+    base = case_of("mixed", size=args.size, seed=0)
+    cases = [
+        (
+            "fir-tree root + separate platform shell",
+            lambda: case_of("mixed", size=args.size, seed=0, root="fir_tree", platform="separate"),
+        ),
+        ("pymeshlab isotropic remesh (own topology)", lambda: foreign_case(base, "remesh")),
+    ]
+    if args.rotor37:
+        cases.append(
+            (
+                "NASA Rotor 37",
+                lambda: case_of("mixed", size=args.size, seed=0, rotor37=args.rotor37),
+            )
         )
-    return "\n".join(lines)
+    for name, make in cases:
+        c = make()
+        r, wall, cpu = run_blade_cam(c, ReconstructionConfig())
+        print(
+            row(
+                f"{name}, {len(c.nominal_vertices)} v",
+                score(c, r.vertices),
+                r.report["refinement"]["scanner_offset_mm"],
+                wall,
+                cpu,
+            ),
+            flush=True,
+        )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", default="default", choices=("default", "small", "tiny"))
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--sweep", default="50000,200000,1000000")
-    ap.add_argument("--no-amberg", action="store_true")
-    ap.add_argument("--amberg-steps", type=int, default=4)
-    ap.add_argument("--arap-model", action="store_true", help="also the ARAP-vertex refinement")
+    ap.add_argument("--size", default="small", choices=("default", "small", "tiny"))
+    ap.add_argument("--kinds", default=",".join(KINDS))
+    ap.add_argument("--seeds", default="0")
+    ap.add_argument("--amberg", action="store_true", help="also trimesh nricp_amberg (slow)")
+    ap.add_argument("--amberg-steps", type=int, default=3)
     ap.add_argument(
-        "--seeds", default="1,2,3", help="more seeds of the structured case (variants table)"
+        "--sweep", default="", help="scan sizes of the timing rows, e.g. 200000,1000000"
     )
-    ap.add_argument("--rotor37", default=None, help="Rotor 37 sections folder (variants table)")
-    ap.add_argument("--no-variants", action="store_true", help="skip the variants table")
+    ap.add_argument("--variants", action="store_true", help="other nominals")
+    ap.add_argument("--rotor37", default=None, help="Rotor 37 sections folder (variants)")
     args = ap.parse_args()
     args.seeds = [int(x) for x in args.seeds.split(",") if x]
-
-    case = make_case("paper", seed=args.seed, size=args.size)
-    P = case.scan_points
-    print(
-        f"case: paper preset, size {args.size}, {len(case.nominal_vertices)} nominal "
-        f"vertices, {len(P)} scan points, {int(case.damaged.sum())} damaged vertices\n"
-    )
-    rows = []
-    (coarse, t_c), (rigid, t_r), ri = run_rigid(case, P)
-    rows.append(("nominal best fit (coarse, rigid)", score(case, coarse), t_c))
-    rows.append(("rigid ICP (root-seeded)", score(case, rigid), t_r))
-    if not args.no_amberg:
-        steps = [[ws, 0.0, 0.5, 5] for ws in np.geomspace(0.02, 0.002, args.amberg_steps)]
-        V_am, t_am = run_amberg(case, P, ri.transform, steps=steps)
-        rows.append((f"trimesh nricp_amberg ({args.amberg_steps} steps)", score(case, V_am), t_am))
-    off = ReconstructionConfig(method="paper", arap_matching=False, stitch_iterations=0)
-    V, t, _ = run_blade_cam(case, P, off)
-    rows.append(("blade_cam, ARAP off", score(case, V), t))
-    V, t, rec_p = run_blade_cam(case, P, ReconstructionConfig(method="paper"))
-    rows.append(("blade_cam paper (Eq. 8-10)", score(case, V), t))
-    V, t, rec_r = run_blade_cam(case, P, ReconstructionConfig())
-    rows.append(("blade_cam refined (default)", score(case, V), t))
-    if args.arap_model:
-        arap = ReconstructionConfig(refine_model="arap")
-        V, t, _ = run_blade_cam(case, P, arap)
-        rows.append(("blade_cam refined, ARAP-vertex model", score(case, V), t))
-    Pz = rescan(case, n_points=len(P), noise="zero_mean")
-    V, t, rec_z = run_blade_cam(case, Pz, ReconstructionConfig())
-    rows.append(("blade_cam refined, zero-mean noise scan", score(case, V), t))
-    print("## Accuracy (same case, paper noise: mean 0.02, std 0.02 mm, 1 % edge outliers)\n")
-    print(table(rows))
-    print(
-        f"\nrefined: estimated scanner offset {rec_r.report['refinement']['scanner_offset_mm']:.4f}"
-        f" mm (zero-mean scan: {rec_z.report['refinement']['scanner_offset_mm']:.4f} mm)"
-    )
-    steps = ", ".join(
-        f"{k} {v['seconds']:.1f}s" for k, v in rec_r.report.items() if isinstance(v, dict)
-    )
-    print(f"refined steps: {steps}")
-
-    sizes = [int(x) for x in args.sweep.split(",") if x]
-    if sizes:
-        print("\n## Time versus scan size (refined, default config)\n")
-        print("| scan points | seconds | surface max (mm) | surface mean (mm) | peak RSS (MB) |")
-        print("|---|---|---|---|---|")
-        import resource
-
-        for n in sizes:
-            Pn = rescan(case, n_points=n, noise="paper", seed=2)
-            V, t, _ = run_blade_cam(case, Pn, dataclasses.replace(ReconstructionConfig()))
-            s = score(case, V)
-            rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-            print(f"| {n} | {t:.1f} | {s['surf_max']:.3f} | {s['surf_mean']:.4f} | {rss:.0f} |")
-    if not args.no_variants:
+    args.sweep = [int(x) for x in args.sweep.split(",") if x]
+    print("# Reconstruction benchmark (paper noise: mean 0.02, std 0.02 mm, 1 % edge outliers)")
+    for kind in [k for k in args.kinds.split(",") if k]:
+        kind_table(kind, args)
+    if args.sweep:
+        sweep(args)
+    if args.variants:
         variants(args)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\npeak RSS of this process: {rss:.0f} MB")
 
 
 if __name__ == "__main__":

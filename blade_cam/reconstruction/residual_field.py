@@ -87,20 +87,22 @@ class ResidualFieldConfig:
     max_noise_mm : float
         Largest local noise target.
     iterations : int
-        Closest-point refreshes; the first two factor the matrix (the second with the
-        local targets of ``relative_noise``), later ones reuse it.
+        Closest-point refreshes; each factors the matrix (after the first with the local
+        targets of ``relative_noise``; without them later refreshes reuse the first).
     trim_sigma, min_trim_mm, max_distance_mm : float
-        Trimming of the matches (as the section field's final iterations).
+        Trimming of the matches. The floor is wide (0.12 mm, 6 sigmas of the paper's
+        noise): the points of a dent the current field has not yet followed must stay
+        in; outliers (0.5 mm and more) and the deposit (masked) do not.
     """
 
     target_noise_mm: float = RECONSTRUCTION.residual_target_noise_mm
     thickness_weight: float = 100.0
     density_floor: float = 0.25
-    relative_noise: float = 0.05
-    max_noise_mm: float = 0.005
+    relative_noise: float = 0.3
+    max_noise_mm: float = 0.008
     iterations: int = 2
     trim_sigma: float = 3.0
-    min_trim_mm: float = 0.02
+    min_trim_mm: float = 0.12
     max_distance_mm: float = 1.5
 
 
@@ -254,6 +256,21 @@ def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
     return np.maximum(rho, max(floor, 1e-12))
 
 
+def _smooth_log(lam: np.ndarray, adjacency, passes: int = 3) -> np.ndarray:
+    """``lam`` averaged in the log over ``passes`` rings.
+
+    A weight that jumps (at the damage line, where the data stop) would put a kink into
+    the field: the Euler-Lagrange equation there is ``L (lam L w) = 0``, C1 only for a
+    smooth ``lam``.
+    """
+    A = adjacency + sp.identity(len(lam), format="csr")
+    deg = np.asarray(A.sum(axis=1)).ravel()
+    g = np.log(lam)
+    for _ in range(passes):
+        g = (A @ g) / deg
+    return np.exp(g)
+
+
 def _local_targets(w: np.ndarray, adjacency, cfg: ResidualFieldConfig) -> np.ndarray:
     """Per-vertex noise target from the first residual field ``w`` (smoothed, clipped)."""
     A = adjacency + sp.identity(len(w), format="csr")
@@ -356,8 +373,8 @@ def fit_residual_field(
         q = np.einsum("kc,kcd->kd", bu, X0[F[fu]])
         r = np.einsum("kd,kd->k", nu, P[used] - q)
         D = _data_matrix(F, n, fu, bu, nu, d)
-        adapt = it == 1 and cfg.relative_noise > 0
-        if solve is None or it == 1:
+        adapt = it >= 1 and cfg.relative_noise > 0
+        if solve is None or adapt:
             # Factored on the first matches (and once more with the local targets); the
             # other refreshes only change the right-hand side (the matches move by a
             # fraction of the residual, the matrix hardly changes).
@@ -365,7 +382,7 @@ def fit_residual_field(
             tau = np.full(n, cfg.target_noise_mm)
             if adapt:
                 tau = _local_targets(w, adj, cfg)
-            lam = sigma**4 / (256.0 * tau**4 * rho)
+            lam = _smooth_log(sigma**4 / (256.0 * tau**4 * rho), adj)
             Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
             support = np.bincount(F[fu].ravel(), minlength=n)
             per_vertex = len(fu) / max(int((support > 0).sum()), 1)

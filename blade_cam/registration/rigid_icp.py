@@ -5,9 +5,9 @@ deformed part, so it seeds the fit); later iterations use every (segmented) scan
 Each step is a linearised point-to-plane fit (or Kabsch point-to-point) to the closest
 points on the triangles, after robust rejection (median-based threshold, absolute limit,
 trimming of the worst fraction). Once the update is small the kept set is frozen so the
-rejection cannot make it oscillate. The iterations run on :class:`SampledSurfaceQuery`
-(fast, exact near the surface) and finish on the exact query, so a clean scan of the
-nominal is registered to ~1e-9 mm.
+rejection cannot make it oscillate. Every iteration uses the exact closest points of
+:class:`~blade_cam.geometry.closest_point.MeshQuery` (optionally the sampled query, then
+finishing on the exact one), so a clean scan of the nominal is registered to ~1e-9 mm.
 """
 
 from __future__ import annotations
@@ -198,7 +198,9 @@ class RigidIcpConfig:
         Use at most this many scan points (seeded random subset); None for all.
     fast_correspondences : bool
         Run the iterations on :class:`SampledSurfaceQuery` and only the final ones (until
-        converged again) on the exact query.
+        converged again) on the exact query. Off by default: the exact query
+        (:class:`~blade_cam.geometry.closest_point.MeshQuery`, libigl's AABB tree) answers
+        the 8000 points of an iteration in milliseconds, so every iteration is exact.
     exact_points : int or None
         The exact final iterations use at most this many of the points (seeded subset).
     seed : int
@@ -219,7 +221,7 @@ class RigidIcpConfig:
     stall_iterations: int = 5
     stall_relative: float = 1e-6
     sample_points: int | None = 8000
-    fast_correspondences: bool = True
+    fast_correspondences: bool = False
     exact_points: int | None = 2000
     seed: int = 0
 
