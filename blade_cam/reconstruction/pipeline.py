@@ -1,20 +1,26 @@
 """The deformed-blade reconstruction pipeline (Su et al. 2020, Fig. 2), end to end.
 
 ``reconstruct((V, F), P)`` returns the nominal mesh deformed onto the scan of the deposited
-blade, with exactly the nominal's faces, in the scan frame:
+blade, with exactly the nominal's faces, in the scan frame. Both methods:
 
-1. validate the inputs;
+1. validate the inputs (and repair the nominal's winding, ``trust``);
 2. segment the nominal (SF, PF, LE, TE, tip, platform; Sec. 3.2);
-3. coarse alignment and rigid ICP seeded at the root (Sec. 3.3.1);
-4. segment the scan (undamaged SF/PF points; Sec. 3.2, Algorithm 1);
-5. subsample and match the segmented scan onto the nominal with local rigidity (3.3.2-3);
-6. separation (Eq. 8-9) and stitching (Eq. 10);
-7. ``method="refined"`` only (default): the scan points minus the weld deposit are fitted
-   by a smooth deformation field of the nominal (span B-splines x section polynomials, zero
-   at the root, plus a rigid correction and one scanner offset along the normal) by
-   point-to-plane least squares: hundreds of points per unknown average the noise, and the
-   field continues into the damaged tip;
-8. a final residual check, and the transform back to the scan frame.
+3. coarse alignment and rigid ICP seeded at the root (Sec. 3.3.1).
+
+``method="refined"`` (default) then runs only:
+
+4. ``refinement``: the section field (each span section rigid in its plane plus a camber
+   bow, zero at the root, a small rigid correction and one scanner offset) fitted from the
+   aligned nominal to a subsample of all scan points; the weld deposit masked against it;
+   the section field again on all other points; then the thin-plate residual field along
+   the plate normal (dents, curl, higher modes; thickness kept, C1 into the rebuilt tip;
+   :mod:`~blade_cam.reconstruction.residual_field`). Hundreds of points per unknown
+   average the noise;
+5. a final residual check, and the transform back to the scan frame.
+
+``method="paper"`` runs Su et al. as published instead of step 4: scan segmentation
+(Algorithm 1), matching with local rigidity (3.3.2-3), separation (Eq. 8-9) and stitching
+(Eq. 10); then step 5.
 """
 
 from __future__ import annotations

@@ -1,7 +1,8 @@
-"""Section-rigid deformation field: the default refinement of the reconstruction.
+"""Section-rigid deformation field: the global motion of the refined reconstruction.
 
-Why a new field. The current refinement (``refine_field``) lets the in-plane displacement
-be any quadratic polynomial in the section's chord *and thickness* coordinates. The blade
+Why this field. A general polynomial field (the removed ``refine_field``) lets the
+in-plane displacement be any polynomial in the section's chord *and thickness*
+coordinates. The blade
 is thin, so the term ``u = a t chord`` (and ``a t c chord``, ...) moves the suction and
 pressure faces in opposite chord directions: tangential on both flanks, zero at the edges
 (where ``t ~ 0``), i.e. invisible to point-to-plane data. Those near-null modes are what
