@@ -63,6 +63,9 @@ class SynthTolerances:
     #: FEM deformation: tetrahedra nodes up to this height above the platform top are
     #: clamped (mm).
     fem_clamp_mm: float = 1e-6
+    #: FEM deformation: most surface nodes of the gmsh mesh before the volume is meshed (the
+    #: parametric blade has ~900 at 2.5 mm; Rotor 37's lofted faces give 84k).
+    fem_max_surface_nodes: int = 20_000
 
 
 SYNTH = SynthTolerances()

@@ -135,3 +135,11 @@ def test_bad_mesh_inputs():
         FemLoad(mesh_size_mm=0.0)
     with pytest.raises(BladeCamInputError, match="fixed: no boundary face is clamped"):
         solve_elasticity(TetMesh(np.eye(4, 3), np.array([[0, 1, 2, 3]])), fixed=lambda x: x[2] < -1)
+
+
+def test_a_solid_that_does_not_mesh_coarsely_is_refused():
+    import cadquery as cq
+
+    solid = cq.Workplane("XY").box(B_MM, H_MM, L_MM, centered=(True, True, False)).val()
+    with pytest.raises(BladeCamInputError, match="fem: gmsh made [0-9]+ surface nodes"):
+        tet_mesh_of_solid(solid, mesh_size_mm=2.0, cut_z=None, max_surface_nodes=10)

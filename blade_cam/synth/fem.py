@@ -52,7 +52,12 @@ class TetMesh:
 
 
 def tet_mesh_of_solid(
-    solid, *, mesh_size_mm: float, shift=(0.0, 0.0, 0.0), cut_z: float | None = 0.0
+    solid,
+    *,
+    mesh_size_mm: float,
+    shift=(0.0, 0.0, 0.0),
+    cut_z: float | None = 0.0,
+    max_surface_nodes: int = SYNTH.fem_max_surface_nodes,
 ) -> TetMesh:
     """Tetrahedral mesh (gmsh) of a CadQuery solid or compound.
 
@@ -68,6 +73,9 @@ def tet_mesh_of_solid(
         platform top).
     cut_z : float or None
         Keep only the part above this height (after the shift); None keeps everything.
+    max_surface_nodes : int
+        Refuse (before the volume mesh) a surface mesh with more nodes: gmsh meshes the
+        lofted Rotor 37 faces with 84k nodes at 2.5 mm (25 s for the surfaces alone).
 
     Returns
     -------
@@ -83,12 +91,14 @@ def tet_mesh_of_solid(
         gmsh.initialize(readConfigFiles=False, interruptible=False)
         try:
             gmsh.option.setNumber("General.Terminal", 0)
-            return _mesh_brep(gmsh, path, mesh_size_mm, np.asarray(shift, float), cut_z)
+            return _mesh_brep(
+                gmsh, path, mesh_size_mm, np.asarray(shift, float), cut_z, max_surface_nodes
+            )
         finally:
             gmsh.finalize()
 
 
-def _mesh_brep(gmsh, path: Path, h: float, shift: np.ndarray, cut_z) -> TetMesh:
+def _mesh_brep(gmsh, path: Path, h: float, shift: np.ndarray, cut_z, max_nodes: int) -> TetMesh:
     occ = gmsh.model.occ
     gmsh.model.add("solid")
     vols = [e for e in occ.importShapes(str(path)) if e[0] == 3]
@@ -110,6 +120,13 @@ def _mesh_brep(gmsh, path: Path, h: float, shift: np.ndarray, cut_z) -> TetMesh:
     gmsh.option.setNumber("Mesh.Algorithm", 5)
     gmsh.option.setNumber("Mesh.Algorithm3D", 1)
     gmsh.option.setNumber("General.NumThreads", 1)
+    gmsh.model.mesh.generate(2)
+    n_surface = len(gmsh.model.mesh.getNodes()[0])
+    if n_surface > max_nodes:
+        raise BladeCamInputError(
+            f"fem: gmsh made {n_surface} surface nodes for this solid at mesh_size_mm={h} "
+            f"(limit {max_nodes}): its CAD faces do not mesh coarsely, no FEM deformation for it"
+        )
     gmsh.model.mesh.generate(3)
     tags, coords, _ = gmsh.model.mesh.getNodes()
     types, _, conn = gmsh.model.mesh.getElements(3)
