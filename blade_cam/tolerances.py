@@ -273,6 +273,8 @@ class PostTolerances:
     linearize_mm: float = 1e-3
     #: A continuous rotary standing this far past ±180° at a rapid is unwound there (deg).
     unwind_after_deg: float = 180.0
+    #: ... and at a feed move (retract, unwind, plunge back) this far past ±180° (deg).
+    unwind_feed_after_deg: float = 720.0
     #: LinuxCNC path blending tolerance ``G64 P`` (mm): below the 1 µm end-point match.
     linuxcnc_blend_mm: float = 0.0002
     #: Largest rotary step of a tool-centre-point retract turn at the safe height (deg):

@@ -221,3 +221,30 @@ def test_a_axis_is_unwound_on_retracts_of_a_spiral():
     turn[1:] = np.abs(np.diff(J[:, 3])) > 90.0
     assert turn.sum() >= 2 and np.all(posted.rapid[turn])
     np.testing.assert_allclose(J[turn, 2], m.safe_z_mm)
+
+
+def test_a_axis_spiral_without_rapids_is_unwound_by_a_retract():
+    """A 10-turn spiral finish with no rapid at all: the post retracts to unwind."""
+    from blade_cam.cam.kinematics import forward
+    from blade_cam.cam.machines import get_machine
+    from blade_cam.cam.posts.gcode import post_gcode_detailed
+    from blade_cam.cam.program import ClProgram, Motion
+    from blade_cam.cam.tools import default_tool
+    from blade_cam.tolerances import POST
+
+    phi = np.linspace(0.0, 2 * np.pi * 10, 720, endpoint=False)
+    axis = np.column_stack([np.zeros_like(phi), np.sin(phi), np.cos(phi)])
+    tip = np.column_stack([np.linspace(0.0, 40.0, phi.size), 20.0 * axis[:, 1], 20.0 * axis[:, 2]])
+    motion = np.full(phi.size, Motion.FEED, np.int8)
+    motion[0] = Motion.RAPID
+    prog = ClProgram(tip, axis, motion, np.where(motion == 1, 800.0, 0.0), default_tool())
+    m = get_machine("generic-4axis-a")
+    posted = post_gcode_detailed(prog, m)
+    a = posted.joints[posted.move_line, 3]
+    assert np.abs(a).max() <= 180.0 + POST.unwind_feed_after_deg + 5.0 + 1e-6
+    np.testing.assert_allclose(forward(m, posted.joints[posted.move_line])[0], tip, atol=1e-4)
+    J = posted.joints
+    turn = np.zeros(len(J), bool)
+    turn[1:] = np.abs(np.diff(J[:, 3])) > 90.0
+    assert turn.sum() >= 2 and np.all(posted.rapid[turn])
+    np.testing.assert_allclose(J[turn, 2], m.safe_z_mm)

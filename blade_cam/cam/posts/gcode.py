@@ -197,7 +197,7 @@ def post_gcode_detailed(
     tip_m = program.tip @ R.T + t
     axis_m = program.axis @ R.T
     tip_m, axis_m, motion, feed, src = _linearize(machine, tip_m, axis_m, motion, feed)
-    joints = _rewrap_continuous_rotaries(machine, inverse(machine, tip_m, axis_m), motion)
+    joints, unwind = _rewrap_continuous_rotaries(machine, inverse(machine, tip_m, axis_m), motion)
     dec = POST.gcode_decimals
     joints = np.round(joints, dec)
     check_joint_limits(machine, joints)
@@ -338,11 +338,12 @@ def post_gcode_detailed(
     minutes_l = minutes.tolist()
     RAPID = int(Motion.RAPID)
     src_l = src.tolist()
+    unwind_l = unwind.tolist()
     for i in range(k):
         vals = vals_all[i]
         wds = rows[i]
         s_i = src_l[i]
-        if mot[i] == RAPID or i == 0:
+        if mot[i] == RAPID or i == 0 or unwind_l[i]:
             if rotary_change[i] or i == 0:
                 # Retract, turn the tables at safe Z, move over the target, descend.
                 set_feed_mode(94)
@@ -457,38 +458,53 @@ def _linearize(machine: Machine, tip_m, axis_m, motion, feed):
     return tip2, ax2, motion[row], feed[row], np.where(last, row, -1)
 
 
-def _rewrap_continuous_rotaries(machine: Machine, joints: np.ndarray, motion) -> np.ndarray:
-    """Bring continuous rotary axes back near zero wherever the post retracts anyway.
+def _rewrap_continuous_rotaries(machine: Machine, joints: np.ndarray, motion):
+    """Bring continuous rotary axes back near zero, on retracts.
 
     A rapid that turns a rotary axis goes through the safe Z, where a continuous axis may
     take any 360° turn: each run of moves between such retracts is shifted by whole turns so
     that it starts within ±180°, instead of winding up over many passes around the blade.
     A rapid that does not turn it is shifted too (the post then retracts there) once the
-    axis stands more than ``POST.unwind_after_deg`` past ±180°. Axes with finite limits are
-    left to :func:`blade_cam.cam.kinematics.inverse`, which keeps them inside.
+    axis stands more than ``POST.unwind_after_deg`` past ±180°, and a feed move once it
+    stands more than ``POST.unwind_feed_after_deg`` past (a spiral finish over many turns:
+    the post retracts, unwinds and plunges back there). Axes with finite limits are left to
+    :func:`blade_cam.cam.kinematics.inverse`, which keeps them inside.
+
+    Returns
+    -------
+    joints : (k, n) float
+    unwind : (k,) bool
+        Feed moves before which the post must retract to unwind.
     """
     n = machine.n_joints
+    k = len(joints)
+    unwind = np.zeros(k, dtype=bool)
     limits = machine.joint_limits
     cols = [j for j in range(3, n) if np.all(np.isinf(limits[j]))]
-    if not cols or len(joints) == 0:
-        return joints
+    if not cols or k == 0:
+        return joints, unwind
     rot = joints[:, 3:n]
-    change = np.zeros(len(joints), dtype=bool)
+    change = np.zeros(k, dtype=bool)
     change[1:] = np.any(np.abs(np.diff(rot, axis=0)) > POST.rapid_rotary_retract_deg, axis=1)
-    rapid = np.asarray(motion) == Motion.RAPID
+    rapid = (np.asarray(motion) == Motion.RAPID).tolist()
+    change_l = change.tolist()
+    at_rapid = 180.0 + POST.unwind_after_deg
+    at_feed = 180.0 + POST.unwind_feed_after_deg
     out = joints.copy()
     for j in cols:
-        # Every rapid that turns the tables retracts anyway: restart within ±180°. A rapid
-        # that does not turn them gets a retract to unwind only once the axis has wound a
-        # whole turn past ±180° (a spiral over many loops, linked by rapids).
+        col = joints[:, j].tolist()
+        shifts = np.zeros(k)
         shift = 0.0
-        for i in np.flatnonzero(rapid | (np.arange(len(joints)) == 0)).tolist():
-            want = -360.0 * round(joints[i, j] / 360.0)
-            wound = abs(joints[i, j] + shift) > 180.0 + POST.unwind_after_deg
-            if i == 0 or change[i] or wound:
-                shift = want
-            out[i:, j] = joints[i:, j] + shift
-    return out
+        for i in range(k):
+            a = abs(col[i] + shift)
+            if i == 0 or a > at_feed or (rapid[i] and (change_l[i] or a > at_rapid)):
+                new = -360.0 * round(col[i] / 360.0)
+                if i > 0 and not rapid[i] and new != shift:
+                    unwind[i] = True
+                shift = new
+            shifts[i] = shift
+        out[:, j] = joints[:, j] + shifts
+    return out, unwind
 
 
 def _midpoint_deviation(machine: Machine, joints, tip_m, motion) -> float:

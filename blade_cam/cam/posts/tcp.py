@@ -183,7 +183,7 @@ def post_tcp(
     R, t = T[:3, :3], T[:3, 3]
     tip_m = program.tip @ R.T + t
     motion = program.motion
-    joints = _rewrap_continuous_rotaries(
+    joints, unwind = _rewrap_continuous_rotaries(
         machine, inverse(machine, tip_m, program.axis @ R.T), motion
     )
     rot = np.round(joints[:, 3:5], POST.gcode_decimals)
@@ -282,7 +282,7 @@ def post_tcp(
                 place(start, -1, True, None)
                 for r in _turn_steps(start[3:], rot[0]):
                     place(np.array([*start[:3], *r]), -1, True, None)
-        elif rapid and rot_delta[i] > POST.rapid_rotary_retract_deg:
+        elif (rapid or unwind[i]) and rot_delta[i] > POST.rapid_rotary_retract_deg:
             up = np.array([state[0], state[1], safe_z, *state[3:]])
             place(up, -1, True, None)
             for r in _turn_steps(up[3:], rot[i]):
