@@ -87,8 +87,11 @@ def test_toolbar_command_runs_with_undo(gui_run):
     command = harness.value(results, "command")
     assert command["was_active"] and command["made"] and command["moves"] > 10
     assert command["coloring"]  # the mesh view shows the per-vertex colours
-    # One undo step per command (FreeCAD's tool-bit factory must not split it).
-    assert command["undo"][:2] == ["Nominal toolpaths", "BladeCAM repair flow"]
+    # One undo step for the toolpaths command (FreeCAD's tool-bit factory must not split
+    # it). The flow before it: FreeCAD's Job.Create commits the open transaction, so the
+    # removal of the Job's default tool is its own "Delete" step (known, see the README).
+    assert command["undo"][0] == "Nominal toolpaths"
+    assert command["undo"][1:3] == ["Delete", "BladeCAM repair flow"]
 
 
 def test_repair_is_a_cam_job_and_the_simulator_opens(gui_run):
