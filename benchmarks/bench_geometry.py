@@ -7,14 +7,14 @@ Run ``python benchmarks/bench_geometry.py``. Cases come from
 
 One table, peers in the same run:
 
-- ``MeshQuery.closest`` (exact; NumPy path, and libigl path when the optional ``igl`` wheel
-  is installed) vs libigl's own ``point_mesh_squared_distance`` vs
+- ``MeshQuery.closest`` (libigl's AABB tree + exact re-evaluation, the one spatial query)
+  and its bounded ``signed_distance`` vs libigl's own ``point_mesh_squared_distance`` vs
   ``trimesh.proximity.closest_point`` (rtree candidates, exact per triangle) vs brute force
   over all triangles, on small query sets, with the largest distance difference to brute
   force;
 - then the full-size cases for ``MeshQuery`` (trimesh per point extrapolated):
   200k points within 0.05 mm of the deposited surface, the 200k scan against the reference
-  mesh, 20k points 5-20 mm away, the same queries warm-started with ``hint_faces``;
+  mesh, 20k points 5-20 mm away: unsigned, signed, signed with a 1 mm upper bound;
 - ``point_normals`` and ``point_mean_curvature`` on the 200k scan points.
 """
 
@@ -25,7 +25,6 @@ import time
 import numpy as np
 import trimesh
 
-import blade_cam.geometry.closest_point as cp_mod
 from blade_cam.geometry import (
     MeshQuery,
     closest_point_on_triangles,
@@ -63,9 +62,9 @@ def _timed(fn):
     return time.process_time() - t, out
 
 
-def main() -> None:
+def main(size: str = "default") -> None:
     rng = np.random.default_rng(0)
-    case = make_case(preset="paper", size="default", seed=0)
+    case = make_case(preset="paper", size=size, seed=0)
     F = case.nominal_faces
     Vd, Vr, scan = case.deposited_vertices, case.reference_vertices, case.scan_points
     print(f"mesh: {len(Vd)} vertices, {len(F)} faces; scan {len(scan)} points")
@@ -77,50 +76,38 @@ def main() -> None:
     qr = MeshQuery(Vr, F)
     tm = trimesh.Trimesh(Vd, F, process=False)
 
-    igl = cp_mod._libigl()
-    have = "installed" if igl is not None else "not installed: its columns are empty"
-    print(f"\nlibigl (optional `igl` wheel): {have}")
-
-    def ours(query, X, *, libigl, hint=None):
-        cp_mod._USE_LIBIGL = libigl
-        try:
-            return query.closest(X, hint_faces=hint)
-        finally:
-            cp_mod._USE_LIBIGL = True
-
-    def cell(t):
-        return "" if t is None else f"{t:.3f}"
+    import igl
 
     rows = {}
     print(
-        "\n| case | queries | ours NumPy s | ours libigl s | igl.point_mesh_squared_distance s"
-        " | trimesh (rtree) s | brute s (extrap.) | max abs diff to brute mm |"
+        "\n| case | queries | MeshQuery.closest s | signed_distance(upper 1 mm) s"
+        " | igl.point_mesh_squared_distance s | trimesh (rtree) s | brute s (extrap.)"
+        " | max abs diff to brute mm |"
     )
     print("|---|---:|---:|---:|---:|---:|---:|---|")
     for name, X in (("near 0.05 mm", near[:2000]), ("far 5-20 mm", far[:500])):
         sub = X[:100]
         t_brute, ref = _timed(lambda s=sub: _brute(s, Vd, F))
-        t_np, cp_np = _timed(lambda x=X: ours(MeshQuery(Vd, F), x, libigl=False))
-        t_lib = t_igl = None
-        diffs = [f"NumPy {np.abs(cp_np.distance[:100] - ref).max():.1e}"]
-        if igl is not None:
-            t_lib, cp_lib = _timed(lambda x=X: ours(MeshQuery(Vd, F), x, libigl=True))
-            t_igl, (d2_igl, _, _) = _timed(
-                lambda x=X: igl.point_mesh_squared_distance(x, Vd, F.astype(np.int64))
-            )
-            diffs.append(f"libigl {np.abs(cp_lib.distance[:100] - ref).max():.1e}")
-            diffs.append(f"igl raw {np.abs(np.sqrt(d2_igl[:100]) - ref).max():.1e}")
+        t_mq, cp_mq = _timed(lambda x=X: MeshQuery(Vd, F).closest(x))
+        t_ub, _ = _timed(lambda x=X: MeshQuery(Vd, F).signed_distance(x, upper_bound=1.0))
+        t_igl, (d2_igl, _, _) = _timed(
+            lambda x=X: igl.point_mesh_squared_distance(x, Vd, F.astype(np.int64))
+        )
         t_tri, (_, dist_tri, _) = _timed(lambda x=X: trimesh.proximity.closest_point(tm, x))
-        diffs.append(f"trimesh {np.abs(dist_tri[:100] - ref).max():.1e}")
+        diffs = [
+            f"MeshQuery {np.abs(cp_mq.distance[:100] - ref).max():.1e}",
+            f"igl raw {np.abs(np.sqrt(d2_igl[:100]) - ref).max():.1e}",
+            f"trimesh {np.abs(dist_tri[:100] - ref).max():.1e}",
+        ]
         rows[name] = t_tri / len(X)
         print(
-            f"| {name} | {len(X)} | {t_np:.3f} | {cell(t_lib)} | {cell(t_igl)} | {t_tri:.2f} |"
+            f"| {name} | {len(X)} | {t_mq:.3f} | {t_ub:.3f} | {t_igl:.3f} | {t_tri:.2f} |"
             f" {t_brute * len(X) / 100:.1f} | {', '.join(diffs)} |"
         )
-    print("(ours: MeshQuery built and queried; igl raw builds its tree inside the call)")
+    print("(MeshQuery built and queried in each cell; igl raw builds its tree inside the call)")
     print(f"\nMeshQuery build: {build:.2f} s")
     print(
-        "\n| full-size case | ours NumPy s | NumPy with hint_faces s | ours libigl s"
+        "\n| full-size case | closest s | closest signed s | signed, upper 1 mm s"
         " | trimesh s (extrap.) |"
     )
     print("|---|---:|---:|---:|---:|")
@@ -130,19 +117,14 @@ def main() -> None:
         ("20k far 5-20 mm", q, far, rows["far 5-20 mm"]),
     )
     for name, query, X, tri_pp in full:
-        t1, cp = _timed(lambda qq=query, x=X: ours(qq, x, libigl=False))
-        t2, cp2 = _timed(lambda qq=query, x=X, h=cp.face: ours(qq, x, libigl=False, hint=h))
-        if not np.array_equal(cp.distance, cp2.distance):
-            raise RuntimeError("hint_faces changed the distances")
-        t3 = None
-        if igl is not None:
-            ours(query, X[:10], libigl=True)  # build the AABB tree outside the timing
-            t3, cp3 = _timed(lambda qq=query, x=X: ours(qq, x, libigl=True))
-            if np.abs(cp3.distance - cp.distance).max() > 1e-9:
-                raise RuntimeError("the libigl and NumPy paths disagree")
-        print(f"| {name} | {t1:.2f} | {t2:.2f} | {cell(t3)} | {tri_pp * len(X):.0f} |")
-    t, _ = _timed(lambda: q.closest(near, signed=True))
-    print(f"| 200k near, signed (default path) | {t:.2f} | | | |")
+        query.closest(X[:10])  # build the AABB tree outside the timing
+        t1, cp = _timed(lambda qq=query, x=X: qq.closest(x))
+        t2, cps = _timed(lambda qq=query, x=X: qq.closest(x, signed=True))
+        t3, sd = _timed(lambda qq=query, x=X: qq.signed_distance(x, upper_bound=1.0))
+        near_ = np.abs(cps.distance) < 1.0
+        if np.abs(sd[near_] - cps.distance[near_]).max(initial=0.0) > 1e-9:
+            raise RuntimeError("bounded and exact signed distances disagree")
+        print(f"| {name} | {t1:.2f} | {t2:.2f} | {t3:.2f} | {tri_pp * len(X):.0f} |")
     N = vertex_normals(Vd, F)
     t, h = _timed(lambda: q.ray_hits(Vd + 0.01 * N, -N, max_distance=10.0))
     print(f"\nray_hits, {len(Vd)} inward rays up to 10 mm: {t:.2f} s ({h.hit.mean():.1%} hit)")
@@ -157,4 +139,6 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    main(sys.argv[1] if len(sys.argv) > 1 else "default")
