@@ -408,6 +408,22 @@ class ReconstructionTrustTolerances:
     min_root_constraint: float = 0.25
     #: Ridge added to the complete region's normal matrix (fraction of its trace).
     constraint_ridge: float = 1e-9
+    #: After the fit, a flank (suction/pressure) covered by scan inliers on less than this
+    #: fraction of its area is refused: nothing holds that face (tiny case: 1.00 complete,
+    #: 0.01 pressure / 0.05 suction flank missing).
+    min_flank_coverage: float = 0.5
+    #: Any flank or edge covered on less than this fraction warns and caps the confidence of
+    #: its uncovered vertices (tiny case, 12 holes of 3 mm: lowest region 0.90).
+    min_region_coverage: float = 0.7
+    #: A scan point counts for the region coverage within this many median distances of the
+    #: fitted model ...
+    region_inlier_factor: float = 5.0
+    #: ... or within this distance (mm), whichever is larger: the weld deposit stands up to a
+    #: few mm proud of the fitted (pre-deposit) surface and is scanned (tiny case: with a
+    #: 0.5 mm bound the deposit's vertices, 3.5% of the flanks, counted as unscanned).
+    region_inlier_floor_mm: float = 3.0
+    #: Scan points used for the region coverage (evenly subsampled beyond it).
+    region_max_points: int = 60_000
 
 
 RECONSTRUCTION_TRUST = ReconstructionTrustTolerances()

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.mesh_ops import is_consistently_oriented, signed_volume
@@ -133,3 +134,35 @@ def test_scan_without_one_flank_still_fixes_the_root(case):
     nearest = cKDTree(case.nominal_vertices).query(P)[1]
     cov = _coverage(case, P[case.labels[nearest] != 1])  # no suction-face points
     assert cov.warning is None and 0.5 < cov.constraint < 0.95
+
+
+def test_scan_without_pressure_flank_is_refused_naming_it():
+    from blade_cam.errors import RegistrationError
+    from blade_cam.reconstruction import reconstruct
+    from blade_cam.synth.case import make_case
+
+    c = make_case("paper", size="tiny", scan={"missing_regions": ("PF",)})
+    with pytest.raises(RegistrationError, match=r"covers only \d+% of the pressure flank"):
+        reconstruct((c.nominal_vertices, c.nominal_faces), c.scan_points)
+
+
+def test_complete_scan_covers_every_region_without_warning(case):
+    from blade_cam.reconstruction import reconstruct
+    from blade_cam.reconstruction.trust import region_coverage
+
+    rec = reconstruct((case.nominal_vertices, case.nominal_faces), case.scan_points)
+    trust = rec.report["trust"]
+    assert trust["warnings"] == []
+    assert set(trust["region_coverage"]) == {"SF", "PF", "LE", "TE"}
+    assert min(trust["region_coverage"].values()) > 0.95
+    # The same fitted model with the points of half the suction flank removed: partial.
+    P = case.scan_points
+    nearest = cKDTree(rec.vertices).query(P)[1]
+    on_sf = case.labels[nearest] == 1
+    cut = on_sf & (P @ np.array([0.0, 0.0, 1.0]) > np.median(P[on_sf] @ np.array([0, 0, 1.0])))
+    cov = region_coverage(rec.vertices, case.nominal_faces, case.labels, P[~cut])
+    assert 0.3 < cov.fractions["SF"] < 0.7 and cov.fractions["PF"] > 0.95
+    capped = cov.cap(np.ones(len(rec.vertices)), case.labels)
+    hole = (case.labels == 1) & ~cov.covered
+    assert hole.any() and np.all(capped[hole] <= cov.fractions["SF"])
+    assert np.all(capped[~hole] == 1.0)

@@ -48,7 +48,7 @@ from blade_cam.reconstruction.residual_field import (
 from blade_cam.reconstruction.section_field import fit_section_field
 from blade_cam.reconstruction.separation import separate, triangulate_flanks
 from blade_cam.reconstruction.stitching import stitch
-from blade_cam.reconstruction.trust import orient_nominal, root_coverage
+from blade_cam.reconstruction.trust import orient_nominal, region_coverage, root_coverage
 from blade_cam.regions import Region
 from blade_cam.registration.arap import MatchConfig, match_with_rigidity
 from blade_cam.registration.coarse import coarse_align
@@ -551,6 +551,10 @@ def reconstruct(
         X = st.vertices
         support = Pn[idx]
         undamaged = sep.undamaged
+    regions = region_coverage(X, F, labels, Pn)  # does the scan hold every flank (trust.py)
+    report["trust"].update(regions.to_dict())
+    if regions.refusal is not None:
+        raise RegistrationError(regions.refusal)
     try:
         run.run("residual_check", _residual_check, X, F, support, cfg)
     except RegistrationError as exc:  # say what the scan is missing (trust.py)
@@ -563,6 +567,9 @@ def reconstruct(
     if coverage.warning is not None:  # the pose along the span is not fixed by the scan
         report["trust"]["warnings"].append(coverage.warning)
         confidence = np.minimum(confidence, coverage.fraction)
+    if regions.warning is not None:  # parts of a flank/edge unscanned (trust.py)
+        report["trust"]["warnings"].append(regions.warning)
+        confidence = regions.cap(confidence, labels)
     nominal_to_scan = invert_transform(T)
     report["total_seconds"] = round(time.perf_counter() - t_start, 4)
     vertices = apply_transform(nominal_to_scan, X)

@@ -15,6 +15,12 @@ Two failures gave a wrong blade with exit 0 and no warning (issue 13):
   the whole blade shifted, while the residual check passed). :func:`root_coverage` measures
   how much of the root region the scan sees; the pipeline then warns (report and stderr)
   and caps the confidence at that coverage.
+- a scan without one flank: the fit follows the nominal there with nothing to hold it (tiny
+  case: 1.04 mm max error without the pressure flank, 8.9 mm without the suction flank,
+  both exit 0). :func:`region_coverage` measures, after the fit, the share of each flank and
+  edge that scan points hold; a flank under ``min_flank_coverage`` is refused
+  (:class:`~blade_cam.errors.RegistrationError` naming it), a region under
+  ``min_region_coverage`` warns and caps the confidence of its unscanned vertices.
 """
 
 from __future__ import annotations
@@ -25,10 +31,18 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.mesh_ops import is_consistently_oriented, vertex_normals
+from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.mesh_ops import face_areas, is_consistently_oriented, vertex_normals
+from blade_cam.regions import REGION_NAMES, Region
 from blade_cam.tolerances import RECONSTRUCTION_TRUST
 
-__all__ = ["RootCoverage", "orient_nominal", "root_coverage"]
+__all__ = [
+    "RegionCoverage",
+    "RootCoverage",
+    "orient_nominal",
+    "region_coverage",
+    "root_coverage",
+]
 
 
 def orient_nominal(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, dict]:
@@ -203,3 +217,163 @@ def root_coverage(
             "to trust the result"
         )
     return RootCoverage(fraction, constraint, weak, int(region.sum()), radius, warning)
+
+
+#: Regions whose scan coverage is checked after the fit, and their names in messages.
+_CHECKED_REGIONS = {
+    Region.SUCTION: "suction flank",
+    Region.PRESSURE: "pressure flank",
+    Region.LEADING_EDGE: "leading edge",
+    Region.TRAILING_EDGE: "trailing edge",
+}
+_FLANKS = (Region.SUCTION, Region.PRESSURE)
+
+
+@dataclass(frozen=True)
+class RegionCoverage:
+    """How much of each blade region of the fitted model has scan points on it.
+
+    Attributes
+    ----------
+    fractions : dict of str to float
+        Covered fraction of the region's surface area, by region short name
+        (:data:`blade_cam.regions.REGION_NAMES`), in [0, 1].
+    covered : (n,) bool
+        Per vertex of the fitted model: a scan inlier lies near it on its own region.
+    inlier_mm : float
+        A scan point is an inlier within this distance of the fitted surface.
+    radius_mm : float
+        A vertex is covered with an inlier's closest point within this distance.
+    refusal : str or None
+        Why the fit cannot be trusted at all (a flank under ``min_flank_coverage``).
+    warning : str or None
+        What is only partly covered (a region under ``min_region_coverage``).
+    """
+
+    fractions: dict
+    covered: np.ndarray
+    inlier_mm: float
+    radius_mm: float
+    refusal: str | None
+    warning: str | None
+
+    def to_dict(self) -> dict:
+        """Report entry."""
+        return {
+            "region_coverage": {k: float(v) for k, v in self.fractions.items()},
+            "region_inlier_mm": self.inlier_mm,
+            "region_radius_mm": self.radius_mm,
+        }
+
+    def cap(self, confidence: np.ndarray, labels: np.ndarray) -> np.ndarray:
+        """Confidence with uncovered vertices of under-covered regions capped.
+
+        Parameters
+        ----------
+        confidence : (n,) float
+        labels : (n,) int
+            Nominal :class:`Region` labels.
+
+        Returns
+        -------
+        (n,) float
+            A copy; an uncovered vertex of a region under ``min_region_coverage`` gets at
+            most that region's covered fraction.
+        """
+        out = np.array(confidence, dtype=np.float64)
+        for region in _CHECKED_REGIONS:
+            frac = self.fractions.get(REGION_NAMES[region], 1.0)
+            if frac < RECONSTRUCTION_TRUST.min_region_coverage:
+                hole = (labels == int(region)) & ~self.covered
+                out[hole] = np.minimum(out[hole], frac)
+        return out
+
+
+def region_coverage(
+    X: np.ndarray, F: np.ndarray, labels: np.ndarray, points: np.ndarray
+) -> RegionCoverage:
+    """Fraction of each flank and edge of the fitted model that the scan actually holds.
+
+    Every scan point is projected onto the fitted model (:class:`MeshQuery`); those within
+    ``max(region_inlier_factor x median distance, coverage_floor_mm)`` are inliers and are
+    attributed to the region of their closest face (so points of one flank never count for
+    the other flank of a thin blade). A vertex is covered when an inlier of its own region
+    projects within ``max(coverage_spacing_factor x scan spacing, coverage_floor_mm)`` of
+    it; a region's fraction is the covered share of its vertex areas. Measured (refined
+    method, paper preset): complete scans of the tiny and small cases and of tiny Rotor 37
+    cover every region 1.00; tiny with the pressure flank missing PF 0.01 (others 1.00);
+    with the suction flank missing SF 0.05 (PF 0.90, LE 0.93, TE 0.90); 12 holes of 3 mm
+    SF 0.98, PF 0.98, LE 0.90, TE 1.00.
+
+    Parameters
+    ----------
+    X : (n, 3) float
+    F : (m, 3) int
+        Fitted model (nominal topology) in the nominal frame.
+    labels : (n,) int
+        Nominal :class:`Region` labels of the vertices.
+    points : (k, 3) float
+        Scan points in the same frame.
+
+    Returns
+    -------
+    RegionCoverage
+    """
+    tol = RECONSTRUCTION_TRUST
+    P = np.asarray(points, dtype=np.float64)
+    P = P[:: max(1, len(P) // tol.region_max_points)]
+    hit = MeshQuery(X, F).closest(P)
+    inlier_mm = max(
+        tol.region_inlier_factor * float(np.median(hit.distance)), tol.region_inlier_floor_mm
+    )
+    keep = hit.distance <= inlier_mm
+    foot, face = hit.points[keep], hit.face[keep]
+    face_region = labels[F[face, 0]]
+    probe = P[:: max(1, len(P) // 5000)]
+    spacing = float(np.median(cKDTree(P).query(probe, k=2)[0][:, 1]))
+    radius = max(tol.coverage_spacing_factor * spacing, tol.coverage_floor_mm)
+    area = np.zeros(len(X))
+    np.add.at(area, np.asarray(F).ravel(), np.repeat(face_areas(X, F) / 3.0, 3))
+    covered = np.zeros(len(X), dtype=bool)
+    fractions = {}
+    for region in _CHECKED_REGIONS:
+        mask = labels == int(region)
+        if not mask.any():
+            continue
+        mine = foot[face_region == int(region)]
+        if len(mine):
+            d, _ = cKDTree(mine).query(X[mask], distance_upper_bound=radius)
+            covered[mask] = np.isfinite(d)
+        fractions[REGION_NAMES[region]] = float(area[mask & covered].sum() / area[mask].sum())
+    return RegionCoverage(fractions, covered, inlier_mm, radius, *_coverage_messages(fractions))
+
+
+def _coverage_messages(fractions: dict) -> tuple[str | None, str | None]:
+    """(refusal, warning) for the measured region fractions."""
+    tol = RECONSTRUCTION_TRUST
+    low = {
+        _CHECKED_REGIONS[r]: fractions[REGION_NAMES[r]]
+        for r in _FLANKS
+        if fractions.get(REGION_NAMES[r], 1.0) < tol.min_flank_coverage
+    }
+    refusal = None
+    if low:
+        what = " and ".join(f"{100 * f:.0f}% of the {name}" for name, f in low.items())
+        refusal = (
+            f"the scan covers only {what} (expected >= {100 * tol.min_flank_coverage:.0f}%): "
+            "the fit has nothing to hold that face; scan both flanks"
+        )
+    partial = {
+        name: fractions[REGION_NAMES[r]]
+        for r, name in _CHECKED_REGIONS.items()
+        if fractions.get(REGION_NAMES[r], 1.0) < tol.min_region_coverage
+    }
+    warning = None
+    if partial and refusal is None:
+        what = ", ".join(f"{100 * f:.0f}% of the {name}" for name, f in partial.items())
+        warning = (
+            f"the scan covers only {what} (expected >= {100 * tol.min_region_coverage:.0f}%): "
+            "the unscanned parts follow the nominal shape; their confidence is capped at the "
+            "covered fraction"
+        )
+    return refusal, warning
