@@ -136,14 +136,26 @@ def test_scan_without_one_flank_still_fixes_the_root(case):
     assert cov.warning is None and 0.5 < cov.constraint < 0.95
 
 
-def test_scan_without_pressure_flank_is_refused_naming_it():
+@pytest.mark.parametrize(("missing", "name"), [("PF", "pressure"), ("SF", "suction")])
+def test_scan_without_one_flank_is_refused_naming_it(missing, name):
     from blade_cam.errors import RegistrationError
     from blade_cam.reconstruction import reconstruct
     from blade_cam.synth.case import make_case
 
-    c = make_case("paper", size="tiny", scan={"missing_regions": ("PF",)})
-    with pytest.raises(RegistrationError, match=r"covers only \d+% of the pressure flank"):
+    c = make_case("paper", size="tiny", scan={"missing_regions": (missing,)})
+    with pytest.raises(RegistrationError, match=rf"covers only \d+% of the {name} flank"):
         reconstruct((c.nominal_vertices, c.nominal_faces), c.scan_points)
+
+
+def test_scan_with_holes_is_not_flagged():
+    from blade_cam.reconstruction import reconstruct
+    from blade_cam.synth.case import make_case
+
+    c = make_case("paper", size="tiny", seed=3, scan={"holes": 12})
+    rec = reconstruct((c.nominal_vertices, c.nominal_faces), c.scan_points)
+    coverage = rec.report["trust"]["region_coverage"]
+    assert rec.report["trust"]["warnings"] == []
+    assert min(coverage.values()) < 1.0  # the holes are seen, and are not a missing face
 
 
 def test_complete_scan_covers_every_region_without_warning(case):
