@@ -510,7 +510,8 @@ def reconstruct(
         config.
     RegistrationError
         Scan in other units (e.g. inches), scan and nominal that do not overlap, failed
-        matching, or a result that does not fit the scan.
+        matching, a result that does not fit the scan, or a scan that does not cover one
+        flank (``trust.region_coverage``).
     """
     cfg = ReconstructionConfig() if config is None else config
     _check_config(cfg)
