@@ -141,7 +141,7 @@ def _multi_axis_auto():
         "multi_axis": obj.MultiAxis,
         "ab_words": sum(1 for c in obj.Path.Commands if "A" in c.Parameters),
         "axes_edges": len(axes.Shape.Edges) if axes is not None else 0,
-        "first_axis": [list(e.Vertexes[1].Point - e.Vertexes[0].Point) for e in axes.Shape.Edges][1]
+        "axes": [list(e.Vertexes[1].Point - e.Vertexes[0].Point) for e in axes.Shape.Edges]
         if axes is not None
         else [],
         "refused": refused,
