@@ -44,8 +44,9 @@ def register(subparsers) -> argparse.ArgumentParser:
         "--method",
         choices=("refined", "paper"),
         default="refined",
-        help="'refined' (default: noise-averaging least-squares fit after the paper's steps) "
-        "or 'paper' (Su et al. as published)",
+        help="'refined' (default: section field plus a thin-plate residual field fitted to "
+        "every scan point off the deposit, scanner offset estimated) or 'paper' (Su et al. "
+        "as published: segmentation, non-rigid ICP, ARAP, separation, stitching)",
     )
     p.add_argument(
         "--span-axis",
