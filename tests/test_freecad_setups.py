@@ -214,16 +214,16 @@ def test_placed_setup_paths_lie_on_the_blade(setups_run):
 @pytest.mark.slow
 def test_linuxcnc_post_of_each_setup_passes_rs274_like_the_engine(setups_run):
     results, _ = setups_run
-    files = harness.value(results, "export")["files"]
-    flow = harness.value(results, "flow")
+    export = harness.value(results, "export")
+    files = export["files"]
     assert [Path(f).name for f in files] == [
         "freecad_repair_setup1.ngc",
         "freecad_repair_setup2.ngc",
     ]
-    for exported, info in zip(files, flow["setups"], strict=True):
+    for exported, engine_file in zip(files, export["engine"], strict=True):
         ours = harness.rs274(Path(exported))
         assert ours.returncode == 0, ours.stdout[-1500:] + ours.stderr[-1500:]
-        engine = harness.rs274(Path(info["gcode"]))
+        engine = harness.rs274(Path(engine_file))
         assert engine.returncode == 0
         a, b = _feeds(ours.stdout), _feeds(engine.stdout)
         # Same feed moves in the same machine frame (FreeCAD's post prints 3 decimals).

@@ -94,8 +94,14 @@ def inputs_key(kind: str, params: dict, files: list) -> str:
 
 
 def convert_program(cl_file: str, folder: str) -> str:
-    """``blade-cam convert cldata``: the program's arrays (NPZ) next to ``cl_file``."""
-    out = os.path.join(folder, os.path.splitext(os.path.basename(cl_file))[0] + ".program.npz")
+    """``blade-cam convert cldata``: the program's arrays (NPZ) in ``<folder>.programs``.
+
+    Not inside ``folder``: that is the engine's output set, which ``blade-cam repair``
+    replaces whole and refuses to replace when it holds files of others.
+    """
+    side = os.path.normpath(folder) + ".programs"
+    os.makedirs(side, exist_ok=True)
+    out = os.path.join(side, os.path.splitext(os.path.basename(cl_file))[0] + ".program.npz")
     jobs.blade_cam(["convert", "cldata", cl_file, "-o", out], label="read the CLDATA")
     return out
 

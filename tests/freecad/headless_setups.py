@@ -7,6 +7,7 @@ BLADECAM_GOUGE_CHECK ("0" turns the engine's gouge check off).
 
 import json
 import os
+import shutil
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -129,7 +130,14 @@ def _jobs():
 def _export():
     target = os.path.join(WORK, "freecad_repair.ngc")
     files = flow.export_setups(STATE["repair"], target, post="linuxcnc")
-    return {"files": files}
+    # The engine's own set-up programs as they are now: a later recompute (to_five_axis)
+    # replaces the engine's output folder whole.
+    engine = []
+    for number, path in enumerate(STATE["repair"].GcodeFiles, start=1):
+        copy = os.path.join(WORK, f"engine_setup{number}.ngc")
+        shutil.copyfile(path, copy)
+        engine.append(copy)
+    return {"files": files, "engine": engine}
 
 
 @check("panel_text")
