@@ -5,11 +5,12 @@ import pytest
 
 from blade_cam.cam.clipping import clip_to_region
 from blade_cam.cam.deposit import deposit_excess, deposit_mask, geodesic_distance
-from blade_cam.cam.gouge import BoundedDistance, check_gouge, sample_segments
+from blade_cam.cam.gouge import check_gouge, sample_segments
 from blade_cam.cam.program import Motion
 from blade_cam.cam.toolpath import bind, evaluate
 from blade_cam.cam.tools import default_tool
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery
 
 
 def plate(nx=41, ny=21, lx=40.0, ly=20.0):
@@ -178,7 +179,7 @@ def test_rapids_route_over_a_deposit_that_blocks_the_direct_link():
     _, tips, axes = sample_segments(
         routed.tip[seg - 1], routed.tip[seg], routed.axis[seg - 1], routed.axis[seg], 0.5
     )
-    d = BoundedDistance(dep, F).nearest(tips + tool.radius_mm * axes, 2 * tool.radius_mm).distance
+    d = MeshQuery(dep, F).closest(tips + tool.radius_mm * axes, signed=True).distance
     assert np.all(d >= tool.radius_mm)
 
 

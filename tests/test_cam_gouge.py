@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from blade_cam.cam.gouge import BoundedDistance, check_gouge, settle
+from blade_cam.cam.gouge import check_gouge, settle
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.toolpath import bind, evaluate
 from blade_cam.cam.tools import BallEndMill, default_tool
@@ -128,19 +128,6 @@ def test_check_gouge_rejects_bad_input():
     assert check_gouge(empty, V, F).moves_checked == 0
 
 
-def test_bounded_distance_matches_mesh_query_within_the_bound():
-    V, F = icosphere(3)
-    rng = np.random.default_rng(0)
-    P = rng.normal(size=(500, 3))
-    P *= (10 + rng.uniform(-4, 4, (500, 1))) / np.linalg.norm(P, axis=1)[:, None]
-    ref = MeshQuery(V, F).closest(P, signed=True)
-    got = BoundedDistance(V, F).nearest(P, 2.5)
-    within = np.abs(ref.distance) <= 2.5
-    np.testing.assert_allclose(got.distance[within], ref.distance[within], atol=1e-12)
-    np.testing.assert_allclose(got.points[within], ref.points[within], atol=1e-9)
-    assert np.all(np.isinf(got.distance[~within])) and np.all(got.face[~within] == -1)
-
-
 def test_settle_removes_facet_gouges_of_interpolated_normals():
     V, F = icosphere(1)  # coarse: interpolated normals differ from face normals by ~10 degrees
     th = np.linspace(0, 2 * np.pi, 200)
@@ -162,7 +149,7 @@ def test_settle_removes_facet_gouges_of_interpolated_normals():
         check_gouge(prog(g), V, F)
     settled = settle(path, V, F)
     g2 = evaluate(settled, V, F)
-    dist = BoundedDistance(V, F).nearest(g2.centre, 4.0).distance
+    dist = MeshQuery(V, F).closest(g2.centre, signed=True).distance
     np.testing.assert_allclose(dist, 3.0, atol=2e-5)
     np.testing.assert_allclose(g2.axis, g.axis, atol=1e-12)
     assert settled.centre_local is not None and len(settled) == len(path)

@@ -5,7 +5,7 @@ import pytest
 from _geometry_fixtures import ring_cylinder
 
 from blade_cam.cam.clipping import clip_to_region
-from blade_cam.cam.gouge import BoundedDistance, check_gouge
+from blade_cam.cam.gouge import check_gouge
 from blade_cam.cam.program import Motion
 from blade_cam.cam.strategies import (
     isoparametric_finishing,
@@ -17,6 +17,7 @@ from blade_cam.cam.toolpath import evaluate
 from blade_cam.cam.tools import default_tool
 from blade_cam.cam.transfer import transfer
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.regions import Region
 
 
@@ -68,7 +69,7 @@ def test_isoparametric_loops_on_a_cylinder_have_the_flat_stepover_and_lie_on_it(
         assert np.ptp(zk) < 1e-8  # constant span
     rad = np.hypot(g.contact[:, 0], g.contact[:, 1])
     assert np.all(rad <= 10.0 + 1e-9) and np.all(rad >= 10.0 * np.cos(np.pi / 128) - 1e-9)
-    assert BoundedDistance(V, F).nearest(g.contact, 0.1).distance.max() < 1e-9
+    assert MeshQuery(V, F).closest(g.contact).distance.max() < 1e-9
     # Closed loops, first point of each pass an approach, counter-clockwise about +z.
     first = np.r_[True, np.diff(path.pass_id) != 0]
     last = np.r_[np.diff(path.pass_id) != 0, True]
@@ -262,7 +263,7 @@ def test_blade_loops_are_gouge_free_and_follow_the_deformed_blade(tiny_case):
     assert path.n_passes >= 3
     g = evaluate(path, V, F)
     surface = g.contact - path.offset_mm[:, None] * g.normal  # the settle lift is small
-    assert BoundedDistance(V, F).nearest(surface, 0.1).distance.max() < 1e-9
+    assert MeshQuery(V, F).closest(surface).distance.max() < 1e-9
     assert 0 <= path.offset_mm.min() and path.offset_mm.max() < 0.1
     prog = clip_to_region(g, path, np.ones(len(V), bool), V, F, tool)
     rep = check_gouge(prog, V, F)
@@ -270,7 +271,7 @@ def test_blade_loops_are_gouge_free_and_follow_the_deformed_blade(tiny_case):
     # On the deformed blade (scan frame) the contacts stay on its surface.
     gd = transfer(path, c.reference_vertices, F)
     surface = gd.contact - path.offset_mm[:, None] * gd.normal
-    assert BoundedDistance(c.reference_vertices, F).nearest(surface, 0.1).distance.max() < 1e-9
+    assert MeshQuery(c.reference_vertices, F).closest(surface).distance.max() < 1e-9
     tip = tip_finishing(V, F, lab, tool)
     gt = evaluate(tip, V, F)
     frame_span = np.array([0.0, 0.0, 1.0])
@@ -309,7 +310,6 @@ def test_strategies_on_foreign_nominals_hold_scallop_and_clear_the_nominal(kind)
     """Tip and finishing passes on nominals blade_cam's mesher did not make."""
     from _foreign_fixtures import tiny_foreign_case
 
-    from blade_cam.geometry.closest_point import MeshQuery
     from blade_cam.segmentation.nominal_regions import face_regions, segment_nominal
 
     fc = tiny_foreign_case(kind)

@@ -145,39 +145,6 @@ def body_heights(
     return h, rad
 
 
-@dataclass(frozen=True)
-class NearestOnMesh:
-    """Signed nearest points of a batch (``inf`` distance beyond the bound)."""
-
-    distance: np.ndarray
-    face: np.ndarray
-    barycentric: np.ndarray
-    points: np.ndarray
-
-
-class BoundedDistance:
-    """Deprecated adapter: :class:`MeshQuery` answers with ``inf`` beyond a bound.
-
-    The cam's own bounded k-d search is gone (one spatial query, issue 10); this keeps the
-    old call ``BoundedDistance(V, F).nearest(points, bound)`` working for callers not yet
-    switched to ``MeshQuery(V, F).closest(points, signed=True)``.
-    """
-
-    def __init__(self, V: np.ndarray, F: np.ndarray) -> None:
-        self.query = MeshQuery(*as_mesh(V, F, name="mesh"))
-
-    def nearest(self, points: np.ndarray, bound) -> NearestOnMesh:
-        """Signed nearest point; ``inf`` distance and face -1 beyond ``bound``."""
-        cp = self.query.closest(points, signed=True)
-        bound = np.broadcast_to(np.asarray(bound, dtype=np.float64), cp.distance.shape)
-        far = np.abs(cp.distance) > bound
-        dist = np.where(far, np.inf, cp.distance)
-        face = np.where(far, -1, cp.face)
-        pts = np.where(far[:, None], np.nan, cp.points)
-        bary = np.where(far[:, None], 0.0, cp.barycentric)
-        return NearestOnMesh(dist, face, bary, pts)
-
-
 def _body_poses(tip, axis, motion, *, spacing_mm: float, max_turn_deg: float = 2.0) -> np.ndarray:
     """Indices of the poses whose tool body is checked.
 
