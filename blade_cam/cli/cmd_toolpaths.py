@@ -191,13 +191,13 @@ def run(args: argparse.Namespace) -> int:
     path = nominal_toolpaths(V, F, tool, strategies=strategies, scallop_mm=args.scallop)
     cl_text = None
     if args.cldata:
-        from blade_cam.cam.posts.cldata import write_cldata
+        from blade_cam.cam.posts.cldata import pass_allowance, write_cldata
 
         geo = evaluate(path, V, F)
         program = ClProgram(
             geo.tip, geo.axis, path.motion, path.feed_mm_per_min, tool, name=path.name
         )
-        cl_text = cldata_with_thick(write_cldata(program), path.offset_mm, path.pass_id)
+        cl_text = write_cldata(program, thick_mm=pass_allowance(path.offset_mm, path.pass_id))
     with atomic_outputs(args.output, args.cldata) as (npz_tmp, cl_tmp):
         save_toolpath(path, npz_tmp)
         if cl_tmp is not None:
@@ -209,53 +209,3 @@ def run(args: argparse.Namespace) -> int:
     if args.cldata:
         print(f"wrote {args.cldata}")
     return 0
-
-
-def cldata_with_thick(text: str, offset_mm, pass_id) -> str:
-    """Insert ``THICK/t`` where the allowance of the passes changes.
-
-    Roughing layers stand above the surface by design. APT's ``THICK`` (part-surface
-    allowance) says by how much, and :func:`blade_cam.cam.import_paths.read_cldata_moves`
-    checks each move against the surface at that allowance. The allowance of a pass (a run
-    of moves with one ``pass_id``) is its largest offset (layer offset plus the loops'
-    settle lift): 0 for finishing passes, whose check is unchanged.
-
-    Parameters
-    ----------
-    text : str
-        CLDATA with one ``GOTO`` per move, in move order.
-    offset_mm : (k,) float
-        Surface offset of each move.
-    pass_id : (k,) int
-        Pass of each move.
-
-    Returns
-    -------
-    str
-    """
-    import numpy as np
-
-    from blade_cam.cam.posts.cldata import CLDATA_LENGTH_DECIMALS
-    from blade_cam.errors import BladeCamInternalError
-
-    offset = np.asarray(offset_mm, dtype=np.float64)
-    pid = np.asarray(pass_id)
-    start = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
-    layer = np.repeat(np.maximum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
-    step = 10.0**-CLDATA_LENGTH_DECIMALS  # rounded up: an upper bound of the offsets
-    layer = np.round(np.ceil(np.maximum(layer, 0.0) / step) * step, CLDATA_LENGTH_DECIMALS)
-    if not np.any(layer > 0):
-        return text
-    out, k, last = [], 0, 0.0
-    for line in text.splitlines():
-        if line.startswith("GOTO/"):
-            if k >= len(layer):
-                raise BladeCamInternalError(f"CLDATA: more GOTO lines than {len(layer)} moves")
-            if layer[k] != last:
-                out.append(f"THICK/{layer[k]:.{CLDATA_LENGTH_DECIMALS}f}")
-                last = layer[k]
-            k += 1
-        out.append(line)
-    if k != len(layer):
-        raise BladeCamInternalError(f"CLDATA: {k} GOTO lines for {len(layer)} moves")
-    return "\n".join(out) + "\n"

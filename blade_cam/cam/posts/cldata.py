@@ -21,11 +21,19 @@ from __future__ import annotations
 
 import re
 
+import numpy as np
+
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import write_text_atomic
 
-__all__ = ["CLDATA_AXIS_DECIMALS", "CLDATA_LENGTH_DECIMALS", "write_cldata", "write_cldata_file"]
+__all__ = [
+    "CLDATA_AXIS_DECIMALS",
+    "CLDATA_LENGTH_DECIMALS",
+    "pass_allowance",
+    "write_cldata",
+    "write_cldata_file",
+]
 
 #: Decimals of positions (mm) and feeds in CLDATA.
 CLDATA_LENGTH_DECIMALS = 6
@@ -43,7 +51,35 @@ def _partno(name: str) -> str:
     return text or "BLADE_CAM"
 
 
-def write_cldata(program: ClProgram, *, comments=()) -> str:
+def pass_allowance(offset_mm, pass_id) -> np.ndarray:
+    """Part-surface allowance of each move for APT ``THICK``: its pass's largest offset.
+
+    Roughing layers stand above the surface by design; the allowance of a pass (a run of
+    moves with one ``pass_id``) is its largest offset (layer offset plus the loops' settle
+    lift), rounded up to the CLDATA's length decimals (an upper bound), 0 for finishing.
+
+    Parameters
+    ----------
+    offset_mm : (k,) float
+        Surface offset of each move.
+    pass_id : (k,) int
+        Pass of each move.
+
+    Returns
+    -------
+    (k,) float
+    """
+    offset = np.asarray(offset_mm, dtype=np.float64)
+    pid = np.asarray(pass_id)
+    if len(pid) == 0:
+        return np.zeros(0)
+    start = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
+    layer = np.repeat(np.maximum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
+    step = 10.0**-CLDATA_LENGTH_DECIMALS
+    return np.round(np.ceil(np.maximum(layer, 0.0) / step) * step, CLDATA_LENGTH_DECIMALS)
+
+
+def write_cldata(program: ClProgram, *, comments=(), thick_mm=None) -> str:
     """APT CLDATA text of a program (workpiece frame, mm).
 
     Parameters
@@ -51,6 +87,10 @@ def write_cldata(program: ClProgram, *, comments=()) -> str:
     program : ClProgram
     comments : sequence of str
         Header comment lines (``$$ ...`` after ``PARTNO``; readers skip them).
+    thick_mm : (k,) float, optional
+        Part-surface allowance of each move (:func:`pass_allowance`): a ``THICK/t`` line
+        before each move where it changes (none while it stays 0), which
+        :func:`blade_cam.cam.import_paths.read_cldata_moves` honours.
 
     Returns
     -------
@@ -73,7 +113,15 @@ def write_cldata(program: ClProgram, *, comments=()) -> str:
     axis = program.axis.tolist()
     feed = program.feed_mm_per_min.tolist()
     motion = program.motion.tolist()
-    last_feed = None
+    if thick_mm is None:
+        thick = [0.0] * len(tip)
+    else:
+        thick = np.asarray(thick_mm, dtype=np.float64).tolist()
+        if len(thick) != len(tip):
+            raise BladeCamInputError(
+                f"thick_mm: expected one allowance per move ({len(tip)}), got {len(thick)}"
+            )
+    last_feed, last_thick = None, 0.0
     for i in range(len(tip)):
         if motion[i] == Motion.RAPID:
             lines.append("RAPID")
@@ -82,6 +130,9 @@ def write_cldata(program: ClProgram, *, comments=()) -> str:
             if f != last_feed:
                 lines.append(f"FEDRAT/{f},MMPM")
                 last_feed = f
+        if thick[i] != last_thick:
+            lines.append(f"THICK/{thick[i]:.{dl}f}")
+            last_thick = thick[i]
         x, y, z = tip[i]
         a, b, c = axis[i]
         lines.append(
