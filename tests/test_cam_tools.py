@@ -30,3 +30,20 @@ def test_the_cam_api_is_declared_and_every_name_resolves():
     assert {"run_repair", "prepare_nominal", "sweep_verify", "correct_program"} <= set(cam.__all__)
     with pytest.raises(AttributeError):
         cam.no_such_name  # noqa: B018
+
+
+def test_cli_options_and_cldata_cutter_build_the_same_tool_below_6mm(tmp_path):
+    import argparse
+
+    from blade_cam.cam.import_paths import read_cldata
+    from blade_cam.cli.cmd_toolpaths import add_tool_arguments, tool_from_args
+
+    parser = argparse.ArgumentParser()
+    add_tool_arguments(parser)
+    for d in (2.0, 4.0, 8.0):
+        from_cli = tool_from_args(parser.parse_args(["--tool-diameter", str(d)]))
+        path = tmp_path / f"t{d:g}.cl"
+        path.write_text(f"CUTTER/{d:g},{d / 2:g}\nGOTO/0,0,0\nFINI\n")
+        assert from_cli == tool_for_diameter(d) == read_cldata(path).tool, d
+    cli = tool_from_args(parser.parse_args(["--tool-diameter", "4", "--flute-length", "10"]))
+    assert cli == tool_for_diameter(4.0, flute_length_mm=10.0)

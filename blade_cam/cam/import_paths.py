@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from blade_cam.cam.program import ClProgram, Motion
-from blade_cam.cam.tools import BallEndMill, default_tool
+from blade_cam.cam.tools import BallEndMill, default_tool, tool_for_diameter
 from blade_cam.errors import BladeCamInputError, ToolpathFormatError
 from blade_cam.io.validation import as_mesh
 
@@ -215,20 +215,12 @@ def _read_cldata(path, tool):
     if not tips:
         raise ToolpathFormatError(f"{path}: no GOTO statement found")
     if tool is None:
-        base = default_tool()
-        if cutter is not None:
-            d = cutter
-            base = BallEndMill(
-                diameter_mm=d,
-                flute_length_mm=max(base.flute_length_mm, 2.0 * d),
-                shank_diameter_mm=d,
-                overall_length_mm=max(base.overall_length_mm, 10.0 * d),
-                spindle_rpm=base.spindle_rpm,
-                feed_mm_per_min=base.feed_mm_per_min,
-                plunge_feed_mm_per_min=base.plunge_feed_mm_per_min,
-                tool_number=tool_number or base.tool_number,
-            )
-        tool = base
+        # The one rule for a tool known by its diameter (as the CLI's --tool-diameter).
+        tool = (
+            default_tool()
+            if cutter is None
+            else tool_for_diameter(cutter, tool_number=tool_number or None)
+        )
     feeds_arr = np.asarray(feeds, dtype=np.float64)
     motion_arr = np.asarray(motions, dtype=np.int8)
     feeds_arr[np.isnan(feeds_arr)] = float(tool.feed_mm_per_min)

@@ -80,16 +80,11 @@ def tool_from_args(args: argparse.Namespace):
     Sizes not given scale with the diameter as in the default tool (flutes 2 D, shank D,
     stick-out 10 D).
     """
-    from blade_cam.cam.tools import BallEndMill, default_tool
+    from blade_cam.cam.tools import default_tool, tool_for_diameter
     from blade_cam.errors import BladeCamInputError
     from blade_cam.tolerances import CLI
 
-    base = default_tool()
-    d = args.tool_diameter if args.tool_diameter is not None else base.diameter_mm
-    scale = d / base.diameter_mm
-
-    def pick(value, default):
-        return default if value is None else value
+    d = args.tool_diameter if args.tool_diameter is not None else default_tool().diameter_mm
 
     def ratio(option: str, value, limits) -> None:
         lo, hi = limits
@@ -102,15 +97,16 @@ def tool_from_args(args: argparse.Namespace):
     ratio("--shank-diameter", args.shank_diameter, CLI.shank_to_diameter)
     ratio("--flute-length", args.flute_length, CLI.length_to_diameter)
     ratio("--tool-length", args.tool_length, CLI.length_to_diameter)
-    return BallEndMill(
-        diameter_mm=d,
-        flute_length_mm=pick(args.flute_length, base.flute_length_mm * scale),
-        shank_diameter_mm=pick(args.shank_diameter, base.shank_diameter_mm * scale),
-        overall_length_mm=pick(args.tool_length, base.overall_length_mm * scale),
-        spindle_rpm=pick(args.spindle_rpm, base.spindle_rpm),
-        feed_mm_per_min=pick(args.feed, base.feed_mm_per_min),
-        plunge_feed_mm_per_min=pick(args.plunge_feed, base.plunge_feed_mm_per_min),
-        tool_number=pick(args.tool_number, base.tool_number),
+    # The one rule for a tool from its diameter (also the CLDATA importer's CUTTER/d).
+    return tool_for_diameter(
+        d,
+        flute_length_mm=args.flute_length,
+        shank_diameter_mm=args.shank_diameter,
+        overall_length_mm=args.tool_length,
+        spindle_rpm=args.spindle_rpm,
+        feed_mm_per_min=args.feed,
+        plunge_feed_mm_per_min=args.plunge_feed,
+        tool_number=args.tool_number,
     )
 
 
