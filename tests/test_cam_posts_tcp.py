@@ -204,3 +204,48 @@ def test_inverse_is_shared_by_the_tcp_post():
     np.testing.assert_allclose(diff[:, 0], 0.0, atol=1e-9)
     np.testing.assert_allclose(diff[:, 1] / 360.0, np.round(diff[:, 1] / 360.0), atol=1e-9)
     assert np.nanmax(np.abs(posted.joints[:, 4])) < np.abs(J[:, 4]).max() + 360.0
+
+
+def _tilted_raster_over_a_box():
+    """A box (top at z = 0) and passes over it, tip 0.02 mm deep, tool tilted 30 deg."""
+    import trimesh
+
+    from blade_cam.cam.tools import BallEndMill
+
+    m = trimesh.creation.box(extents=(40.0, 40.0, 10.0))
+    m.apply_translation((0.0, 0.0, -5.0))
+    for _ in range(3):
+        m = m.subdivide()
+    tips, motion = [], []
+    for y in (-4.0, 0.0, 4.0):
+        tips += [(-8.0, y, 20.0), (-8.0, y, -0.02), (8.0, y, -0.02), (8.0, y, 20.0)]
+        motion += [Motion.RAPID, Motion.FEED, Motion.FEED, Motion.FEED]
+    k = len(tips)
+    tilt = np.radians(30.0)
+    axis = np.tile([np.sin(tilt) * 0.6, np.sin(tilt) * 0.8, np.cos(tilt)], (k, 1))
+    tool = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=6.0)
+    prog = ClProgram(np.array(tips), axis, np.array(motion, np.int8), np.full(k, 900.0), tool)
+    return prog, np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
+
+
+@pytest.mark.skipif(find_rs274() is None, reason="LinuxCNC rs274 not installed")
+@pytest.mark.parametrize("name", ["generic-5axis-bc-trt", "generic-5axis-bc-trt-tcp"])
+def test_the_sweep_of_a_trunnion_program_read_back_by_rs274_is_the_programs(tmp_path, name):
+    """sweep_verify of rs274's moves takes this machine's rotary columns (B, not A) and,
+    for a tool-centre-point program, reads X Y Z as the tip in the table frame."""
+    from blade_cam.cam.sweep import sweep_verify
+
+    prog, V, F = _tilted_raster_over_a_box()
+    machine = get_machine(name, dialect="linuxcnc")
+    setup = tilted_setup()
+    posted = post_gcode_detailed(prog, machine, setup=setup)
+    path = tmp_path / "p.ngc"
+    path.write_text(posted.text)
+    res = run_rs274(path)
+    assert res.ok
+    want = sweep_verify(prog, V, F)
+    got = sweep_verify(res, V, F, tool=prog.tool, machine=machine, setup=setup)
+    assert want.gouge_mm > 0.01
+    # rs274 prints 4 decimals: the same gouge within a few 0.1 µm.
+    assert got.gouge_mm == pytest.approx(want.gouge_mm, abs=2e-4)
+    assert got.links_inside == want.links_inside == ()

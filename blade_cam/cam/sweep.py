@@ -280,8 +280,12 @@ def _load_source(source, tool, machine, setup):
             raise BladeCamInputError(
                 "sweep_verify: rs274 moves need machine=, setup= and tool= to be given"
             )
-        cols = [0, 1, 2, 3, 5][: machine.n_joints]
-        return None, (source.moves[:, cols], source.rapid)
+        J = source.moves[:, machine.rs274_columns]
+        if machine.is_tcp:  # tool-centre-point words: the tip in the table frame, rotaries
+            from blade_cam.cam.kinematics import joints_at
+
+            J = joints_at(machine, J[:, :3], J[:, 3:5])
+        return None, (J, source.rapid)
     raise BladeCamInputError(
         f"source: expected a ClProgram, a CLDATA / G-code path or an Rs274Result, got "
         f"{type(source).__name__}"
