@@ -287,6 +287,9 @@ class PostTolerances:
     #: Largest difference between LinuxCNC's axis positions and blade_cam's transcription of
     #: its forward kinematics at the same servo period, on steady motion (mm).
     sim_kinematics_mm: float = 1e-4
+    #: Largest ball-centre travel between two feed samples of the LinuxCNC simulator, as a
+    #: fraction of the ball radius: the step of ``cam.sweep.sweep_verify``'s default sweep.
+    sim_sample_step_fraction: float = 0.05
 
 
 POST = PostTolerances()
@@ -450,3 +453,31 @@ class CorrectionTolerances:
 
 
 CORRECTION = CorrectionTolerances()
+
+
+# ---------------------------------------------------------------------------------------------
+# Deformed STEP export (owner: reconstruction/step_export.py).
+@dataclass(frozen=True)
+class StepExportTolerances:
+    """Fit of the deformed B-spline faces to the deformation field."""
+
+    #: Largest distance of a refitted face from the deformed positions of its check points
+    #: (the nominal face's tessellation nodes and triangle centres) (mm). Two tessellations
+    #: of 0.005 mm each on top stay within 0.01 mm of the deformed mesh.
+    fit_tolerance_mm: float = 0.002
+    #: Rounds of knot insertion (each splits every knot span holding a point off by more
+    #: than ``fit_tolerance_mm``) before the export is refused.
+    max_refinements: int = 10
+    #: Weight of the second-difference smoothing of the pole displacements, relative to the
+    #: mean diagonal of the data term (holds poles whose support has no sample).
+    smoothing: float = 1e-6
+    #: Lowest degree of a refitted face in u and v (planes come as degree 1).
+    min_degree: int = 3
+    #: Sewing tolerance of the refitted faces (mm): twice ``fit_tolerance_mm`` is the
+    #: largest gap between two faces' copies of a shared edge.
+    sew_tolerance_mm: float = 0.01
+    #: Chordal tolerance of the face tessellation whose nodes check the fit (mm).
+    check_tessellation_mm: float = 0.01
+
+
+STEP_EXPORT = StepExportTolerances()
