@@ -110,37 +110,44 @@ def test_repair_cl_posted_for_each_tcp_dialect(repaired, tmp_path, name, dialect
         assert check.ok, check.message
 
 
-def _sim_and_prove(tmp_path, machine, cl, setup, mesh):
+def _sim_and_prove(tmp_path, machine, cl, setup, mesh, tool_length=0.0):
     posted = post_gcode_detailed(cl, machine, setup=setup)
     path = tmp_path / f"{machine.name}.ngc"
     path.write_text(posted.text)
-    sim = run_simulation(machine, path, mode=machine.kinematics, timeout_s=300)
+    lengths = {cl.tool.tool_number: tool_length}
+    sim = run_simulation(
+        machine, path, mode=machine.kinematics, timeout_s=300, tool_lengths=lengths
+    )
     return sim, posted, prove_program(sim, posted, cl, mesh=mesh)
 
 
 @needs_linuxcnc
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "name",
+    ("name", "tool_length"),
     [
-        "generic-5axis-ac-trt-tcp",
-        "generic-5axis-ac-trt",
-        "generic-5axis-bc-trt-tcp",
-        "generic-5axis-bc-trt",
+        ("generic-5axis-ac-trt-tcp", 0.0),
+        ("generic-5axis-ac-trt", 37.5),
+        ("generic-5axis-bc-trt-tcp", 37.5),
+        ("generic-5axis-bc-trt", 0.0),
     ],
 )
-def test_linuxcnc_runs_the_program_through_the_cl_tips(repaired, tmp_path, name):
+def test_linuxcnc_runs_the_program_through_the_cl_tips(repaired, tmp_path, name, tool_length):
+    """A zero and a 37.5 mm tool length (tool table, ``G43 H1``) in each kinematics mode."""
     _, cl, setup, mesh = repaired
     part = cl.subset(np.arange(SIM_MOVES))
     machine = get_machine(name, dialect="linuxcnc")
-    sim, posted, proof = _sim_and_prove(tmp_path, machine, part, setup, mesh)
+    sim, posted, proof = _sim_and_prove(tmp_path, machine, part, setup, mesh, tool_length)
     assert proof.ok, proof.message
     assert proof.n_moves == SIM_MOVES and proof.max_endpoint_error_mm < 1e-3
     assert proof.max_kinematics_error_mm < 1e-5
     assert proof.gouge_mm <= 0.005 and proof.between_samples_mm < 1e-3
     assert proof.rapid_clearance_mm > 0.0
-    # The run ends where the program does: the last retract, on the controller's axes.
-    np.testing.assert_allclose(sim.status["joint_position"][:3], posted.joints[-1][:3], atol=1e-3)
+    # The tool length was in force while cutting, and the run ends where the program does:
+    # the last retract, the spindle nose the tool length above the tip.
+    assert sim.tool_offset[sim.motion_type >= 2].min() == tool_length
+    end = posted.joints[-1][:3] + np.array([0.0, 0.0, tool_length])
+    np.testing.assert_allclose(sim.status["joint_position"][:3], end, atol=1e-3)
 
 
 @needs_linuxcnc

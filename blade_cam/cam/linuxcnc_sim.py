@@ -22,7 +22,11 @@ kinematics module (Debian package ``linuxcnc-uspace``), headless:
    the sampled motion is checked against a mesh (the deformed model) with
    :class:`blade_cam.geometry.MeshQuery`.
 
-The tool table has zero tool lengths: the controlled point is the tool tip.
+Tool lengths: the tool table (``sim.tbl``) carries each tool's length (default 0), the
+program's ``G43 H..`` applies it, and the tool length offset LinuxCNC holds
+(``motion.tooloffset.z``) drives the kinematics module's ``tool-offset`` pin, as in
+LinuxCNC's sample configuration; it is sampled with the joints, and the tip is the
+controlled point less that offset along the spindle.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import warnings
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -61,8 +66,8 @@ SIM_USER = "blade-cam-sim"
 
 _PYTHON = "/usr/bin/python3"  # Debian's python3: the one with the linuxcnc module
 _KINS = {MachineKind.XYZAC_TRT: "xyzac-trt", MachineKind.XYZBC_TRT: "xyzbc-trt"}
-#: Sampled channels: 5 joints, world X Y Z, program line, motion type.
-_SAMPLER_CFG = "ffffffffss"
+#: Sampled channels: 5 joints, world X Y Z, tool length offset, program line, motion type.
+_SAMPLER_CFG = "fffffffffss"
 _BIG_MM = 100000.0
 #: Servo (and sampling) period of the simulator (ns): 0.1 ms.
 _SERVO_PERIOD_NS = 100000
@@ -96,7 +101,7 @@ def find_linuxcnc() -> str | None:
 # ---------------------------------------------------------------------------------------
 
 
-def controller_forward(kind, pins: dict, joints) -> tuple[np.ndarray, np.ndarray]:
+def controller_forward(kind, pins: dict, joints, tool_offset=0.0) -> tuple[np.ndarray, np.ndarray]:
     """Tool tip and tool axis in the table frame from joint positions, as LinuxCNC computes.
 
     Written from LinuxCNC's published ``xyzac-trt`` / ``xyzbc-trt`` forward kinematics
@@ -104,7 +109,9 @@ def controller_forward(kind, pins: dict, joints) -> tuple[np.ndarray, np.ndarray
     with ``r`` = (``x-rot-point``, ``y-rot-point``, ``z-rot-point``) and ``o`` =
     (0, ``y-offset``, ``z-offset``) (xyzac) or (``x-offset``, 0, ``z-offset``) (xyzbc),
     ``world = r + Rz(c)ᵀ (R(a|b)ᵀ (joint - r - o) + o)``; the tool axis is the image of the
-    joint-space +Z under the same rotation. ``tool-offset`` is 0 (zero tool lengths).
+    joint-space +Z under the same rotation. The ``tool-offset`` pin ``L`` adds to the
+    ``z-offset``; LinuxCNC's controlled point (its axis position) is then ``tip + L z``:
+    the tip is returned, the controlled point is ``tip + (0, 0, L)``.
 
     Parameters
     ----------
@@ -114,6 +121,8 @@ def controller_forward(kind, pins: dict, joints) -> tuple[np.ndarray, np.ndarray
         Kinematics HAL pin values (:meth:`Machine.linuxcnc_pins`).
     joints : (k, 5) float
         X, Y, Z (mm), A|B, C (degrees).
+    tool_offset : float or (k,) float
+        Tool length offset in force (``motion.tooloffset.z``, mm).
 
     Returns
     -------
@@ -125,13 +134,16 @@ def controller_forward(kind, pins: dict, joints) -> tuple[np.ndarray, np.ndarray
     t = np.radians(J[:, 3])
     c = np.radians(J[:, 4])
     ct, st, cc, sc = np.cos(t), np.sin(t), np.cos(c), np.sin(c)
+    dt = np.broadcast_to(np.asarray(tool_offset, dtype=np.float64), (len(J),))
+    o = np.zeros((len(J), 3))
+    o[:, 2] = pins["z-offset"] + dt
     if MachineKind(kind) == MachineKind.XYZAC_TRT:
-        o = np.array([0.0, pins["y-offset"], pins["z-offset"]])
+        o[:, 1] = pins["y-offset"]
         u = J[:, :3] - r - o
         w = np.column_stack([u[:, 0], ct * u[:, 1] + st * u[:, 2], -st * u[:, 1] + ct * u[:, 2]])
         ax = np.column_stack([np.zeros_like(t), st, ct])
     else:
-        o = np.array([pins["x-offset"], 0.0, pins["z-offset"]])
+        o[:, 0] = pins["x-offset"]
         u = J[:, :3] - r - o
         w = np.column_stack([ct * u[:, 0] - st * u[:, 2], u[:, 1], st * u[:, 0] + ct * u[:, 2]])
         ax = np.column_stack([-st, np.zeros_like(t), ct])
@@ -140,7 +152,9 @@ def controller_forward(kind, pins: dict, joints) -> tuple[np.ndarray, np.ndarray
     def rz_t(v):
         return np.column_stack([cc * v[:, 0] + sc * v[:, 1], -sc * v[:, 0] + cc * v[:, 1], v[:, 2]])
 
-    return r + rz_t(w), rz_t(ax)
+    tip = r + rz_t(w)
+    tip[:, 2] -= dt
+    return tip, rz_t(ax)
 
 
 # ---------------------------------------------------------------------------------------
@@ -176,7 +190,13 @@ def _axes_sections(machine: Machine, mode: KinematicsMode, letters: str) -> str:
 
 
 def write_sim_config(
-    machine: Machine, mode, directory, *, tool_numbers=(1,), feed_override: float = 2.0
+    machine: Machine,
+    mode,
+    directory,
+    *,
+    tool_numbers=(1,),
+    tool_lengths=None,
+    feed_override: float = 2.0,
 ) -> Path:
     """Write a LinuxCNC simulator configuration for a trunnion machine.
 
@@ -190,7 +210,9 @@ def write_sim_config(
     directory : path
         Where the ``.ini``, tool table and display program go (created).
     tool_numbers : sequence of int
-        Tools of the zero-length tool table.
+        Tools of the tool table.
+    tool_lengths : dict, optional
+        Tool number -> tool length (mm, default 0); tools named here join the table.
     feed_override : float
         Largest feed override the display may set (runs the program faster).
 
@@ -221,8 +243,9 @@ def write_sim_config(
         f"HALCMD = net bc-w{j} axis.{a}.pos-cmd sampler.0.pin.{5 + j}" for j, a in enumerate("xyz")
     ]
     nets += [
-        "HALCMD = net bc-line motion.program-line sampler.0.pin.8",
-        "HALCMD = net bc-type motion.motion-type sampler.0.pin.9",
+        f"HALCMD = net bc-tool motion.tooloffset.z {kins}-kins.tool-offset sampler.0.pin.8",
+        "HALCMD = net bc-line motion.program-line sampler.0.pin.9",
+        "HALCMD = net bc-type motion.motion-type sampler.0.pin.10",
     ]
     text = Template((pkg / "trt.ini.in").read_text(encoding="utf-8")).substitute(
         kins=kins,
@@ -241,11 +264,21 @@ def write_sim_config(
     )
     ini = directory / f"{kins}-{mode.value}.ini"
     ini.write_text(text, encoding="utf-8")
-    (directory / "sim.tbl").write_text(
-        "".join(f"T{int(t)} P{int(t)} Z0 D6 ;blade_cam\n" for t in tool_numbers), encoding="utf-8"
-    )
+    (directory / "sim.tbl").write_text(_tool_table(tool_numbers, tool_lengths), encoding="utf-8")
     (directory / "sim.var").write_text("", encoding="utf-8")
     return ini
+
+
+def _tool_table(tool_numbers, tool_lengths) -> str:
+    """LinuxCNC tool table text: one line per tool, its length as the Z offset."""
+    lengths = {int(t): 0.0 for t in tool_numbers}
+    for t, length in (tool_lengths or {}).items():
+        if not (np.isfinite(length) and length >= 0.0):
+            raise BladeCamInputError(
+                f"tool_lengths: tool {t}: expected a length >= 0 mm, got {length}"
+            )
+        lengths[int(t)] = float(length)
+    return "".join(f"T{t} P{t} Z{z:.6f} D6 ;blade_cam\n" for t, z in sorted(lengths.items()))
 
 
 # ---------------------------------------------------------------------------------------
@@ -263,6 +296,8 @@ class SimResult:
         Joint positions every servo period (X Y Z mm, A|B C degrees).
     world : (s, 3) float
         Axis (world) X Y Z the kinematics module computed at the same instants.
+    tool_offset : (s,) float
+        Tool length offset in force (``motion.tooloffset.z``, mm).
     program_line : (s,) int
         Program line being executed.
     motion_type : (s,) int
@@ -275,10 +310,17 @@ class SimResult:
 
     joints: np.ndarray
     world: np.ndarray
+    tool_offset: np.ndarray
     program_line: np.ndarray
     motion_type: np.ndarray
     status: dict
     log: str
+
+
+def _sbin(name: str) -> str:
+    """Path of a system tool (``runuser``, ``useradd``): root's PATH may lack the sbin dirs."""
+    path = os.environ.get("PATH", "") + ":/usr/sbin:/sbin"
+    return shutil.which(name, path=path) or name
 
 
 def _ensure_user() -> str | None:
@@ -288,7 +330,7 @@ def _ensure_user() -> str | None:
     probe = subprocess.run(["id", "-u", SIM_USER], capture_output=True, check=False)
     if probe.returncode != 0:
         subprocess.run(
-            ["useradd", "--system", "--create-home", "--shell", "/bin/sh", SIM_USER],
+            [_sbin("useradd"), "--system", "--create-home", "--shell", "/bin/sh", SIM_USER],
             check=True,
             capture_output=True,
         )
@@ -296,14 +338,22 @@ def _ensure_user() -> str | None:
 
 
 def _parse_samples(path: Path) -> np.ndarray:
+    """The sampler's rows (a run at a high feed override writes millions: parsed in C)."""
+    n = len(_SAMPLER_CFG)
     if not path.exists() or path.stat().st_size == 0:
-        return np.zeros((0, 10))
-    rows = []
-    for line in path.read_text(encoding="ascii", errors="replace").splitlines():
-        parts = line.split()
-        if len(parts) == 10:
-            rows.append([float(v) for v in parts])
-    return np.asarray(rows, dtype=np.float64).reshape(-1, 10)
+        return np.zeros((0, n))
+    text = path.read_text(encoding="ascii", errors="replace")
+    text = text[: text.rfind("\n") + 1]  # halsampler is stopped mid-line at the end
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy warns on text it cannot read to the end
+        try:
+            flat = np.fromstring(text, dtype=np.float64, sep=" ")
+        except (DeprecationWarning, ValueError):
+            flat = np.zeros(0)
+    if flat.size == text.count("\n") * n:
+        return flat.reshape(-1, n)
+    rows = [line.split() for line in text.splitlines()]
+    return np.asarray([[float(v) for v in r] for r in rows if len(r) == n]).reshape(-1, n)
 
 
 def run_simulation(
@@ -314,6 +364,7 @@ def run_simulation(
     timeout_s: float = 600.0,
     feed_override: float = 2.0,
     tool_numbers=(1,),
+    tool_lengths=None,
     workdir=None,
 ) -> SimResult:
     """Run a G-code file in LinuxCNC's simulator on the machine's trt kinematics.
@@ -329,6 +380,9 @@ def run_simulation(
     feed_override : float
         Feed override during the run (the geometry does not depend on it).
     tool_numbers : sequence of int
+    tool_lengths : dict, optional
+        Tool number -> length (mm) in the tool table (default 0); the program's ``G43 H..``
+        applies it.
     workdir : path, optional
         Keep the configuration, samples and log here (default a temporary directory).
 
@@ -358,7 +412,12 @@ def run_simulation(
     try:
         work.mkdir(parents=True, exist_ok=True)
         ini = write_sim_config(
-            machine, mode, work, tool_numbers=tool_numbers, feed_override=feed_override
+            machine,
+            mode,
+            work,
+            tool_numbers=tool_numbers,
+            tool_lengths=tool_lengths,
+            feed_override=feed_override,
         )
         program = work / "program.ngc"
         shutil.copyfile(program_path, program)
@@ -386,7 +445,7 @@ def run_simulation(
             cmd += ["xvfb-run", "-a"]
         cmd += ["script", "-qec", inner, str(log_path)]
         if user is not None:
-            cmd = ["runuser", "-u", user, "--", *cmd]
+            cmd = [_sbin("runuser"), "-u", user, "--", *cmd]
         proc = subprocess.run(
             cmd, cwd=work, capture_output=True, text=True, timeout=timeout_s + 120, check=False
         )
@@ -407,8 +466,9 @@ def run_simulation(
         return SimResult(
             joints=S[:, :5].copy(),
             world=S[:, 5:8].copy(),
-            program_line=S[:, 8].astype(np.int64),
-            motion_type=S[:, 9].astype(np.int64),
+            tool_offset=S[:, 8].copy(),
+            program_line=S[:, 9].astype(np.int64),
+            motion_type=S[:, 10].astype(np.int64),
             status=status,
             log=log,
         )
@@ -444,7 +504,8 @@ class SimProof:
     ----------
     ok : bool
         Every cutter location reached within ``tolerance_mm``, the kinematics check within
-        ``POST.sim_kinematics_mm`` and (with a mesh) no gouge beyond ``gouge_tolerance_mm``.
+        ``POST.sim_kinematics_mm``, the feed samples at most ``sample_step_limit_mm`` apart
+        and (with a mesh) no gouge beyond ``gouge_tolerance_mm``.
     mode : str
         ``joint`` or ``tcp``.
     n_samples : int
@@ -460,6 +521,10 @@ class SimProof:
         (identity kinematics), over all samples.
     max_sample_step_mm : float
         Largest ball-centre travel between two feed samples.
+    sample_step_limit_mm : float
+        Its limit, ``POST.sim_sample_step_fraction`` of the ball radius: the sampled sweep
+        is as fine as :func:`blade_cam.cam.sweep.sweep_verify`'s (a run sped up by a feed
+        override must still pass it).
     gouge_mm : float
         Deepest ball penetration into the mesh over the feed samples (NaN without a mesh).
     between_samples_mm : float
@@ -469,6 +534,10 @@ class SimProof:
     tolerance_mm, gouge_tolerance_mm : float
     message : str
         Why the proof failed (empty when ``ok``).
+    p99_endpoint_error_mm : float
+        99th percentile of the cutter locations' distances to the sampled tip path.
+    sim_seconds : float
+        Simulated time of the program (samples × servo period, s).
     """
 
     ok: bool
@@ -484,6 +553,9 @@ class SimProof:
     tolerance_mm: float
     gouge_tolerance_mm: float
     message: str = ""
+    p99_endpoint_error_mm: float = math.nan
+    sample_step_limit_mm: float = math.nan
+    sim_seconds: float = math.nan
 
     def to_dict(self) -> dict:
         """Plain dict for reports."""
@@ -578,6 +650,7 @@ def prove_program(
     pins = machine.linuxcnc_pins()
     running = sim.program_line > 0
     J = sim.joints[running]
+    tool_offset = sim.tool_offset[running]
     lines = sim.program_line[running]
     mtype = sim.motion_type[running]
     nan = math.nan
@@ -597,11 +670,13 @@ def prove_program(
             gtol,
             "the simulator recorded no motion",
         )
-    tip_t, axis_t = controller_forward(machine.kind, pins, J)
-    # The kinematics at every standstill, the simulator's start and end included.
-    all_tips = controller_forward(machine.kind, pins, sim.joints)[0]
+    tip_t, axis_t = controller_forward(machine.kind, pins, J, tool_offset)
+    # The kinematics at every standstill, the simulator's start and end included: LinuxCNC's
+    # controlled point is the tip plus the tool length offset along the table's Z.
+    controlled = controller_forward(machine.kind, pins, sim.joints, sim.tool_offset)[0]
+    controlled[:, 2] += sim.tool_offset
     kin_err = _kinematics_error(
-        all_tips if mode == KinematicsMode.TCP else sim.joints[:, :3], sim.joints, sim.world
+        controlled if mode == KinematicsMode.TCP else sim.joints[:, :3], sim.joints, sim.world
     )
     T = posted.setup.workpiece_to_machine
     R, t = T[:3, :3], T[:3, 3]
@@ -655,10 +730,16 @@ def prove_program(
         rapid = (mtype == 1) & after
         clearance = float(sd[rapid].min()) if np.any(rapid) else nan
     worst = float(err.max()) if len(err) else 0.0
+    step_limit = POST.sim_sample_step_fraction * r
     problems = []
     if worst > tol:
         i = int(err.argmax())
         problems.append(f"move {i}: the tool tip passes {worst:.3g} mm from its cutter location")
+    if step > step_limit:
+        problems.append(
+            f"feed samples {step:.3g} mm apart, more than the sweep step {step_limit:.3g} mm "
+            "(lower the feed override)"
+        )
     if kin_err > POST.sim_kinematics_mm:
         problems.append(f"kinematics transcription differs from LinuxCNC by {kin_err:.3g} mm")
     if not math.isnan(gouge) and gouge > gtol:
@@ -681,4 +762,7 @@ def prove_program(
         tolerance_mm=tol,
         gouge_tolerance_mm=gtol,
         message="; ".join(problems),
+        p99_endpoint_error_mm=float(np.percentile(err, 99)) if len(err) else 0.0,
+        sample_step_limit_mm=step_limit,
+        sim_seconds=len(J) * _SERVO_PERIOD_NS * 1e-9,
     )
