@@ -178,3 +178,18 @@ def test_on_a_3axis_machine_a_shank_touch_is_corrected_by_a_shift_across_the_axi
     np.testing.assert_allclose(fixed.axis, prog.axis)  # still vertical
     np.testing.assert_allclose(fixed.tip[:, 0], -0.5, atol=0.01)  # moved away from the ledge
     assert sweep_verify(fixed, V, F).body_hits == ()
+
+
+def test_an_approach_into_the_uncut_stock_becomes_a_feed_move():
+    # Stock 2 mm above the plate; the approach rapid ends 1 mm above the plate, inside it.
+    V, F = plate()
+    dep = V.copy()
+    dep[np.abs(V[:, 2]) < 1e-9, 2] += 2.0
+    tips = [(0, 0, 10), (0, 0, 1), (0, 0, 0), (5, 0, 0), (5, 0, 10)]
+    prog = program(tips, [0, 0, 1, 1, 0])
+    alone, _ = safe_links(prog, V, F)
+    assert alone.motion[1] == Motion.RAPID  # 1 mm above the target: clear of it
+    fixed, changed = safe_links(prog, V, F, deposited_V=dep)
+    assert changed >= 1 and fixed.motion[1] == Motion.FEED
+    assert fixed.feed_mm_per_min[1] == TOOL.plunge_feed_mm_per_min
+    np.testing.assert_allclose(fixed.tip, prog.tip)  # same route, slower

@@ -156,3 +156,26 @@ def test_sweep_verify_rejects_bad_input():
         sweep_verify(raster(0.0), V, F, region_mask=np.ones(3, bool))
     with pytest.raises(BladeCamInputError, match="source"):
         sweep_verify(42, V, F)
+
+
+def test_a_rapid_through_deposit_an_earlier_feed_cut_away_is_not_listed():
+    V, F = box()
+    bump = np.array([[0.0, 0.0, 0.8], [0.5, 0.0, 0.7]])
+    over = [(-30.0, 0.0, 0.5), (30.0, 0.0, 0.5)]  # the ball passes through the bump
+    cut = [(0.0, 0.0, 10.0), (0.0, 0.0, 0.0), (0.0, 0.0, 10.0)]  # a plunge whose ball cuts it
+
+    def prog(tips, motion):
+        k = len(tips)
+        return ClProgram(
+            tip=np.array(tips),
+            axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
+            motion=np.array(motion, dtype=np.int8),
+            feed_mm_per_min=np.full(k, 1000.0),
+            tool=TOOL,
+        )
+
+    R, Fe = Motion.RAPID, Motion.FEED
+    after = prog(cut + over, [R, Fe, R, R, R])
+    assert sweep_verify(after, V, F, deposit_points=bump).links_inside == ()
+    before = prog(over + cut, [R, R, R, Fe, R])
+    assert sweep_verify(before, V, F, deposit_points=bump).links_inside == (1,)

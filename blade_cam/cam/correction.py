@@ -29,7 +29,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blade_cam.cam.gouge import GougeReport, body_heights, check_gouge, sample_segments
+from blade_cam.cam.gouge import (
+    GougeReport,
+    body_clearance,
+    check_gouge,
+    sample_segments,
+)
 from blade_cam.cam.links import safe_links
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.tools import BallEndMill
@@ -145,21 +150,14 @@ def _ball_need(tip, axis, motion, r, query, prot_face, tol, step):
 def _body_touch(tip, axis, poses, tool, query):
     """Per pose (index into tip): body clearance and the touching point's push direction.
 
-    Distances are bounded (most body points are far from the part: libigl prunes them);
-    the closest point, for the direction, is found only where the body touches.
+    :func:`~blade_cam.cam.gouge.body_clearance` (coarse to fine, exact where the body
+    touches); the closest point, for the direction, is found only where it touches.
     """
-    h, rad = body_heights(tool)
-    pts = tip[poses, None, :] + h[None, :, None] * axis[poses, None, :]
-    flat = pts.reshape(-1, 3)
-    d = query.signed_distance(flat, upper_bound=float(rad.max()) + 1.0)
-    clear = d.reshape(len(poses), -1) - rad[None, :]
-    j = np.argmin(clear, axis=1)
-    rows = np.arange(len(poses))
-    worst = clear[rows, j]
+    worst, height = body_clearance(tip[poses], axis[poses], tool, query)
     away = np.zeros((len(poses), 3))
     touch = np.flatnonzero(worst < 0)
     if touch.size:
-        body_pt = pts[touch, j[touch]]
+        body_pt = tip[poses[touch]] + height[touch, None] * axis[poses[touch]]
         cp = query.closest(body_pt, signed=True)
         v = body_pt - cp.points
         v[cp.distance < 0] *= -1.0

@@ -8,14 +8,16 @@ each body point its radius ``+ clearance`` from both (exact signed distances,
 :class:`~blade_cam.geometry.closest_point.MeshQuery`, so a tool inside the part is never
 taken for one far outside). What fails is corrected:
 
-- an approach or retract (the rapid next to a feed point) that only comes close to the
-  part is slowed to the plunge feed: it is then a feed move, checked for gouges like the
-  cut itself;
-- a link that touches the part, or whose middle is not clear, is re-routed from the last
+- an approach or retract (the rapid next to a feed point) that comes close to the target
+  without touching it, or runs into the stock (the deposited part: a roughing layer's
+  approach ends inside the weld it is about to cut), is slowed to the plunge feed: it is
+  then a feed move, checked for gouges like the cut itself;
+- a link that touches the target, or whose middle is not clear, is re-routed from the last
   point before it to its end: out along that point's axis (at the plunge feed) to a
   clearance sphere around the part (a fixed-axis program, 3-axis: up to the plane above
   the part), around it as rapids, and in along the end point's axis at the plunge feed;
-  larger spheres are tried when that is not clear either.
+  larger spheres are tried when that is not clear either. The route's first and last
+  moves are feed moves: they may cut the stock, they must not touch the target.
 
 A link that no route clears is left and counted (the gouge check then refuses it).
 """
@@ -171,7 +173,10 @@ def safe_links(
     if deposited_V is not None:
         queries.append(MeshQuery(deposited_V, F))
         parts.append(np.asarray(deposited_V, dtype=np.float64))
-    clear = rapid_clearance(program, queries, clearance_mm=clearance_mm)
+    clear_target = rapid_clearance(program, queries[:1], clearance_mm=clearance_mm)
+    clear = clear_target
+    if len(queries) > 1:
+        clear = np.minimum(clear, rapid_clearance(program, queries[1:], clearance_mm=clearance_mm))
     if np.all(clear >= 0):
         return program, 0
     tool = program.tool
@@ -188,9 +193,9 @@ def safe_links(
         bad = np.flatnonzero(clear[first : last + 1] < 0) + first
         if bad.size == 0:
             continue
-        # Approach / retract moves that only come near the part (the tool does not touch
-        # it): slowed down to the plunge feed.
-        touching = clear[bad] + clearance_mm < -TOOLPATH.gouge_tolerance_mm
+        # Approach / retract moves that only come near the target (the tool does not
+        # touch it) or run into the stock: slowed down to the plunge feed (they cut).
+        touching = clear_target[bad] + clearance_mm < -TOOLPATH.gouge_tolerance_mm
         if not np.any(touching) and np.all((bad == first) | (bad == last)):
             motion[bad] = Motion.FEED
             feed[bad] = plunge
@@ -272,8 +277,10 @@ def _reroute(
             seq_t[:-1], seq_t[1:], seq_a[:-1], seq_a[1:], 0.5 * min(r, tool.shank_radius_mm)
         )
         c = _clearance(st, sa, tool, queries, clearance_mm)
-        # Leaving p and arriving at q are feed moves near the part: they must not touch it.
+        # Leaving p and arriving at q are feed moves: they may cut the stock, they must
+        # not touch the target.
         ends = (seg == 0) | (seg == len(rt) - 1)
-        if np.all(np.where(ends, c + clearance_mm, c) >= 0):
+        c_end = _clearance(st[ends], sa[ends], tool, queries[:1], clearance_mm) + clearance_mm
+        if np.all(c[~ends] >= 0) and np.all(c_end >= 0):
             return rt, ra, q
     return None

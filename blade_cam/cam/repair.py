@@ -448,7 +448,15 @@ def correct_programs(planned, V, F, tool, deposit: Deposit, mach, *, query: Mesh
     out, reports = [], []
     for number, setup, prog in planned:
         fixed, rep = correct_program(
-            prog, V, F, tool, protected_mask=~deposit.mask, query=query, machine=mach, setup=setup
+            prog,
+            V,
+            F,
+            tool,
+            protected_mask=~deposit.mask,
+            query=query,
+            deposited_V=deposit.deposited_V,
+            machine=mach,
+            setup=setup,
         )
         out.append((number, setup, fit_axes_to_machine(fixed, mach, setup)))
         reports.append(rep)

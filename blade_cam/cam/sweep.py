@@ -19,8 +19,11 @@ direction of the question.
   nearest swept feed ball centre minus ``r`` (k-d tree over the centres) is the material
   the sweep leaves there (negative: gouged).
 - **Links**: every rapid's ball and the whole tool body (flutes, shank up to the holder
-  face) of every pose, against the truth mesh and, optionally, the scanned deposit points;
-  a rapid whose ball or body comes closer than ``clearance_mm`` is listed.
+  face) of every pose, against the truth mesh and, optionally, the scanned stock: the
+  deposit points **still there** when the rapid runs (a point is cut away at the first
+  feed pose whose ball contains it; a rapid through deposit that an earlier pass removed
+  passes through air). A rapid whose ball or body comes closer than ``clearance_mm`` is
+  listed.
 
 Sampling errors (documented bounds): ball centres ``step_fraction · r`` apart leave
 cusps of ``(step_fraction · r)² / (8 r)`` (0.3 µm at the default for r = 3 mm) in the
@@ -329,8 +332,9 @@ def sweep_verify(
     setup : Setup, optional
         Workpiece-to-machine transform of the posted G-code.
     deposit_points : (p, 3) float, optional
-        Scanned points of the part (deposit included): rapids must keep their clearance
-        from them too.
+        Scanned points of the part before machining (deposit included): a rapid must keep
+        its clearance from those still present at its time (not yet inside an earlier
+        feed pose's ball).
     clearance_mm : float
         Required gap between a rapid's tool and the part.
     step_fraction : float
@@ -489,12 +493,66 @@ def _link_clearance(V, F, poses, centre, sd, tool, deposit_points, clearance_mm)
         D = np.asarray(deposit_points, dtype=np.float64)
         if D.ndim != 2 or D.shape[1] != 3 or len(D) == 0:
             raise BladeCamInputError(f"deposit_points: expected (p, 3) points, got {D.shape}")
-        tree = cKDTree(D)
-        d_ball, _ = tree.query(centre[rapid])
-        d_body, _ = tree.query(pts) if len(pts) else (np.zeros(0), None)
-        clear = np.minimum(clear, np.r_[d_ball - r, d_body - rad])
+        q_pts = np.vstack([centre[rapid], pts])
+        q_pose = np.r_[np.flatnonzero(rapid), pose]
+        q_rad = np.r_[np.full(int(rapid.sum()), r), rad]
+        stock = _stock_clearance(D, centre, ~rapid, r, q_pts, q_pose, q_rad, clearance_mm)
+        clear = np.minimum(clear, stock)
     hits = np.unique(moves[clear < clearance_mm])
     return tuple(int(m) for m in hits), float(clear.min())
+
+
+def _stock_clearance(D, centre, feed, r, q_pts, q_pose, q_rad, clearance_mm):
+    """Clearance of tool points to the deposit points still present at their pose.
+
+    A deposit point is cut away at the first feed pose whose ball centre comes within
+    ``r`` of it (the flutes also cut: ignoring them keeps the stock longer, the check
+    stricter). Only points within reach of a query are considered; the query points of
+    one run of rapid poses see the same stock (no feed pose between them).
+
+    Parameters
+    ----------
+    D : (p, 3) float
+        Scanned stock points.
+    centre : (q, 3) float
+        Ball centres of all poses; ``feed`` (q,) bool marks the feed poses.
+    r : float
+    q_pts : (t, 3) float
+        Tool points (ball centres, body axis points) of rapid poses ``q_pose`` (t,) int,
+        each a sphere of radius ``q_rad`` (t,) float.
+    clearance_mm : float
+
+    Returns
+    -------
+    (t,) float
+        Distance to the nearest present stock point minus the radius, capped at
+        ``clearance_mm + 5`` mm.
+    """
+    cap = clearance_mm + _LINK_REACH_MM
+    out = np.full(len(q_pts), cap)
+    reach = float(q_rad.max()) + cap
+    near, _ = cKDTree(q_pts).query(D, distance_upper_bound=reach)
+    cand = D[np.isfinite(near)]
+    if len(cand) == 0:
+        return out
+    # Time each candidate point is cut: the first feed pose whose ball contains it.
+    feed_idx = np.flatnonzero(feed)
+    removed = np.full(len(cand), len(centre))
+    if feed_idx.size:
+        hits = cKDTree(cand).query_ball_tree(cKDTree(centre[feed_idx]), r)
+        for i, h in enumerate(hits):
+            if h:
+                removed[i] = feed_idx[min(h)]
+    # Rapid runs: the number of feed poses before a pose fixes the stock it sees.
+    epoch = np.cumsum(feed)[q_pose]
+    for e in np.unique(epoch):
+        sel = np.flatnonzero(epoch == e)
+        present = cand[removed > q_pose[sel[0]]]
+        if len(present) == 0:
+            continue
+        d, _ = cKDTree(present).query(q_pts[sel], distance_upper_bound=reach)
+        out[sel] = np.minimum(d - q_rad[sel], cap)
+    return out
 
 
 def _material_left(
