@@ -239,3 +239,24 @@ def test_sign_on_sharp_edge_ignores_rounding_in_barycentrics():
     for face, bary in ((0, [0.5, 1e-17, 0.5]), (1, [0.5, 0.5, 1e-17])):
         side = q._side(P, cp.points, np.array([face]), np.array([bary]))
         assert side[0] == 1.0
+
+
+def test_closest_on_faces_is_exact_on_the_given_face():
+    V, F = _mixed_mesh()
+    q = MeshQuery(V, F)
+    rng = np.random.default_rng(3)
+    P = rng.uniform([-8, -8, -8], [38, 8, 8], size=(300, 3))
+    best = q.closest(P)
+    same = q.closest_on_faces(P, best.face)  # on its own closest face: the same answer
+    np.testing.assert_allclose(same.points, best.points, atol=1e-12)
+    np.testing.assert_allclose(same.distance, best.distance, atol=1e-12)
+    other = rng.integers(0, len(F), len(P))  # on any other face: that face's point, farther
+    on = q.closest_on_faces(P, other)
+    tri = V[F[other]]
+    pts, _ = closest_point_on_triangles(P, tri[:, 0], tri[:, 1], tri[:, 2])
+    np.testing.assert_allclose(on.points, pts, atol=1e-12)
+    assert np.all(on.distance >= best.distance - 1e-12) and np.all(on.face == other)
+    with pytest.raises(BladeCamInputError, match="faces: indices must lie"):
+        q.closest_on_faces(P, other + len(F))
+    with pytest.raises(BladeCamInputError, match="faces: expected"):
+        q.closest_on_faces(P, other[:-1])

@@ -47,3 +47,25 @@ def test_no_point_near_the_model_is_refused():
             offset=0.0,
             min_points=10,
         )
+
+
+def test_same_faces_refresh_keeps_each_point_on_its_face():
+    V, F, P = _sphere_scan(3000, outliers=0, seed=2)
+    kw = dict(
+        iteration=6,
+        max_distance_mm=1.5,
+        trim_sigma=3.0,
+        min_trim_mm=0.02,
+        offset=0.0,
+        min_points=10,
+    )
+    face, bary, _, used, med = trimmed_matches(V, F, P, None, **kw)
+    X = V * 1.001  # a model moved by a small fraction of a triangle (0.01 mm)
+    f2, b2, n2, u2, m2 = trimmed_matches(X, F, P, face, same_faces=True, **kw)
+    f3, b3, _, _, m3 = trimmed_matches(X, F, P, face, **kw)
+    np.testing.assert_array_equal(f2, face)
+    # the exact search and the same-face refresh agree where the closest face is kept
+    keep = f3 == face
+    assert keep.mean() > 0.9
+    np.testing.assert_allclose(b2[keep], b3[keep], atol=1e-9)
+    assert abs(m2 - m3) < 1e-3

@@ -73,3 +73,17 @@ def test_bad_config_is_refused(blade):
     V, F, frame = blade
     with pytest.raises(BladeCamInputError, match="iterations >= 1"):
         fit_section_field(V, F, V, frame=frame, config=SectionFieldConfig(iterations=0))
+
+
+def test_fit_stops_when_converged(blade):
+    V, F, frame = blade
+    rng = np.random.default_rng(5)
+    B = section_field_basis(V, frame, span_segments=6)
+    X_true = V + (B @ (0.05 * rng.normal(size=B.shape[2]))).reshape(len(V), 3)
+    P = _surface_samples(X_true, F, 8000, rng)
+    cfg = SectionFieldConfig(span_segments=6, roughness=1e-6, iterations=12)
+    X, info = fit_section_field(V, F, P, frame=frame, config=cfg)
+    assert info["iterations"] < 12 and info["last_move_mm"] <= cfg.converged_mm
+    X2, info2 = fit_section_field(V, F, P, frame=frame, config=cfg, tolerance_mm=0.0)
+    assert info2["iterations"] == 12  # no early stop: the same model within the tolerance
+    assert np.abs(X - X2).max() < 10 * cfg.converged_mm

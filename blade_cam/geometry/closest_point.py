@@ -354,6 +354,40 @@ class MeshQuery:
             distance = distance * self._side(P, pts, face, bary)
         return ClosestPoints(points=pts, distance=distance, face=face, barycentric=bary)
 
+    def closest_on_faces(self, points: np.ndarray, faces: np.ndarray) -> ClosestPoints:
+        """Exact closest point of every query on one given triangle each (no tree search).
+
+        For the inner iterations of a fit whose model has moved little since its last
+        :meth:`closest` (the faces are those answers): the point on the same face, exact on
+        that face, in ~1/5 of the time of a tree query plus the tree's rebuild. A query
+        whose true closest face has changed gets a point at a distance at least the true
+        one.
+
+        Parameters
+        ----------
+        points : (k, 3) float
+            Query points.
+        faces : (k,) int
+            Triangle of each query.
+
+        Returns
+        -------
+        ClosestPoints
+            Unsigned distances.
+        """
+        P = self._points(points)
+        face = np.asarray(faces)
+        if face.shape != (len(P),) or not np.issubdtype(face.dtype, np.integer):
+            raise BladeCamInputError(
+                f"faces: expected ({len(P)},) integer face indices, got {face.shape} {face.dtype}"
+            )
+        if face.size and (face.min() < 0 or face.max() >= len(self.faces)):
+            raise BladeCamInputError(f"faces: indices must lie in [0, {len(self.faces)})")
+        face = face.astype(np.int64, copy=False)
+        pts, bary = closest_point_on_triangles(P, self._a[face], self._b[face], self._c[face])
+        distance = np.sqrt(np.sum((P - pts) ** 2, axis=1))
+        return ClosestPoints(points=pts, distance=distance, face=face, barycentric=bary)
+
     def _closest_faces(self, P: np.ndarray) -> np.ndarray:
         """Closest face of every query from libigl's AABB tree."""
         # A spatially coherent query order makes the tree walk cache-friendly (~2x).

@@ -397,7 +397,9 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
     search = fit_points
     if len(search) > sec.search_points:
         search = search[subsample_points(search, sec.search_points, seed=sec.seed)]
-    X0, _ = fit_section_field(V, F, search, frame=frame, config=sec)
+    X0, first = fit_section_field(
+        V, F, search, frame=frame, config=sec, tolerance_mm=sec.search_converged_mm
+    )
     sd = MeshQuery(X0, F).closest(fit_points, signed=True).distance
     dep = deposit_mask(fit_points, sd, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
     pts = fit_points[~dep]
@@ -406,7 +408,10 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
         V, F, pts, frame=frame, config=final, start=X0, anneal_from=sec.iterations
     )
     offset, used, history = fit["offset_mm"], fit["used_points"], fit["residual_history_mm"]
-    details: dict = {"model": "section+residual" if cfg.residual_field else "section"}
+    details: dict = {
+        "model": "section+residual" if cfg.residual_field else "section",
+        "section_iterations": [first["iterations"], fit["iterations"]],
+    }
     if cfg.residual_field:
         pairs = thickness_pairs(
             V, F, max_thickness_mm=_max_thickness_mm(V, labels, frame), query=query

@@ -32,15 +32,17 @@ def trimmed_matches(
     min_trim_mm: float,
     offset: float,
     min_points: int,
+    same_faces: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
     """Closest points of the scan on the current model, with annealed robust trimming.
 
-    Exact closest points on the whole mesh (libigl's AABB tree; the previous faces seed
-    the NumPy fallback). Points farther than ``max_distance_mm`` are ignored;
-    the others are kept when their point-to-plane residual is within ``trim`` of the
-    median, ``trim = max(trim_sigma · robust sigma, min_trim_mm, max_distance_mm ·
-    0.35^iteration)`` — wide while the model is still far (a start at the nominal is up to
-    the deformation away), down to ``trim_sigma`` robust sigmas.
+    Exact closest points on the whole mesh (libigl's AABB tree), or, with ``same_faces``,
+    on the previous faces (for a model that has moved little since). Points farther
+    than ``max_distance_mm`` are ignored; the others are kept when their point-to-plane
+    residual is within ``trim`` of the median, ``trim = max(trim_sigma · robust sigma,
+    min_trim_mm, max_distance_mm · 0.35^iteration)`` — wide while the model is still far
+    (a start at the nominal is up to the deformation away), down to ``trim_sigma`` robust
+    sigmas.
 
     Parameters
     ----------
@@ -50,7 +52,7 @@ def trimmed_matches(
     P : (k, 3) float
         Scan points.
     face : (k,) int or None
-        Previous closest faces (a hint only; the answer is exact either way).
+        Previous closest faces (a hint only, unless ``same_faces``).
     iteration : int
         Outer iteration (anneals the trimming).
     max_distance_mm, trim_sigma, min_trim_mm : float
@@ -58,6 +60,10 @@ def trimmed_matches(
         Current scanner offset (reported residual is ``|r + offset|``).
     min_points : int
         Fewest points within ``max_distance_mm`` accepted.
+    same_faces : bool
+        Keep each point on its previous face ``face`` (exact closest point on that
+        triangle, no tree search): for refreshes after the model moved by a small fraction
+        of a triangle.
 
     Returns
     -------
@@ -70,7 +76,11 @@ def trimmed_matches(
     median_residual_mm : float
         Median absolute residual of the kept points.
     """
-    q = MeshQuery(X, F).closest(P, hint_faces=face)
+    mesh = MeshQuery(X, F)
+    if same_faces and face is not None:
+        q = mesh.closest_on_faces(P, face)
+    else:
+        q = mesh.closest(P, hint_faces=face)
     cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
     nrm = face_normals(X, F)[face]
     r = np.einsum("kd,kd->k", nrm, cpts - P)

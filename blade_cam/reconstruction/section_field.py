@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.blade_frame import BladeFrame
@@ -68,6 +69,15 @@ class SectionFieldConfig:
         Floor of the trimming distance; points farther than ``max_distance_mm`` from the
         current model are ignored (also the first iteration's trimming distance, shrunk
         by 0.35 per iteration).
+    converged_mm : float
+        A fit stops once an iteration moved no vertex by more than this (mm), once the
+        trimming has annealed to its floor.
+    search_converged_mm : float
+        The same for the fits that only locate the deposit.
+    same_faces_mm : float
+        After an iteration that moved no vertex by more than this (mm, a small fraction of
+        a triangle), the next refresh keeps each point on its face (exact closest point on
+        that triangle) instead of searching the whole mesh again.
     deposit_margin_mm : float
         Scan points within this distance of the detected deposit are not fitted.
     edge_weight : float
@@ -85,6 +95,9 @@ class SectionFieldConfig:
     trim_sigma: float = 3.0
     min_trim_mm: float = 0.02
     max_distance_mm: float = 1.5
+    converged_mm: float = 1e-3
+    search_converged_mm: float = 1e-2
+    same_faces_mm: float = 0.05
     deposit_margin_mm: float = 1.0
     edge_weight: float = 0.0
     seed: int = 0
@@ -219,7 +232,7 @@ def _normal_equations(
     frame: BladeFrame,
     span_segments: int,
     scales: _BasisScales,
-    chunk: int = 16384,
+    chunk: int = 65536,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``A^T A`` and ``A^T b`` of the point-to-plane rows ``[n . basis(q0), 1]``.
 
@@ -244,39 +257,76 @@ def _normal_equations(
     """
     AtA = None
     Atb = None
-    for s in range(0, len(q0), chunk):
-        sl = slice(s, s + chunk)
-        Bs, M = _section_factors(q0[sl], frame, span_segments=span_segments, scales=scales)
-        nspl, nmodes = Bs.shape[1], M.shape[2]
-        nb = nspl * nmodes
-        if AtA is None:
-            AtA, Atb = np.zeros((nb + 7, nb + 7)), np.zeros(nb + 7)
-        width = min(4, nspl)
-        k = len(Bs)
-        win = np.minimum(np.argmax(Bs != 0, axis=1), nspl - width)
-        loc = Bs[np.arange(k)[:, None], win[:, None] + np.arange(width)]
-        nM = np.einsum("kd,kdj->kj", normals[sl], M)
-        rigid = np.einsum("kd,kdb->kb", normals[sl], _rigid_basis(q0[sl], scales))
-        A = np.concatenate(
-            [(loc[:, :, None] * nM[:, None, :]).reshape(k, -1), rigid, np.ones((k, 1))], axis=1
-        )
-        b = rhs[sl]
-        if weights is not None:
-            A, b = A * weights[sl, None], b * weights[sl]
-        A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
-        tail = nb + np.arange(7)
-        order = np.argsort(win, kind="stable")
-        A, b, win = A[order], b[order], win[order]
-        starts = np.flatnonzero(np.r_[True, win[1:] != win[:-1]])
-        for lo, hi in zip(starts, np.r_[starts[1:], k], strict=True):
-            w0 = int(win[lo])
-            Ag = A[lo:hi]
-            cols = np.concatenate([np.arange(w0 * nmodes, (w0 + width) * nmodes), tail])
-            # einsum, not Ag.T @ Ag: OpenBLAS spins its threads on these thin products
-            # (measured 0.047 s against 0.012 s of CPU for 16k x 35 on this machine)
-            AtA[np.ix_(cols, cols)] += np.einsum("ki,kj->ij", Ag, Ag)
-            Atb[cols] += np.einsum("ki,k->i", Ag, b[lo:hi])
+    # One BLAS thread: OpenBLAS spins its second thread on these thin (k x 35) products
+    # (measured for 16k x 35: 0.014 s of CPU with two threads, 0.001 s with one, 0.009 s
+    # for einsum; the normal equations of 190k points took 0.28 s, now 0.06 s).
+    with threadpool_limits(1, user_api="blas"):
+        for s in range(0, len(q0), chunk):
+            sl = slice(s, s + chunk)
+            w = None if weights is None else weights[sl]
+            AtA, Atb = _add_rows(
+                AtA, Atb, q0[sl], normals[sl], rhs[sl], w, frame, span_segments, scales
+            )
     return AtA, Atb
+
+
+def _add_rows(AtA, Atb, q0, normals, rhs, weights, frame, span_segments, scales):
+    """Add one chunk of rows to ``AtA``, ``Atb`` (allocated on the first chunk)."""
+    Bs, M = _section_factors(q0, frame, span_segments=span_segments, scales=scales)
+    nspl, nmodes = Bs.shape[1], M.shape[2]
+    nb = nspl * nmodes
+    if AtA is None:
+        AtA, Atb = np.zeros((nb + 7, nb + 7)), np.zeros(nb + 7)
+    width = min(4, nspl)
+    k = len(Bs)
+    win = np.minimum(np.argmax(Bs != 0, axis=1), nspl - width)
+    loc = Bs[np.arange(k)[:, None], win[:, None] + np.arange(width)]
+    nM = np.einsum("kd,kdj->kj", normals, M)
+    rigid = np.einsum("kd,kdb->kb", normals, _rigid_basis(q0, scales))
+    A = np.concatenate(
+        [(loc[:, :, None] * nM[:, None, :]).reshape(k, -1), rigid, np.ones((k, 1))], axis=1
+    )
+    b = rhs
+    if weights is not None:
+        A, b = A * weights[:, None], b * weights
+    A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
+    tail = nb + np.arange(7)
+    order = np.argsort(win, kind="stable")
+    A, b, win = A[order], b[order], win[order]
+    starts = np.flatnonzero(np.r_[True, win[1:] != win[:-1]])
+    for lo, hi in zip(starts, np.r_[starts[1:], k], strict=True):
+        w0 = int(win[lo])
+        Ag = A[lo:hi]
+        cols = np.concatenate([np.arange(w0 * nmodes, (w0 + width) * nmodes), tail])
+        AtA[np.ix_(cols, cols)] += Ag.T @ Ag
+        Atb[cols] += Ag.T @ b[lo:hi]
+    return AtA, Atb
+
+
+def _solve_step(V0, F, P, face, bary, nrm, used, frame, cfg, scales, R) -> np.ndarray:
+    """One linear least-squares solve of the field on the current matches.
+
+    The model at a scan point: its nominal surface point q0 (barycentric on the rest mesh)
+    moved by the smooth field evaluated there, q0 + G(q0) c; point-to-plane:
+    n . G(q0) c + delta = n . (p - q0). The field is evaluated at q0 itself, not
+    interpolated from the vertices, so long triangles (CAD tessellations) do not flatten
+    the deformation.
+
+    Returns
+    -------
+    (b + 7,) float
+        Field and rigid coefficients, then the scanner offset.
+    """
+    fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
+    q0 = np.einsum("kc,kcd->kd", bu, V0[F[fu]])
+    rhs = np.einsum("kd,kd->k", nu, pu - q0)
+    wgt = None
+    if cfg.edge_weight > 0:
+        ec = np.asarray(frame.chord_axis, dtype=np.float64)
+        wgt = np.sqrt(1.0 + cfg.edge_weight * (nu @ (ec / np.linalg.norm(ec))) ** 2)
+    AtA, Atb = _normal_equations(q0, nu, rhs, wgt, frame, cfg.span_segments, scales)
+    lam = cfg.roughness * np.trace(AtA) / AtA.shape[0]
+    return np.linalg.solve(AtA + lam * R + 1e-12 * lam * np.eye(len(AtA)), Atb)
 
 
 def fit_section_field(
@@ -288,6 +338,7 @@ def fit_section_field(
     config: SectionFieldConfig | None = None,
     start: np.ndarray | None = None,
     anneal_from: int = 0,
+    tolerance_mm: float | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Fit the section-rigid + camber field of the nominal to scan points (point-to-plane).
 
@@ -305,6 +356,9 @@ def fit_section_field(
     anneal_from : int
         Iteration at which the trimming annealing starts (a close ``start`` needs no wide
         first trimming).
+    tolerance_mm : float, optional
+        Convergence tolerance (largest vertex move of an iteration); default
+        ``config.converged_mm``. At most ``config.iterations`` iterations either way.
 
     Returns
     -------
@@ -312,7 +366,8 @@ def fit_section_field(
         Deformed nominal.
     details : dict
         ``offset_mm`` (scanner offset along the normal), ``residual_history_mm``,
-        ``used_points`` ((k,) bool: points used in the last iteration).
+        ``used_points`` ((k,) bool: points used in the last iteration), ``iterations``
+        (run), ``last_move_mm`` (largest vertex move of the last iteration).
     """
     if start is not None and np.shape(start) != np.shape(nominal_V):
         raise BladeCamInputError(
@@ -347,39 +402,36 @@ def fit_section_field(
     history: list[float] = []
     offset = 0.0
     used = np.zeros(len(P), dtype=bool)
-    for it in range(cfg.iterations):
-        face, bary, nrm, used, residual = trimmed_matches(
-            X,
-            F,
-            P,
-            face,
-            iteration=it + anneal_from,
-            max_distance_mm=cfg.max_distance_mm,
-            trim_sigma=cfg.trim_sigma,
-            min_trim_mm=cfg.min_trim_mm,
-            offset=offset,
-            min_points=100,
-        )
-        history.append(residual)
-        fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
-        # The model at a scan point: its nominal surface point q0 (barycentric on the rest
-        # mesh) moved by the smooth field evaluated there, q0 + G(q0) c; point-to-plane:
-        # n . G(q0) c + delta = n . (p - q0). The field is evaluated at q0 itself, not
-        # interpolated from the vertices, so long triangles (CAD tessellations) do not
-        # flatten the deformation.
-        q0 = np.einsum("kc,kcd->kd", bu, V0[F[fu]])
-        rhs = np.einsum("kd,kd->k", nu, pu - q0)
-        wgt = None
-        if cfg.edge_weight > 0:
-            ec = np.asarray(frame.chord_axis, dtype=np.float64)
-            wgt = np.sqrt(1.0 + cfg.edge_weight * (nu @ (ec / np.linalg.norm(ec))) ** 2)
-        AtA, Atb = _normal_equations(q0, nu, rhs, wgt, frame, cfg.span_segments, scales)
-        lam = cfg.roughness * np.trace(AtA) / AtA.shape[0]
-        sol = np.linalg.solve(AtA + lam * R + 1e-12 * lam * np.eye(len(AtA)), Atb)
-        offset = float(sol[-1])
-        X = V0 + (G2 @ sol[:-1]).reshape(n, 3)
+    moved = np.inf
+    tol = cfg.converged_mm if tolerance_mm is None else float(tolerance_mm)
+    with threadpool_limits(1, user_api="blas"):
+        for it in range(cfg.iterations):
+            face, bary, nrm, used, residual = trimmed_matches(
+                X,
+                F,
+                P,
+                face,
+                iteration=it + anneal_from,
+                max_distance_mm=cfg.max_distance_mm,
+                trim_sigma=cfg.trim_sigma,
+                min_trim_mm=cfg.min_trim_mm,
+                offset=offset,
+                min_points=100,
+                same_faces=moved <= cfg.same_faces_mm,
+            )
+            history.append(residual)
+            sol = _solve_step(V0, F, P, face, bary, nrm, used, frame, cfg, scales, R)
+            offset = float(sol[-1])
+            X_new = V0 + (G2 @ sol[:-1]).reshape(n, 3)
+            moved = float(np.max(np.abs(X_new - X)))
+            X = X_new
+            annealed = cfg.max_distance_mm * 0.35 ** (it + anneal_from + 1) <= cfg.min_trim_mm
+            if annealed and moved <= tol:
+                break
     return X, {
         "offset_mm": offset,
         "residual_history_mm": history,
         "used_points": used,
+        "iterations": len(history),
+        "last_move_mm": moved,
     }
