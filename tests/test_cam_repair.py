@@ -204,7 +204,7 @@ def test_run_repair_rejects_bad_machine_and_topology(tiny_case, tmp_path):
     case, d = tiny_case
     with pytest.raises(BladeCamInputError, match="unknown machine 'mill'"):
         run_repair(d / "nominal.ply", d / "scan.ply", tmp_path, machine="mill")
-    bad = (case.reference_vertices, case.nominal_faces[:, ::-1])
+    bad = (case.reference_vertices, np.roll(case.nominal_faces, 1, axis=0))
     with pytest.raises(BladeCamInputError, match="deformed: expected the nominal's"):
         run_repair(d / "nominal.ply", d / "scan.ply", tmp_path / "o", deformed=bad)
 

@@ -17,6 +17,9 @@
 9. :func:`post_programs` — ``repair.cl`` (APT CLDATA, scan frame) and ``repair.ngc``
    (machine G-code), verified with LinuxCNC ``rs274`` when installed.
 
+With a STEP nominal the set also holds ``deformed.step`` (:func:`deformed_step`: the
+nominal's B-rep deformed through the fit) beside ``deformed.ply``.
+
 A 3-axis machine gets two set-ups (:func:`blade_cam.cam.machines.machine_setups`); each is
 clipped, checked and posted on its own: ``repair_setup1.ngc`` / ``.cl``,
 ``repair_setup2.ngc`` / ``.cl`` (CLDATA in that set-up's machine frame); ``repair.cl`` then
@@ -32,7 +35,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
@@ -57,10 +60,11 @@ from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.cam.transfer import transfer
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery
-from blade_cam.geometry.mesh_ops import vertex_normals
+from blade_cam.geometry.mesh_ops import mesh_components, signed_volume, vertex_normals
 from blade_cam.io import as_mesh, read_mesh, read_points, write_json, write_mesh
 from blade_cam.io.atomic import atomic_directory, check_output_folder, write_text_atomic
 from blade_cam.reconstruction.pipeline import reconstruct
+from blade_cam.reconstruction.trust import orient_nominal
 from blade_cam.tolerances import TOOLPATH
 
 __all__ = [
@@ -71,12 +75,15 @@ __all__ = [
     "RepairResult",
     "correct_programs",
     "deformed_model",
+    "deformed_step",
     "find_deposit",
     "nominal_toolpaths",
+    "oriented_nominal",
     "plan_setups",
     "post_programs",
     "prepare_nominal",
     "read_inputs",
+    "read_nominal",
     "run_repair",
     "transfer_paths",
 ]
@@ -93,7 +100,12 @@ _FOUR_AXIS_LINK_TURN_DEG = 30.0
 
 #: Names a repair output folder holds; an existing folder with anything else is refused
 #: (the whole folder is replaced by the new set).
-_SET_NAMES = re.compile(r"(deformed\.ply|repair(_setup\d+)?\.(cl|ngc)|simulation\.(json|png))\Z")
+_SET_NAMES = re.compile(
+    r"(deformed\.(ply|step)|repair(_setup\d+)?\.(cl|ngc)|simulation\.(json|png))\Z"
+)
+
+#: Nominal suffixes that also give a deformed STEP solid (the nominal's B-rep, deformed).
+_STEP_SUFFIXES = (".step", ".stp")
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,7 +116,8 @@ class RepairResult:
     ----------
     outdir : Path
     files : dict of str to Path
-        ``deformed``, ``cldata``, ``gcode``, ``report``, ``png``; on a 3-axis machine
+        ``deformed``, ``cldata``, ``gcode``, ``report``, ``png`` (and ``deformed_step``,
+        ``deformed.step``, when the nominal is a STEP file); on a 3-axis machine
         ``gcode`` is replaced by ``gcode_setup1``, ``gcode_setup2`` and there are
         ``cldata_setup1``, ``cldata_setup2`` (``cldata`` then holds all set-ups, scan frame).
     program : ClProgram
@@ -174,6 +187,47 @@ class Deposit:
     mask: np.ndarray
     excess: np.ndarray
     deposited_V: np.ndarray
+
+
+def oriented_nominal(V, F) -> tuple[np.ndarray, int]:
+    """The nominal's faces consistently wound and facing outward, shell by shell.
+
+    :func:`blade_cam.reconstruction.trust.orient_nominal` repairs mixed windings (each
+    patch by breadth-first search, turned away from its centroid); a consistently wound
+    shell (connected component) whose enclosed volume is negative — inward normals, as some
+    exporters write them — is turned round too. Segmentation, strategies, the gouge check
+    and the reconstruction then all see outward normals, whatever the file's winding.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+
+    Returns
+    -------
+    faces : (m, 3) int64
+        Same rows (same vertex sets), outward windings.
+    n_reversed : int
+        Rows whose winding changed.
+    """
+    V, F = as_mesh(V, F, name="nominal")
+    F1, _ = orient_nominal(V, F)
+    shell = mesh_components(F1, len(V))[F1[:, 0]]
+    out = np.array(F1, dtype=np.int64)
+    for c in np.unique(shell):
+        rows = shell == c
+        if signed_volume(V, F1[rows]) < 0.0:
+            out[rows] = F1[rows][:, ::-1]
+    return out, int(np.count_nonzero(np.any(out != F, axis=1)))
+
+
+def read_nominal(nominal) -> tuple[np.ndarray, np.ndarray]:
+    """The nominal mesh from a file or arrays, outward oriented (:func:`oriented_nominal`).
+
+    Every CAM entry point reads the nominal through this function (once).
+    """
+    V, F = read_mesh(nominal) if isinstance(nominal, str | Path) else as_mesh(*nominal)
+    return V, oriented_nominal(V, F)[0]
 
 
 def nominal_toolpaths(
@@ -263,7 +317,7 @@ def prepare_nominal(
     tool = default_tool() if tool is None else tool
     if not isinstance(tool, BallEndMill):
         raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
-    V, F = read_mesh(nominal) if isinstance(nominal, str | Path) else as_mesh(*nominal)
+    V, F = read_nominal(nominal)
     if toolpaths is None:
         path = nominal_toolpaths(V, F, tool, strategies=strategies, scallop_mm=scallop_mm)
         source = "strategies: " + ", ".join(s for s in STRATEGIES if s in strategies)
@@ -280,8 +334,8 @@ def prepare_nominal(
 
 
 def read_inputs(nominal_path, scan_path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Step 1: the nominal mesh and the scan points, ``(V_nominal, F, P)``."""
-    V_nom, F = read_mesh(nominal_path)
+    """Step 1: the nominal mesh (outward oriented) and the scan points, ``(V_nom, F, P)``."""
+    V_nom, F = read_nominal(nominal_path)
     return V_nom, F, read_points(scan_path)
 
 
@@ -313,7 +367,8 @@ def deformed_model(V_nom, F, P, *, config=None, deformed=None) -> tuple[np.ndarr
         }
     V, F_d = read_mesh(deformed) if isinstance(deformed, str | Path) else deformed
     V, F_d = as_mesh(V, F_d, name="deformed")
-    if F_d.shape != F.shape or not np.array_equal(F_d, F):
+    # The same triangles, whatever their winding (the nominal's is made outward here).
+    if F_d.shape != F.shape or not np.array_equal(np.sort(F_d, axis=1), np.sort(F, axis=1)):
         raise BladeCamInputError(
             f"deformed: expected the nominal's {len(F)} faces (same topology), got "
             f"{len(F_d)} different faces"
@@ -676,9 +731,19 @@ def run_repair(
         else concat_programs([p for _, _, p in planned], name="blade_cam repair (all set-ups)")
     )
     names = _file_names([number for number, _, _ in planned], multi)
+    is_step = Path(nominal_path).suffix.lower() in _STEP_SUFFIXES
+    if is_step:
+        names["deformed_step"] = "deformed.step"
     files = {k: out / v for k, v in names.items()}
     with atomic_directory(out) as work:
         write_mesh(work / names["deformed"], V, F)
+        step_export = None
+        if is_step:
+            t = step("step", 0.72)
+            step_export = deformed_step(
+                work / names["deformed_step"], nominal_path, V_nom, V, F, rec_report
+            )
+            times["step_s"] = time.perf_counter() - t
         t = step("simulate", 0.75)
         sim = simulate(
             program,
@@ -728,6 +793,8 @@ def run_repair(
             files=files,
             times=times,
         )
+        if step_export is not None:
+            report["deformed_step"] = step_export
         write_json(work / names["report"], report)
     step("done", 1.0)
     return RepairResult(
@@ -741,6 +808,38 @@ def run_repair(
         setups=tuple(setup for _, setup, _ in planned),
         programs=tuple(prog for _, _, prog in planned),
     )
+
+
+def deformed_step(path: Path, nominal_path, V_nom, V, F, rec_report: dict) -> dict:
+    """The deformed blade as a STEP solid beside ``deformed.ply`` (a STEP nominal only).
+
+    :func:`blade_cam.reconstruction.step_export.write_deformed_step` maps the nominal's
+    B-rep through the fit; the rigid part is the reconstruction's ``nominal_to_scan`` (or,
+    for a deformed model given, the best rigid fit of the nominal's vertices onto it).
+
+    Returns
+    -------
+    dict
+        ``file`` and the export's figures (``n_faces``, ``n_poles``, ``valid``, fit errors).
+
+    Raises
+    ------
+    BladeCamInternalError
+        The deformed solid is not a valid B-rep (the whole set is then not written).
+    """
+    from blade_cam.geometry.rigid import kabsch
+    from blade_cam.reconstruction.step_export import write_deformed_step
+
+    T = rec_report.get("nominal_to_scan")
+    T = kabsch(V_nom, V) if T is None else np.asarray(T, dtype=np.float64)
+    result = write_deformed_step(path, nominal_path, V_nom, V, F, nominal_to_scan=T)
+    out: dict = {"file": path.name}
+    for f in fields(result):
+        value = getattr(result, f.name)
+        if isinstance(value, bool | int | float | np.number):
+            value = value.item() if isinstance(value, np.number) else value
+            out[f.name] = None if isinstance(value, float) and not np.isfinite(value) else value
+    return out
 
 
 def _refuse_empty(planned, four_axis, mach, deposit, source) -> None:

@@ -162,7 +162,7 @@ def run(args: argparse.Namespace) -> int:
         0 on success.
     """
     from blade_cam.cam.program import ClProgram
-    from blade_cam.cam.repair import DEFAULT_STRATEGIES, nominal_toolpaths
+    from blade_cam.cam.repair import DEFAULT_STRATEGIES, nominal_toolpaths, read_nominal
     from blade_cam.cam.toolpath import evaluate, save_toolpath
     from blade_cam.cli._options import (
         CLDATA_SUFFIXES,
@@ -170,7 +170,6 @@ def run(args: argparse.Namespace) -> int:
         check_scallop,
         check_tool_fits_blade,
     )
-    from blade_cam.io import read_mesh
     from blade_cam.io.atomic import atomic_outputs, check_output_file, write_text_atomic
 
     check_output_file(args.output, suffixes=(".npz",), option="-o/--output")
@@ -181,7 +180,7 @@ def run(args: argparse.Namespace) -> int:
     )
     tool = tool_from_args(args)
     check_scallop(args.scallop, tool)
-    V, F = read_mesh(args.nominal)
+    V, F = read_nominal(args.nominal)  # outward oriented, as repair reads it
     check_tool_fits_blade(tool, V, nominal=args.nominal)
     strategies = tuple(args.strategy) if args.strategy else DEFAULT_STRATEGIES
     path = nominal_toolpaths(V, F, tool, strategies=strategies, scallop_mm=args.scallop)
