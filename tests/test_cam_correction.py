@@ -6,7 +6,7 @@ import trimesh
 
 from blade_cam.cam.correction import correct_program
 from blade_cam.cam.gouge import check_gouge
-from blade_cam.cam.links import rapid_clearance, safe_links
+from blade_cam.cam.links import rapid_clearance, safe_links, stock_clearance
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.sweep import sweep_verify
 from blade_cam.cam.tools import BallEndMill
@@ -193,3 +193,18 @@ def test_an_approach_into_the_uncut_stock_becomes_a_feed_move():
     assert changed >= 1 and fixed.motion[1] == Motion.FEED
     assert fixed.feed_mm_per_min[1] == TOOL.plunge_feed_mm_per_min
     np.testing.assert_allclose(fixed.tip, prog.tip)  # same route, slower
+
+
+def test_stock_points_count_until_a_feed_ball_has_cut_them():
+    # A weld bump scanned 0.8 mm above the plate; a rapid passes through it at z = 0.5.
+    V, F = plate()
+    bump = np.array([[0.0, 0.0, 0.8], [0.5, 0.0, 0.7]])
+    over = [(-30, 0, 0.5), (30, 0, 0.5)]
+    cut = [(0, 0, 10), (0, 0, 0), (0, 0, 10)]  # a plunge whose ball takes the bump
+    before = program(over + cut, [0, 0, 0, 1, 0])
+    after = program(cut + over, [0, 1, 0, 0, 0])
+    assert stock_clearance(before, bump)[1] < 0
+    assert np.all(stock_clearance(after, bump) >= 0)
+    fixed, changed = safe_links(before, V, F, stock_points=bump)
+    assert changed >= 1
+    assert sweep_verify(fixed, V, F, deposit_points=bump).links_inside == ()

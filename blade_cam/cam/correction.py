@@ -322,6 +322,7 @@ def correct_program(
     protected_mask: np.ndarray | None = None,
     query: MeshQuery | None = None,
     deposited_V: np.ndarray | None = None,
+    stock_points: np.ndarray | None = None,
     machine=None,
     setup=None,
     tolerance_mm: float = TOOLPATH.gouge_tolerance_mm,
@@ -346,6 +347,9 @@ def correct_program(
         Precomputed query of ``(V, F)``.
     deposited_V : (n, 3) float, optional
         The part before machining (same faces): re-routed links keep clear of it too.
+    stock_points : (p, 3) float, optional
+        The scan before machining: rapids keep clear of the stock still there
+        (:func:`~blade_cam.cam.links.safe_links`).
     machine : Machine, optional
         Limits the tilt (none on 3-axis, about A on 4-axis, joint limits on 5-axis).
     setup : Setup, optional
@@ -467,7 +471,14 @@ def correct_program(
     if np.any(dropped):
         fixed = _drop(fixed, dropped, TOOLPATH.clearance_mm)
     fixed, n_rerouted = safe_links(
-        fixed, V, F, deposited_V=deposited_V, query=q, machine=machine, setup=setup
+        fixed,
+        V,
+        F,
+        deposited_V=deposited_V,
+        stock_points=stock_points,
+        query=q,
+        machine=machine,
+        setup=setup,
     )
     gouge = check_gouge(
         fixed,

@@ -25,13 +25,14 @@ A link that no route clears is left and counted (the gouge check then refuses it
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from blade_cam.cam.gouge import body_heights, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.tolerances import CORRECTION, TOOLPATH
 
-__all__ = ["rapid_clearance", "safe_links"]
+__all__ = ["rapid_clearance", "safe_links", "stock_clearance"]
 
 
 def _clearance(tips, axes, tool, queries, clearance_mm) -> np.ndarray:
@@ -80,6 +81,78 @@ def rapid_clearance(
     worst = np.full(rapid.size, np.inf)
     np.minimum.at(worst, seg, c)
     out[rapid] = worst
+    return out
+
+
+def stock_clearance(
+    program: ClProgram, points: np.ndarray, *, clearance_mm: float = TOOLPATH.rapid_clearance_mm
+) -> np.ndarray:
+    """Clearance of every rapid's swept tool from the stock still there when it runs.
+
+    The stock is the scan of the part before machining (points): a point is gone once a
+    feed move before the rapid has had it inside its ball (the flutes are ignored: the
+    stock is kept longer, the answer stricter). A k-d tree over the points (not
+    :class:`~blade_cam.geometry.closest_point.MeshQuery`: the stock is a point set, and
+    the reconstructed deposit surface lies up to millimetres below the scanned weld where
+    its heights are averaged).
+
+    Parameters
+    ----------
+    program : ClProgram
+    points : (p, 3) float
+        Scanned stock, the program's frame.
+    clearance_mm : float
+
+    Returns
+    -------
+    (k,) float
+        Per move: smallest gap minus ``clearance_mm`` (``inf`` for feed moves and where no
+        stock point is within reach).
+    """
+    k = len(program)
+    out = np.full(k, np.inf)
+    P = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    motion = program.motion
+    rapid = np.flatnonzero(motion == Motion.RAPID)
+    rapid = rapid[rapid > 0]
+    if rapid.size == 0 or len(P) == 0:
+        return out
+    tool = program.tool
+    r = tool.radius_mm
+    tip, axis = program.tip, program.axis
+    step = 0.5 * min(r, tool.shank_radius_mm)
+    seg, st, sa = sample_segments(tip[rapid - 1], tip[rapid], axis[rapid - 1], axis[rapid], step)
+    h, rad = body_heights(tool, spacing=0.5, flute_sliver_mm=None)
+    q = np.vstack(
+        [st + r * sa, (st[:, None, :] + h[None, :, None] * sa[:, None, :]).reshape(-1, 3)]
+    )
+    q_rad = np.r_[np.full(len(st), r), np.tile(rad, len(st))]
+    q_move = rapid[np.r_[seg, np.repeat(seg, len(h))]]
+    reach = float(q_rad.max()) + clearance_mm + 1.0
+    near, _ = cKDTree(q).query(P, distance_upper_bound=reach)
+    cand = P[np.isfinite(near)]
+    if len(cand) == 0:
+        return out
+    # The move that cuts each candidate away: the first feed move whose ball contains it.
+    feed = np.flatnonzero(motion == Motion.FEED)
+    feed = feed[feed > 0]
+    removed = np.full(len(cand), k)
+    if feed.size:
+        fs, ft, fa = sample_segments(tip[feed - 1], tip[feed], axis[feed - 1], axis[feed], 0.25 * r)
+        hits = cKDTree(cand).query_ball_tree(cKDTree(ft + r * fa), r)
+        for i, hit in enumerate(hits):
+            if hit:
+                removed[i] = feed[fs[min(hit)]]
+    # Between two feed moves the stock does not change: one tree per run of rapids.
+    epoch = np.cumsum(motion == Motion.FEED)[q_move]
+    gap = np.full(len(q), np.inf)
+    for e in np.unique(epoch):
+        sel = np.flatnonzero(epoch == e)
+        present = cand[removed > q_move[sel[0]]]
+        if len(present):
+            d, _ = cKDTree(present).query(q[sel], distance_upper_bound=reach)
+            gap[sel] = d - q_rad[sel]
+    np.minimum.at(out, q_move, gap - clearance_mm)
     return out
 
 
@@ -136,6 +209,7 @@ def safe_links(
     F: np.ndarray,
     *,
     deposited_V: np.ndarray | None = None,
+    stock_points: np.ndarray | None = None,
     query: MeshQuery | None = None,
     machine=None,
     setup=None,
@@ -151,6 +225,9 @@ def safe_links(
         Target model.
     deposited_V : (n, 3) float, optional
         The part before machining (same faces).
+    stock_points : (p, 3) float, optional
+        The scan of the part before machining: rapids keep clear of the points still
+        there when they run (:func:`stock_clearance`).
     query : MeshQuery, optional
         Precomputed query of ``(V, F)``.
     machine, setup : optional
@@ -177,6 +254,9 @@ def safe_links(
     clear = clear_target
     if len(queries) > 1:
         clear = np.minimum(clear, rapid_clearance(program, queries[1:], clearance_mm=clearance_mm))
+    if stock_points is not None and len(stock_points):
+        clear = np.minimum(clear, stock_clearance(program, stock_points, clearance_mm=clearance_mm))
+        parts.append(np.asarray(stock_points, dtype=np.float64).reshape(-1, 3))
     if np.all(clear >= 0):
         return program, 0
     tool = program.tool

@@ -491,7 +491,9 @@ def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
     return planned, notes
 
 
-def correct_programs(planned, V, F, tool, deposit: Deposit, mach, *, query: MeshQuery):
+def correct_programs(
+    planned, V, F, tool, deposit: Deposit, mach, *, query: MeshQuery, scan_points=None
+):
     """Step 7: correct every set-up's program where it would gouge, then check it again.
 
     Returns
@@ -510,6 +512,7 @@ def correct_programs(planned, V, F, tool, deposit: Deposit, mach, *, query: Mesh
             protected_mask=~deposit.mask,
             query=query,
             deposited_V=deposit.deposited_V,
+            stock_points=scan_points,
             machine=mach,
             setup=setup,
         )
@@ -721,7 +724,9 @@ def run_repair(
     corrections = None
     if gouge_check:
         t = step("correct", 0.7)
-        planned, corrections = correct_programs(planned, V, F, tool, deposit, mach, query=query)
+        planned, corrections = correct_programs(
+            planned, V, F, tool, deposit, mach, query=query, scan_points=P
+        )
         times["correct_s"] = time.perf_counter() - t
 
     multi = len(planned) > 1
