@@ -208,3 +208,25 @@ def test_stock_points_count_until_a_feed_ball_has_cut_them():
     fixed, changed = safe_links(before, V, F, stock_points=bump)
     assert changed >= 1
     assert sweep_verify(fixed, V, F, deposit_points=bump).links_inside == ()
+
+
+def test_a_corrected_program_the_machine_fit_turns_is_checked_again_as_fitted():
+    from blade_cam.cam.machines import Setup, get_machine
+    from blade_cam.cam.repair import Deposit, correct_programs
+    from blade_cam.errors import ToolpathGougeError
+
+    # A wall 3.2 mm beside the ball centres; the Ø10 shank clears it only tilted away.
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)), ((6.0, 0.0, 10.0), (4.0, 40.0, 20.0)))
+    tool = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=10.0)
+    a = np.array([-0.5, 0.0, np.sqrt(0.75)])  # 30° away from the wall
+    centres = np.array([(0.8, y, 3.0) for y in np.linspace(-5.0, 5.0, 11)])
+    prog = program(centres - 3.0 * a, [Motion.FEED] * 11, axes=np.tile(a, (11, 1)), tool=tool)
+    deposit = Deposit(np.ones(len(V), bool), np.zeros(len(V)), V.copy())
+    planned = [(1, Setup.identity(), prog)]
+    q = MeshQuery(V, F)
+    five = get_machine("generic-5axis-ac-trt")  # the fit keeps the axes: nothing to recheck
+    [(_, _, kept)], _ = correct_programs(planned, V, F, tool, deposit, five, query=q)
+    np.testing.assert_allclose(kept.axis, prog.axis)
+    # A 3-axis machine holds the tool vertical: then the shank is in the wall.
+    with pytest.raises(ToolpathGougeError, match="tool body"):
+        correct_programs(planned, V, F, tool, deposit, get_machine("generic-3axis"), query=q)

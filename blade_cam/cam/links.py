@@ -231,8 +231,10 @@ def safe_links(
     query : MeshQuery, optional
         Precomputed query of ``(V, F)``.
     machine, setup : optional
-        Unused for the routes themselves (a fixed-axis program goes over the plane above
-        the part, others round the sphere); kept for the callers' symmetry.
+        The routes' tool axes are made ones the machine can hold
+        (:func:`~blade_cam.cam.kinematics.fit_axes_to_machine`: radial axes round the
+        sphere lose their component along a 4-axis machine's A) before they are checked,
+        so the program's later fit to the machine leaves them as checked.
     clearance_mm : float
 
     Returns
@@ -241,7 +243,6 @@ def safe_links(
     n_changed : int
         Rapids slowed to feed plus links re-routed.
     """
-    del machine, setup
     k = len(program)
     if k < 2 or not np.any(program.motion[1:] == Motion.RAPID):
         return program, 0
@@ -295,6 +296,8 @@ def safe_links(
             everything,
             centre,
             base_radius,
+            machine,
+            setup,
         )
         if route is not None:
             inserts[first - 1] = route
@@ -333,8 +336,32 @@ def safe_links(
     )
 
 
+def _holdable(tips, axes, tool, machine, setup):
+    """Route poses with axes the machine can hold (ball centres kept), as its fit does."""
+    if machine is None:
+        return tips, axes
+    from blade_cam.cam.kinematics import fit_axes_to_machine
+
+    k = len(tips)
+    route = ClProgram(tips, axes, np.zeros(k, np.int8), np.zeros(k), tool, "route")
+    fitted = fit_axes_to_machine(route, machine, setup)
+    return fitted.tip, fitted.axis
+
+
 def _reroute(
-    tip, axis, p, q, tool, queries, clearance_mm, fixed_axis, everything, centre, base_radius
+    tip,
+    axis,
+    p,
+    q,
+    tool,
+    queries,
+    clearance_mm,
+    fixed_axis,
+    everything,
+    centre,
+    base_radius,
+    machine=None,
+    setup=None,
 ):
     """A clear route from point p to point q (both kept): ``(tips, axes, q)`` or None.
 
@@ -351,6 +378,7 @@ def _reroute(
             radius = base_radius + margin + tool.overall_length_mm * (grow - 1.0)
             max_angle = 2.0 * np.arccos(max(0.0, 1.0 - 0.5 * TOOLPATH.clearance_mm / radius))
             rt, ra = _sphere_route(tip[p], axis[p], tip[q], axis[q], centre, radius, max_angle)
+            rt, ra = _holdable(rt, ra, tool, machine, setup)
         seq_t = np.vstack([tip[p], rt])
         seq_a = np.vstack([axis[p], ra])
         seg, st, sa = sample_segments(

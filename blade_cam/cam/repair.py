@@ -35,7 +35,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -44,7 +44,7 @@ from blade_cam.cam.clipping import clip_to_region, region_value
 from blade_cam.cam.correction import correct_program
 from blade_cam.cam.deposit import deposit_excess, deposit_mask
 from blade_cam.cam.fouraxis import fourth_axis_geometry
-from blade_cam.cam.gouge import settle
+from blade_cam.cam.gouge import check_gouge, settle
 from blade_cam.cam.import_paths import import_toolpath
 from blade_cam.cam.kinematics import fit_axes_to_machine
 from blade_cam.cam.machines import Machine, Setup, get_machine, machine_setups
@@ -93,6 +93,10 @@ STRATEGIES = ("roughing", "finishing", "tip")
 DEFAULT_STRATEGIES = ("roughing", "finishing", "tip")
 
 Progress = Callable[[str, float], None]
+
+#: A corrected program whose fit to the machine turns an axis by more than this is checked
+#: again as fitted (degrees).
+_REFIT_DEG = 1e-4
 
 #: 4-axis machines: a rapid between two pieces whose tool axes differ by more than this
 #: goes round the clearance sphere instead of straight (degrees).
@@ -496,6 +500,13 @@ def correct_programs(
 ):
     """Step 7: correct every set-up's program where it would gouge, then check it again.
 
+    The corrected program is fitted to the machine again
+    (:func:`~blade_cam.cam.kinematics.fit_axes_to_machine`); where that turns an axis
+    (more than :data:`_REFIT_DEG`) the fitted program — the one that runs — is checked
+    again (:func:`~blade_cam.cam.gouge.check_gouge`, which refuses a gouge it made) and its
+    report replaces the correction's. The joint limits of every move are checked by the
+    post (:class:`~blade_cam.errors.MachineLimitError` naming the move).
+
     Returns
     -------
     planned : list of (int, Setup, ClProgram)
@@ -516,7 +527,12 @@ def correct_programs(
             machine=mach,
             setup=setup,
         )
-        out.append((number, setup, fit_axes_to_machine(fixed, mach, setup)))
+        fitted = fit_axes_to_machine(fixed, mach, setup)
+        cos = np.clip(np.einsum("ij,ij->i", fixed.axis, fitted.axis), -1.0, 1.0)
+        if len(cos) and np.degrees(np.arccos(cos.min())) > _REFIT_DEG:
+            gouge = check_gouge(fitted, V, F, tool, protected_mask=~deposit.mask, query=query)
+            rep = replace(rep, gouge=gouge)
+        out.append((number, setup, fitted))
         reports.append(rep)
     return out, reports
 
