@@ -15,6 +15,19 @@ Run once (not part of the test suite)::
    reconstruction) with what a shop gets without morphing: the nominal toolpaths moved
    rigidly onto the part (best-fit transform only). Both are simulated against the true
    deformed blade: gouge below it, RMS of the machined surface, material left.
+
+``--foreign`` runs the foreign-nominal table instead (one run, rows side by side)::
+
+    .venv/bin/python benchmarks/bench_cam.py --foreign [--size tiny] [--md out.md]
+        [--nominal own --nominal gmsh ...] [--machine generic-3axis ...]
+
+Each nominal (blade_cam's own mesh as the peer; gmsh, pymeshlab remeshing/decimation,
+the capless two-shell mesh, the CAD tessellation, Rotor 37 remeshed, the blade scaled
+x3; :mod:`bench_foreign_nominals`) is deformed, damaged and scanned by the case
+generator, repaired with ``run_repair``'s defaults on every machine, and the posted
+program is swept independently against the TRUE deformed blade: gouge, material left on
+the repaired region, rapid links inside the part (true blade + scanned stock still there
+when the rapid runs), moves, wall and CPU seconds.
 """
 
 from __future__ import annotations
@@ -39,13 +52,22 @@ def _timed(label, fn, *args, **kwargs):
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--size", default="small", choices=("default", "small", "tiny"))
+    ap.add_argument(
+        "--size", default=None, choices=("default", "small", "tiny"), help="small (--foreign: tiny)"
+    )
     ap.add_argument("--preset", default="paper")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--points", type=int, default=100_000)
     ap.add_argument("--truth-model", action="store_true", help="skip the reconstruction")
     ap.add_argument("--json", help="also write the results here")
+    ap.add_argument("--foreign", action="store_true", help="the foreign-nominal table")
+    ap.add_argument("--nominal", action="append", default=None, help="with --foreign")
+    ap.add_argument("--machine", action="append", default=None, help="with --foreign")
+    ap.add_argument("--md", help="with --foreign: write the table as markdown here")
     args = ap.parse_args(argv)
+    if args.foreign:
+        return _foreign(args)
+    args.size = args.size or "small"
 
     from blade_cam.cam.clipping import clip_to_region
     from blade_cam.cam.deposit import deposit_excess, deposit_mask
@@ -186,6 +208,72 @@ def main(argv=None) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             fh.write(text + "\n")
+    return 0
+
+
+#: Nominals of the foreign table (names of bench_foreign_nominals.NOMINALS).
+FOREIGN = (
+    "own",
+    "gmsh",
+    "remesh",
+    "decimate",
+    "capless",
+    "cad",
+    "rotor37_remesh",
+    "scaled_180mm_decimate",
+)
+
+
+def _foreign(args) -> int:
+    """The foreign-nominal table: every nominal x machine, measured in this one run."""
+    import platform
+    import tempfile
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_foreign_nominals as bfn
+
+    size = args.size or "tiny"
+    nominals = args.nominal or list(FOREIGN)
+    machines = args.machine or list(bfn.MACHINES)
+    unknown = sorted(set(nominals) - set(bfn.NOMINALS)) + sorted(set(machines) - set(bfn.MACHINES))
+    if unknown:
+        raise SystemExit(f"bench_cam: unknown nominal or machine {unknown}")
+    t0, c0 = time.perf_counter(), time.process_time()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="bench_cam_foreign_") as tmp:
+        for name in nominals:
+            rows += bfn._run_nominal(name, size, machines, args.seed, Path(tmp))
+    table = bfn._table(rows)
+    total = (time.perf_counter() - t0, time.process_time() - c0)
+    print(table)
+    print(
+        f"total {total[0]:.0f} s wall, {total[1]:.0f} s CPU (machine shared: CPU is this process)"
+    )
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
+    if args.md:
+        head = [
+            "# Foreign-nominal repair table (`benchmarks/bench_cam.py --foreign`)",
+            "",
+            f"Command: `.venv/bin/python benchmarks/bench_cam.py --foreign --size {size}`; "
+            f"one run, {platform.node()}, shared 2-core machine (wall times disturbed by "
+            "other jobs; CPU is this process's).",
+            "",
+            "Columns: nominal mesh, machine, nominal vertices, tip faces / platform / LE / TE "
+            "labels found, program moves, independent sweep of the posted program against the "
+            "TRUE deformed blade: gouge (mm), material left on the repaired region (mm), rapid "
+            "links inside the part (true blade + scanned stock still there), repair wall / CPU "
+            "seconds (`own`: blade_cam's own mesh, the peer; `yes`: this row reconstructed, "
+            "`reused`: the first machine's reconstruction).",
+            "",
+            "```",
+            table,
+            f"total {total[0]:.0f} s wall, {total[1]:.0f} s CPU",
+            "```",
+            "",
+        ]
+        Path(args.md).write_text("\n".join(head), encoding="utf-8")
     return 0
 
 

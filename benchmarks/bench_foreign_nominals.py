@@ -8,7 +8,8 @@ Run once (not part of the test suite)::
 For each foreign nominal (:mod:`blade_cam.synth.foreign`: gmsh of the STEP, pymeshlab
 remeshing and decimation, the capless two-shell mesh and its remeshing, the CAD
 tessellation, a rotated copy, Rotor 37 remeshed, the blade scaled to 24 mm and 180 mm)
-of one case (deformed, damaged and scanned by the generator):
+of one case (deformed, damaged and scanned by the generator), and blade_cam's own mesh
+(``own``) as the peer:
 
 1. writes the case folder (``nominal.ply`` the foreign mesh, the truth rebound to it);
 2. runs :func:`blade_cam.cam.repair.run_repair` with its defaults on each machine (the
@@ -17,7 +18,8 @@ of one case (deformed, damaged and scanned by the generator):
 3. sweeps the posted program independently against the TRUE deformed blade (the case's
    structured reference mesh, the physical truth; :func:`blade_cam.cam.sweep.sweep_verify`
    when present, else :func:`blade_cam.cam.simulation.simulate`): gouge, material left on
-   the repaired (damaged) region, rapid links inside the part;
+   the repaired (damaged) region, rapid links inside the part (the true blade and the
+   scanned stock still there when the rapid runs);
 4. prints one row per nominal and machine: labels found (tip faces, platform and LE/TE
    vertices), moves, gouge, material left, links inside, wall and CPU seconds (the
    machine is shared: wall time misleads, CPU time is the process's).
@@ -39,7 +41,8 @@ MACHINES = ("generic-5axis-ac-trt", "generic-4axis-a", "generic-3axis")
 ROTOR37 = Path("/work/shared/data/rotor37")
 
 #: name -> (base case options, scale, foreign kind, foreign options)
-NOMINALS: dict[str, tuple[dict, float, str, dict]] = {
+NOMINALS: dict[str, tuple[dict, float, str | None, dict]] = {
+    "own": ({}, 1.0, None, {}),  # the peer: blade_cam's own mesher
     "gmsh": ({}, 1.0, "gmsh", {"size_mm": 1.0}),
     "remesh": ({}, 1.0, "remesh", {"size_mm": 0.6}),
     "remesh_capless": ({}, 1.0, "remesh", {"size_mm": 0.6, "of": "capless"}),
@@ -117,7 +120,7 @@ def _run_nominal(name: str, size: str, machines, seed: int, work: Path) -> list[
     case = make_case("paper", seed=seed, size=size, **base_kw)
     if scale != 1.0:
         case = scale_case(case, scale)
-    fc = foreign_case(case, kind, **opts)
+    fc = case if kind is None else foreign_case(case, kind, **opts)
     folder = write_case(fc, work / name)
     build_s = _since(t0)
     labels = _labels(fc.nominal_vertices, fc.nominal_faces)
@@ -145,10 +148,12 @@ def _run_nominal(name: str, size: str, machines, seed: int, work: Path) -> list[
                 prepared=prepared,
             )
             wall, cpu = _since(t1)
+            seconds = result.report["seconds"]
             row.update(
                 moves=len(result.program),
                 wall_s=round(wall, 1),
                 cpu_s=round(cpu, 1),
+                correct_s=round(seconds.get("correct_s", 0.0), 1),
                 reconstruction="yes" if deformed is None else "reused",
             )
             if deformed is None:
@@ -180,7 +185,7 @@ def _table(rows: list[dict]) -> str:
     head = (
         f"{'nominal':22s} {'machine':21s} {'verts':>6s} {'tipF':>5s} {'platV':>6s} "
         f"{'LE/TE v':>9s} {'moves':>6s} {'gouge':>7s} {'left':>7s} {'links':>5s} "
-        f"{'wall s':>7s} {'cpu s':>6s}  note"
+        f"{'wall s':>7s} {'cpu s':>6s} {'corr s':>6s}  note"
     )
     lines = [head, "-" * len(head)]
     for r in rows:
@@ -194,7 +199,8 @@ def _table(rows: list[dict]) -> str:
             f"{r.get('le_v', 0):4d}/{r.get('te_v', 0):<4d} {r.get('moves', 0):6d} "
             f"{r.get('gouge_mm', float('nan')):7.4f} "
             f"{float('nan') if left is None else left:7.4f} "
-            f"{r.get('links_inside', -1):5d} {r.get('wall_s', 0):7.1f} {r.get('cpu_s', 0):6.1f}"
+            f"{r.get('links_inside', -1):5d} {r.get('wall_s', 0):7.1f} {r.get('cpu_s', 0):6.1f} "
+            f"{r.get('correct_s', 0):6.1f}"
             f"  {r.get('error', r.get('reconstruction', ''))}"
         )
     return "\n".join(lines)
