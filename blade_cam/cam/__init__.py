@@ -6,11 +6,13 @@ module on first use):
 - the repair flow as named steps: :func:`run_repair`, :func:`prepare_nominal`
   (:class:`PreparedNominal`, compute once per nominal), :func:`nominal_toolpaths`,
   :func:`find_deposit`, :func:`transfer_paths`, :func:`plan_setups`,
-  :func:`correct_programs`, :func:`post_programs`;
+  :func:`correct_programs`, :func:`post_programs`, :func:`deformed_step`; the nominal as
+  every step reads it: :func:`read_nominal` (outward oriented, :func:`oriented_nominal`);
 - programs and tools: :class:`ClProgram`, :class:`Motion`, :class:`BallEndMill`,
   :func:`default_tool`, :func:`tool_for_diameter`, :class:`BoundToolpath`;
 - checks and corrections: :func:`check_gouge`, :func:`correct_program`,
-  :func:`safe_links`, :func:`simulate`, :func:`sweep_verify` (the independent verifier);
+  :func:`safe_links`, :func:`stock_clearance`, :func:`body_clearance`, :func:`simulate`,
+  :func:`sweep_verify` (the independent verifier);
 - the deposit: :func:`deposit_mask`, :func:`deposit_excess`; clipping:
   :func:`clip_to_region`; transfer: :func:`transfer`.
 """
@@ -31,6 +33,8 @@ _WHERE = {
     "correct_program": "correction",
     "CorrectionReport": "correction",
     "safe_links": "links",
+    "stock_clearance": "links",
+    "body_clearance": "gouge",
     "simulate": "simulation",
     "SimulationReport": "simulation",
     "sweep_verify": "sweep",
@@ -49,6 +53,9 @@ _WHERE = {
     "plan_setups": "repair",
     "correct_programs": "repair",
     "post_programs": "repair",
+    "deformed_step": "repair",
+    "read_nominal": "repair",
+    "oriented_nominal": "repair",
     "STRATEGIES": "repair",
     "DEFAULT_STRATEGIES": "repair",
 }
