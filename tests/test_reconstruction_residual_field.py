@@ -10,6 +10,7 @@ from blade_cam.errors import BladeCamInputError
 from blade_cam.reconstruction.residual_field import (
     ResidualFieldConfig,
     fit_residual_field,
+    pairs_along_directions,
     plate_directions,
     thickness_pairs,
 )
@@ -53,6 +54,33 @@ def test_thickness_pairs_and_directions(plate):
     np.testing.assert_allclose(pairs.thickness_mm[inner[pairs.vertex]], _THICK, atol=1e-6)
     # the plate normal is the same (+z) on both faces
     np.testing.assert_allclose(dirs[inner], np.tile([0.0, 0.0, 1.0], (inner.sum(), 1)), atol=1e-6)
+
+
+def _thickness_change(V, F, pairs, X):
+    """Change of each pair's thickness (along the vertex normal) from V to X."""
+    opp = np.einsum("kc,kcd->kd", pairs.barycentric, V[F[pairs.face]])
+    opp_x = np.einsum("kc,kcd->kd", pairs.barycentric, X[F[pairs.face]])
+    gap = (X[pairs.vertex] - opp_x) - (V[pairs.vertex] - opp)
+    return np.einsum("kd,kd->k", pairs.normal, gap)
+
+
+def test_pairs_along_the_plate_direction_see_no_thickness_change_of_a_plate_motion():
+    # a wedge plate (faces 4.3 degrees apart each way): each face's own normal ray lands
+    # beside the point across the plate, the plate direction (+z, mid-plane) does not
+    m = trimesh.creation.box(extents=[20.0, 20.0, 2.0]).subdivide_to_size(1.0)
+    V = np.asarray(m.vertices, dtype=np.float64)
+    F = np.asarray(m.faces, dtype=np.int64)
+    V[:, 2] *= 1.0 + 0.075 * V[:, 1]  # thickness 2 (1 + 0.075 y): 0.5 .. 3.5 mm
+    pairs = thickness_pairs(V, F, max_thickness_mm=5.0)
+    dirs = plate_directions(V, F, pairs, thickness_axis=np.array([0.0, 0.0, 1.0]))
+    along = pairs_along_directions(V, F, pairs, dirs)
+    inner = (np.abs(V[:, 0]) < 9.5) & (np.abs(V[:, 1]) < 9.5)
+    assert inner[along.vertex].sum() == inner[pairs.vertex].sum()  # every vertex re-paired
+    X = V + _dent(V, centre=(1.0, 2.0), depth=0.08, radius=3.0)  # both faces, along +z
+    own = np.abs(_thickness_change(V, F, pairs, X)[inner[pairs.vertex]]).max()
+    plate = np.abs(_thickness_change(V, F, along, X)[inner[along.vertex]]).max()
+    assert own > 2e-3  # the dent's slope read as a thickness change
+    assert plate < 1e-6  # exact: the rays meet the vertices across
 
 
 def test_a_dent_is_recovered_on_a_plate_with_a_biased_scanner(plate):

@@ -20,22 +20,29 @@ machine), and the residual of a thin blade is along its plate normal.
 ``r_j = n_j . (p_j - q_j)`` the residual of scan point ``p_j`` at its closest point ``q_j``
 (barycentric ``B_j``) on ``X``, ``delta`` the scanner offset (joined to the section field's),
 ``L`` the cotangent Laplacian and ``m`` the Voronoi areas of the nominal, ``(i, i')`` a vertex
-and the point of the opposite face across the blade (ray along the inward normal).
+and the point of the opposite face across the blade, along the plate direction ``d`` (so a
+plate motion ``w d`` changes no pair's thickness, whatever the faces' wedge or camber).
 
 Choice of the smoothness from the data. With point density ``rho`` (points / mm²) and noise
 ``sigma``, the thin-plate smoother with weight ``lam`` has the cut-off length
 ``l = (lam / rho)^(1/4)`` and leaves a noise of standard deviation ``sigma / (4 l sqrt(rho))``
 in the field (its transfer function ``1 / (1 + (l k)^4)`` integrated over the plane). The
-weight is set per vertex so that this residual noise equals ``target_noise_mm``:
-``lam_i = sigma^4 / (256 target^4 rho_i)``: dense, quiet data resolve small dents, sparse or
-noisy data are smoothed more. Where there is no data (the damaged tip, hidden faces) the
-density is floored, so the field there is the biharmonic continuation of its surroundings:
-C1 across the damage line. The thickness term makes both faces of the blade move together
-(a dent moves a thin plate, it does not thin it); a biased scanner therefore cannot thicken
-the blade and goes into ``delta``.
+weight is set per vertex so that this residual noise equals a local target ``tau_i``:
+``lam_i = sigma^4 / (256 tau_i^4 rho_i)``. The target is read from the data before the
+solve: the residuals around each vertex (a few rings, data-weighted) give the local
+least-squares value of the field and its noise; where that value stands significantly
+above its noise (a dent, a curled corner, a higher mode) the target is a fraction
+(``relative_noise``) of it — the field resolves sharply, with little bias — elsewhere it is
+the small ``target_noise_mm``: dense, quiet data resolve small features, sparse or noisy data
+are smoothed more, and nothing is tuned to a feature size. Where there is no data (the
+damaged tip, hidden faces) the density is floored, so the field there is the biharmonic
+continuation of its surroundings, value and slope: C1 across the damage line. The thickness
+term makes both faces of the blade move together (a dent moves a thin plate, it does not
+thin it); a biased scanner therefore cannot thicken the blade and goes into ``delta``.
 
-One sparse Cholesky factorisation (CHOLMOD via ``factor_spd``) per closest-point refresh
-serves the two right-hand sides of the offset's Schur complement.
+One sparse Cholesky factorisation (CHOLMOD via ``factor_spd``) for the whole fit: the bordered
+system of the field and the offset is solved through its Schur complement, and a refresh of
+the closest points only changes the right-hand side.
 """
 
 from __future__ import annotations
@@ -58,6 +65,7 @@ __all__ = [
     "ResidualFieldConfig",
     "ThicknessPairs",
     "fit_residual_field",
+    "pairs_along_directions",
     "plate_directions",
     "thickness_pairs",
 ]
@@ -79,16 +87,17 @@ class ResidualFieldConfig:
         Fraction of the median point density below which the density is floored (regions
         without data get the smoothness of sparse data, not an infinite one).
     relative_noise : float
-        Local resolution from the data: after the first solve the noise target of each
-        vertex becomes ``relative_noise`` times the fitted residual displacement there
-        (within ``[target_noise_mm, max_noise_mm]``), and the system is factored again:
-        a dent or a curled corner is resolved sharply (less bias), flat regions keep the
-        strong averaging. 0 disables it.
+        Local resolution from the data: where the residuals around a vertex show a field
+        beyond their noise, its noise target is this fraction of that field (within
+        ``[target_noise_mm, max_noise_mm]``). 0 disables it (uniform target).
     max_noise_mm : float
         Largest local noise target.
+    rings : int
+        Rings of neighbours over which the residuals are averaged for that test.
+    significance : float
+        Noise deviations the local residual mean must exceed to count as a field.
     iterations : int
-        Closest-point refreshes; each factors the matrix (after the first with the local
-        targets of ``relative_noise``; without them later refreshes reuse the first).
+        Closest-point refreshes (one factorisation for all).
     trim_sigma, min_trim_mm, max_distance_mm : float
         Trimming of the matches. The floor is wide (0.12 mm, 6 sigmas of the paper's
         noise): the points of a dent the current field has not yet followed must stay
@@ -101,6 +110,8 @@ class ResidualFieldConfig:
     relative_noise: float = 0.3
     max_noise_mm: float = 0.008
     iterations: int = 2
+    rings: int = 3
+    significance: float = 3.0
     trim_sigma: float = 3.0
     min_trim_mm: float = 0.12
     max_distance_mm: float = 1.5
@@ -224,6 +235,59 @@ def plate_directions(
     return d / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-12)
 
 
+def pairs_along_directions(
+    V: np.ndarray,
+    F: np.ndarray,
+    pairs: ThicknessPairs,
+    directions: np.ndarray,
+    *,
+    query: MeshQuery | None = None,
+) -> ThicknessPairs:
+    """Pair the paired vertices again, across the blade along the plate direction.
+
+    :func:`thickness_pairs` casts along each vertex's own normal; where the faces are not
+    parallel (camber, wedge) that ray lands beside the point the plate direction ``d``
+    meets, so a plate motion ``w d`` with a slope (a dent's flank) reads as a thickness
+    change across the pair and a strong thickness penalty flattens the dent (measured on
+    the small dent case: 0.031 mm against 0.018 mm max). Cast along ``-/+ d`` (inwards),
+    a plate motion changes no pair's thickness to first order.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+    pairs : ThicknessPairs
+        The pairs of :func:`thickness_pairs` (their vertices are cast again).
+    directions : (n, 3) float
+        Unit plate directions (:func:`plate_directions`).
+    query : MeshQuery, optional
+        Query of ``(V, F)``.
+
+    Returns
+    -------
+    ThicknessPairs
+    """
+    if len(pairs.vertex) == 0:
+        return pairs
+    q = query or MeshQuery(V, F)
+    idx = pairs.vertex
+    nrm = pairs.normal
+    inward = -np.where(np.einsum("kd,kd->k", nrm, directions[idx]) >= 0, 1.0, -1.0)
+    ray = inward[:, None] * directions[idx]
+    eps = RECONSTRUCTION.thickness_ray_start_mm
+    reach = 1.5 * float(pairs.thickness_mm.max()) + eps
+    hits = q.ray_hits(V[idx] + eps * ray, ray, max_distance=reach)
+    face = np.where(hits.hit, hits.face, 0)
+    ok = hits.hit & ~(F[face] == idx[:, None]).any(axis=1)
+    return ThicknessPairs(
+        vertex=idx[ok],
+        face=hits.face[ok],
+        barycentric=hits.barycentric[ok],
+        normal=nrm[ok],
+        thickness_mm=hits.t[ok] + eps,
+    )
+
+
 def _data_matrix(F, n, face, bary, normal, direction) -> sp.csr_matrix:
     """Point-to-plane rows ``D[j, v] = b_jv (n_j . d_v)``: (k, n)."""
     k = len(face)
@@ -271,14 +335,46 @@ def _smooth_log(lam: np.ndarray, adjacency, passes: int = 3) -> np.ndarray:
     return np.exp(g)
 
 
-def _local_targets(w: np.ndarray, adjacency, cfg: ResidualFieldConfig) -> np.ndarray:
-    """Per-vertex noise target from the first residual field ``w`` (smoothed, clipped)."""
-    A = adjacency + sp.identity(len(w), format="csr")
-    deg = np.asarray(A.sum(axis=1)).ravel()
-    mag = np.abs(w)
-    for _ in range(3):
-        mag = (A @ mag) / deg
+def _local_targets(
+    D: sp.csr_matrix, e: np.ndarray, sigma: float, adjacency, cfg: ResidualFieldConfig
+) -> np.ndarray:
+    """Per-vertex noise target from the data before any solve (local resolution).
+
+    The residuals ``e`` (offset removed) averaged around each vertex over ``cfg.rings``
+    rings with the data weights — the local least-squares value of the field, its noise
+    ``sigma / sqrt(weight)`` — minus ``significance`` such deviations: the field the data
+    show there beyond their noise. The target is ``relative_noise`` times it: where the
+    data show a dent or a curled corner the field may keep more noise and is resolved
+    sharply (less bias); where they show nothing the strong averaging stays.
+    """
+    n = D.shape[1]
+    A = adjacency + sp.identity(n, format="csr")
+    num = np.asarray(D.T @ e).ravel()
+    den = np.asarray(D.multiply(D).sum(axis=0)).ravel()
+    for _ in range(cfg.rings):
+        num, den = A @ num, A @ den
+    safe = np.maximum(den, 1e-12)
+    mag = np.abs(num) / safe - cfg.significance * sigma / np.sqrt(safe)
+    # too little data across the plate direction (a rim, an edge seen side-on) shows no
+    # field, only its noise amplified
+    seen = den[den > 0]
+    floor = cfg.density_floor * float(np.median(seen)) if len(seen) else np.inf
+    mag = np.where(den >= floor, mag, 0.0)
     return np.clip(cfg.relative_noise * mag, cfg.target_noise_mm, cfg.max_noise_mm)
+
+
+def _bordered_inverse(solve, a: np.ndarray, k: int, n: int):
+    """Exact inverse of ``[[H, a], [a', k]]`` from a solve of ``H`` (Schur complement)."""
+    z = solve(a)
+    schur = max(k - a @ z, 1e-12)
+
+    def inv(b):
+        b = np.ravel(b)
+        y = solve(b[:n])
+        step = (b[n] - a @ y) / schur
+        return np.append(y - z * step, step)
+
+    return inv
 
 
 def fit_residual_field(
@@ -344,6 +440,8 @@ def fit_residual_field(
     adj = vertex_adjacency(F, n)
     T = None
     if pairs is not None and len(pairs.vertex):
+        if directions is not None:
+            pairs = pairs_along_directions(V0, F, pairs, d)
         T = _thickness_matrix(F, n, pairs, d)
     X = X0.copy()
     face = None
@@ -373,41 +471,32 @@ def fit_residual_field(
         q = np.einsum("kc,kcd->kd", bu, X0[F[fu]])
         r = np.einsum("kd,kd->k", nu, P[used] - q)
         D = _data_matrix(F, n, fu, bu, nu, d)
-        adapt = it >= 1 and cfg.relative_noise > 0
-        if solve is None or adapt:
-            # Factored on the first matches (and once more with the local targets); the
-            # other refreshes only change the right-hand side (the matches move by a
-            # fraction of the residual, the matrix hardly changes).
+        e = r - D @ w - offset
+        if solve is None:
+            # Factored once (CHOLMOD), on the first matches, with the local targets read
+            # from their residuals; later refreshes only change the right-hand side (the
+            # matches move by a fraction of the residual, the matrix hardly changes).
             rho = _density(F, n, fu, bu, area, adj, cfg.density_floor)
+            per_vertex = len(fu) / max(int((np.bincount(F[fu].ravel(), minlength=n) > 0).sum()), 1)
             tau = np.full(n, cfg.target_noise_mm)
-            if adapt:
-                tau = _local_targets(w, adj, cfg)
+            if cfg.relative_noise > 0:
+                tau = _local_targets(D, e - np.median(e), sigma, adj, cfg)
             lam = _smooth_log(sigma**4 / (256.0 * tau**4 * rho), adj)
             Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
-            support = np.bincount(F[fu].ravel(), minlength=n)
-            per_vertex = len(fu) / max(int((support > 0).sum()), 1)
-            H = D.T @ D + Wm
             if T is not None:
-                H = H + cfg.thickness_weight * per_vertex * (T.T @ T)
-            H = (H + 1e-9 * per_vertex * sp.identity(n, format="csr")).tocsr()
-            solve = factor_spd(H)
+                Wm = Wm + cfg.thickness_weight * per_vertex * (T.T @ T)
+            H = (D.T @ D + Wm + 1e-9 * per_vertex * sp.identity(n, format="csr")).tocsr()
             a = np.asarray(D.T @ np.ones(len(fu))).ravel()
-            z = solve(a)
-            schur = max(len(fu) - a @ z, 1e-12)
-            details["smoothing_length_mm"] = float(np.median((lam / rho) ** 0.25))
-            details["min_smoothing_length_mm"] = float(np.min((lam / rho) ** 0.25))
-            details["support"] = np.bincount(F[fu].ravel(), weights=bu.ravel(), minlength=n)
-        # Newton step from (w, delta) on the energy of these matches, with the matrix
-        # factored once (the offset through its Schur complement).
-        e = r - D @ w - offset
-        g = D.T @ e - Wm @ w
-        if T is not None:
-            g -= cfg.thickness_weight * per_vertex * (T.T @ (T @ w))
-        y = solve(g)
-        step = (float(e.sum()) - a @ y) / schur
-        w = w + y - z * step
-        offset += step
+            solve = _bordered_inverse(factor_spd(H), a, len(fu), n)
+        # Newton step from (w, delta) on the energy of these matches (the bordered system
+        # of the field and the offset, [[H, a], [a', k]]).
+        step = solve(np.append(D.T @ e - Wm @ w, e.sum()))
+        w = w + step[:n]
+        offset += float(step[n])
         X = X0 + w[:, None] * d
+    details["smoothing_length_mm"] = float(np.median((lam / rho) ** 0.25))
+    details["min_smoothing_length_mm"] = float(np.min((lam / rho) ** 0.25))
+    details["support"] = np.bincount(F[fu].ravel(), weights=bu.ravel(), minlength=n)
     details.update(
         {
             "offset_mm": offset,
