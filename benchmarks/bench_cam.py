@@ -214,19 +214,18 @@ def main(argv=None) -> int:
 #: Nominals of the foreign table (names of bench_foreign_nominals.NOMINALS).
 FOREIGN = (
     "own",
+    "rotor37_remesh",
+    "scaled_180mm_decimate",
+    "capless",
     "gmsh",
     "remesh",
     "decimate",
-    "capless",
     "cad",
-    "rotor37_remesh",
-    "scaled_180mm_decimate",
 )
 
 
 def _foreign(args) -> int:
     """The foreign-nominal table: every nominal x machine, measured in this one run."""
-    import platform
     import tempfile
     from pathlib import Path
 
@@ -240,16 +239,30 @@ def _foreign(args) -> int:
     if unknown:
         raise SystemExit(f"bench_cam: unknown nominal or machine {unknown}")
     t0, c0 = time.perf_counter(), time.process_time()
-    rows = []
+    rows: list[dict] = []
     with tempfile.TemporaryDirectory(prefix="bench_cam_foreign_") as tmp:
-        for name in nominals:
+        for k, name in enumerate(nominals):
             rows += bfn._run_nominal(name, size, machines, args.seed, Path(tmp))
+            # Written after every nominal: a long run stopped early keeps what it measured.
+            _write_foreign(args, rows, size, t0, c0, done=k + 1 == len(nominals))
+    return 0
+
+
+def _write_foreign(args, rows, size, t0, c0, *, done: bool) -> None:
+    import platform
+    from pathlib import Path
+
+    import bench_foreign_nominals as bfn
+
     table = bfn._table(rows)
     total = (time.perf_counter() - t0, time.process_time() - c0)
-    print(table)
-    print(
-        f"total {total[0]:.0f} s wall, {total[1]:.0f} s CPU (machine shared: CPU is this process)"
-    )
+    state = "complete" if done else "in progress (rows so far)"
+    if done:
+        print(table)
+        print(
+            f"total {total[0]:.0f} s wall, {total[1]:.0f} s CPU (machine shared: CPU is this "
+            "process)"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1, default=float), encoding="utf-8")
     if args.md:
@@ -257,15 +270,15 @@ def _foreign(args) -> int:
             "# Foreign-nominal repair table (`benchmarks/bench_cam.py --foreign`)",
             "",
             f"Command: `.venv/bin/python benchmarks/bench_cam.py --foreign --size {size}`; "
-            f"one run, {platform.node()}, shared 2-core machine (wall times disturbed by "
-            "other jobs; CPU is this process's).",
+            f"one run ({state}), {platform.node()}, shared 2-core machine (wall times disturbed "
+            "by other jobs; CPU is this process's).",
             "",
             "Columns: nominal mesh, machine, nominal vertices, tip faces / platform / LE / TE "
             "labels found, program moves, independent sweep of the posted program against the "
             "TRUE deformed blade: gouge (mm), material left on the repaired region (mm), rapid "
             "links inside the part (true blade + scanned stock still there), repair wall / CPU "
-            "seconds (`own`: blade_cam's own mesh, the peer; `yes`: this row reconstructed, "
-            "`reused`: the first machine's reconstruction).",
+            "seconds, correction step wall seconds (`own`: blade_cam's own mesh, the peer; "
+            "`yes`: this row reconstructed, `reused`: the first machine's reconstruction).",
             "",
             "```",
             table,
@@ -274,7 +287,6 @@ def _foreign(args) -> int:
             "",
         ]
         Path(args.md).write_text("\n".join(head), encoding="utf-8")
-    return 0
 
 
 if __name__ == "__main__":
