@@ -243,7 +243,9 @@ def _rigid(V, F, P, labels, frame, cfg: ReconstructionConfig, query: MeshQuery):
     rig = rigid_icp(P, query, init=coarse.transform, root_mask=root_mask)
     T = rig.transform
     Pn = apply_transform(T, P)
-    sample = Pn[subsample_points(Pn, min(len(Pn), 20000), seed=cfg.seed)]
+    # a random subset (a statistic: no need of the voxel subsample's even spread)
+    rng = np.random.default_rng(cfg.seed)
+    sample = Pn[rng.choice(len(Pn), size=min(len(Pn), 20000), replace=False)]
     d = query.closest(sample).distance
     frac = float(np.mean(d <= RECONSTRUCTION.overlap_distance_mm))
     if frac < RECONSTRUCTION.min_overlap_fraction:
@@ -350,9 +352,8 @@ def _stitch(V, F, sep, cfg):
     return res, details
 
 
-def _supported(X, used_pts):
-    """Vertices within three point spacings of a used scan point."""
-    tree = cKDTree(used_pts)
+def _supported(X, used_pts, tree: cKDTree):
+    """Vertices within three point spacings of a used scan point (``tree`` on them)."""
     sample = used_pts[:: max(1, len(used_pts) // 5000)]
     spacing = float(np.median(tree.query(sample, k=2)[0][:, 1]))
     return tree.query(X, distance_upper_bound=3.0 * spacing)[0] < np.inf
@@ -426,7 +427,10 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
         details["smoothing_length_mm"] = res["smoothing_length_mm"]
         details["thickness_pairs"] = res["thickness_pairs"]
     used_pts = pts[used]
-    supported = _supported(X, used_pts)
+    # built once (support here, confidence after the checks); a sliding-midpoint tree:
+    # 2x faster to build and 4x faster for the far queries (unscanned tip, platform)
+    tree = cKDTree(used_pts, balanced_tree=False, compact_nodes=False)
+    supported = _supported(X, used_pts, tree)
     details.update(
         {
             "points": len(pts),
@@ -438,12 +442,14 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
             "supported_vertices": int(supported.sum()),
         }
     )
-    return (X, used_pts, supported), details
+    return (X, used_pts, supported, tree), details
 
 
 def _residual_check(X, F, support, cfg):
     noise = local_noise_mm(support, seed=cfg.seed)
-    sample = support[subsample_points(support, min(len(support), 30000), seed=cfg.seed)]
+    # a random subset (the median distance is a statistic: no need of an even spread)
+    rng = np.random.default_rng(cfg.seed)
+    sample = support[rng.choice(len(support), size=min(len(support), 30000), replace=False)]
     d = MeshQuery(X, F).closest(sample).distance
     median = float(np.median(d))
     limit = cfg.residual_noise_factor * noise + RECONSTRUCTION.residual_floor_mm
@@ -462,7 +468,7 @@ def _residual_check(X, F, support, cfg):
     return None, details
 
 
-def _labels_and_confidence(X, labels, undamaged, support, *, edge_near_mm: float):
+def _labels_and_confidence(X, labels, undamaged, support, *, edge_near_mm: float, tree=None):
     out = np.full(len(X), int(ReconstructionLabel.REBUILT), dtype=np.int8)
     edge = np.isin(labels, [int(Region.LEADING_EDGE), int(Region.TRAILING_EDGE)])
     flank = np.isin(labels, [int(Region.SUCTION), int(Region.PRESSURE)])
@@ -474,7 +480,8 @@ def _labels_and_confidence(X, labels, undamaged, support, *, edge_near_mm: float
     out[edge & (undamaged | near)] = int(ReconstructionLabel.EDGE)
     out[flank & undamaged] = int(ReconstructionLabel.UNDAMAGED)
     out[labels == int(Region.PLATFORM)] = int(ReconstructionLabel.PLATFORM)
-    tree = cKDTree(support)
+    if tree is None:
+        tree = cKDTree(support, balanced_tree=False, compact_nodes=False)
     d, _ = tree.query(X)
     spacing = float(np.median(tree.query(support[: min(len(support), 5000)], k=2)[0][:, 1]))
     scale = max(20.0 * spacing, 1e-6)
@@ -537,7 +544,9 @@ def reconstruct(
     if cfg.method == "refined":
         # The refinement starts from the rigidly aligned nominal and finds the deposit
         # itself: the paper's segmentation, matching and stitching are not run.
-        X, support, undamaged = run.run("refinement", _refine, V, F, Pn, labels, frame, query, cfg)
+        X, support, undamaged, tree = run.run(
+            "refinement", _refine, V, F, Pn, labels, frame, query, cfg
+        )
     else:
         keep, normals = run.run("segment_scan", _segment_scan, Pn, V, F, labels)
         idx, matched = run.run("matching", _match, Pn, keep, normals, query, cfg)
@@ -557,6 +566,7 @@ def reconstruct(
         X = st.vertices
         support = Pn[idx]
         undamaged = sep.undamaged
+        tree = None
     regions = region_coverage(X, F, labels, Pn)  # does the scan hold every flank (trust.py)
     report["trust"].update(regions.to_dict())
     if regions.refusal is not None:
@@ -568,7 +578,12 @@ def reconstruct(
             raise
         raise RegistrationError(f"{exc}; {coverage.warning}") from None
     out_labels, confidence = _labels_and_confidence(
-        X, labels, undamaged, support, edge_near_mm=3.0 if cfg.method == "paper" else 0.0
+        X,
+        labels,
+        undamaged,
+        support,
+        edge_near_mm=3.0 if cfg.method == "paper" else 0.0,
+        tree=tree,
     )
     if coverage.warning is not None:  # the pose along the span is not fixed by the scan
         report["trust"]["warnings"].append(coverage.warning)

@@ -23,13 +23,11 @@ from scipy.spatial import cKDTree
 from blade_cam.errors import BladeCamInputError, RegistrationError
 from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.geometry.mesh_ops import face_areas
-from blade_cam.geometry.rigid import apply_transform, kabsch
+from blade_cam.geometry.rigid import apply_transform
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.registration.rigid_icp import (
     RigidIcpConfig,
     rigid_icp,
-    sampled_query,
-    select_correspondences,
 )
 from blade_cam.tolerances import REGISTRATION
 
@@ -101,18 +99,67 @@ def proper_signed_permutations() -> np.ndarray:
     return np.array(out)
 
 
-def _tree_icp(S, Y, tree, T, iterations: int, floor_mm: float) -> np.ndarray:
-    """Trimmed point-to-point ICP against surface samples ``Y`` (k-d tree ``tree``)."""
+def _tree_icp(S, Y, tree, Ts: np.ndarray, iterations: int, floor_mm: float) -> np.ndarray:
+    """Trimmed point-to-point ICP against surface samples ``Y`` (k-d tree ``tree``).
+
+    All starts ``Ts`` (c, 4, 4) at once (one tree query and one batched SVD per
+    iteration: the 48 starts of a coarse alignment ran one by one in 0.7 s, mostly
+    Python overhead). Per start the same robust selection as
+    :func:`~blade_cam.registration.rigid_icp.select_correspondences` (median-based
+    rejection, then the worst ``0.2`` of the rest trimmed); a start with fewer than 6 pairs
+    stops where it is.
+    """
+    Ts = np.array(Ts, dtype=np.float64)
+    c, m = len(Ts), len(S)
+    active = np.ones(c, dtype=bool)
     for _ in range(iterations):
-        X = apply_transform(T, S)
-        d, idx = tree.query(X)
-        keep = select_correspondences(
-            d, trim_fraction=0.2, reject_median_factor=3.0, reject_floor_mm=floor_mm
-        )
-        if keep.sum() < 6:
+        X = np.einsum("cij,kj->cki", Ts[:, :3, :3], S) + Ts[:, None, :3, 3]
+        d, idx = tree.query(X.reshape(-1, 3))
+        d, idx = d.reshape(c, m), idx.reshape(c, m)
+        keep = _batch_select(d, floor_mm)
+        active &= keep.sum(axis=1) >= 6
+        if not active.any():
             break
-        T = kabsch(X[keep], Y[idx[keep]]) @ T
-    return T
+        w = keep / np.maximum(keep.sum(axis=1, keepdims=True), 1)
+        dst = Y[idx]
+        cs = np.einsum("ck,cki->ci", w, X)
+        cd = np.einsum("ck,cki->ci", w, dst)
+        H = np.einsum("cki,ckj->cij", (X - cs[:, None]) * w[:, :, None], dst - cd[:, None])
+        U, _, Vt = np.linalg.svd(H)
+        det = np.sign(np.linalg.det(np.transpose(Vt, (0, 2, 1)) @ np.transpose(U, (0, 2, 1))))
+        D = np.tile(np.eye(3), (c, 1, 1))
+        D[:, 2, 2] = np.where(det == 0, 1.0, det)
+        R = np.transpose(Vt, (0, 2, 1)) @ D @ np.transpose(U, (0, 2, 1))
+        dT = np.tile(np.eye(4), (c, 1, 1))
+        dT[:, :3, :3] = R
+        dT[:, :3, 3] = cd - np.einsum("cij,cj->ci", R, cs)
+        Ts[active] = (dT @ Ts)[active]
+    return Ts
+
+
+def _surface_samples(V: np.ndarray, F: np.ndarray, n: int, rng) -> np.ndarray:
+    """``n`` area-weighted random points on the triangles (n, 3)."""
+    area = face_areas(V, F)
+    face = rng.choice(len(F), size=n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    sq = np.sqrt(r1)
+    bary = np.column_stack([1.0 - sq, sq * (1.0 - r2), sq * r2])
+    return np.einsum("kc,kcd->kd", bary, V[F[face]])
+
+
+def _batch_select(d: np.ndarray, floor_mm: float) -> np.ndarray:
+    """:func:`select_correspondences` (factor 3, trim 0.2) on every row of ``d`` (c, m)."""
+    limit = np.maximum(floor_mm, 3.0 * np.median(d, axis=1))
+    keep = d <= limit[:, None]
+    n = keep.sum(axis=1)
+    srt = np.sort(np.where(keep, d, float(d.max()) + 1.0), axis=1)
+    q = np.maximum(n - 1, 0) * 0.8  # np.quantile's linear rule at 1 - 0.2
+    lo = np.floor(q).astype(np.int64)
+    hi = np.minimum(lo + 1, np.maximum(n - 1, 0))
+    r = np.arange(len(d))
+    cut = srt[r, lo] + (q - lo) * (srt[r, hi] - srt[r, lo])
+    trim = n > 6
+    return keep & (~trim[:, None] | (d <= cut[:, None]))
 
 
 def _same_pose(T1: np.ndarray, T2: np.ndarray, points: np.ndarray, tol_mm: float = 0.2) -> bool:
@@ -220,7 +267,6 @@ def coarse_align(
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     inlier_mm = tol.coarse_inlier_fraction_of_diag * diag
     max_score = tol.coarse_max_score_fraction * diag
-    fast = sampled_query(query)
     screen = S[:: max(1, len(S) // tol.coarse_screen_points)]
 
     def allowed(T: np.ndarray) -> bool:
@@ -230,34 +276,29 @@ def coarse_align(
 
     # A sparse sample keeps the k-d tree fast for far-off starts (a dense sheet of samples
     # at similar distances is the k-d tree's worst case).
-    Y = fast.sample_points[
-        np.sort(
-            rng.choice(
-                len(fast.sample_points),
-                size=min(len(fast.sample_points), tol.coarse_tree_points),
-                replace=False,
-            )
-        )
-    ]
-    tree = cKDTree(Y)
+    Y = _surface_samples(V, F, tol.coarse_tree_points, rng)
+    # sliding-midpoint tree: faster for the far queries of poor starts
+    tree = cKDTree(Y, balanced_tree=False, compact_nodes=False)
 
-    def screen_start(T: np.ndarray) -> tuple[float, np.ndarray]:
-        T = _tree_icp(screen, Y, tree, T, tol.coarse_refine_iterations, inlier_mm)
-        return float(np.median(tree.query(apply_transform(T, screen))[0])), T
+    def screen_starts(Ts: list[np.ndarray]) -> list[tuple[float, np.ndarray]]:
+        if not Ts:
+            return []
+        out = _tree_icp(screen, Y, tree, np.array(Ts), tol.coarse_refine_iterations, inlier_mm)
+        d = tree.query(np.einsum("cij,kj->cki", out[:, :3, :3], screen) + out[:, None, :3, 3])[0]
+        return [(float(s), T) for s, T in zip(np.median(d, axis=1), out, strict=True)]
 
     # 1. The 24 orientations of the principal frames, screened by a quick trimmed ICP
     #    against the surface samples (k-d tree) and scored on the triangles.
-    screened = []
-    tried = 0
+    starts = []
     for M in proper_signed_permutations():
         R = axes_n @ M @ axes_s.T
         T = np.eye(4)
         T[:3, :3] = R
         T[:3, 3] = mean_n - R @ mean_s
-        if not allowed(T):
-            continue
-        tried += 1
-        screened.append(screen_start(T))
+        if allowed(T):
+            starts.append(T)
+    tried = len(starts)
+    screened = screen_starts(starts)
     if not screened:
         raise RegistrationError(
             "coarse alignment: no candidate orientation could be refined (root_hint excluded "
@@ -273,7 +314,7 @@ def coarse_align(
     # 2. The scan's centroid is biased by unscanned faces (platform underside, deposit),
     #    which can trap the fit in a slid position: retry the best orientations from starts
     #    shifted along the nominal's principal axes.
-    shifted = []
+    starts = []
     for _, T0 in screened[: tol.coarse_shift_orientations]:
         for axis in range(3):
             for frac in tol.coarse_shift_fractions:
@@ -281,15 +322,16 @@ def coarse_align(
                     T = T0.copy()
                     T[:3, 3] += sign * frac * ext_n[axis] * axes_n[:, axis]
                     if allowed(T):
-                        tried += 1
-                        shifted.append(screen_start(T))
+                        starts.append(T)
+    tried += len(starts)
+    shifted = screen_starts(starts)
     # The sparse samples' distances only rank coarsely (their spacing dominates): rescore
     # the plausible starts on the triangles and drop duplicates of the same pose.
     pool = sorted(screened + shifted, key=lambda item: item[0])
     plausible = [T for score, T in pool if score <= 2.0 * pool[0][0] + inlier_mm]
     rescored = sorted(
         (
-            (float(np.median(fast.closest(apply_transform(T, screen)).distance)), T)
+            (float(np.median(query.closest(apply_transform(T, screen)).distance)), T)
             for T in plausible
         ),
         key=lambda item: item[0],

@@ -94,8 +94,10 @@ def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray
 def subsample_points(points, n: int, *, seed: int = 0) -> np.ndarray:
     """Indices of about ``n`` well-spread points (voxel-grid subsampling, one per cell).
 
-    The voxel size is bisected until the number of occupied cells is close to ``n``; one
-    random point per cell is kept, then a seeded random subset trims to exactly ``n``.
+    The voxel size is searched (inside a shrinking bracket, each step interpolated on the
+    log-log law count ~ size^-dim of the last two tries: ~5 tries instead of ~15
+    bisections) until the number of occupied cells is close to ``n``; one random point per
+    cell is kept, then a seeded random subset trims to exactly ``n``.
 
     Parameters
     ----------
@@ -120,28 +122,46 @@ def subsample_points(points, n: int, *, seed: int = 0) -> np.ndarray:
     lo = P.min(axis=0)
     extent = P.max(axis=0) - lo
     diag = float(np.linalg.norm(extent)) or 1.0
-    small, large = diag * 1e-6, diag
     order = rng.permutation(len(P))
-    best = None
     Po = P[order] - lo
+    # bracket (size, cells): small sizes give >= n cells, large ones < n
+    small, large = (diag * 1e-6, float(len(P))), (diag, 1.0)
+    h = diag * (2.0 / n) ** 0.5  # a surface's area ~ diag^2 / 2
+    best = None
     for _ in range(40):
-        h = np.sqrt(small * large)
-        cells = np.floor(Po / h).astype(np.int64)
-        dims = cells.max(axis=0) + 1
-        keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
-        _, first = np.unique(keys, return_index=True)
+        if not small[0] < h < large[0]:
+            h = float(np.sqrt(small[0] * large[0]))
+        first = _first_per_cell(Po, h)
         if len(first) >= n:
-            best = order[first]
-            small = h
+            best, small = order[first], (h, float(len(first)))
             if len(first) <= 1.05 * n:
                 break
         else:
-            large = h
+            large = (h, float(len(first)))
+        # the next size on the log-log line through the bracket ends, aiming 2 % above n
+        h = 0.0  # (the geometric mean of the bracket when the counts tell nothing)
+        if large[1] < small[1]:
+            slope = np.log(large[1] / small[1]) / np.log(large[0] / small[0])
+            h = small[0] * (1.02 * n / small[1]) ** (1.0 / slope)
     if best is None:  # pragma: no cover - the smallest cell holds one point each
         best = order
     if len(best) > n:
         best = rng.choice(best, size=n, replace=False)
     return np.sort(best).astype(np.int64)
+
+
+def _first_per_cell(Po: np.ndarray, h: float) -> np.ndarray:
+    """Index of one point in every occupied voxel of size ``h`` (``Po`` >= 0).
+
+    Any point of a cell will do (the points come in random order): an unstable sort of
+    the cell keys (2.5x faster than ``np.unique(return_index=True)``'s stable one).
+    """
+    cells = np.floor(Po / h).astype(np.int64)
+    dims = cells.max(axis=0) + 1
+    keys = (cells[:, 0] * dims[1] + cells[:, 1]) * dims[2] + cells[:, 2]
+    idx = np.argsort(keys)
+    ks = keys[idx]
+    return idx[np.r_[True, ks[1:] != ks[:-1]]]
 
 
 def knn_edges(points, *, k: int = 8) -> np.ndarray:
