@@ -54,6 +54,7 @@ __all__ = [
     "foreign_case",
     "foreign_nominal",
     "rebind_case",
+    "representation_error",
     "scale_case",
 ]
 
@@ -119,6 +120,7 @@ def foreign_nominal(case, kind, *, size_mm: float | None = None, **options) -> F
         capless mesh's spanwise ring spacing; default span / 60. Unused by ``decimate``,
         ``cad`` and ``rotated``.
     **options
+        ``gmsh``: ``min_size_mm`` (smallest element, default size / 4);
         ``remesh`` and ``decimate``: ``of`` (``"structured"``, default, or ``"capless"``:
         the two-shell capless mesh), ``decimate``: ``fraction`` of the faces kept (default
         0.3); ``cad``:
@@ -149,6 +151,7 @@ def foreign_nominal(case, kind, *, size_mm: float | None = None, **options) -> F
         ForeignKind.ROTATED: _rotated,
     }
     allowed = {
+        ForeignKind.GMSH: {"min_size_mm"},
         ForeignKind.REMESH: {"of"},
         ForeignKind.DECIMATE: {"fraction", "of"},
         ForeignKind.CAD: {"tolerance_mm", "angular_tolerance"},
@@ -220,8 +223,16 @@ def _case_step(case, folder: Path) -> Path:
     return export_step(_case_solid(case.parameters), folder / "nominal.step")
 
 
-def _gmsh(case, size: float):
-    """Surface mesh by gmsh of the case's STEP solid (element sizes size/4 .. size)."""
+def _gmsh(case, size: float, *, min_size_mm: float | None = None):
+    """Surface mesh by gmsh of the case's STEP solid (element sizes ``min_size_mm`` .. size).
+
+    The default smallest element, size / 4, does not resolve a thin leading edge (its
+    radius is ~0.1 mm at the tip of the parametric blade): the facets cut the nose off by
+    up to ~0.3 mm (``representation_error_mm`` of :func:`rebind_case`).
+    """
+    lo = 0.25 * size if min_size_mm is None else float(min_size_mm)
+    if not (np.isfinite(lo) and 0.0 < lo <= size):
+        raise BladeCamInputError(f"min_size_mm: expected a size in (0, {size}], got {min_size_mm}")
     import gmsh
 
     with tempfile.TemporaryDirectory(prefix="blade_cam_gmsh_") as tmp:
@@ -233,7 +244,7 @@ def _gmsh(case, size: float):
             gmsh.option.setString("Geometry.OCCTargetUnit", "MM")
             gmsh.open(str(step))
             gmsh.option.setNumber("Mesh.MeshSizeMax", size)
-            gmsh.option.setNumber("Mesh.MeshSizeMin", 0.25 * size)
+            gmsh.option.setNumber("Mesh.MeshSizeMin", lo)
             gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 12)
             gmsh.option.setNumber("Mesh.Algorithm", 6)  # Frontal-Delaunay
             gmsh.model.mesh.generate(2)
@@ -247,7 +258,8 @@ def _gmsh(case, size: float):
     F = index[np.asarray(enodes[0], dtype=np.int64)].reshape(-1, 3)
     V, F = weld_vertices(V, F, tolerance_mm=1e-6 * max(1.0, float(np.ptp(V))))
     V, F = _orient_shells(V, F)
-    return V, F, np.eye(4), {"size_mm": size, "mesher": f"gmsh {gmsh.__version__}"}
+    params = {"size_mm": size, "min_size_mm": lo, "mesher": f"gmsh {gmsh.__version__}"}
+    return V, F, np.eye(4), params
 
 
 def _orient_shells(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -489,6 +501,9 @@ def rebind_case(case, V, F, *, to_case=None, parameters: dict | None = None):
     info = dict(parameters or {})
     info["to_case"] = T.tolist()
     info["max_distance_mm"] = float(cp.distance.max())
+    info["representation_error_mm"] = _representation_summary(
+        representation_error(case, Xc, F), case.labels, case.damaged
+    )
     info["structured_vertices"] = len(case.nominal_vertices)
     params = {**case.parameters, "nominal_mesh": info}
     return replace(
@@ -503,6 +518,44 @@ def rebind_case(case, V, F, *, to_case=None, parameters: dict | None = None):
         deposit_excess_mm=np.maximum(excess, 0.0),
         parameters=params,
     )
+
+
+def representation_error(case, V, F) -> np.ndarray:
+    """How far the physical blade lies from a foreign nominal's surface, per structured vertex.
+
+    :func:`rebind_case` puts every foreign vertex on the physical (structured) blade, but
+    the foreign *facets* between them can miss it: a remeshed or lofted leading edge whose
+    facets cut the nose off (0.3 mm on the 0.1 mm-radius nose at the tip of the parametric
+    blade). The scan sees the physical nose; no deformation of the foreign nominal reaches
+    it, so this distance is a floor of any comparison with the physical blade (a toolpath
+    of the rebuilt, unscanned tip follows the nominal's facets there).
+
+    Parameters
+    ----------
+    case : RepairCase
+        The structured case (nominal in the blade frame).
+    V : (n, 3) float
+        Foreign nominal vertices in the case's blade frame.
+    F : (m, 3) int
+
+    Returns
+    -------
+    (k,) float
+        Distance of each structured nominal vertex to the foreign surface (mm).
+    """
+    return MeshQuery(np.asarray(V, dtype=np.float64), F).closest(case.nominal_vertices).distance
+
+
+def _representation_summary(d: np.ndarray, labels: np.ndarray, damaged: np.ndarray) -> dict:
+    """Largest representation error overall, on the damaged region and per region name."""
+    from blade_cam.regions import REGION_NAMES
+
+    out = {"max": float(d.max()), "damaged": float(d[damaged].max()) if damaged.any() else 0.0}
+    for region, name in REGION_NAMES.items():
+        m = labels == int(region)
+        if m.any():
+            out[name] = float(d[m].max())
+    return out
 
 
 def scale_case(case, factor: float):
