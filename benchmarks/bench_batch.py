@@ -6,19 +6,47 @@ Run once (not part of the test suite)::
 
 Builds ``--blades`` synthetic scans of one nominal (different seeds), then runs the same
 batch on a LocalCluster of 1 and of 2 worker processes (``--reconstruct-only`` unless
-``--repair``) and prints a table: wall seconds, blades per minute, the CPU seconds the
-workers report (the sum of the tasks' wall times) and the client's own CPU time. The
-machine may be shared: compare the two rows of one run, not runs on different days.
+``--repair``) and prints a table: wall seconds, blades per minute, the sum of the tasks'
+wall seconds (as the workers report them), the CPU seconds of the worker processes
+(``getrusage(RUSAGE_CHILDREN)``: the cluster's processes, reaped when it closes), the
+client's own CPU time and the machine's 1-minute load average sampled every second during
+the run (mean and max; the machine has 2 cores and may be shared: compare the rows of one
+run, not runs on different days).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import resource
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
+
+
+class LoadSampler:
+    """The 1-minute load average, sampled every ``period`` seconds in a thread."""
+
+    def __init__(self, period: float = 1.0) -> None:
+        self.period, self.samples = period, [os.getloadavg()[0]]
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            self.samples.append(os.getloadavg()[0])
+
+    def __enter__(self) -> LoadSampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.samples.append(os.getloadavg()[0])
 
 
 def main(argv=None) -> int:
@@ -46,14 +74,18 @@ def main(argv=None) -> int:
             scans.append(write_points(d / f"blade{k}.ply", case.scan_points))
         for n in args.workers:
             t, c = time.perf_counter(), time.process_time()
-            res = run_batch(
-                d / "nominal.ply",
-                scans,
-                d / f"out{n}",
-                workers=n,
-                reconstruct_only=not args.repair,
-            )
+            kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+            with LoadSampler() as load:
+                res = run_batch(
+                    d / "nominal.ply",
+                    scans,
+                    d / f"out{n}",
+                    workers=n,
+                    reconstruct_only=not args.repair,
+                )
             wall = time.perf_counter() - t
+            after = resource.getrusage(resource.RUSAGE_CHILDREN)
+            worker_cpu = after.ru_utime + after.ru_stime - kids.ru_utime - kids.ru_stime
             all_ok &= res.ok
             rows.append(
                 {
@@ -64,16 +96,26 @@ def main(argv=None) -> int:
                     "blades_per_min": round(60.0 * len(scans) / wall, 2),
                     "task_s_sum": round(sum(o.seconds for o in res.outcomes), 1),
                     "client_cpu_s": round(time.process_time() - c, 1),
+                    "worker_cpu_s": round(worker_cpu, 1),
+                    "load_mean": round(sum(load.samples) / len(load.samples), 2),
+                    "load_max": round(max(load.samples), 2),
                 }
             )
     mode = "repair" if args.repair else "reconstruct-only"
-    print(f"blade-cam batch, {mode}, size {args.size}, {args.blades} blades")
-    print("| workers | blades ok | wall s | blades/min | sum of task s | client CPU s |")
-    print("|---|---|---|---|---|---|")
+    print(
+        f"blade-cam batch, {mode}, size {args.size}, {args.blades} blades, "
+        f"{os.cpu_count()} cores, {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}"
+    )
+    print(
+        "| workers | blades ok | wall s | blades/min | sum of task wall s | worker CPU s | "
+        "client CPU s | load avg mean / max |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(
             f"| {r['workers']} | {r['ok']}/{r['blades']} | {r['wall_s']} | "
-            f"{r['blades_per_min']} | {r['task_s_sum']} | {r['client_cpu_s']} |"
+            f"{r['blades_per_min']} | {r['task_s_sum']} | {r['worker_cpu_s']} | "
+            f"{r['client_cpu_s']} | {r['load_mean']} / {r['load_max']} |"
         )
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))

@@ -2,19 +2,35 @@
 
 Run once (not part of the test suite)::
 
-    .venv/bin/python benchmarks/bench_step_export.py [--tolerance 0.005]
+    .venv/bin/python benchmarks/bench_step_export.py [--case DIR] [--tolerance 0.005]
 
-The synthetic blade's STEP solid (``synth.blade_solid``) is tessellated as ``read_mesh``
-does; a smooth field (a rigid shift, a bend growing with the square of the span, 0.5 mm at
-the tip, and a 0.2 mm sine sweep) moves the mesh vertices; ``write_deformed_step`` maps the
-B-rep through it. The STEP is read back (CadQuery: solids, validity, volume) and tessellated
-again, and the distance is measured both ways between that tessellation and the deformed
-mesh (MeshQuery exact closest points). Wall and CPU seconds (shared machine: both).
+Rows, each on a nominal STEP tessellated as ``read_mesh`` does (``--tolerance``):
+
+* ``default case, reconstruction``: the ``make-case`` default case (made in a temporary
+  folder unless ``--case DIR`` names one); the field is the reconstruction
+  ``blade-cam reconstruct DIR/nominal.step DIR/scan.ply -o deformed.ply`` gives (run here
+  unless ``DIR/deformed.ply`` and ``DIR/deformed.json`` from an earlier run exist);
+* ``default case, analytic``: the same nominal under a smooth non-affine field (rigid
+  shift, a bend growing with the square of the span to 0.5 mm at the tip, a 0.2 mm sine
+  sweep and a 0.5° twist about the span axis growing with the span);
+* ``Rotor 37, analytic``: NASA Rotor 37's solid (``synth.rotor37``, periodic loft faces,
+  not made by our blade generator) under the same field.
+
+``write_deformed_step`` maps each B-rep through its field; the STEP is read back (CadQuery:
+solids, validity; the volume by adaptive integration) and tessellated again, and the
+distance is measured both ways between that tessellation and the deformed mesh (MeshQuery
+exact closest points). Export time in wall and CPU seconds (a shared machine: both).
+FreeCAD's ``freecadcmd``, when installed, reads each STEP too (``Part.read``: solids,
+``isValid``, ``isClosed``).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -22,49 +38,159 @@ from pathlib import Path
 
 import numpy as np
 
+ROTOR37 = Path("/work/shared/data/rotor37")
 
-def main(argv=None) -> int:
-    """Print the table; return 0 when the solid is valid."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--tolerance", type=float, default=0.005, help="STEP tessellation, mm")
-    args = ap.parse_args(argv)
+_FREECAD_SCRIPT = """
+import json, os
+import Part
+s = Part.read(os.environ["STEP_IN"])
+with open(os.environ["RESULT"], "w") as f:
+    json.dump({"solids": len(s.Solids), "valid": s.isValid(), "closed": s.isClosed()}, f)
+"""
 
+
+def analytic_field(V: np.ndarray, span_axis: int = 2) -> tuple[np.ndarray, np.ndarray]:
+    """A smooth non-affine field: rigid shift, bend, sine sweep and twist growing with span.
+
+    Returns
+    -------
+    V_def : (n, 3) float
+    T : (4, 4) float
+        The rigid part (a shift).
+    """
+    T = np.eye(4)
+    T[:3, 3] = [1.0, 2.0, 3.0]
+    a, b = [k for k in range(3) if k != span_axis]
+    s = (V[:, span_axis] - V[:, span_axis].min()) / np.ptp(V[:, span_axis])
+    c = 0.5 * (V.min(axis=0) + V.max(axis=0))
+    angle = np.deg2rad(0.5) * s
+    x, y = V[:, a] - c[a], V[:, b] - c[b]
+    W = V.copy()
+    W[:, a] = c[a] + np.cos(angle) * x - np.sin(angle) * y + 0.5 * s**2
+    W[:, b] = c[b] + np.sin(angle) * x + np.cos(angle) * y + 0.2 * np.sin(np.pi * s)
+    return W + T[:3, 3], T
+
+
+def reconstruction_field(case: Path, tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """The deformed vertices and rigid fit of ``blade-cam reconstruct`` on the case."""
+    from blade_cam.io import read_mesh
+
+    ply, report = case / "deformed.ply", case / "deformed.json"
+    if not (ply.exists() and report.exists()):
+        cli = Path(sys.executable).with_name("blade-cam")
+        subprocess.run(
+            [str(cli), "reconstruct", str(case / "nominal.step"), str(case / "scan.ply")]
+            + ["-o", str(ply), "--report", str(report), "--quiet"]
+            + ["--step-tolerance", str(tolerance)],
+            check=True,
+        )
+    V_def, _ = read_mesh(ply)
+    return V_def, np.asarray(json.loads(report.read_text())["nominal_to_scan"])
+
+
+def freecad_check(step: Path) -> str:
+    """``solids/valid/closed`` as FreeCAD reads the STEP, or why not."""
+    exe = shutil.which("freecadcmd")
+    if exe is None:
+        return "no freecadcmd"
+    with tempfile.TemporaryDirectory() as tmp:
+        script, result = Path(tmp) / "read.py", Path(tmp) / "r.json"
+        script.write_text(_FREECAD_SCRIPT)
+        env = dict(os.environ, STEP_IN=str(step), RESULT=str(result))
+        subprocess.run([exe, str(script)], env=env, capture_output=True, timeout=600)
+        if not result.exists():
+            return "failed"
+        r = json.loads(result.read_text())
+    return f"{r['solids']} / {r['valid']} / {r['closed']}"
+
+
+def _volume(shape) -> float:
+    """Volume by adaptive integration: ``Shape.Volume()`` (fixed Gauss order) was 1.2 % off
+    on the degree-9 loft faces of the default blade (16859 mm³ against 17055)."""
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    props = GProp_GProps()
+    BRepGProp.VolumeProperties_s(shape.wrapped, props, 1e-4, True)
+    return props.Mass()
+
+
+def _mesh_volume(V: np.ndarray, F: np.ndarray) -> float:
+    """Enclosed volume of a closed, outward-oriented triangle mesh."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
+
+
+def measure(name: str, nominal: Path, V, F, V_def, T, out: Path, tolerance: float) -> str:
+    """One table row."""
     import cadquery as cq
 
     from blade_cam.geometry.closest_point import MeshQuery
     from blade_cam.io import read_mesh
     from blade_cam.reconstruction.step_export import write_deformed_step
-    from blade_cam.synth.blade_cad import blade_solid, export_step
 
-    with tempfile.TemporaryDirectory() as tmp:
-        d = Path(tmp)
-        export_step(blade_solid(), d / "nominal.step")
-        V, F = read_mesh(d / "nominal.step", step_tolerance_mm=args.tolerance)
-        T = np.eye(4)
-        T[:3, 3] = [1.0, 2.0, 3.0]
-        s = (V[:, 2] - V[:, 2].min()) / np.ptp(V[:, 2])
-        V_def = V + T[:3, 3]
-        V_def[:, 0] += 0.5 * s**2
-        V_def[:, 1] += 0.2 * np.sin(np.pi * s)
-        t, c = time.perf_counter(), time.process_time()
-        res = write_deformed_step(
-            d / "deformed.step", d / "nominal.step", V, V_def, F, nominal_to_scan=T
-        )
-        wall, cpu = time.perf_counter() - t, time.process_time() - c
-        shapes = cq.importers.importStep(str(d / "deformed.step"))
-        V2, F2 = read_mesh(d / "deformed.step", step_tolerance_mm=args.tolerance)
+    t, c = time.perf_counter(), time.process_time()
+    res = write_deformed_step(out, nominal, V, V_def, F, nominal_to_scan=T)
+    wall, cpu = time.perf_counter() - t, time.process_time() - c
+    shapes = cq.importers.importStep(str(out))
+    V2, F2 = read_mesh(out, step_tolerance_mm=tolerance)
     d1 = np.abs(MeshQuery(V_def, F).closest(V2).distance)
     d2 = np.abs(MeshQuery(V2, F2).closest(V_def).distance)
-    print(
-        f"deformed STEP of the synthetic blade ({len(V)} mesh vertices, {res.n_faces} faces, "
-        f"{res.n_poles} poles); export {wall:.1f} s wall, {cpu:.1f} s CPU"
+    nominal_volume = _volume(cq.importers.importStep(str(nominal)).val())
+    return (
+        f"| {name} | {len(V)} | {res.n_faces} | {res.n_poles} | {res.refinements} | "
+        f"{res.fit_max_mm:.4f} | {res.max_edge_tolerance_mm:.4f} | "
+        f"{len(shapes.solids().vals())} / {shapes.val().isValid()} | {freecad_check(out)} | "
+        f"{nominal_volume:.1f} → {_volume(shapes.val()):.1f} ({_mesh_volume(V_def, F):.1f}) | "
+        f"{d1.max():.4f} / {d1.mean():.4f} | {d2.max():.4f} / {d2.mean():.4f} | "
+        f"{wall:.1f} / {cpu:.1f} |"
     )
-    print(f"CadQuery: {len(shapes.solids().vals())} solid(s), valid {shapes.val().isValid()}")
-    print("| direction | max mm | mean mm | p99 mm |")
-    print("|---|---|---|---|")
-    for name, dist in (("STEP -> mesh", d1), ("mesh -> STEP", d2)):
-        print(f"| {name} | {dist.max():.4f} | {dist.mean():.4f} | {np.percentile(dist, 99):.4f} |")
-    return 0 if res.valid else 1
+
+
+def main(argv=None) -> int:
+    """Print the table; return 0 when every solid is valid and within 0.01 mm."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--tolerance", type=float, default=0.005, help="STEP tessellation, mm")
+    ap.add_argument("--case", type=Path, default=None, help="a make-case default folder")
+    ap.add_argument("--no-rotor37", action="store_true", help="skip the Rotor 37 row")
+    args = ap.parse_args(argv)
+
+    from blade_cam.io import read_mesh
+    from blade_cam.synth import make_case, write_case
+    from blade_cam.synth.blade_cad import export_step
+
+    print(
+        "| nominal, field | mesh vertices | faces | poles | knot rounds | fit max mm | "
+        "edge tol mm | CadQuery solids / valid | FreeCAD solids / valid / closed | "
+        "volume mm³ nominal → STEP (deformed mesh) | STEP→mesh max / mean mm | "
+        "mesh→STEP max / mean mm | export wall / CPU s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        case = args.case
+        if case is None:
+            case = d / "case"
+            write_case(make_case(seed=0), case)
+        nominal = case / "nominal.step"
+        V, F = read_mesh(nominal, step_tolerance_mm=args.tolerance)
+        rows = []
+        V_def, T = reconstruction_field(case, args.tolerance)
+        rows.append(("default case, reconstruction", nominal, V, F, V_def, T))
+        rows.append(("default case, analytic", nominal, V, F, *analytic_field(V)))
+        if ROTOR37.is_dir() and not args.no_rotor37:
+            from blade_cam.synth.rotor37 import rotor37_solid
+
+            r37 = export_step(rotor37_solid(ROTOR37), d / "rotor37.step")
+            Vr, Fr = read_mesh(r37, step_tolerance_mm=args.tolerance)
+            rows.append(("Rotor 37, analytic", r37, Vr, Fr, *analytic_field(Vr)))
+        ok = True
+        for k, (name, nom, Vn, Fn, Vd, Tn) in enumerate(rows):
+            line = measure(name, nom, Vn, Fn, Vd, Tn, d / f"deformed{k}.step", args.tolerance)
+            print(line, flush=True)
+            worst = max(float(x.split("/")[0]) for x in line.split("|")[11:13])
+            ok = ok and "True" in line.split("|")[8] and worst <= 0.01
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":

@@ -478,6 +478,13 @@ class StepExportTolerances:
     sew_tolerance_mm: float = 0.01
     #: Chordal tolerance of the face tessellation whose nodes check the fit (mm).
     check_tessellation_mm: float = 0.01
+    #: Spacing of the grid of check points on each face besides its tessellation (mm).
+    check_spacing_mm: float = 0.5
+    #: Most points of one face's check grid (the spacing grows beyond it).
+    max_check_grid: int = 250_000
+    #: A face filling at least this fraction of its (u, v) box is fitted on a tensor grid
+    #: over the box (two 1-D solves); a more trimmed one at its check points inside.
+    tensor_fill: float = 0.9
 
 
 STEP_EXPORT = StepExportTolerances()

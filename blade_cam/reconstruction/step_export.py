@@ -200,12 +200,16 @@ def _fit_face(face, surf, move) -> _FaceFit:
     if bs.IsVPeriodic():
         bs.SetVNotPeriodic()
     box = BRepTools.UVBounds_s(face)
-    uv_check = _check_uv(face)
-    target_check = move(_evaluate(_Spline.of(bs), uv_check))
+    uv_check, fill = _check_uv(face, _Spline.of(bs), box)
+    S_check = _evaluate(_Spline.of(bs), uv_check)
+    target_check = move(S_check)
     tol = STEP_EXPORT.fit_tolerance_mm
     for rounds in range(STEP_EXPORT.max_refinements + 1):
         spline = _Spline.of(bs)
-        fitted = _fit_spline(spline, box, move)
+        if fill >= STEP_EXPORT.tensor_fill:
+            fitted = _fit_spline(spline, box, move)
+        else:  # a trimmed face: the field beyond its boundary is no data
+            fitted = _fit_scattered(spline, uv_check, target_check)
         residual = np.linalg.norm(_evaluate(fitted, uv_check) - target_check, axis=1)
         bad = residual > tol
         if not bad.any():
@@ -349,8 +353,19 @@ def _chord(s: _Spline, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return sum(np.linalg.norm(q - p, axis=1) for p, q in zip(pts[:-1], pts[1:], strict=True))
 
 
-def _check_uv(face) -> np.ndarray:
-    """(k, 2) parameters of the face tessellation's nodes and triangle centres."""
+def _check_uv(face, s: _Spline, box) -> tuple[np.ndarray, float]:
+    """Parameters where the fit is checked, and the fraction of the (u, v) box in the face.
+
+    The nodes, triangle centres and edge midpoints of the face's tessellation, and a grid
+    of about ``STEP_EXPORT.check_spacing_mm`` on the surface kept where it is inside the face
+    (a flat face's tessellation has a few nodes only).
+
+    Returns
+    -------
+    uv : (k, 2) float
+    fill : float
+        Fraction of the grid inside the face.
+    """
     from OCP.BRep import BRep_Tool
     from OCP.TopLoc import TopLoc_Location
 
@@ -359,7 +374,73 @@ def _check_uv(face) -> np.ndarray:
         raise BladeCamInternalError("STEP export: a face has no tessellation to check")
     uv = np.array([(tri.UVNode(i).X(), tri.UVNode(i).Y()) for i in range(1, tri.NbNodes() + 1)])
     t = np.array([tri.Triangle(i).Get() for i in range(1, tri.NbTriangles() + 1)]) - 1
-    return np.vstack([uv, uv[t].mean(axis=1)])
+    edges = np.unique(np.sort(np.vstack([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]]), 1), axis=0)
+    grid = _surface_grid(s, box, STEP_EXPORT.check_spacing_mm)
+    inside = _inside(face, grid)
+    fill = float(inside.mean())
+    return np.vstack([uv, uv[t].mean(axis=1), uv[edges].mean(axis=1), grid[inside]]), fill
+
+
+def _surface_grid(s: _Spline, box, spacing: float) -> np.ndarray:
+    """(k, 2) tensor grid over ``box`` spaced about ``spacing`` on the surface (capped)."""
+    umin, umax, vmin, vmax = box
+    f = np.linspace(0.0, 1.0, 33)
+    lengths = []
+    for line in (
+        np.c_[umin + (umax - umin) * f, np.full_like(f, 0.5 * (vmin + vmax))],
+        np.c_[np.full_like(f, 0.5 * (umin + umax)), vmin + (vmax - vmin) * f],
+    ):
+        lengths.append(np.linalg.norm(np.diff(_evaluate(s, line), axis=0), axis=1).sum())
+    n = np.clip(np.ceil(np.array(lengths) / spacing).astype(int) + 1, 3, None)
+    cap = STEP_EXPORT.max_check_grid
+    if n.prod() > cap:
+        n = np.maximum(3, (n * np.sqrt(cap / n.prod())).astype(int))
+    U, V = np.meshgrid(np.linspace(umin, umax, n[0]), np.linspace(vmin, vmax, n[1]))
+    return np.c_[U.ravel(), V.ravel()]
+
+
+def _inside(face, uv: np.ndarray) -> np.ndarray:
+    """(k,) bool: the parameters inside the face's trimming wires (or on them)."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepTopAdaptor import BRepTopAdaptor_FClass2d
+    from OCP.gp import gp_Pnt2d
+    from OCP.TopAbs import TopAbs_OUT
+
+    cls = BRepTopAdaptor_FClass2d(face, BRep_Tool.Tolerance_s(face))
+    return np.array([cls.Perform(gp_Pnt2d(float(u), float(v))) != TopAbs_OUT for u, v in uv])
+
+
+def _fit_scattered(s: _Spline, uv: np.ndarray, target: np.ndarray) -> _Spline:
+    """The spline with its poles refitted to ``target`` at scattered ``uv`` inside the face.
+
+    The same homogeneous least squares as :func:`_fit_spline`, one sparse system, with the
+    second-difference smoothing in both directions holding poles outside the face.
+    """
+    H0 = _homogeneous(s)
+    nu, nv = H0.shape[:2]
+    Nu = _design(uv[:, 0], s.tu, s.pu)
+    Nv = _design(uv[:, 1], s.tv, s.pv)
+    k = len(uv)
+    iu = Nu.indices.reshape(k, s.pu + 1)
+    iv = Nv.indices.reshape(k, s.pv + 1)
+    cols = (iu[:, :, None] * nv + iv[:, None, :]).reshape(k, -1)
+    vals = np.einsum("ka,kb->kab", Nu.data.reshape(k, -1), Nv.data.reshape(k, -1)).reshape(k, -1)
+    A = sp.csr_matrix((vals.ravel(), cols.ravel(), np.arange(0, vals.size + 1, vals.shape[1])))
+    A.resize(k, nu * nv)
+    h = A @ H0.reshape(nu * nv, 4)
+    W = h[:, 3:]
+    Y = W * (target - h[:, :3] / W)
+    M = (A.T @ A).tocsc()
+    scale = float(M.diagonal().mean())
+    for n, other, first in ((nu, nv, True), (nv, nu, False)):
+        if n >= 3:
+            D = sp.diags([1.0, -2.0, 1.0], [0, 1, 2], shape=(n - 2, n))
+            eye = sp.identity(other)
+            R = sp.kron(D, eye) if first else sp.kron(eye, D)
+            M = M + STEP_EXPORT.smoothing * scale * (R.T @ R)
+    M = (M + 1e-12 * scale * sp.identity(nu * nv)).tocsc()
+    dH = splu(M).solve(np.asarray(A.T @ Y)).reshape(nu, nv, 3)
+    return s.with_poles((H0[..., :3] + dH) / s.weights[..., None])
 
 
 def _set_poles(bs, poles: np.ndarray) -> None:
