@@ -87,3 +87,26 @@ def test_fit_stops_when_converged(blade):
     X2, info2 = fit_section_field(V, F, P, frame=frame, config=cfg, tolerance_mm=0.0)
     assert info2["iterations"] == 12  # no early stop: the same model within the tolerance
     assert np.abs(X - X2).max() < 10 * cfg.converged_mm
+
+
+def test_normal_equations_equal_the_dense_rows(blade):
+    from blade_cam.reconstruction.section_field import (
+        _BasisScales,
+        _normal_equations,
+        _rigid_basis,
+    )
+
+    V, F, frame = blade
+    rng = np.random.default_rng(7)
+    q0 = _surface_samples(V, F, 3000, rng)
+    nrm = rng.normal(size=q0.shape)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    rhs, w = rng.normal(size=len(q0)), 0.5 + rng.random(len(q0))
+    scales = _BasisScales.of(V, frame)
+    basis = section_field_basis(q0, frame, span_segments=6, scales=scales)
+    full = np.concatenate([basis, _rigid_basis(q0, scales)], axis=2)
+    A = np.column_stack([np.einsum("kd,kdb->kb", nrm, full), np.ones(len(q0))]) * w[:, None]
+    for weights, rows, b in ((None, A / w[:, None], rhs), (w, A, rhs * w)):
+        AtA, Atb = _normal_equations(q0, nrm, rhs, weights, frame, 6, scales, chunk=1000)
+        np.testing.assert_allclose(AtA, rows.T @ rows, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(Atb, rows.T @ b, rtol=1e-12, atol=1e-9)

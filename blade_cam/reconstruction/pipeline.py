@@ -401,12 +401,21 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
     X0, first = fit_section_field(
         V, F, search, frame=frame, config=sec, tolerance_mm=sec.search_converged_mm
     )
-    sd = MeshQuery(X0, F).closest(fit_points, signed=True).distance
-    dep = deposit_mask(fit_points, sd, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
+    on_first = MeshQuery(X0, F).closest(fit_points, signed=True)
+    dep = deposit_mask(
+        fit_points, on_first.distance, noise_mm=noise, margin_mm=sec.deposit_margin_mm
+    )
     pts = fit_points[~dep]
     final = dataclasses.replace(sec, iterations=sec.final_iterations)
     X, fit = fit_section_field(
-        V, F, pts, frame=frame, config=final, start=X0, anneal_from=sec.iterations
+        V,
+        F,
+        pts,
+        frame=frame,
+        config=final,
+        start=X0,
+        anneal_from=sec.iterations,
+        start_faces=on_first.face[~dep],  # the deposit query's matches start the fit
     )
     offset, used, history = fit["offset_mm"], fit["used_points"], fit["residual_history_mm"]
     details: dict = {

@@ -27,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.blade_frame import BladeFrame
@@ -36,6 +36,16 @@ from blade_cam.reconstruction.refinement import (
     deformation_basis,
     trimmed_matches,
 )
+
+_BLAS: ThreadpoolController | None = None
+
+
+def _one_blas_thread():
+    """Context with one OpenBLAS thread (the controller scans the libraries once)."""
+    global _BLAS
+    if _BLAS is None:
+        _BLAS = ThreadpoolController()
+    return _BLAS.limit(limits=1, user_api="blas")
 
 
 @dataclass(frozen=True)
@@ -130,18 +140,19 @@ class _BasisScales:
         )
 
 
-def _section_factors(
+def _section_coordinates(
     V: np.ndarray, frame: BladeFrame, *, span_segments: int, scales: _BasisScales
-) -> tuple[np.ndarray, np.ndarray]:
-    """The two factors of the section basis: span splines and in-plane modes.
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Span splines, scaled chord / thickness coordinates and the two section axes.
 
     Returns
     -------
     splines : (n, k) float
         Cubic B-splines along the span, zero with two derivatives at the root.
-    modes : (n, 3, 7) float
-        Displacement modes of one section at each point (chord and thickness translation,
-        rotation about the span axis, chord stretch, camber bow terms).
+    c, t : (n,) float
+        Chord and thickness coordinates over the chord scale.
+    ec, et : (3,) float
+        Unit chord and thickness axes.
     """
     o = np.asarray(frame.origin, dtype=np.float64)
     es, ec, et = (
@@ -162,18 +173,50 @@ def _section_factors(
         chord_scale=scales.chord_scale,
     )
     rel = V - o
-    c, t = rel @ ec / scales.chord_scale, rel @ et / scales.chord_scale
+    return splines, rel @ ec / scales.chord_scale, rel @ et / scales.chord_scale, ec, et
+
+
+def _mode_weights(c: np.ndarray, t: np.ndarray, along_c: np.ndarray, along_t: np.ndarray):
+    """The 7 section modes' components along a direction (k, 7).
+
+    ``along_c``, ``along_t``: the direction's components on the chord and thickness axes
+    (the unit vectors themselves for the displacement, a normal for point-to-plane rows).
+    """
+    c2 = c * c
+    return np.column_stack(
+        [
+            along_c,
+            along_t,
+            c * along_t - t * along_c,  # rotation about the span axis
+            c * along_c,  # chord stretch
+            c2 * along_c,
+            c2 * along_t,  # camber bow
+            c2 * c * along_t,
+        ]
+    )
+
+
+def _section_factors(
+    V: np.ndarray, frame: BladeFrame, *, span_segments: int, scales: _BasisScales
+) -> tuple[np.ndarray, np.ndarray]:
+    """The two factors of the section basis: span splines and in-plane modes.
+
+    Returns
+    -------
+    splines : (n, k) float
+        Cubic B-splines along the span, zero with two derivatives at the root.
+    modes : (n, 3, 7) float
+        Displacement modes of one section at each point (chord and thickness translation,
+        rotation about the span axis, chord stretch, camber bow terms).
+    """
+    splines, c, t, ec, et = _section_coordinates(
+        V, frame, span_segments=span_segments, scales=scales
+    )
     one = np.ones(len(V))
-    modes = [
-        one[:, None] * ec,
-        one[:, None] * et,
-        c[:, None] * et - t[:, None] * ec,  # rotation about the span axis
-        c[:, None] * ec,  # chord stretch
-        (c**2)[:, None] * ec,
-        (c**2)[:, None] * et,  # camber bow
-        (c**3)[:, None] * et,
-    ]
-    return splines, np.stack(modes, axis=2)
+    W_c = _mode_weights(c, t, one, np.zeros(len(V)))  # each mode's chord component
+    W_t = _mode_weights(c, t, np.zeros(len(V)), one)  # and its thickness component
+    modes = W_c[:, None, :] * ec[None, :, None] + W_t[:, None, :] * et[None, :, None]
+    return splines, modes
 
 
 def section_field_basis(
@@ -218,12 +261,6 @@ def _rigid_basis(V: np.ndarray, scales: _BasisScales) -> np.ndarray:
     return J
 
 
-def _full_basis(points: np.ndarray, frame: BladeFrame, span_segments: int, scales) -> np.ndarray:
-    """Section field and small rigid motion at ``points``: (k, 3, b + 6)."""
-    Phi = section_field_basis(points, frame, span_segments=span_segments, scales=scales)
-    return np.concatenate([Phi, _rigid_basis(points, scales)], axis=2)
-
-
 def _normal_equations(
     q0: np.ndarray,
     normals: np.ndarray,
@@ -260,7 +297,7 @@ def _normal_equations(
     # One BLAS thread: OpenBLAS spins its second thread on these thin (k x 35) products
     # (measured for 16k x 35: 0.014 s of CPU with two threads, 0.001 s with one, 0.009 s
     # for einsum; the normal equations of 190k points took 0.28 s, now 0.06 s).
-    with threadpool_limits(1, user_api="blas"):
+    with _one_blas_thread():
         for s in range(0, len(q0), chunk):
             sl = slice(s, s + chunk)
             w = None if weights is None else weights[sl]
@@ -272,27 +309,33 @@ def _normal_equations(
 
 def _add_rows(AtA, Atb, q0, normals, rhs, weights, frame, span_segments, scales):
     """Add one chunk of rows to ``AtA``, ``Atb`` (allocated on the first chunk)."""
-    Bs, M = _section_factors(q0, frame, span_segments=span_segments, scales=scales)
-    nspl, nmodes = Bs.shape[1], M.shape[2]
+    Bs, c, t, ec, et = _section_coordinates(q0, frame, span_segments=span_segments, scales=scales)
+    nspl = Bs.shape[1]
+    nM = _mode_weights(c, t, normals @ ec, normals @ et)  # n . modes, (k, 7)
+    nmodes = nM.shape[1]
     nb = nspl * nmodes
     if AtA is None:
         AtA, Atb = np.zeros((nb + 7, nb + 7)), np.zeros(nb + 7)
     width = min(4, nspl)
     k = len(Bs)
     win = np.minimum(np.argmax(Bs != 0, axis=1), nspl - width)
-    loc = Bs[np.arange(k)[:, None], win[:, None] + np.arange(width)]
-    nM = np.einsum("kd,kdj->kj", normals, M)
-    rigid = np.einsum("kd,kdb->kb", normals, _rigid_basis(q0, scales))
-    A = np.concatenate(
-        [(loc[:, :, None] * nM[:, None, :]).reshape(k, -1), rigid, np.ones((k, 1))], axis=1
-    )
-    b = rhs
-    if weights is not None:
-        A, b = A * weights[:, None], b * weights
-    A[np.abs(A) < 1e-150] = 0.0  # subnormal products (points on edges) slow BLAS 50x
-    tail = nb + np.arange(7)
     order = np.argsort(win, kind="stable")
-    A, b, win = A[order], b[order], win[order]
+    win = win[order]
+    loc = Bs[order[:, None], win[:, None] + np.arange(width)]
+    nM, nrm, b = nM[order], normals[order], rhs[order]
+    if weights is not None:
+        w = weights[order]
+        nM, nrm, b = nM * w[:, None], nrm * w[:, None], b * w  # (loc unweighted)
+    # subnormal products (points on edges) slow BLAS 50x: no factor below 1e-150
+    loc[np.abs(loc) < 1e-150] = 0.0
+    nM[np.abs(nM) < 1e-150] = 0.0
+    A = np.empty((k, width * nmodes + 7))
+    A[:, : width * nmodes] = (loc[:, :, None] * nM[:, None, :]).reshape(k, -1)
+    r = (q0[order] - scales.centre) / scales.size
+    A[:, width * nmodes : width * nmodes + 3] = nrm  # n . small rigid motion: [n, r x n]
+    A[:, width * nmodes + 3 : width * nmodes + 6] = np.cross(r, nrm)
+    A[:, -1] = 1.0 if weights is None else w
+    tail = nb + np.arange(7)
     starts = np.flatnonzero(np.r_[True, win[1:] != win[:-1]])
     for lo, hi in zip(starts, np.r_[starts[1:], k], strict=True):
         w0 = int(win[lo])
@@ -339,6 +382,7 @@ def fit_section_field(
     start: np.ndarray | None = None,
     anneal_from: int = 0,
     tolerance_mm: float | None = None,
+    start_faces: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Fit the section-rigid + camber field of the nominal to scan points (point-to-plane).
 
@@ -359,6 +403,9 @@ def fit_section_field(
     tolerance_mm : float, optional
         Convergence tolerance (largest vertex move of an iteration); default
         ``config.converged_mm``. At most ``config.iterations`` iterations either way.
+    start_faces : (k,) int, optional
+        Closest faces of ``points`` on ``start`` (from a query the caller made anyway):
+        the first refresh re-projects onto them instead of searching the mesh again.
 
     Returns
     -------
@@ -378,33 +425,35 @@ def fit_section_field(
         raise BladeCamInputError("config: expected iterations >= 1 and span_segments >= 1")
     V0, F = as_mesh(nominal_V, nominal_F, name="nominal")
     P = as_points(points, name="points", min_count=100)
-    n = len(V0)
     scales = _BasisScales.of(V0, frame)
-    G = _full_basis(V0, frame, cfg.span_segments, scales)  # (n, 3, b)
-    G2 = G.reshape(3 * n, -1)
-    nb_field = G.shape[2] - 6
-    nspl = deformation_basis(
-        V0[:1],
-        origin=np.asarray(frame.origin, dtype=np.float64),
-        span_axis=np.asarray(frame.span_axis, dtype=np.float64),
-        chord_axis=np.asarray(frame.chord_axis, dtype=np.float64),
-        thickness_axis=np.asarray(frame.thickness_axis, dtype=np.float64),
-        span_segments=cfg.span_segments,
-        section_degree=0,
-        root_level=frame.root_level,
-    ).shape[1]
-    nmodes = nb_field // nspl
+    # the field from its two factors (never the (n, 3, b) basis: 67 MB on 28.7k vertices)
+    Bs, M = _section_factors(V0, frame, span_segments=cfg.span_segments, scales=scales)
+    J = _rigid_basis(V0, scales)
+    nspl, nmodes = Bs.shape[1], M.shape[2]
+    nb_field = nspl * nmodes
+
+    def field(sol: np.ndarray) -> np.ndarray:
+        C = sol[:nb_field].reshape(nspl, nmodes)
+        return V0 + np.einsum("ndj,nj->nd", M, Bs @ C) + J @ sol[nb_field : nb_field + 6]
+
     D2 = np.diff(np.eye(nspl), n=cfg.roughness_order, axis=0)
     R = np.zeros((nb_field + 7, nb_field + 7))
     R[:nb_field, :nb_field] = np.kron(D2.T @ D2, np.eye(nmodes))
     X = V0.copy() if start is None else np.asarray(start, dtype=np.float64)
     face = None
+    moved = np.inf
+    if start_faces is not None:
+        if start is None or np.shape(start_faces) != (len(P),):
+            raise BladeCamInputError(
+                f"start_faces: expected ({len(P)},) faces of the points on start, got "
+                f"{np.shape(start_faces)}" + ("" if start is not None else " without start")
+            )
+        face, moved = np.asarray(start_faces, dtype=np.int64), 0.0
     history: list[float] = []
     offset = 0.0
     used = np.zeros(len(P), dtype=bool)
-    moved = np.inf
     tol = cfg.converged_mm if tolerance_mm is None else float(tolerance_mm)
-    with threadpool_limits(1, user_api="blas"):
+    with _one_blas_thread():
         for it in range(cfg.iterations):
             face, bary, nrm, used, residual = trimmed_matches(
                 X,
@@ -422,7 +471,7 @@ def fit_section_field(
             history.append(residual)
             sol = _solve_step(V0, F, P, face, bary, nrm, used, frame, cfg, scales, R)
             offset = float(sol[-1])
-            X_new = V0 + (G2 @ sol[:-1]).reshape(n, 3)
+            X_new = field(sol)
             moved = float(np.max(np.abs(X_new - X)))
             X = X_new
             annealed = cfg.max_distance_mm * 0.35 ** (it + anneal_from + 1) <= cfg.min_trim_mm
