@@ -2,9 +2,12 @@
 # The Python package lives next to this file; FreeCAD puts this folder on sys.path.
 import FreeCAD
 
-# FreeCAD registers importers by suffix: the importer itself refuses a JSON file that is not
-# a blade_cam case (its "format"), so FEM's JSON meshes are not taken for one.
-FreeCAD.addImportType("BladeCAM repair case, case.json (*.json)", "BladeCAM.case_import")
+# FreeCAD registers importers by the "*.suffix" words of the filter (0.20 and 1.x both), and
+# the file dialog shows the filter's patterns: "case.json" (what blade-cam make-case writes)
+# lists only case files in the dialog, "*.bladecam.json" is the one suffix registered, so
+# BladeCAM is not a JSON importer and FEM's JSON meshes open without a choice. The importer
+# itself also refuses a JSON file that is not a blade_cam case (its "format").
+FreeCAD.addImportType("BladeCAM repair case (case.json *.bladecam.json)", "BladeCAM.case_import")
 
 # FreeCAD's test runner: freecadcmd -t TestBladeCAM
 FreeCAD.__unit_test__ += ["TestBladeCAM"]

@@ -79,7 +79,10 @@ def addon_run(tmp_path_factory):
 def test_addon_loads_as_a_freecad_mod(addon_run):
     results, _, _, _ = addon_run
     loaded = harness.value(results, "loaded_as_mod")
-    assert "BladeCAM.case_import" in loaded["json_importers"]  # FreeCAD ran our Init.py
+    # FreeCAD ran our Init.py: the case importer is registered for BladeCAM's case files
+    # (filter "case.json *.bladecam.json"), not as one more importer of every JSON file.
+    assert loaded["case_importers"] == ["BladeCAM.case_import"]
+    assert "BladeCAM.case_import" not in loaded["json_importers"]
     modules = harness.value(results, "modules")
     assert "/Mod/BladeCAM/" in modules["file"]
     meta = harness.value(results, "metadata")

@@ -7,6 +7,7 @@ save / reopen / parametric recompute, and bad input; each test checks one part.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import sys
@@ -28,11 +29,11 @@ GOUGE_CHECK = os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1"
 
 
 @pytest.fixture(scope="module")
-def tiny_case(tmp_path_factory):
+def tiny_case(tmp_path_factory, tiny_case_dir):
     harness.require("freecadcmd")
     root = tmp_path_factory.mktemp("fc_flow")
     case = harness.tiny_case(
-        root, ("make-case", "reconstruct", "repair", "toolpaths", "transfer", "compare")
+        root, tiny_case_dir, ("reconstruct", "repair", "toolpaths", "transfer", "compare")
     )
     return root, case
 
@@ -76,6 +77,13 @@ def test_flow_creates_the_expected_objects(flow_run):
     repair = flow["repair"]
     assert repair["proxy"] == "BladeCAM::Repair" and repair["moves"] > 10
     assert repair["g1"] > 0 and repair["tc"]["diameter"] == pytest.approx(6.0)
+    # The ToolController's bit is FreeCAD's ball-end tool bit (its shape file) sized as the
+    # engine's tool (the report's program.tool: diameter, flute, shank and overall length).
+    engine_tool = json.loads(Path(flow["simulation"]).read_text())["program"]["tool"]
+    assert repair["tc"]["shape"] == "ballend.fcstd"
+    assert repair["tc"]["number"] == engine_tool["tool_number"]
+    for key in ("diameter_mm", "flute_length_mm", "shank_diameter_mm", "overall_length_mm"):
+        assert repair["tc"]["bit"][key] == pytest.approx(engine_tool[key]), key
     # The Report summary says what the program does to the part, not mesh counts.
     assert re.search(r"gouge \d+\.\d{4} mm", flow["summary"])
     assert re.search(r"material left \(max\) \d+\.\d{4} mm", flow["summary"])
@@ -92,9 +100,16 @@ def test_repair_is_a_path_job_and_multi_axis_is_shown_and_posted_right(flow_run)
     assert job["models"] == 1 and job["operations"] == [info["repair"]]
     assert job["tools"] == [info["tc"]]  # our tool controller, FreeCAD's default removed
     assert job["clearance"] == pytest.approx(10.0) and job["safe"] == pytest.approx(5.0)
-    # The stock holds the whole scan (the deposited blade) with a 1 mm margin.
-    np.testing.assert_allclose(job["stock"][:3], np.array(info["scan"][:3]) - 1.0, atol=1e-6)
-    np.testing.assert_allclose(job["stock"][3:], np.array(info["scan"][3:]) + 1.0, atol=1e-6)
+    # The stock is the as-welded part as scanned: one valid solid bounded by the scan's
+    # convex hull (FreeCAD's "existing solid" stock type), so every scan point is in it and
+    # its box is the scan's; not the scan's bounding box (a twisted blade fills ~1/4 of it).
+    stock = job["stock_info"]
+    assert stock["type"] == "Part::Feature" and stock["stock_type"] == "Unknown"
+    assert stock["valid"] and stock["solids"] == 1
+    np.testing.assert_allclose(stock["box"], info["scan"], atol=1e-6)
+    assert stock["inside"] == stock["sampled"] > 100
+    box_volume = float(np.prod(np.subtract(info["scan"][3:], info["scan"][:3])))
+    assert 0.0 < stock["volume"] < 0.6 * box_volume
     # Multi-axis: the preview is the cutter locations on the blade (no A/B swirl), the axis
     # drawn beside; posting the Job writes the engine's G-code for the machine.
     assert info["multi_axis"] and info["ab_words"] == 0 and info["axes_edges"] > 10
@@ -142,7 +157,7 @@ def test_document_saves_and_reopens_with_parameters(flow_run):
     info = harness.value(results, "save_reopen")
     assert info["names_equal"]
     assert info["tool_diameter"] == pytest.approx(6.0)
-    assert info["scallop"] == pytest.approx(0.02)
+    assert info["scallop"] == pytest.approx(0.1)
     assert info["machine"] == MACHINE and info["dialect"] == "linuxcnc"
     assert info["gouge_check"] is GOUGE_CHECK
     assert info["nominal"] == "Nominal" and info["scan"] == "Scan"
@@ -191,6 +206,11 @@ def test_two_toolpaths_objects_keep_their_own_files_and_tools(flow_run):
     assert two["first_unchanged"]  # the second run did not overwrite the first's files
     assert first["tc"] != second["tc"]
     assert first["tc_diameter"] == pytest.approx(6.0) and "D6 mm" in first["comment"]
+    for item in (first, second):  # each bit sized as the engine's tool in its own NPZ
+        engine_tool = item["engine_tool"]
+        for key in ("diameter_mm", "flute_length_mm", "shank_diameter_mm", "overall_length_mm"):
+            assert item["bit"][key] == pytest.approx(engine_tool[key]), (item["name"], key)
+    assert second["engine_tool"]["overall_length_mm"] != first["engine_tool"]["overall_length_mm"]
     assert second["tc_diameter"] == pytest.approx(4.0) and "D4 mm" in second["comment"]
 
 

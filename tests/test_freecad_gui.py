@@ -1,7 +1,9 @@
 """GUI smoke test: FreeCAD under Xvfb runs the workbench's repair flow and takes a screenshot.
 
-Set ``BLADECAM_UPDATE_SCREENSHOT=1`` to also write the README picture
-``freecad_workbench/Resources/screenshot.png``.
+Set ``BLADECAM_UPDATE_SCREENSHOT=1`` to also write the README pictures
+``freecad_workbench/Resources/screenshot*.png`` (FreeCAD 0.20 on the host) or, with
+``BLADECAM_FREECAD`` set (``make test-freecad1``: FreeCAD 1.0 in the trixie chroot),
+``docs/images/freecad1_*.png``.
 """
 
 from __future__ import annotations
@@ -19,16 +21,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "freecad"))
 import harness  # noqa: E402
 
 pytestmark = [pytest.mark.freecad, pytest.mark.slow]
-README_SHOT = harness.ADDON / "Resources" / "screenshot.png"
-SIMULATOR_SHOT = harness.ADDON / "Resources" / "screenshot_simulator.png"
+if harness.FREECAD_GUI:  # FreeCAD 1.0 in the trixie chroot (make test-freecad1)
+    README_SHOT = harness.REPO / "docs" / "images" / "freecad1_workbench.png"
+    SIMULATOR_SHOT = harness.REPO / "docs" / "images" / "freecad1_simulator.png"
+else:
+    README_SHOT = harness.ADDON / "Resources" / "screenshot.png"
+    SIMULATOR_SHOT = harness.ADDON / "Resources" / "screenshot_simulator.png"
 
 
 @pytest.fixture(scope="module")
-def gui_run(tmp_path_factory):
+def gui_run(tmp_path_factory, tiny_case_dir):
     for tool in ("freecad", "xvfb-run", "Xvfb", "import"):
         harness.require(tool)
     root = tmp_path_factory.mktemp("fc_gui")
-    case = harness.tiny_case(root, ("make-case", "repair"))
+    case = harness.tiny_case(root, tiny_case_dir)
     rng = np.random.default_rng(1)
     sphere = rng.normal(size=(3000, 3))
     sphere = 200.0 * sphere / np.linalg.norm(sphere, axis=1, keepdims=True)

@@ -136,10 +136,10 @@ def test_read_setups_from_report_files_and_headers(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def setups_run(tmp_path_factory):
+def setups_run(tmp_path_factory, tiny_case_dir):
     harness.require("freecadcmd")
     root = tmp_path_factory.mktemp("fc_setups")
-    case = harness.tiny_case(root, ("make-case", "repair"))
+    case = harness.tiny_case(root, tiny_case_dir)
     work = root / "work"
     work.mkdir()
     env = {
@@ -256,6 +256,11 @@ def test_recompute_on_five_axis_drops_the_setup_paths(setups_run):
     assert not set(flow["setup_paths"]) & set(five["objects"])
     assert five["gcode"].endswith("repair.ngc") and five["gcode_files"] == [five["gcode"]]
     assert five["moves"] > 10 and "Invalid" not in five["state"]
+    # Only the machine changed: the engine got the deformed model it had reconstructed from
+    # the same nominal and scan (--deformed, a copy), it did not reconstruct again.
+    given = five["reconstruction"].get("given", "")
+    assert Path(given).name.startswith("bladecam_RepairToolpath_") and not Path(given).exists()
+    assert five["deformed_points"] == flow["deformed_points"]
 
 
 @pytest.mark.freecad
@@ -281,10 +286,18 @@ def test_one_path_job_per_setup_in_its_machine_frame(setups_run):
     for job in jobs:
         # Each Job owns its ToolController: the same 6 mm ball, copied for set-up 2.
         assert job["tools"] == [job["op_tc"]] and job["op_tc_diameter"] == pytest.approx(6.0)
-        lo, hi = np.array(job["stock"][:3]), np.array(job["stock"][3:])
-        # The ball (radius 3 mm) cuts the deposit inside the stock of this set-up's frame.
-        assert (np.array(job["feeds_min"]) >= lo - 3.0).all()
-        assert (np.array(job["feeds_max"]) <= hi + 3.0).all()
+        # The stock: the scan's hull solid in this set-up's machine frame (the scan mapped
+        # by the set-up transform lies in it), far smaller than the scan's box.
+        stock = job["stock_info"]
+        assert stock["valid"] and stock["solids"] == 1 and stock["stock_type"] == "Unknown"
+        assert stock["inside"] == stock["sampled"] > 100
+        lo, hi = np.array(stock["box"][:3]), np.array(stock["box"][3:])
+        assert 0.0 < stock["volume"] < 0.6 * float(np.prod(hi - lo))
+        # The ball (radius 3 mm) cuts the deposit inside that stock: the feed moves' tips
+        # (leads and links at feed excepted: the 10 % farthest) are within a radius of it.
+        feeds = np.array(job["feeds"])
+        outside = np.maximum(lo - feeds, 0.0) + np.maximum(feeds - hi, 0.0)
+        assert np.quantile(outside.max(axis=1), 0.9) <= 3.0
 
 
 @pytest.mark.freecad

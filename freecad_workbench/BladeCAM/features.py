@@ -31,6 +31,8 @@ leaves everything as it was), :mod:`.props` (property specifications), :mod:`.pa
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 
 import FreeCAD
 
@@ -53,11 +55,14 @@ from .runners import (
     compute_toolpaths,
     compute_transfer,
     convert_program,
+    deformed_key,
     file_digest,
     inputs_key,
     output_folder,
     repair_summary,
+    report_tool,
     summarise,
+    toolpaths_tool,
     unique_name,
 )
 from .setup_objects import setup_lines, sync_setup_paths
@@ -255,7 +260,7 @@ class Transfer(_Proxy):
     def run(self, obj, folder):
         params, (paths_file, deformed, scan) = self.inputs(obj, folder)
         files = compute_transfer(paths_file, deformed, folder, scan_file=scan, clip=params["clip"])
-        apply_program(obj, files["cldata"], files["seconds"])
+        apply_program(obj, files["cldata"], files["seconds"], tool=toolpaths_tool(paths_file))
 
 
 class Repair(_Proxy):
@@ -288,19 +293,43 @@ class Repair(_Proxy):
 
     def run(self, obj, folder):
         params, (nominal, scan, toolpaths, deformed) = self.inputs(obj, folder)
-        files = compute_repair(
-            nominal,
-            scan,
-            folder,
-            machine=params["machine"],
-            dialect=params["dialect"],
-            tool_diameter_mm=params["tool_diameter_mm"],
-            scallop_mm=params["scallop_mm"],
-            toolpaths_file=toolpaths,
-            deformed_file=deformed,
-            gouge_check=params["gouge_check"],
-        )
+        key = deformed_key(nominal, scan)
+        reuse = "" if deformed else _reusable_deformed(obj, folder, key)
+        try:
+            files = compute_repair(
+                nominal,
+                scan,
+                folder,
+                machine=params["machine"],
+                dialect=params["dialect"],
+                tool_diameter_mm=params["tool_diameter_mm"],
+                scallop_mm=params["scallop_mm"],
+                toolpaths_file=toolpaths,
+                deformed_file=deformed or reuse,
+                gouge_check=params["gouge_check"],
+            )
+        finally:
+            if reuse:
+                os.remove(reuse)
+        if reuse:
+            files["deformed_key"] = key  # still the reconstruction of these inputs
         apply_repair(obj, files)
+
+
+def _reusable_deformed(obj, folder: str, key: str) -> str:
+    """A copy of the deformed model the last run reconstructed from the same nominal and scan
+    files, so that a change of machine, tool, dialect or gouge check does not reconstruct
+    again; "" when there is none (other inputs, or the folder lost with a moved document).
+
+    A copy (system temp folder): the engine replaces the output folder whole.
+    """
+    source = os.path.join(folder, "deformed.ply")
+    if not key or getattr(obj, "DeformedKey", "") != key or not os.path.isfile(source):
+        return ""
+    handle, copy = tempfile.mkstemp(prefix=f"bladecam_{obj.Name}_", suffix=".ply")
+    os.close(handle)
+    shutil.copyfile(source, copy)
+    return copy
 
 
 class ViewProvider:
@@ -363,7 +392,7 @@ def apply_reconstruction(obj, result: dict) -> None:
 
 def apply_toolpaths(obj, files: dict) -> None:
     """Put a :func:`compute_toolpaths` result into a Toolpaths object."""
-    apply_program(obj, files["cldata"], files["seconds"], tool_diameter_mm=obj.ToolDiameter.Value)
+    apply_program(obj, files["cldata"], files["seconds"], tool=toolpaths_tool(files["npz"]))
     obj.ToolpathFile = files["npz"]
     obj.ToolpathData = files["npz"]  # a copy in the document's own folder, saved in the FCStd
 
@@ -371,7 +400,7 @@ def apply_toolpaths(obj, files: dict) -> None:
 def apply_repair(obj, files: dict) -> None:
     """Put a :func:`compute_repair` result into a Repair object (Path and Deformed mesh)."""
     mesh = _load_mesh(files["mesh"])
-    apply_program(obj, files["cldata"], files["seconds"], tool_diameter_mm=obj.ToolDiameter.Value)
+    apply_program(obj, files["cldata"], files["seconds"], tool=report_tool(files["report"]))
     if obj.Deformed is not None:
         obj.Deformed.Mesh = mesh
         if "SourceFile" in obj.Deformed.PropertiesList:
@@ -386,6 +415,8 @@ def apply_repair(obj, files: dict) -> None:
     obj.SimulationFile = files["simulation_file"]
     obj.SimulationImage = files["simulation_png"]
     obj.Summary = repair_summary(files["report"])
+    if "DeformedKey" in obj.PropertiesList:
+        obj.DeformedKey = str(files.get("deformed_key", ""))
     sync_setup_paths(obj, infos)
 
 
@@ -484,7 +515,16 @@ def make_transfer(
     obj.Clip = bool(clip)
     _finish(
         obj,
-        None if files is None else (lambda: apply_program(obj, files["cldata"], files["seconds"])),
+        None
+        if files is None
+        else (
+            lambda: apply_program(
+                obj,
+                files["cldata"],
+                files["seconds"],
+                tool=toolpaths_tool(toolpath_file(toolpaths)),
+            )
+        ),
     )
     return obj
 

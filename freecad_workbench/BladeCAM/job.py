@@ -5,8 +5,10 @@ One Job per program frame: a 4/5-axis repair is one Job whose operation is the r
 set-up's Path in its machine frame. Each Job has
 
 - Model: the deformed blade (the Job's clone of it, placed in the set-up's machine frame);
-- Stock: a box around the scan (the deposited blade, so the weld deposit is inside it),
-  in the same frame, plus a margin;
+- Stock: the as-welded part as scanned, a solid (``Part::Feature``, stock type
+  "Unknown" as FreeCAD's "existing solid" stock) bounded by the scan points' convex hull
+  in the same frame, so the weld deposit is inside it and the simulator cuts it away;
+  a box around the scan plus a margin where SciPy's hull is not available;
 - SetupSheet: clearance and safe heights above the stock (``ClearanceHeightOffset``,
   ``SafeHeightOffset``), which FreeCAD's post uses for its fixture move;
 - Tools: the repair's ToolController (FreeCAD's own default one is removed; a second
@@ -86,6 +88,74 @@ def _stock_template(points, matrix) -> dict:
     }
 
 
+def _hull_triangles(xyz):
+    """Outward-oriented triangles ``(m, 3, 3)`` of the convex hull of ``xyz`` (k, 3); None.
+
+    None when SciPy is missing or the points span no volume.
+    """
+    try:
+        import numpy as np
+        from scipy.spatial import ConvexHull
+    except ImportError:
+        return None
+    try:
+        hull = ConvexHull(xyz)
+    except (RuntimeError, ValueError):  # QhullError (a RuntimeError): flat or too few points
+        return None
+    tri = xyz[hull.simplices]
+    # Qhull's facet equations: outward normal n and offset, n . x + offset <= 0 inside.
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flip = np.einsum("ij,ij->i", normals, hull.equations[:, :3]) < 0
+    tri[flip] = tri[flip][:, ::-1]
+    return tri
+
+
+def _hull_stock(doc, points, matrix, label):
+    """A ``Part::Feature`` solid bounded by the hull of ``points`` mapped by ``matrix``."""
+    import numpy as np
+    import Part
+
+    xyz = np.array([tuple(matrix.multiply(p)) for p in points], dtype=float)
+    tri = _hull_triangles(xyz)
+    if tri is None:
+        return None
+    faces = [
+        Part.Face(Part.makePolygon([FreeCAD.Vector(*map(float, c)) for c in (*t, t[0])]))
+        for t in tri
+    ]
+    solid = Part.Solid(Part.Shell(faces))
+    if solid.Volume < 0:
+        solid.reverse()
+    if not solid.isValid() or solid.Volume <= 0:
+        return None
+    stock = doc.addObject("Part::Feature", "Stock")
+    stock.Shape = solid
+    stock.Label = f"{label} stock (scan hull)"
+    # PathStock.StockType.Unknown: FreeCAD's name for an existing solid used as stock.
+    stock.addProperty("App::PropertyString", "StockType", "Stock", "Stock type (Path)")
+    stock.StockType = "Unknown"
+    stock.setEditorMode("StockType", 2)
+    view = getattr(stock, "ViewObject", None)
+    if view is not None:  # as FreeCAD draws its own stock
+        view.Transparency = 90
+        view.DisplayMode = "Wireframe"
+    return stock
+
+
+def _use_hull_stock(doc, job, points, matrix) -> None:
+    """Replace the template's box Stock by the scan hull's solid (kept when that fails)."""
+    stock = _hull_stock(doc, points, matrix, job.Label)
+    if stock is None:
+        FreeCAD.Console.PrintWarning(
+            f"BladeCAM: {job.Label}: no convex hull of the scan (SciPy missing or flat scan): "
+            "the stock is the scan's bounding box\n"
+        )
+        return
+    box, job.Stock = job.Stock, stock
+    if box is not None:
+        doc.removeObject(box.Name)
+
+
 def _make_job(doc, module, label, model, points, matrix, operations, tool_controller):
     handle, template = tempfile.mkstemp(suffix=".json", prefix="bladecam_job_")
     with os.fdopen(handle, "w", encoding="utf-8") as out:
@@ -97,6 +167,7 @@ def _make_job(doc, module, label, model, points, matrix, operations, tool_contro
     job.Label = label
     for clone in job.Model.Group:  # the model in this Job's frame
         clone.Placement = FreeCAD.Placement(matrix).multiply(clone.Placement)
+    _use_hull_stock(doc, job, points, matrix)
     if tool_controller is not None:
         defaults = [tc for tc in job.Tools.Group if tc is not tool_controller]
         job.Proxy.addToolController(tool_controller)

@@ -108,11 +108,13 @@ def refuse_freecad_post(objects) -> list:
     ]
 
 
-def apply_program(obj, cl_file: str, seconds: float, *, tool_diameter_mm: float = 0.0):
+def apply_program(obj, cl_file: str, seconds: float, *, tool: dict | None = None):
     """Set a Path object's ``Path`` (and its tool controller) from an engine CLDATA file.
 
-    The CLDATA is read by the engine (``blade-cam convert cldata``); its arrays are kept in
-    the FCStd (``ProgramData``).
+    The CLDATA is read by the engine (``blade-cam convert cldata``: diameter from its
+    ``CUTTER``, else the engine's default tool); its arrays are kept in the FCStd
+    (``ProgramData``). ``tool``: the engine's whole tool when its output has it (lengths for
+    the bit's shape; :func:`BladeCAM.runners.toolpaths_tool` / ``report_tool``).
 
     Returns
     -------
@@ -126,9 +128,10 @@ def apply_program(obj, cl_file: str, seconds: float, *, tool_diameter_mm: float 
         toolcontroller.update_tool_controller(
             tc,
             number=prog.tool_number,
-            diameter_mm=prog.diameter_mm or tool_diameter_mm,
+            diameter_mm=prog.diameter_mm,
             spindle_rpm=prog.spindle_rpm,
             feed_mm_per_min=prog.first_feed,
+            tool=tool,
         )
     obj.CldataFile = cl_file
     obj.EngineSeconds = float(seconds)

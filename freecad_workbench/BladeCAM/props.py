@@ -267,6 +267,14 @@ _REPAIR_PROPS = [
         True,
     ),
     (
+        "App::PropertyString",
+        "DeformedKey",
+        "Results",
+        "Fingerprint of the nominal and scan files the engine reconstructed Deformed from",
+        "",
+        "hidden",
+    ),
+    (
         "App::PropertyFile",
         "GcodeFile",
         "Results",

@@ -25,10 +25,13 @@ __all__ = [
     "compute_toolpaths",
     "compute_transfer",
     "convert_program",
+    "deformed_key",
     "file_digest",
     "inputs_key",
     "output_folder",
     "read_json",
+    "report_tool",
+    "toolpaths_tool",
     "repair_summary",
     "summarise",
     "unique_name",
@@ -93,6 +96,11 @@ def inputs_key(kind: str, params: dict, files: list) -> str:
     return hashlib.sha1(text.encode("utf-8")).hexdigest()
 
 
+def deformed_key(nominal_file: str, scan_file: str) -> str:
+    """Fingerprint of the inputs a deformed model is reconstructed from (nominal, scan)."""
+    return inputs_key("deformed", {}, [nominal_file, scan_file])
+
+
 def convert_program(cl_file: str, folder: str) -> str:
     """``blade-cam convert cldata``: the program's arrays (NPZ) in ``<folder>.programs``.
 
@@ -104,6 +112,31 @@ def convert_program(cl_file: str, folder: str) -> str:
     out = os.path.join(side, os.path.splitext(os.path.basename(cl_file))[0] + ".program.npz")
     jobs.blade_cam(["convert", "cldata", cl_file, "-o", out], label="read the CLDATA")
     return out
+
+
+def toolpaths_tool(npz_path: str) -> dict:
+    """The engine's tool of a ``blade-cam toolpaths`` NPZ (its ``meta`` JSON); {} otherwise.
+
+    The tool the engine built (``BallEndMill.to_dict``: diameter, flute, shank and overall
+    length, speeds, tool number) by its one rule (``tool_for_diameter``), so the workbench's
+    ToolController is that tool and keeps no rule of its own.
+    """
+    import numpy as np
+
+    try:
+        with np.load(npz_path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"])) if "meta" in data.files else {}
+    except (OSError, ValueError, KeyError):
+        return {}
+    tool = meta.get("tool") if isinstance(meta, dict) else None
+    return dict(tool) if isinstance(tool, dict) else {}
+
+
+def report_tool(report: dict) -> dict:
+    """The engine's tool in a ``blade-cam repair`` report (``program.tool``); {} without."""
+    program = report.get("program") if isinstance(report, dict) else None
+    tool = program.get("tool") if isinstance(program, dict) else None
+    return dict(tool) if isinstance(tool, dict) else {}
 
 
 def summarise(report: dict, *, limit: int = 10) -> str:
@@ -348,4 +381,7 @@ def compute_repair(
             f"blade-cam: error: {files['simulation_file']}: set-up files listed but not found"
         )
     files["seconds"] = result.seconds
+    # The engine reconstructed from these very files (not given one): a later run with the
+    # same nominal and scan may pass this deformed model (--deformed) instead.
+    files["deformed_key"] = "" if deformed_file else deformed_key(nominal_file, scan_file)
     return files

@@ -13,6 +13,8 @@ import os
 
 __all__ = [
     "BALL_END_BIT",
+    "BIT_PARAMETERS",
+    "bit_geometry",
     "copy_tool_controller",
     "make_tool_controller",
     "update_tool_controller",
@@ -99,26 +101,64 @@ def make_tool_controller(doc, *, name: str = "TC_BallEnd", number: int = 1):
     return tc
 
 
+#: The engine's tool fields (``BallEndMill.to_dict``) → the ball-end bit's shape parameters.
+BIT_PARAMETERS = (
+    ("flute_length_mm", "CuttingEdgeHeight"),
+    ("overall_length_mm", "Length"),
+    ("shank_diameter_mm", "ShankDiameter"),
+)
+
+
 def update_tool_controller(
-    tc, *, number: int, diameter_mm: float, spindle_rpm: float, feed_mm_per_min: float
+    tc,
+    *,
+    number: int,
+    diameter_mm: float,
+    spindle_rpm: float,
+    feed_mm_per_min: float,
+    tool: dict | None = None,
 ) -> None:
-    """Set tool number, ball diameter (mm), spindle (rpm, < 0 counter-clockwise), feed."""
+    """Set tool number, ball diameter (mm), spindle (rpm, < 0 counter-clockwise), feed.
+
+    ``tool``: the engine's tool (``BallEndMill.to_dict``: ``flute_length_mm``,
+    ``overall_length_mm``, ``shank_diameter_mm``, ``plunge_feed_mm_per_min``), from the
+    engine's own output (toolpaths NPZ, repair report); its lengths go to the bit's shape
+    (``CuttingEdgeHeight``, ``Length``, ``ShankDiameter``) and its plunge feed to VertFeed.
+    """
     tc.ToolNumber = int(number)
-    if diameter_mm > 0 and hasattr(tc.Tool, "Diameter"):
-        tc.Tool.Diameter = float(diameter_mm)
+    bit = tc.Tool
+    if diameter_mm > 0 and hasattr(bit, "Diameter"):
+        bit.Diameter = float(diameter_mm)
         tc.Label = (
             f"TC ball-end D{float(diameter_mm):g} mm T{int(number)}"  # no ( ): G-code comments
         )
+    for key, prop in BIT_PARAMETERS:
+        value = float((tool or {}).get(key) or 0.0)
+        if value > 0 and hasattr(bit, prop):
+            setattr(bit, prop, value)
     tc.SpindleSpeed = abs(float(spindle_rpm))
     if hasattr(tc, "SpindleDir"):
         tc.SpindleDir = "Reverse" if spindle_rpm < 0 else "Forward"
     if feed_mm_per_min > 0:
         tc.HorizFeed = feed_mm_per_min / 60.0  # FreeCAD velocities are mm/s
         tc.VertFeed = feed_mm_per_min / 60.0
-    for obj in (tc.Tool, tc):
+    plunge = float((tool or {}).get("plunge_feed_mm_per_min") or 0.0)
+    if plunge > 0:
+        tc.VertFeed = plunge / 60.0
+    for obj in (bit, tc):
         if obj is not None:
             obj.recompute()
             obj.purgeTouched()
+
+
+def bit_geometry(tc) -> dict:
+    """The engine-style tool fields of ``tc``'s bit (mm; absent ones left out)."""
+    bit = tc.Tool
+    out = {}
+    for key, prop in (("diameter_mm", "Diameter"), *BIT_PARAMETERS):
+        if hasattr(bit, prop):
+            out[key] = float(getattr(bit, prop).Value)
+    return out
 
 
 def copy_tool_controller(doc, tc):
@@ -130,13 +170,14 @@ def copy_tool_controller(doc, tc):
     copy = make_tool_controller(doc, name=tc.Name, number=int(tc.ToolNumber))
     if copy is None:
         return None
-    diameter = tc.Tool.Diameter.Value if hasattr(tc.Tool, "Diameter") else 0.0
+    geometry = bit_geometry(tc)
     spindle = float(tc.SpindleSpeed) * (-1.0 if getattr(tc, "SpindleDir", "") == "Reverse" else 1.0)
     update_tool_controller(
         copy,
         number=int(tc.ToolNumber),
-        diameter_mm=diameter,
+        diameter_mm=geometry.get("diameter_mm", 0.0),
         spindle_rpm=spindle,
         feed_mm_per_min=float(tc.HorizFeed.Value) * 60.0,
+        tool={**geometry, "plunge_feed_mm_per_min": float(tc.VertFeed.Value) * 60.0},
     )
     return copy

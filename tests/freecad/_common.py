@@ -58,3 +58,25 @@ def write() -> None:
     with open(tmp, "w", encoding="utf-8") as handle:
         json.dump(RESULTS, handle, indent=1, default=str)
     os.replace(tmp, RESULT_PATH)
+
+
+def stock_info(job, points, matrix=None, *, sample: int = 400) -> dict:
+    """A Job's Stock: type, validity, volume, bounding box and how many of ``points``
+    (FreeCAD Vectors, mapped by ``matrix``; an even sample of ``sample``) lie inside it."""
+    import FreeCAD
+
+    shape = job.Stock.Shape
+    box = shape.BoundBox
+    step = max(1, len(points) // sample)
+    chosen = [(matrix or FreeCAD.Matrix()).multiply(p) for p in points[::step]]
+    inside = sum(1 for p in chosen if shape.isInside(p, 1e-4, True))
+    return {
+        "type": job.Stock.TypeId,
+        "stock_type": getattr(job.Stock, "StockType", ""),
+        "valid": bool(shape.isValid()),
+        "solids": len(shape.Solids),
+        "volume": float(shape.Volume),
+        "box": [box.XMin, box.YMin, box.ZMin, box.XMax, box.YMax, box.ZMax],
+        "sampled": len(chosen),
+        "inside": inside,
+    }

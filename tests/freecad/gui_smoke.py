@@ -10,6 +10,7 @@ folder), BLADECAM_BAD_SCAN, BLADECAM_WORK, BLADECAM_SCREENSHOT (PNG paths, ``;``
 """
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -43,6 +44,17 @@ def _later(ms, func):
 def _report_text() -> str:
     mw = FreeCADGui.getMainWindow()
     return "\n".join(w.toPlainText() for w in mw.findChildren(QtWidgets.QTextEdit))
+
+
+def _screenshot(path: str) -> None:
+    """The whole virtual screen as a PNG: ImageMagick's ``import`` where installed, else Qt
+    (inside the FreeCAD 1.0 chroot, which has no ImageMagick)."""
+    if shutil.which("import"):
+        subprocess.run(["import", "-window", "root", path], check=True, timeout=60)
+        return
+    screen = QtWidgets.QApplication.primaryScreen()
+    if not screen.grabWindow(0).save(path, "PNG"):
+        raise OSError(f"{path}: screenshot not written")
 
 
 def _wait(ms):
@@ -105,6 +117,7 @@ def step_flow():
         panel.scan.setText(os.path.join(CASE, "scan.ply"))
         panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt"))
         panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1")
+        panel.scallop.setValue(0.1)  # coarse finishing: few passes on the tiny case
         ticker = QtCore.QTimer()
         ticker.timeout.connect(_tick)
         ticker.start(100)
@@ -154,7 +167,7 @@ def step_screenshot():
         _wait(1500)
         written = []
         for path in filter(None, os.environ.get("BLADECAM_SCREENSHOT", "").split(";")):
-            subprocess.run(["import", "-window", "root", path], check=True, timeout=60)
+            _screenshot(path)
             written.append(path)
         return {"written": written}
 
@@ -215,7 +228,7 @@ def step_cam():
         dialog = FreeCADGui.Control.activeDialog()
         written = []
         for path in filter(None, os.environ.get("BLADECAM_SIM_SCREENSHOT", "").split(";")):
-            subprocess.run(["import", "-window", "root", path], check=True, timeout=60)
+            _screenshot(path)
             written.append(path)
         if dialog:
             FreeCADGui.Control.closeDialog()

@@ -8,6 +8,7 @@ neither read nor changed.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import shlex
@@ -25,12 +26,17 @@ CLI = REPO / ".venv" / "bin" / "blade-cam"
 #: ``tests/freecad/trixie_chroot.sh run freecadcmd`` (FreeCAD 1.0 in a chroot: make
 #: test-freecad1).
 FREECADCMD = os.environ.get("BLADECAM_FREECADCMD", "")
+#: The same for the GUI ``freecad`` (run under the host's ``xvfb-run``; the chroot sees its
+#: X socket and Xauthority through the bind-mounted /tmp).
+FREECAD_GUI = os.environ.get("BLADECAM_FREECAD", "")
 
 
 def require(tool: str) -> str:
     """Path of an executable, or skip the test naming what is missing."""
     if tool == "freecadcmd" and FREECADCMD:
         return FREECADCMD
+    if tool == "freecad" and FREECAD_GUI:
+        return FREECAD_GUI
     found = shutil.which(tool)
     if found is None:
         pytest.skip(f"{tool} not installed (FreeCAD tests need FreeCAD 0.20+ and its tools)")
@@ -92,7 +98,7 @@ def run_script(
             "-a",
             "-s",
             "-screen 0 1280x800x24",
-            require("freecad"),
+            *shlex.split(require("freecad")),
             str(SCRIPTS / script),
         ]
     elif FREECADCMD:
@@ -126,8 +132,9 @@ def value(results: dict, name: str):
     return entry["value"]
 
 
+@functools.cache
 def cli_has(subcommand: str) -> bool:
-    """True when the project's ``blade-cam`` has ``subcommand``."""
+    """True when the project's ``blade-cam`` has ``subcommand`` (asked once per session)."""
     if not CLI.is_file():
         return False
     try:
@@ -139,23 +146,39 @@ def cli_has(subcommand: str) -> bool:
     return proc.returncode == 0
 
 
-def tiny_case(root: Path, subcommands: tuple[str, ...] = ("make-case", "repair")) -> Path:
-    """A tiny paper case written to ``root/case`` by the engine's CLI.
+#: Scan points kept by :func:`tiny_case` (a random subset, seeded): the engine's cost of
+#: reconstruct, deposit, clip and correct grows with the scan; 5000 of the tiny case's 20000
+#: points still cover both flanks, the edges and the deposit.
+SCAN_POINTS = 5000
 
-    Skips the test when the CLI lacks any of ``subcommands`` (``make-case`` is always
-    needed).
+
+def tiny_case(
+    root: Path,
+    source: Path,
+    subcommands: tuple[str, ...] = ("repair",),
+    *,
+    scan_points: int | None = SCAN_POINTS,
+) -> Path:
+    """A copy of the session's tiny paper case (``source``, conftest's ``tiny_case_dir``).
+
+    The case is written once per session by blade_cam (shared with the engine's tests); each
+    FreeCAD module gets its own copy in ``root/case``, its scan thinned to ``scan_points``
+    (a seeded random subset; None keeps all). Skips the test when the CLI lacks any of
+    ``subcommands``.
     """
-    for sub in ("make-case", *subcommands):
+    for sub in subcommands:
         if not cli_has(sub):
             pytest.skip(f"blade-cam {sub} not available (engine CLI not installed or incomplete)")
     case = root / "case"
-    proc = subprocess.run(
-        [str(CLI), "make-case", str(case), "--preset", "paper", "--size", "tiny"],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr
+    shutil.copytree(source, case)
+    if scan_points is not None:
+        import numpy as np
+        import trimesh
+
+        points = np.asarray(trimesh.load(case / "scan.ply", process=False).vertices)
+        if len(points) > scan_points:
+            keep = np.random.default_rng(0).choice(len(points), scan_points, replace=False)
+            trimesh.PointCloud(points[np.sort(keep)]).export(case / "scan.ply")
     return case
 
 

@@ -18,7 +18,11 @@ WORK = os.environ["BLADECAM_WORK"]
 @check("loaded_as_mod")
 def _loaded_as_mod():
     # Init.py of the Mod ran if its import type is registered.
-    return {"json_importers": FreeCAD.getImportType("json"), "gui_up": bool(FreeCAD.GuiUp)}
+    return {
+        "json_importers": FreeCAD.getImportType("json"),
+        "case_importers": FreeCAD.getImportType("bladecam.json"),
+        "gui_up": bool(FreeCAD.GuiUp),
+    }
 
 
 _common.ensure_addon_on_path()
@@ -258,7 +262,7 @@ def _case_import_and_colours():
 
     from BladeCAM import colours
 
-    module = importlib.import_module(FreeCAD.getImportType("json")[-1])
+    module = importlib.import_module(FreeCAD.getImportType("bladecam.json")[-1])
     doc = module.open(os.environ["BLADECAM_CASE_JSON"])
     nominal = doc.getObject("Nominal")
     n = nominal.Mesh.CountPoints

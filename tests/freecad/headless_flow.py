@@ -16,9 +16,11 @@ from _common import check  # noqa: E402
 
 _common.ensure_addon_on_path()
 
-from BladeCAM import features, flow, preferences  # noqa: E402
+from BladeCAM import features, flow, preferences, toolcontroller  # noqa: E402
 
 CASE = os.environ["BLADECAM_CASE"]
+#: Finishing scallop (mm): coarse, so the tiny case programs few passes (engine time).
+SCALLOP_MM = 0.1
 WORK = os.environ["BLADECAM_WORK"]
 MACHINE = os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt")
 preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
@@ -39,6 +41,8 @@ def _path_info(obj):
             "number": obj.ToolController.ToolNumber,
             "diameter": obj.ToolController.Tool.Diameter.Value,
             "spindle": obj.ToolController.SpindleSpeed,
+            "bit": toolcontroller.bit_geometry(obj.ToolController),
+            "shape": os.path.basename(str(getattr(obj.ToolController.Tool, "BitShape", ""))),
         },
         "seconds": obj.EngineSeconds,
     }
@@ -52,7 +56,7 @@ def _flow():
         os.path.join(CASE, "nominal.ply"),
         os.path.join(CASE, "scan.ply"),
         tool_diameter_mm=6.0,
-        scallop_mm=0.02,
+        scallop_mm=SCALLOP_MM,
         machine=MACHINE,
         dialect="linuxcnc",
         gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1",
@@ -92,6 +96,7 @@ def _job():
                 "label": job.Label,
                 "models": len(job.Model.Group),
                 "stock": [box.XMin, box.YMin, box.ZMin, box.XMax, box.YMax, box.ZMax],
+                "stock_info": _common.stock_info(job, STATE["scan"].Points.Points),
                 "clearance": job.SetupSheet.ClearanceHeightOffset.Value,
                 "safe": job.SetupSheet.SafeHeightOffset.Value,
                 "tools": [tc.Name for tc in job.Tools.Group],
@@ -131,7 +136,7 @@ def _steps():
     # The step-by-step commands: reconstruct, nominal toolpaths, transfer + clip, deviation.
     doc = FreeCAD.getDocument("Flow")
     rec = flow.reconstruct(doc, STATE["nominal"], STATE["scan"])
-    paths = flow.toolpaths(doc, STATE["nominal"], tool_diameter_mm=6.0, scallop_mm=0.02)
+    paths = flow.toolpaths(doc, STATE["nominal"], tool_diameter_mm=6.0, scallop_mm=SCALLOP_MM)
     moved = flow.transfer(doc, paths, rec, STATE["scan"], clip=True)
     reference = flow.import_nominal(doc, os.path.join(CASE, "reference.ply"), name="Reference")
     deviation = flow.show_deviation(doc, rec, reference)
@@ -165,6 +170,16 @@ def _engine_runs():
     return [run for run in jobs.HISTORY if run != "convert"]  # convert: reading a file
 
 
+def _npz_tool(path):
+    """The tool the engine wrote into its toolpaths NPZ (``meta`` JSON), read here."""
+    import json
+
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as data:
+        return json.loads(str(data["meta"]))["tool"]
+
+
 @check("second_toolpaths")
 def _second_toolpaths():
     # A second toolpaths object with another tool: its own Name, folder, files and tool.
@@ -172,7 +187,7 @@ def _second_toolpaths():
     first = STATE["toolpaths"]
     digest = features.file_digest(features.toolpath_file(first))
     second = flow.toolpaths(
-        doc, STATE["nominal"], tool_diameter_mm=4.0, scallop_mm=0.02, strategies=["tip"]
+        doc, STATE["nominal"], tool_diameter_mm=4.0, scallop_mm=SCALLOP_MM, strategies=["tip"]
     )
     STATE["toolpaths2"] = second
 
@@ -184,6 +199,8 @@ def _second_toolpaths():
             "data": obj.ToolpathData,
             "tc": obj.ToolController.Name,
             "tc_diameter": obj.ToolController.Tool.Diameter.Value,
+            "bit": toolcontroller.bit_geometry(obj.ToolController),
+            "engine_tool": _npz_tool(obj.ToolpathFile),
             "comment": comments[0] if comments else "",
         }
 

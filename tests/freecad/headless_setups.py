@@ -20,6 +20,8 @@ _common.ensure_addon_on_path()
 from BladeCAM import flow, preferences  # noqa: E402
 
 CASE = os.environ["BLADECAM_CASE"]
+#: Finishing scallop (mm): coarse, so the tiny case programs few passes (engine time).
+SCALLOP_MM = 0.1
 WORK = os.environ["BLADECAM_WORK"]
 GOUGE = os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1"
 preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
@@ -71,7 +73,7 @@ def _flow():
         os.path.join(CASE, "nominal.ply"),
         os.path.join(CASE, "scan.ply"),
         tool_diameter_mm=6.0,
-        scallop_mm=0.02,
+        scallop_mm=SCALLOP_MM,
         machine="generic-3axis",
         gouge_check=GOUGE,
     )
@@ -92,6 +94,7 @@ def _flow():
         "report_setups": json.load(open(repair.SimulationFile, encoding="utf-8"))["setups"],
         "setups": [_setup_info(o) for o in repair.SetupPaths],
         "deformed_bbox": [bbox.XMin, bbox.YMin, bbox.ZMin, bbox.XMax, bbox.YMax, bbox.ZMax],
+        "deformed_points": objs["deformed"].Mesh.CountPoints,
     }
 
 
@@ -115,8 +118,10 @@ def _jobs():
                 "label": job.Label,
                 "op": op.Name,
                 "stock": [box.XMin, box.YMin, box.ZMin, box.XMax, box.YMax, box.ZMax],
-                "feeds_min": [min(f[i] for f in feeds) for i in range(3)],
-                "feeds_max": [max(f[i] for f in feeds) for i in range(3)],
+                "stock_info": _common.stock_info(
+                    job, STATE["scan"].Points.Points, op.ScanToMachine
+                ),
+                "feeds": feeds,
                 "tools": [tc.Name for tc in job.Tools.Group],
                 "post_file": post_file,
                 "op_tc": op.ToolController.Name,
@@ -183,4 +188,8 @@ def _to_five_axis():
         "gcode_files": list(repair.GcodeFiles),
         "moves": repair.Moves,
         "state": list(repair.State),
+        "reconstruction": json.load(open(repair.SimulationFile, encoding="utf-8"))[
+            "reconstruction"
+        ],
+        "deformed_points": repair.Deformed.Mesh.CountPoints,
     }

@@ -5,6 +5,7 @@
 #   tests/freecad/trixie_chroot.sh run CMD ...    # mounts, runs CMD inside, unmounts
 # Needs root (debootstrap, mount, chroot). CHROOT overrides the cache folder.
 set -eu
+PATH="$PATH:/usr/sbin:/sbin"  # chroot, debootstrap, mountpoint live there
 CHROOT=${CHROOT:-/var/cache/blade_cam/trixie}
 REPO=$(cd "$(dirname "$0")/../.." && pwd)
 STAMP="$CHROOT/.freecad-ok"
