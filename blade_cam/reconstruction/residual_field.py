@@ -64,6 +64,7 @@ from blade_cam.tolerances import RECONSTRUCTION
 __all__ = [
     "ResidualFieldConfig",
     "ThicknessPairs",
+    "coarse_basis",
     "fit_residual_field",
     "pairs_along_directions",
     "plate_directions",
@@ -96,8 +97,18 @@ class ResidualFieldConfig:
         Rings of neighbours over which the residuals are averaged for that test.
     significance : float
         Noise deviations the local residual mean must exceed to count as a field.
+    coarsen : bool
+        Solve for one unknown per vertex only where the data show a field (and
+        ``fine_rings`` rings around it); elsewhere on ``coarse_levels`` levels of maximal
+        independent sets of the vertices (:func:`coarse_basis`).
+    coarse_levels : int
+    fine_rings : int
+        Rings around the vertices with a field that keep their own unknown too.
     iterations : int
-        Closest-point refreshes (one factorisation for all).
+        Most closest-point matchings (one factorisation for all).
+    refresh_fraction : float
+        A further matching only while the last step moved a vertex by more than this
+        fraction of the first matching's (wide) trimming width.
     trim_sigma, min_trim_mm, max_distance_mm : float
         Trimming of the matches. The floor is wide (0.12 mm, 6 sigmas of the paper's
         noise): the points of a dent the current field has not yet followed must stay
@@ -110,8 +121,12 @@ class ResidualFieldConfig:
     relative_noise: float = 0.3
     max_noise_mm: float = 0.008
     iterations: int = 2
+    refresh_fraction: float = 0.5
     rings: int = 3
     significance: float = 3.0
+    coarsen: bool = True
+    coarse_levels: int = 1
+    fine_rings: int = 1
     trim_sigma: float = 3.0
     min_trim_mm: float = 0.12
     max_distance_mm: float = 1.5
@@ -320,6 +335,11 @@ def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
     return np.maximum(rho, max(floor, 1e-12))
 
 
+def _density_seen(F, n, face, bary) -> np.ndarray:
+    """Barycentric weight of the matched points at each vertex: (n,)."""
+    return np.bincount(F[face].ravel(), weights=bary.ravel(), minlength=n)
+
+
 def _smooth_log(lam: np.ndarray, adjacency, passes: int = 3) -> np.ndarray:
     """``lam`` averaged in the log over ``passes`` rings.
 
@@ -361,6 +381,183 @@ def _local_targets(
     floor = cfg.density_floor * float(np.median(seen)) if len(seen) else np.inf
     mag = np.where(den >= floor, mag, 0.0)
     return np.clip(cfg.relative_noise * mag, cfg.target_noise_mm, cfg.max_noise_mm)
+
+
+def _dilate(mask: np.ndarray, adjacency, rings: int) -> np.ndarray:
+    """``mask`` grown by ``rings`` rings of neighbours."""
+    m = mask.astype(np.float64)
+    for _ in range(rings):
+        m = m + adjacency @ m
+    return m > 0
+
+
+def _linear_weights(X, N, rows, cands, counts) -> np.ndarray:
+    """Least-norm weights of candidate vertices reproducing constants and linear functions.
+
+    ``rows`` (k,) the interpolated vertices, ``cands`` (k, c) their candidates (padded
+    with -1), ``counts`` (k,). Weights ``b`` with ``sum b = 1`` and ``sum b (x_j - x_i) = 0``
+    in the tangent plane of ``x_i``; rows whose candidates do not span the plane (or give
+    large weights) take the plain mean.
+    """
+    valid = cands >= 0
+    rel = X[np.where(valid, cands, 0)] - X[rows][:, None, :]
+    n = N[rows]
+    e1 = np.cross(n, np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0, 0]], [[0, 1.0, 0]]))
+    e1 /= np.maximum(np.linalg.norm(e1, axis=1, keepdims=True), 1e-12)
+    e2 = np.cross(n, e1)
+    scale = np.maximum(np.linalg.norm(rel, axis=2).max(axis=1), 1e-12)[:, None]
+    M = (
+        np.stack(
+            [
+                valid.astype(float),
+                (rel @ e1[:, :, None])[..., 0] / scale,
+                (rel @ e2[:, :, None])[..., 0] / scale,
+            ],
+            axis=1,
+        )
+        * valid[:, None, :]
+    )
+    G = M @ M.transpose(0, 2, 1) + 1e-12 * np.eye(3)
+    ok = (counts >= 3) & (np.linalg.cond(G) < 1e8)
+    wts = np.where(valid, 1.0, 0.0) / np.maximum(counts, 1)[:, None]
+    if ok.any():
+        lam = np.linalg.solve(G[ok], np.tile([1.0, 0.0, 0.0], (int(ok.sum()), 1))[..., None])
+        lin = (M[ok].transpose(0, 2, 1) @ lam)[..., 0]
+        good = np.abs(lin).max(axis=1) <= 3.0
+        idx = np.flatnonzero(ok)[good]
+        wts[idx] = lin[good]
+    return wts
+
+
+def _padded(C: sp.csr_matrix, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column indices of each row of ``C`` (the first ``width``), padded with -1."""
+    counts = np.minimum(np.diff(C.indptr), width)
+    out = np.full((C.shape[0], width), -1, dtype=np.int64)
+    pos = np.arange(width)[None, :]
+    take = pos < counts[:, None]
+    src = C.indptr[:-1, None] + pos
+    out[take] = C.indices[src[take]]
+    return out, counts
+
+
+def _nearest(X, rows, cands, counts, *, cfg_keep: int):
+    """The ``cfg_keep`` candidates nearest each row's vertex (sparser prolongation)."""
+    valid = cands >= 0
+    dist = np.linalg.norm(X[np.where(valid, cands, 0)] - X[rows][:, None, :], axis=2)
+    order = np.argsort(np.where(valid, dist, np.inf), axis=1)[:, :cfg_keep]
+    picked = np.take_along_axis(cands, order, axis=1)
+    return picked, np.minimum(counts, cfg_keep)
+
+
+def _independent_set(A: sp.csr_matrix, fine: np.ndarray, X, N, seed: int):
+    """One level of :func:`coarse_basis`: (n, m) prolongation, the subset's (m,) indices."""
+    n = A.shape[0]
+    prio = np.random.default_rng(seed).random(n) + 1.0
+    state = np.where(fine, 1, 0).astype(np.int8)  # 1 in, -1 out, 0 undecided
+    state[(A @ (state == 1).astype(np.float64) > 0) & (state == 0)] = -1
+    while (state == 0).any():
+        und = state == 0
+        best = (A @ sp.diags(np.where(und, prio, 0.0))).max(axis=1).toarray().ravel()
+        join = und & (prio > best)
+        state[join] = 1
+        state[(A @ join.astype(np.float64) > 0) & (state == 0)] = -1
+    coarse = np.flatnonzero(state == 1)
+    out = np.flatnonzero(state == -1)
+    col = np.full(n, -1)
+    col[coarse] = np.arange(len(coarse))
+    # candidates: the neighbours in the set, or those within more rings (up to 4) while
+    # fewer than 3 (the linear reproduction needs a triangle around the vertex)
+    in_set = sp.diags((state == 1).astype(np.float64))
+    R = A[out].tocsr()
+    todo = np.ones(len(out), dtype=bool)
+    parts, rows = [], []
+    for ring in range(4):
+        C = (R @ in_set).tocsr()
+        C.eliminate_zeros()
+        done = todo & ((np.diff(C.indptr) >= 3) | (ring == 3))
+        parts.append(C[done])
+        rows.append(out[done])
+        todo &= ~done
+        if not todo.any():
+            break
+        R = (R + R @ A).tocsr()
+    C = sp.vstack(parts).tocsr()
+    rows = np.concatenate(rows)
+    cands, counts = _padded(C, 12)
+    cands, counts = _nearest(X, rows, cands, counts, cfg_keep=6)
+    wts = _linear_weights(X, N, rows, cands, counts)
+    keep = cands >= 0
+    r = np.concatenate([coarse, np.repeat(rows, keep.sum(axis=1))])
+    c = np.concatenate([np.arange(len(coarse)), col[cands[keep]]])
+    v = np.concatenate([np.ones(len(coarse)), wts[keep]])
+    return sp.csr_matrix((v, (r, c)), shape=(n, len(coarse))), coarse
+
+
+def coarse_basis(
+    adjacency,
+    fine: np.ndarray,
+    *,
+    levels: int,
+    vertices: np.ndarray,
+    normals: np.ndarray,
+    seed: int = 0,
+) -> sp.csr_matrix:
+    """Prolongation ``w = P c`` onto a vertex subset chosen from where the field varies.
+
+    Every ``fine`` vertex keeps its own unknown; elsewhere, per level, a maximal
+    independent set of the remaining vertices (Luby's rounds, seeded priorities) does, and
+    every other vertex takes the least-norm weights of its neighbours in the set that
+    reproduce constant and linear fields (the thin plate's null space: a plain mean would
+    make a tilted field cost bending energy, and the continuation into a region without
+    data would not be C1). The next level works on the graph of the set (two of its
+    vertices adjacent when they share a neighbour).
+
+    Parameters
+    ----------
+    adjacency : (n, n) scipy.sparse matrix
+        Vertex adjacency (symmetric, no diagonal).
+    fine : (n,) bool
+        Vertices that keep their own unknown.
+    levels : int
+        Levels of independent sets (0: the identity).
+    vertices, normals : (n, 3) float
+        Positions and unit normals (the tangent planes of the linear reproduction).
+    seed : int
+
+    Returns
+    -------
+    (n, m) scipy.sparse.csr_matrix
+        Rows sum to one.
+    """
+    A = sp.csr_matrix(adjacency, dtype=np.float64)
+    basis = sp.identity(A.shape[0], format="csr")
+    keep = np.asarray(fine, dtype=bool)
+    X, N = np.asarray(vertices, float), np.asarray(normals, float)
+    for level in range(levels):
+        Pl, chosen = _independent_set(A, keep, X, N, seed + level)
+        basis = (basis @ Pl).tocsr()
+        pattern = (Pl.T @ (A + sp.identity(A.shape[0])) @ Pl).tocsr()
+        pattern.setdiag(0.0)
+        pattern.eliminate_zeros()
+        A = (pattern != 0).astype(np.float64).tocsr()
+        keep, X, N = keep[chosen], X[chosen], N[chosen]
+    return basis
+
+
+def _reduced_inverse(H, a, k: int, basis: sp.csr_matrix | None):
+    """Inverse of the bordered system, on the unknowns ``w = basis c`` if given."""
+    n = H.shape[0]
+    if basis is None:
+        return _bordered_inverse(factor_spd(H), a, k, n)
+    Hc = (basis.T @ H @ basis).tocsr()
+    m = Hc.shape[0]
+    inner = _bordered_inverse(factor_spd(Hc), basis.T @ a, k, m)
+
+    def inv(b):
+        x = inner(np.append(basis.T @ b[:n], b[n]))
+        return np.append(basis @ x[:m], x[m])
+
+    return inv
 
 
 def _bordered_inverse(solve, a: np.ndarray, k: int, n: int):
@@ -431,7 +628,8 @@ def fit_residual_field(
         raise BladeCamInputError(f"model_V: expected shape {V0.shape}, got {X0.shape}")
     P = as_points(points, name="points", min_count=100)
     n = len(V0)
-    d = vertex_normals(V0, F) if directions is None else np.asarray(directions, float)
+    n0 = vertex_normals(V0, F)
+    d = n0 if directions is None else np.asarray(directions, float)
     if d.shape != V0.shape:
         raise BladeCamInputError(f"directions: expected shape {V0.shape}, got {d.shape}")
     sigma = max(float(noise_mm), 1e-6)
@@ -487,13 +685,33 @@ def fit_residual_field(
                 Wm = Wm + cfg.thickness_weight * per_vertex * (T.T @ T)
             H = (D.T @ D + Wm + 1e-9 * per_vertex * sp.identity(n, format="csr")).tocsr()
             a = np.asarray(D.T @ np.ones(len(fu))).ravel()
-            solve = _bordered_inverse(factor_spd(H), a, len(fu), n)
+            basis = None
+            if cfg.coarsen:
+                # the unknowns: every vertex where the data show a field, every other
+                # vertex elsewhere (the smooth part needs no more; a third of the size,
+                # a sixth of the factorisation)
+                # and where there is no data: the continuation (C1 into the rebuilt tip)
+                # is the thin plate's own, on every vertex
+                bare = _density_seen(F, n, fu, bu) == 0
+                feature = _dilate(
+                    (tau > cfg.target_noise_mm * (1.0 + 1e-9)) | bare, adj, cfg.fine_rings
+                )
+                basis = coarse_basis(
+                    adj, feature, levels=cfg.coarse_levels, vertices=V0, normals=n0
+                )
+                details["unknowns"] = int(basis.shape[1])
+            solve = _reduced_inverse(H, a, len(fu), basis)
         # Newton step from (w, delta) on the energy of these matches (the bordered system
         # of the field and the offset, [[H, a], [a', k]]).
         step = solve(np.append(D.T @ e - Wm @ w, e.sum()))
         w = w + step[:n]
         offset += float(step[n])
         X = X0 + w[:, None] * d
+        # Refresh the matches only when the field moved by a sizeable part of the first
+        # (wide) trimming: then points the first matches trimmed may belong to it.
+        wide = max(cfg.min_trim_mm, cfg.max_distance_mm * 0.35**2)
+        if np.abs(step[:n]).max() <= cfg.refresh_fraction * wide:
+            break
     details["smoothing_length_mm"] = float(np.median((lam / rho) ** 0.25))
     details["min_smoothing_length_mm"] = float(np.min((lam / rho) ** 0.25))
     details["support"] = np.bincount(F[fu].ravel(), weights=bu.ravel(), minlength=n)
