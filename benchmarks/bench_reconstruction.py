@@ -4,8 +4,10 @@ Per deformation kind (``make_case(deformation=...)``: the preset's untwist/bend/
 family alone, then each new kind added to it, ``mixed`` = issue 9's reference, ``fem`` =
 the linear-elastic FEM deformation), one case and one scan, measured in the same run:
 
-* blade_cam refined, section field only (``residual_field=False``: the model of the
-  previous default);
+* blade_cam refined, section field only (``residual_field=False``);
+* blade_cam refined with the previous residual field (``--previous REV``: the
+  ``residual_field`` module of that git revision, loaded with ``git show``, in place of the
+  current one — the previous default, measured in the same run);
 * blade_cam refined (default: section field + thin-plate residual field);
 * blade_cam ``--method paper`` (Su et al. as published);
 * ``trimesh.registration.nricp_amberg`` (template = the nominal after the rigid ICP, target
@@ -22,18 +24,22 @@ process, so its peak RSS is its own), and the default on other nominals (fir-tre
 a separate platform shell, a pymeshlab isotropic remesh, Rotor 37), other seeds.
 
 Usage: ``python benchmarks/bench_reconstruction.py [--size small|default|tiny]
-[--kinds family,dent,curl,...] [--seeds 0] [--amberg] [--sweep 200000,1000000]
-[--variants] [--rotor37 DIR]``
+[--kinds family,dent,curl,...] [--seeds 0,1,2] [--seed-kinds dent,fem,mixed]
+[--previous REV] [--amberg] [--amberg-steps 3] [--amberg-seeds 0]
+[--sweep 200000,1000000] [--variants] [--default-kinds dent,mixed] [--rotor37 DIR]``
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import resource
 import subprocess
 import sys
 import time
+import types
+from pathlib import Path
 
 import numpy as np
 
@@ -73,6 +79,34 @@ def run_blade_cam(case, cfg: ReconstructionConfig):
     return rec, time.perf_counter() - t, time.process_time() - c
 
 
+def previous_module(rev: str):
+    """The ``residual_field`` module of git revision ``rev`` (the previous default's)."""
+    repo = Path(__file__).resolve().parents[1]
+    src = subprocess.run(
+        ["git", "-C", str(repo), "show", f"{rev}:blade_cam/reconstruction/residual_field.py"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    mod = types.ModuleType(f"residual_field_{rev}")
+    sys.modules[mod.__name__] = mod  # dataclasses look their module up
+    exec(compile(src, f"residual_field@{rev}", "exec"), mod.__dict__)
+    return mod
+
+
+@contextlib.contextmanager
+def residual_fit_of(mod):
+    """Run the pipeline with ``mod.fit_residual_field`` in place of the current one."""
+    import blade_cam.reconstruction.pipeline as pipeline
+
+    keep = pipeline.fit_residual_field
+    pipeline.fit_residual_field = mod.fit_residual_field
+    try:
+        yield
+    finally:
+        pipeline.fit_residual_field = keep
+
+
 def run_amberg(case, rigid_T, *, steps: int):
     import trimesh
     from trimesh.registration import nricp_amberg
@@ -108,7 +142,8 @@ def row(name, s, offset, wall, cpu) -> str:
 
 
 def kind_table(kind: str, args) -> None:
-    for seed in args.seeds:
+    seeds = args.seeds if kind in args.seed_kinds or not args.seed_kinds else args.seeds[:1]
+    for seed in seeds:
         case = case_of(kind, size=args.size, seed=seed)
         print(
             f"\n### {kind} (size {args.size}, seed {seed}: {len(case.nominal_vertices)} "
@@ -116,19 +151,32 @@ def kind_table(kind: str, args) -> None:
         )
         print(HEAD)
         rec = None
-        for name, cfg in (
+        methods = [
             (
-                "refined, section field only (previous model)",
+                "refined, section field only",
                 ReconstructionConfig(residual_field=False),
+                contextlib.nullcontext(),
             ),
-            ("refined (default)", ReconstructionConfig()),
-            ("paper (Su et al.)", ReconstructionConfig(method="paper")),
-        ):
-            r, wall, cpu = run_blade_cam(case, cfg)
+        ]
+        if args.previous_module is not None:
+            methods.append(
+                (
+                    f"refined, previous residual field ({args.previous})",
+                    ReconstructionConfig(),
+                    residual_fit_of(args.previous_module),
+                )
+            )
+        methods += [
+            ("refined (default)", ReconstructionConfig(), contextlib.nullcontext()),
+            ("paper (Su et al.)", ReconstructionConfig(method="paper"), contextlib.nullcontext()),
+        ]
+        for name, cfg, ctx in methods:
+            with ctx:
+                r, wall, cpu = run_blade_cam(case, cfg)
             off = r.report.get("refinement", {}).get("scanner_offset_mm")
             print(row(name, score(case, r.vertices), off, wall, cpu), flush=True)
             rec = r if name.startswith("refined (") else rec
-        if args.amberg:
+        if args.amberg and seed in args.amberg_seeds:
             T = invert_transform(rec.nominal_to_scan)
             Vs, wall, cpu = run_amberg(case, T, steps=args.amberg_steps)
             print(
@@ -138,7 +186,8 @@ def kind_table(kind: str, args) -> None:
                     None,
                     wall,
                     cpu,
-                )
+                ),
+                flush=True,
             )
 
 
@@ -199,6 +248,10 @@ def variants(args) -> None:
         ),
         ("pymeshlab isotropic remesh (own topology)", lambda: foreign_case(base, "remesh")),
     ]
+    for kind in args.default_kinds:
+        cases.append(
+            (f"default size, {kind} kind", lambda kind=kind: case_of(kind, size="default", seed=0))
+        )
     if args.rotor37:
         cases.append(
             (
@@ -228,6 +281,12 @@ def main() -> None:
     ap.add_argument("--seeds", default="0")
     ap.add_argument("--amberg", action="store_true", help="also trimesh nricp_amberg (slow)")
     ap.add_argument("--amberg-steps", type=int, default=3)
+    ap.add_argument("--amberg-seeds", default="0", help="seeds with the amberg row")
+    ap.add_argument("--seed-kinds", default="", help="kinds run on every seed (default: all kinds)")
+    ap.add_argument(
+        "--previous", default=None, help="git revision of the previous residual field (a peer)"
+    )
+    ap.add_argument("--default-kinds", default="", help="kinds with a default-size row (variants)")
     ap.add_argument(
         "--sweep", default="", help="scan sizes of the timing rows, e.g. 200000,1000000"
     )
@@ -236,6 +295,10 @@ def main() -> None:
     args = ap.parse_args()
     args.seeds = [int(x) for x in args.seeds.split(",") if x]
     args.sweep = [int(x) for x in args.sweep.split(",") if x]
+    args.amberg_seeds = [int(x) for x in args.amberg_seeds.split(",") if x]
+    args.seed_kinds = [k for k in args.seed_kinds.split(",") if k]
+    args.default_kinds = [k for k in args.default_kinds.split(",") if k]
+    args.previous_module = previous_module(args.previous) if args.previous else None
     print("# Reconstruction benchmark (paper noise: mean 0.02, std 0.02 mm, 1 % edge outliers)")
     for kind in [k for k in args.kinds.split(",") if k]:
         kind_table(kind, args)
