@@ -87,7 +87,7 @@ def _independent_check(result, truth_V, truth_F, region, scan, tool) -> dict:
         sim = simulate(result.program, truth_V, truth_F, tool=tool, region_mask=region)
         return {"check": "simulate", **{k: v for k, v in sim.to_dict().items()}}
     rep = sweep_verify(
-        result.program,
+        list(result.programs) or result.program,  # set-ups: no travel between them
         truth_V,
         truth_F,
         tool=tool,

@@ -179,3 +179,25 @@ def test_a_rapid_through_deposit_an_earlier_feed_cut_away_is_not_listed():
     assert sweep_verify(after, V, F, deposit_points=bump).links_inside == ()
     before = prog(over + cut, [R, R, R, Fe, R])
     assert sweep_verify(before, V, F, deposit_points=bump).links_inside == (1,)
+
+
+def test_setups_swept_as_a_sequence_do_not_travel_between_them():
+    from blade_cam.cam.program import concatenate
+
+    V, F = box()
+
+    def prog(tips):
+        k = len(tips)
+        return ClProgram(
+            tip=np.array(tips, dtype=float),
+            axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
+            motion=np.zeros(k, np.int8),
+            feed_mm_per_min=np.zeros(k),
+            tool=TOOL,
+        )
+
+    # Each set-up keeps beside the box; the straight way from one to the other crosses it.
+    a, b = prog([(-30.0, 0.0, 20.0), (-30.0, 0.0, -3.0)]), prog([(30.0, 0.0, -3.0), (30, 0, 20)])
+    assert sweep_verify(concatenate([a, b]), V, F).links_inside == (2,)
+    rep = sweep_verify([a, b], V, F)
+    assert rep.links_inside == () and rep.n_moves == 4

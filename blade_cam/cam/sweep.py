@@ -198,6 +198,25 @@ def sweep_poses(program: ClProgram, *, step_mm: float, reach_mm: float | None = 
     return SweepPoses(move, t, a, program.motion[move] == Motion.RAPID)
 
 
+def _setup_poses(programs, *, step_mm: float, reach_mm: float) -> SweepPoses:
+    """Poses of several set-ups' programs in order; moves numbered on through them.
+
+    Between two set-ups the part is re-fixtured: the tool does not travel from the last
+    point of one to the first of the next (no poses there).
+    """
+    parts, offset = [], 0
+    for p in programs:
+        q = sweep_poses(p, step_mm=step_mm, reach_mm=reach_mm)
+        parts.append(SweepPoses(q.move + offset, q.tip, q.axis, q.rapid))
+        offset += len(p)
+    return SweepPoses(
+        np.concatenate([q.move for q in parts]),
+        np.concatenate([q.tip for q in parts]).reshape(-1, 3),
+        np.concatenate([q.axis for q in parts]).reshape(-1, 3),
+        np.concatenate([q.rapid for q in parts]),
+    )
+
+
 def _joint_poses(machine, setup, joints, rapid, *, step_mm: float, reach_mm: float) -> SweepPoses:
     """Poses of a posted program, joints interpolated linearly (the machine's motion)."""
     from blade_cam.cam.kinematics import forward
@@ -316,9 +335,11 @@ def sweep_verify(
 
     Parameters
     ----------
-    source : ClProgram or path or Rs274Result
+    source : ClProgram or sequence of ClProgram or path or Rs274Result
         The program: cutter locations (workpiece frame), a CLDATA file, a G-code file
-        (interpreted with LinuxCNC ``rs274``) or rs274's moves of one.
+        (interpreted with LinuxCNC ``rs274``) or rs274's moves of one. A sequence: the
+        programs of several set-ups, one after the other (moves numbered on through them;
+        no motion from one set-up's last point to the next one's first).
     truth_V : (n, 3) float
         The true part (e.g. the true deformed blade), workpiece frame, closed.
     truth_F : (m, 3) int
@@ -359,13 +380,23 @@ def sweep_verify(
         raise BladeCamInputError(
             f"surface_spacing_mm: expected a positive length, got {surface_spacing_mm}"
         )
+    setups = None
+    if (
+        isinstance(source, list | tuple)
+        and source
+        and all(isinstance(p, ClProgram) for p in source)
+    ):
+        setups, source = list(source), source[0]
     program, joints = _load_source(source, tool, machine, setup)
     tool = program.tool if tool is None else tool
     if not isinstance(tool, BallEndMill):
         raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
     r = tool.radius_mm
     step = step_fraction * r
-    if program is not None:
+    if setups is not None:
+        poses = _setup_poses(setups, step_mm=step, reach_mm=r)
+        n_moves = sum(len(p) for p in setups)
+    elif program is not None:
         poses = sweep_poses(program, step_mm=step, reach_mm=r)
         n_moves = len(program)
     else:
