@@ -7,8 +7,10 @@ import pytest
 import trimesh
 
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
 from blade_cam.reconstruction.residual_field import (
     ResidualFieldConfig,
+    coarse_basis,
     fit_residual_field,
     pairs_along_directions,
     plate_directions,
@@ -81,6 +83,27 @@ def test_pairs_along_the_plate_direction_see_no_thickness_change_of_a_plate_moti
     plate = np.abs(_thickness_change(V, F, along, X)[inner[along.vertex]]).max()
     assert own > 2e-3  # the dent's slope read as a thickness change
     assert plate < 1e-6  # exact: the rays meet the vertices across
+
+
+def test_the_coarse_basis_keeps_fine_vertices_and_reproduces_linear_fields(plate):
+    V, F, _, _ = plate
+    fine = np.hypot(V[:, 0] - 5.0, V[:, 1]) < 3.0
+    P = coarse_basis(
+        vertex_adjacency(F, len(V)), fine, levels=1, vertices=V, normals=vertex_normals(V, F)
+    )
+    assert P.shape[1] < 0.6 * len(V)
+    np.testing.assert_allclose(np.asarray(P.sum(axis=1)).ravel(), 1.0, atol=1e-9)
+    own = np.diff(P.indptr) == 1
+    assert own[fine].all()  # one unknown of their own each
+    cols = P.indices[P.indptr[:-1][own]]
+    assert len(np.unique(cols)) == P.shape[1]  # and every unknown is some vertex's own
+    # a linear field on the faces (off the rim and its sharp corners) is reproduced exactly
+    centre = np.empty(P.shape[1])
+    centre[cols] = np.flatnonzero(own)
+    f = 0.3 * V[:, 0] - 0.2 * V[:, 1] + 0.1
+    inner = (np.abs(V[:, 0]) < 19.0) & (np.abs(V[:, 1]) < 9.0)
+    err = P @ f[centre.astype(int)] - f
+    assert np.abs(err[inner]).max() < 1e-8
 
 
 def test_a_dent_is_recovered_on_a_plate_with_a_biased_scanner(plate):

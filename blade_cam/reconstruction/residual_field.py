@@ -602,8 +602,9 @@ def fit_residual_field(
         Unit displacement direction per vertex (:func:`plate_directions`); default the
         vertex normals of ``rest_V``.
     pairs : ThicknessPairs, optional
-        Vertices paired across the thickness (:func:`thickness_pairs`); None: no thickness
-        term (a single-sided surface).
+        Vertices paired across the thickness (:func:`thickness_pairs`); with
+        ``directions`` they are paired again along them (:func:`pairs_along_directions`).
+        None: no thickness term (a single-sided surface).
     config : ResidualFieldConfig, optional
 
     Returns
@@ -614,7 +615,8 @@ def fit_residual_field(
         ``offset_mm`` (the scanner offset: residuals are taken to ``model_V`` itself),
         ``residual_history_mm``, ``used_points`` ((k,) bool), ``smoothing_length_mm``
         (median cut-off length ``l``), ``support`` ((n,) float: used points around
-        each vertex, barycentric weights), ``thickness_pairs``.
+        each vertex, barycentric weights), ``thickness_pairs``, ``unknowns`` (size of
+        the solved system with ``coarsen``).
     """
     cfg = config or ResidualFieldConfig()
     if cfg.iterations < 1 or not cfg.target_noise_mm > 0:

@@ -16,6 +16,17 @@ outside of), zero at and below the platform.
 The elastic span-wise stretch under the centrifugal load is part of the solution; like the
 creep stretch it is hardly visible in a scan of a blade whose tip is rebuilt (see
 :mod:`blade_cam.synth.deformation_kinds`).
+
+So is the tilt of the sections: an elastic blade's sections turn with the slope of its
+bending (at the small case's tip, seed 0, the span displacement is ``-0.0055 - 0.0094 t`` mm,
+``t`` the thickness coordinate in mm: a 0.0094 rad tilt about the chord, plus 0.013 mm of
+stretch over the span), while the untwist/bend/camber family of
+:mod:`blade_cam.synth.deformation` moves its sections in their own planes (no tilt). The
+tip cap of a damaged blade is not scanned, and its span displacement is not seen on the
+flanks (their normals are across the span): a model that follows the family puts the
+rebuilt cap up to 0.05 mm off this field (the ``fem`` kind's rebuilt-region figure in
+``benchmarks/results_reconstruction.md``), and one that tilts its sections with the bending
+would be as far off the family.
 """
 
 from __future__ import annotations
