@@ -46,7 +46,7 @@ def _report_text() -> str:
     return "\n".join(w.toPlainText() for w in mw.findChildren(QtWidgets.QTextEdit))
 
 
-def _screenshot(path: str) -> None:
+def _grab_screen(path: str) -> None:
     """The whole virtual screen as a PNG: ImageMagick's ``import`` where installed, else Qt
     (inside the FreeCAD 1.0 chroot, which has no ImageMagick)."""
     if shutil.which("import"):
@@ -167,7 +167,7 @@ def step_screenshot():
         _wait(1500)
         written = []
         for path in filter(None, os.environ.get("BLADECAM_SCREENSHOT", "").split(";")):
-            _screenshot(path)
+            _grab_screen(path)
             written.append(path)
         return {"written": written}
 
@@ -228,7 +228,7 @@ def step_cam():
         dialog = FreeCADGui.Control.activeDialog()
         written = []
         for path in filter(None, os.environ.get("BLADECAM_SIM_SCREENSHOT", "").split(";")):
-            _screenshot(path)
+            _grab_screen(path)
             written.append(path)
         if dialog:
             FreeCADGui.Control.closeDialog()
