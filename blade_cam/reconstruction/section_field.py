@@ -81,7 +81,9 @@ class SectionFieldConfig:
         by 0.35 per iteration).
     converged_mm : float
         A fit stops once an iteration moved no vertex by more than this (mm), once the
-        trimming has annealed to its floor.
+        trimming has annealed to its floor (2 µm: a tenth of the scan noise; on the
+        default case the final fit's second refresh moves the extrapolated tip by 1 µm,
+        its third by 0.2 µm).
     search_converged_mm : float
         The same for the fits that only locate the deposit.
     same_faces_mm : float
@@ -105,7 +107,7 @@ class SectionFieldConfig:
     trim_sigma: float = 3.0
     min_trim_mm: float = 0.02
     max_distance_mm: float = 1.5
-    converged_mm: float = 1e-3
+    converged_mm: float = 2e-3
     search_converged_mm: float = 1e-2
     same_faces_mm: float = 0.05
     deposit_margin_mm: float = 1.0
