@@ -286,6 +286,10 @@ def test_one_path_job_per_setup_in_its_machine_frame(setups_run):
     for job in jobs:
         # Each Job owns its ToolController: the same 6 mm ball, copied for set-up 2.
         assert job["tools"] == [job["op_tc"]] and job["op_tc_diameter"] == pytest.approx(6.0)
+        engine_tool = flow["engine_tool"]  # the report's program.tool
+        assert job["op_tc_number"] == engine_tool["tool_number"]
+        for key in ("diameter_mm", "flute_length_mm", "shank_diameter_mm", "overall_length_mm"):
+            assert job["op_tc_bit"][key] == pytest.approx(engine_tool[key]), key
         # The stock: the scan's hull solid in this set-up's machine frame (the scan mapped
         # by the set-up transform lies in it), far smaller than the scan's box.
         stock = job["stock_info"]
@@ -306,12 +310,15 @@ def test_setup_job_posted_by_freecad_from_a_safe_height(setups_run):
     # Each set-up Job through FreeCAD's own Job post: accepted by rs274, and after the tool
     # change the first move is a rapid straight up, above everything the program does.
     results, _ = setups_run
+    number = harness.value(results, "flow")["engine_tool"]["tool_number"]
     for job in harness.value(results, "jobs"):
         path = Path(job["post_file"])
         proc = harness.rs274(path)
         assert proc.returncode == 0, proc.stdout[-1500:] + proc.stderr[-1500:]
         lines = path.read_text().splitlines()
-        tool_change = next(i for i, line in enumerate(lines) if re.match(r"M6 T\d+", line))
+        changes = [i for i, line in enumerate(lines) if re.match(r"M6 T\d+", line)]
+        assert [lines[i].split()[:2] for i in changes] == [["M6", f"T{number}"]]  # the tool
+        tool_change = changes[0]
         moves = [line for line in lines[tool_change:] if re.match(r"G[01] ", line)]
         first = re.match(r"G0 Z(-?[\d.]+)\s*$", moves[0])
         assert first is not None, moves[:3]

@@ -17,7 +17,7 @@ from _common import check  # noqa: E402
 
 _common.ensure_addon_on_path()
 
-from BladeCAM import flow, preferences  # noqa: E402
+from BladeCAM import flow, preferences, toolcontroller  # noqa: E402
 
 CASE = os.environ["BLADECAM_CASE"]
 #: Finishing scallop (mm): coarse, so the tiny case programs few passes (engine time).
@@ -95,6 +95,7 @@ def _flow():
         "setups": [_setup_info(o) for o in repair.SetupPaths],
         "deformed_bbox": [bbox.XMin, bbox.YMin, bbox.ZMin, bbox.XMax, bbox.YMax, bbox.ZMax],
         "deformed_points": objs["deformed"].Mesh.CountPoints,
+        "engine_tool": json.load(open(repair.SimulationFile, encoding="utf-8"))["program"]["tool"],
     }
 
 
@@ -126,6 +127,8 @@ def _jobs():
                 "post_file": post_file,
                 "op_tc": op.ToolController.Name,
                 "op_tc_diameter": op.ToolController.Tool.Diameter.Value,
+                "op_tc_bit": toolcontroller.bit_geometry(op.ToolController),
+                "op_tc_number": op.ToolController.ToolNumber,
             }
         )
     return out
