@@ -126,3 +126,21 @@ def test_synthetic_repair_case_coarse_then_rigid(preset, seed):
     assert fine.converged
     # The deposit and the deformation stay outside the trimmed inliers' RMS.
     assert fine.rmse_mm < 0.1
+
+
+def test_batched_screen_selection_equals_select_correspondences():
+    from blade_cam.registration.coarse import _batch_select
+    from blade_cam.registration.rigid_icp import select_correspondences
+
+    rng = np.random.default_rng(0)
+    for m in (3, 7, 8, 300):
+        d = rng.exponential(1.0, (12, m))
+        d[3] = 0.0
+        d[4, : m // 2] = 100.0
+        want = [
+            select_correspondences(
+                r, trim_fraction=0.2, reject_median_factor=3.0, reject_floor_mm=0.5
+            )
+            for r in d
+        ]
+        np.testing.assert_array_equal(_batch_select(d, 0.5), np.array(want))

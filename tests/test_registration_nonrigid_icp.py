@@ -192,3 +192,22 @@ def test_spanwise_fit_recovers_a_twist_exactly():
         spanwise_fit(T, q, degree=0)
     with pytest.raises(RegistrationError, match="span-wise fit: only"):
         spanwise_fit(T + 100.0, q, span_axis=(1.0, 0.0, 0.0))
+
+
+@pytest.mark.parametrize(
+    "kind",
+    ["line", "plane", "duplicates"],
+)
+def test_subsample_points_sizes_on_other_point_sets(kind):
+    rng = np.random.default_rng(1)
+    if kind == "line":
+        P = np.column_stack([rng.random(30000) * 50, np.zeros(30000), np.zeros(30000)])
+    elif kind == "plane":
+        P = np.column_stack([rng.random((30000, 2)) * 80, np.zeros(30000)])
+    else:  # fewer distinct points than asked: one per distinct point, then any others
+        P = np.repeat(rng.random((500, 3)), 40, axis=0)
+    for n in (300, 5000):
+        idx = subsample_points(P, n, seed=0)
+        assert idx.shape == (n,) and len(np.unique(idx)) == n
+        if kind == "duplicates" and n == 300:
+            assert len(np.unique(P[idx], axis=0)) == 300  # one per cell, no repeats
