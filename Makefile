@@ -11,7 +11,7 @@ SYSTEM_STAMP = .cache/system-deps.ok
 APT_PACKAGES = freecad-python3 linuxcnc-uspace xvfb xauth imagemagick \
   libglu1-mesa libxcursor1 libxinerama1 libxft2 libgl1 libopengl0 libgomp1
 
-.PHONY: demo test test-freecad1 venv system-deps bench lint clean
+.PHONY: demo test test-freecad1 venv system-deps bench bench-linuxcnc lint clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,17 +43,27 @@ demo: $(STAMP)
 test: system-deps $(STAMP)
 	$(PY) -m pytest -q
 
-# The workbench's headless tests on FreeCAD 1.0.0: a Debian trixie chroot built once under
+# The workbench's tests on FreeCAD 1.0.0: a Debian trixie chroot built once under
 # /var/cache/blade_cam/trixie (debootstrap + freecad-python3: ~3-6 min and 2.5 GB the first
-# time, then nothing), the checkout, its venv and /tmp bind-mounted. Needs root.
+# time, then nothing), the checkout, its venv and /tmp bind-mounted. Needs root. Headless
+# (freecadcmd) and GUI (freecad under the host's xvfb-run: the chroot sees its X socket).
 test-freecad1: $(STAMP)
 	tests/freecad/trixie_chroot.sh build
 	BLADECAM_FREECADCMD="$(CURDIR)/tests/freecad/trixie_chroot.sh run freecadcmd" \
-	  $(PY) -m pytest -q tests/test_freecad_addon.py tests/test_freecad_flow.py
+	BLADECAM_FREECAD="$(CURDIR)/tests/freecad/trixie_chroot.sh run freecad" \
+	  $(PY) -m pytest -q tests/test_freecad_addon.py tests/test_freecad_flow.py \
+	  tests/test_freecad_setups.py tests/test_freecad_gui.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_reconstruction.py
 	$(PY) benchmarks/bench_cam.py
+
+# The default-case repair program, every move, run on LinuxCNC's own xyzac-trt / xyzbc-trt
+# kinematics (joint and TCP mode) at feed override 25 and proven against repair.cl and the
+# deformed model (two repairs, four simulator runs: ~35 min on a shared 2-core machine; table in
+# benchmarks/results_linuxcnc.md).
+bench-linuxcnc: system-deps $(STAMP)
+	$(PY) benchmarks/bench_linuxcnc.py --size default --feed-override 25
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check blade_cam tests benchmarks

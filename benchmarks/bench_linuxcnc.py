@@ -81,7 +81,7 @@ def _row(name, override, proof, n_moves, wall, cpu) -> str:
         f"{proof.max_endpoint_error_mm * 1e3:.3f} | {proof.p99_endpoint_error_mm * 1e3:.3f} | "
         f"{proof.max_kinematics_error_mm * 1e3:.4f} | {proof.max_sample_step_mm:.4f} / "
         f"{proof.sample_step_limit_mm:.3f} | {proof.gouge_mm:.4f} | "
-        f"{proof.rapid_clearance_mm:.3f} | {proof.sim_seconds:.1f} | {wall:.1f} | {cpu:.1f} "
+        f"{proof.rapid_clearance_mm:.4f} | {proof.sim_seconds:.1f} | {wall:.1f} | {cpu:.1f} "
         f"| {verdict} |"
     )
 

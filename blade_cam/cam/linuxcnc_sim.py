@@ -505,7 +505,7 @@ class SimProof:
     ok : bool
         Every cutter location reached within ``tolerance_mm``, the kinematics check within
         ``POST.sim_kinematics_mm``, the feed samples at most ``sample_step_limit_mm`` apart
-        and (with a mesh) no gouge beyond ``gouge_tolerance_mm``.
+        and (with a mesh) no gouge beyond ``gouge_tolerance_mm``, by feed or rapid samples.
     mode : str
         ``joint`` or ``tcp``.
     n_samples : int
@@ -530,7 +530,8 @@ class SimProof:
     between_samples_mm : float
         Bound on the extra penetration between two samples, ``r - sqrt(r² - (s/2)²)``.
     rapid_clearance_mm : float
-        Smallest distance between the ball and the mesh over the rapid samples.
+        Smallest distance between the ball and the mesh over the rapid samples (0 where a
+        rapid leaves the surface from a cutting point, e.g. the post's unwinding retracts).
     tolerance_mm, gouge_tolerance_mm : float
     message : str
         Why the proof failed (empty when ``ok``).
@@ -740,6 +741,8 @@ def prove_program(
             f"feed samples {step:.3g} mm apart, more than the sweep step {step_limit:.3g} mm "
             "(lower the feed override)"
         )
+    if not math.isnan(clearance) and clearance < -gtol:
+        problems.append(f"a rapid's ball enters the mesh by {-clearance:.4f} mm")
     if kin_err > POST.sim_kinematics_mm:
         problems.append(f"kinematics transcription differs from LinuxCNC by {kin_err:.3g} mm")
     if not math.isnan(gouge) and gouge > gtol:
