@@ -19,9 +19,10 @@ Rows, each on a nominal STEP tessellated as ``read_mesh`` does (``--tolerance``)
 ``write_deformed_step`` maps each B-rep through its field; the STEP is read back (CadQuery:
 solids, validity; the volume by adaptive integration) and tessellated again, and the
 distance is measured both ways between that tessellation and the deformed mesh (MeshQuery
-exact closest points). Export time in wall and CPU seconds (a shared machine: both).
-FreeCAD's ``freecadcmd``, when installed, reads each STEP too (``Part.read``: solids,
-``isValid``, ``isClosed``).
+exact closest points), and exactly (BRepExtrema) from 1000 deformed-mesh vertices (the 200
+farthest from the STEP's tessellation among them) to the deformed B-rep. Export time in
+wall and CPU seconds (a shared machine: both). FreeCAD's ``freecadcmd``, when installed,
+reads each STEP too (``Part.read``: solids, ``isValid``, ``isClosed``).
 """
 
 from __future__ import annotations
@@ -121,6 +122,20 @@ def _mesh_volume(V: np.ndarray, F: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
+def brep_distance(shape, P: np.ndarray) -> np.ndarray:
+    """(k,) exact distance of points to the faces of a B-rep (BRepExtrema per face)."""
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.gp import gp_Pnt
+
+    faces = [f.wrapped for f in shape.Faces()]
+    out = np.empty(len(P))
+    for k, p in enumerate(P):
+        v = BRepBuilderAPI_MakeVertex(gp_Pnt(*map(float, p))).Vertex()
+        out[k] = min(BRepExtrema_DistShapeShape(v, f).Value() for f in faces)
+    return out
+
+
 def measure(name: str, nominal: Path, V, F, V_def, T, out: Path, tolerance: float) -> str:
     """One table row."""
     import cadquery as cq
@@ -137,18 +152,23 @@ def measure(name: str, nominal: Path, V, F, V_def, T, out: Path, tolerance: floa
     d1 = np.abs(MeshQuery(V_def, F).closest(V2).distance)
     d2 = np.abs(MeshQuery(V2, F2).closest(V_def).distance)
     nominal_volume = _volume(cq.importers.importStep(str(nominal)).val())
+    # the deformed mesh's vertices are the field at points ON the nominal B-rep: their exact
+    # distance to the deformed B-rep is the export's own error, without tessellation
+    rng = np.random.default_rng(0)
+    pick = np.unique(np.r_[np.argsort(d2)[-200:], rng.choice(len(V_def), 800, replace=False)])
+    exact = brep_distance(shapes.val(), V_def[pick])
     return (
         f"| {name} | {len(V)} | {res.n_faces} | {res.n_poles} | {res.refinements} | "
         f"{res.fit_max_mm:.4f} | {res.max_edge_tolerance_mm:.4f} | "
         f"{len(shapes.solids().vals())} / {shapes.val().isValid()} | {freecad_check(out)} | "
         f"{nominal_volume:.1f} → {_volume(shapes.val()):.1f} ({_mesh_volume(V_def, F):.1f}) | "
         f"{d1.max():.4f} / {d1.mean():.4f} | {d2.max():.4f} / {d2.mean():.4f} | "
-        f"{wall:.1f} / {cpu:.1f} |"
+        f"{exact.max():.4f} | {wall:.1f} / {cpu:.1f} |"
     )
 
 
 def main(argv=None) -> int:
-    """Print the table; return 0 when every solid is valid and within 0.01 mm."""
+    """Print the table; return 0 when every solid is valid and its B-rep within 0.01 mm."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tolerance", type=float, default=0.005, help="STEP tessellation, mm")
     ap.add_argument("--case", type=Path, default=None, help="a make-case default folder")
@@ -163,9 +183,9 @@ def main(argv=None) -> int:
         "| nominal, field | mesh vertices | faces | poles | knot rounds | fit max mm | "
         "edge tol mm | CadQuery solids / valid | FreeCAD solids / valid / closed | "
         "volume mm³ nominal → STEP (deformed mesh) | STEP→mesh max / mean mm | "
-        "mesh→STEP max / mean mm | export wall / CPU s |"
+        "mesh→STEP max / mean mm | mesh vertices→B-rep exact max mm | export wall / CPU s |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         case = args.case
@@ -188,8 +208,8 @@ def main(argv=None) -> int:
         for k, (name, nom, Vn, Fn, Vd, Tn) in enumerate(rows):
             line = measure(name, nom, Vn, Fn, Vd, Tn, d / f"deformed{k}.step", args.tolerance)
             print(line, flush=True)
-            worst = max(float(x.split("/")[0]) for x in line.split("|")[11:13])
-            ok = ok and "True" in line.split("|")[8] and worst <= 0.01
+            cells = line.split("|")
+            ok = ok and "True" in cells[8] and float(cells[13]) <= 0.01
     return 0 if ok else 1
 
 

@@ -480,6 +480,9 @@ class StepExportTolerances:
     check_tessellation_mm: float = 0.01
     #: Spacing of the grid of check points on each face besides its tessellation (mm).
     check_spacing_mm: float = 0.5
+    #: Spacing of the check points along each face's edges (mm): the faces either side of
+    #: an edge are both fitted there, which keeps the sewn gap within twice the tolerance.
+    check_edge_spacing_mm: float = 0.1
     #: Most points of one face's check grid (the spacing grows beyond it).
     max_check_grid: int = 250_000
     #: A face filling at least this fraction of its (u, v) box is fitted on a tensor grid

@@ -378,7 +378,30 @@ def _check_uv(face, s: _Spline, box) -> tuple[np.ndarray, float]:
     grid = _surface_grid(s, box, STEP_EXPORT.check_spacing_mm)
     inside = _inside(face, grid)
     fill = float(inside.mean())
-    return np.vstack([uv, uv[t].mean(axis=1), uv[edges].mean(axis=1), grid[inside]]), fill
+    border = _edge_uv(face, STEP_EXPORT.check_edge_spacing_mm)
+    return np.vstack([uv, uv[t].mean(axis=1), uv[edges].mean(axis=1), grid[inside], border]), fill
+
+
+def _edge_uv(face, spacing: float) -> np.ndarray:
+    """(k, 2) parameters along the face's edges (their pcurves), about ``spacing`` apart."""
+    from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d
+    from OCP.GCPnts import GCPnts_AbscissaPoint
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    out = [np.empty((0, 2))]
+    exp = TopExp_Explorer(face, TopAbs_EDGE)
+    while exp.More():
+        edge = TopoDS.Edge_s(exp.Current())
+        pc = BRepAdaptor_Curve2d(edge, face)
+        length = GCPnts_AbscissaPoint.Length_s(BRepAdaptor_Curve(edge))
+        n = int(min(np.ceil(length / spacing), 20_000)) + 1
+        for t in np.linspace(pc.FirstParameter(), pc.LastParameter(), n):
+            p = pc.Value(float(t))
+            out.append(np.array([[p.X(), p.Y()]]))
+        exp.Next()
+    return np.vstack(out)
 
 
 def _surface_grid(s: _Spline, box, spacing: float) -> np.ndarray:
