@@ -57,10 +57,11 @@ class SectionFieldConfig:
     span_segments : int
         Cubic B-spline segments along the span (root to tip).
     iterations : int
-        Closest-point refreshes (one small dense least-squares solve each) of a fit from
-        the nominal.
+        Most closest-point refreshes (one small dense least-squares solve each) of a fit
+        from the nominal; it stops earlier once converged (``search_converged_mm``).
     final_iterations : int
-        Refreshes of the final fit (started from the first, on all points).
+        Most refreshes of the final fit (started from the first, on all points; stops
+        once converged, ``converged_mm``).
     points : int
         Scan points used (a uniform random subset of larger scans): all of a usual scan,
         since the noise of the extrapolated tip falls with the number of points on the
