@@ -213,7 +213,10 @@ def post_tcp(
             else "G17 G21 G40 G49 G80 G90 G94"
         )
         if dia.blend_tolerance_mm is not None:
-            w.emit(f"G64 P{dia.blend_tolerance_mm:g}")
+            # LinuxCNC in exact path, as its joint programs: measured in its simulator on
+            # xyzac-trt-kins (tiny repair, 1500 moves), G64 P0.0002 left the tip up to
+            # 0.71 µm from the cutter locations (naive-CAM merge off or on), G61 0.20 µm.
+            w.emit("G61")
     z_word = _num(safe_z, POST.gcode_decimals, dia.conversational)
     retract = f"L Z{z_word} R0 FMAX" if dia.conversational else f"G0 Z{z_word}"
     if dia.conversational:
