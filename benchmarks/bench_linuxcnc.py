@@ -11,8 +11,9 @@ limit (the sweep step, ``POST.sim_sample_step_fraction`` of the ball radius), th
 the sampled ball sweep against ``deformed.ply``, the rapid clearance, the simulated seconds
 and wall / CPU seconds (CPU: this process plus its children, i.e. LinuxCNC).
 
-Why a feed override keeps the proof: the joint programs run in exact path (``G61``), the
-TCP ones blend within ``G64 P`` 0.2 µm; neither path depends on the feed. The override only
+Why a feed override keeps the proof: the LinuxCNC programs (joint and TCP) run in exact
+path (``G61``: no blending, every programmed point reached), so the path does not depend on
+the feed. The override only
 spaces the 0.1 ms samples farther apart along it, and the proof fails when a feed sample
 step exceeds the sweep step; running the same program at 1x and at Nx shows the same
 end-point errors and gouge (see ``results_linuxcnc.md``).

@@ -9,7 +9,7 @@ kinematics module (Debian package ``linuxcnc-uspace``), headless:
    kinematics (``sparm=identityfirst``, joint mode) or the tool-centre-point kinematics
    (TCP mode), a Python display program (``linuxcnc_configs/driver.py``, run by Debian's
    ``python3``, which has the ``linuxcnc`` module) that homes, runs the program and exits,
-   and a HAL ``sampler`` recording joint and axis positions every servo period (1 ms).
+   and a HAL ``sampler`` recording joint and axis positions every servo period (0.1 ms).
 2. :func:`run_simulation` starts ``linuxcnc`` as an unprivileged user (``rtapi_app``
    refuses root; as root the user :data:`SIM_USER` is created), under a tty (``script``)
    and ``xvfb-run`` when present.
@@ -20,7 +20,9 @@ kinematics module (Debian package ``linuxcnc-uspace``), headless:
    are checked on the controller itself, at every sample). The tips must pass within
    ``POST.sim_endpoint_mm`` of every cutter location in order, and the ball swept along
    the sampled motion is checked against a mesh (the deformed model) with
-   :class:`blade_cam.geometry.MeshQuery`.
+   :class:`blade_cam.geometry.MeshQuery`. A feed override (``feed_override``) shortens
+   the run without changing the path (the LinuxCNC posts run in exact path, ``G61``); the
+   proof fails when it spaces two feed samples farther than the sweep step.
 
 Tool lengths: the tool table (``sim.tbl``) carries each tool's length (default 0), the
 program's ``G43 H..`` applies it, and the tool length offset LinuxCNC holds
