@@ -94,13 +94,16 @@ def test_toolbar_command_runs_with_undo(gui_run):
     assert command["was_active"] and command["made"] and command["moves"] > 10
     assert command["coloring"]  # the mesh view shows the per-vertex colours
     # One undo step for the toolpaths command (FreeCAD's tool-bit factory must not split
-    # it). The flow before it is split by FreeCAD itself: Job.Create commits the open
-    # transaction, so the removal of the Job's default tool ("Delete") and FreeCAD's tool
-    # bit ("Create ToolBit") are steps of their own before the flow's (known limitation,
-    # freecad_workbench/README.md).
-    assert command["undo"][0] == "Nominal toolpaths"
-    assert command["undo"][1] == "Delete"
-    assert "BladeCAM repair flow" in command["undo"][2:5]
+    # it). FreeCAD 1.0 keeps the flow one step too; 0.20 splits it: its Job.Create commits
+    # the open transaction, so the removal of the Job's default tool ("Delete") and
+    # FreeCAD's tool bit ("Create ToolBit") are steps of their own before the flow's (known
+    # limitation, freecad_workbench/README.md).
+    undo = command["undo"]
+    assert undo[0] == "Nominal toolpaths"
+    flow_step = undo.index("BladeCAM repair flow")
+    between = undo[1:flow_step]
+    assert flow_step <= 4 and set(between) <= {"Delete", "Create ToolBit"}
+    assert between == [] or between[0] == "Delete"
 
 
 def test_repair_is_a_cam_job_and_the_simulator_opens(gui_run):
