@@ -392,9 +392,11 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
        the same points: dents, curl, higher modes; C1 into the rebuilt tip.
     """
     sec = cfg.section_fit
-    noise = local_noise_mm(Pn, seed=cfg.seed)
     cand = _fit_points(Pn, sec)
     fit_points = Pn[cand]
+    # the noise at the density of the points fitted (all of a usual scan; a 1M-point scan
+    # thinned to 200k: its k-d tree over all points took 1 s)
+    noise = local_noise_mm(fit_points, seed=cfg.seed)
     search = fit_points
     if len(search) > sec.search_points:
         search = search[subsample_points(search, sec.search_points, seed=sec.seed)]
