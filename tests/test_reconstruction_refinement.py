@@ -69,3 +69,24 @@ def test_same_faces_refresh_keeps_each_point_on_its_face():
     assert keep.mean() > 0.9
     np.testing.assert_allclose(b2[keep], b3[keep], atol=1e-9)
     assert abs(m2 - m3) < 1e-3
+
+
+def test_same_faces_refresh_searches_again_where_the_projection_left_its_face():
+    from blade_cam.geometry.closest_point import MeshQuery
+
+    V, F, P = _sphere_scan(2000, outliers=0, seed=3)
+    kw = dict(
+        iteration=6,
+        max_distance_mm=1.5,
+        trim_sigma=3.0,
+        min_trim_mm=0.02,
+        offset=0.0,
+        min_points=10,
+    )
+    face, bary, _, _, _ = trimmed_matches(V, F, P, None, **kw)
+    wrong = (face + 7) % len(F)  # other faces: the projection is clamped to their edges
+    clamped = np.any(MeshQuery(V, F).closest_on_faces(P, wrong).barycentric <= 0.0, axis=1)
+    assert clamped.mean() > 0.9
+    f2, b2, _, _, _ = trimmed_matches(V, F, P, wrong, same_faces=True, **kw)
+    np.testing.assert_array_equal(f2[clamped], face[clamped])  # the exact search's answer
+    np.testing.assert_allclose(b2[clamped], bary[clamped], atol=1e-12)

@@ -62,8 +62,9 @@ def trimmed_matches(
         Fewest points within ``max_distance_mm`` accepted.
     same_faces : bool
         Keep each point on its previous face ``face`` (exact closest point on that
-        triangle, no tree search): for refreshes after the model moved by a small fraction
-        of a triangle.
+        triangle) where its projection stays inside that face, and search the whole mesh
+        only for the others: for refreshes after the model moved by a small fraction of a
+        triangle.
 
     Returns
     -------
@@ -79,9 +80,21 @@ def trimmed_matches(
     mesh = MeshQuery(X, F)
     if same_faces and face is not None:
         q = mesh.closest_on_faces(P, face)
+        cpts, dist, face, bary = q.points, q.distance, q.face.copy(), q.barycentric
+        # A point whose projection left its face (clamped to an edge or corner: near an
+        # edge, or on the LE/TE where the faces turn) searches the whole mesh again.
+        off = np.flatnonzero(np.any(bary <= 0.0, axis=1))
+        if off.size:
+            qe = mesh.closest(P[off])
+            cpts[off], dist[off], face[off], bary[off] = (
+                qe.points,
+                qe.distance,
+                qe.face,
+                qe.barycentric,
+            )
     else:
         q = mesh.closest(P, hint_faces=face)
-    cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
+        cpts, dist, face, bary = q.points, q.distance, q.face, q.barycentric
     nrm = face_normals(X, F)[face]
     r = np.einsum("kd,kd->k", nrm, cpts - P)
     near = dist <= max_distance_mm
