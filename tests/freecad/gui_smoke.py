@@ -68,7 +68,11 @@ def step_workbench():
 
     mw = FreeCADGui.getMainWindow()
     mw.showMaximized()
-    preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
+    # Scallop 0.1 mm (default 0.01): the toolbar's nominal toolpaths on the tiny case are
+    # ~100k moves at the default, ~10x fewer at this one (engine, convert and Path time).
+    preferences.save(
+        {"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK, "Scallop": 0.1}
+    )
     # The Path/CAM workbench warns (a modal box) about a unit schema without minutes.
     for group in ("Mod/Path", "Mod/CAM"):
         FreeCAD.ParamGet(f"User parameter:BaseApp/Preferences/{group}").SetBool(
@@ -117,7 +121,6 @@ def step_flow():
         panel.scan.setText(os.path.join(CASE, "scan.ply"))
         panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt"))
         panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1")
-        panel.scallop.setValue(0.1)  # coarse finishing: few passes on the tiny case
         ticker = QtCore.QTimer()
         ticker.timeout.connect(_tick)
         ticker.start(100)
