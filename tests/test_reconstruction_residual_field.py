@@ -112,7 +112,7 @@ def test_a_dent_is_recovered_on_a_plate_with_a_biased_scanner(plate):
     P = _scan(truth, F, 30000, mean=0.02, std=0.02, seed=1)
     X, info = fit_residual_field(V, F, V, P, noise_mm=0.02, directions=dirs, pairs=pairs)
     err = np.linalg.norm(X - truth, axis=1)
-    # measured: 0.0012 mm mean, 0.022 mm max; the dent is 0.08 mm deep
+    # measured: 0.0008 mm mean, 0.022 mm max; the dent is 0.08 mm deep
     assert err.mean() < 0.003 and err.max() < 0.03
     centre = np.flatnonzero((np.hypot(V[:, 0], V[:, 1]) < 0.8) & (np.abs(V[:, 2]) > 0.9))
     assert np.all(truth[centre, 2] - V[centre, 2] < -0.065)
