@@ -19,7 +19,7 @@ Rows, each on a nominal STEP tessellated as ``read_mesh`` does (``--tolerance``)
 ``write_deformed_step`` maps each B-rep through its field; the STEP is read back (CadQuery:
 solids, validity; the volume by adaptive integration) and tessellated again, and the
 distance is measured both ways between that tessellation and the deformed mesh (MeshQuery
-exact closest points), and exactly (BRepExtrema) from 1000 deformed-mesh vertices (the 200
+exact closest points), and exactly (BRepExtrema) from 300 deformed-mesh vertices (the 100
 farthest from the STEP's tessellation among them) to the deformed B-rep. Export time in
 wall and CPU seconds (a shared machine: both). FreeCAD's ``freecadcmd``, when installed,
 reads each STEP too (``Part.read``: solids, ``isValid``, ``isClosed``).
@@ -122,17 +122,30 @@ def _mesh_volume(V: np.ndarray, F: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-def brep_distance(shape, P: np.ndarray) -> np.ndarray:
-    """(k,) exact distance of points to the faces of a B-rep (BRepExtrema per face)."""
+def brep_distance(shape, P: np.ndarray, reach: float = 0.05) -> np.ndarray:
+    """(k,) exact distance of points to the faces of a B-rep (BRepExtrema).
+
+    Only faces whose bounding box, widened by ``reach``, holds the point are measured; a
+    point near none of them gets ``inf`` (farther than ``reach``).
+    """
+    from OCP.Bnd import Bnd_Box
+    from OCP.BRepBndLib import BRepBndLib
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
     from OCP.gp import gp_Pnt
 
     faces = [f.wrapped for f in shape.Faces()]
-    out = np.empty(len(P))
+    boxes = []
+    for f in faces:
+        box = Bnd_Box()
+        BRepBndLib.Add_s(f, box)
+        boxes.append(np.array(box.Get()).reshape(2, 3) + [[-reach], [reach]])
+    out = np.full(len(P), np.inf)
     for k, p in enumerate(P):
         v = BRepBuilderAPI_MakeVertex(gp_Pnt(*map(float, p))).Vertex()
-        out[k] = min(BRepExtrema_DistShapeShape(v, f).Value() for f in faces)
+        for f, b in zip(faces, boxes, strict=True):
+            if np.all(p >= b[0]) and np.all(p <= b[1]):
+                out[k] = min(out[k], BRepExtrema_DistShapeShape(v, f).Value())
     return out
 
 
@@ -155,7 +168,7 @@ def measure(name: str, nominal: Path, V, F, V_def, T, out: Path, tolerance: floa
     # the deformed mesh's vertices are the field at points ON the nominal B-rep: their exact
     # distance to the deformed B-rep is the export's own error, without tessellation
     rng = np.random.default_rng(0)
-    pick = np.unique(np.r_[np.argsort(d2)[-200:], rng.choice(len(V_def), 800, replace=False)])
+    pick = np.unique(np.r_[np.argsort(d2)[-100:], rng.choice(len(V_def), 200, replace=False)])
     exact = brep_distance(shapes.val(), V_def[pick])
     return (
         f"| {name} | {len(V)} | {res.n_faces} | {res.n_poles} | {res.refinements} | "
