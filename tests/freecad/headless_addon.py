@@ -187,7 +187,7 @@ def _cancel():
     from BladeCAM import jobs
 
     out = os.path.join(WORK, "cancelled_case")
-    timer = threading.Timer(3.0, jobs.request_cancel)
+    timer = threading.Timer(1.0, jobs.request_cancel)  # the engine is still starting or working
     start = time.monotonic()
     timer.start()
     try:
