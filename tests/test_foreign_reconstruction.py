@@ -4,7 +4,8 @@ The remeshed (1.5 mm) and gmsh (3 mm) nominals of the tiny case cut the 0.1 mm-r
 leading-edge nose off by 0.16 and 0.6 mm (``representation_error_mm``). The section
 field's chord-stretch terms then stretch each section to reach the scanned nose and put
 the rebuilt LE tip 0.19-0.23 mm outside the blade (measured; our own nominal: 0.026 mm).
-Without those terms (``/work/helpers/D_section_field.patch``): 0.020 and 0.054 mm.
+The section field has no chord-stretch term (``section_field`` module docstring): 0.020
+and 0.054 mm.
 """
 
 from __future__ import annotations
@@ -20,10 +21,6 @@ from blade_cam.reconstruction.pipeline import reconstruct
 REBUILT_BOUND_MM = {"remesh": 0.04, "gmsh": 0.08}
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="needs the section field without chord stretch (helpers/D_section_field.patch)",
-)
 @pytest.mark.parametrize("kind", sorted(REBUILT_BOUND_MM))
 def test_rebuilt_tip_of_a_foreign_nominal_follows_the_truth(kind):
     fc = tiny_foreign_case(kind)
@@ -34,7 +31,7 @@ def test_rebuilt_tip_of_a_foreign_nominal_follows_the_truth(kind):
 
 
 def test_own_nominal_rebuilt_tip_bound_holds():
-    """The same bound on our own nominal of the same case holds today (measured 0.026)."""
+    """The same bound on our own nominal of the same case (measured 0.026 mm)."""
     case = tiny_case()
     rec = reconstruct((case.nominal_vertices, case.nominal_faces), case.scan_points)
     err = np.linalg.norm(rec.vertices - case.reference_vertices, axis=1)

@@ -12,7 +12,7 @@ in its own plane as a nearly rigid body plus a bow along the camber direction th
 not depend on the thickness coordinate. This module fits exactly that:
 
     u(v) = sum_k B_k(s) [ a_k e_c + b_k e_t + theta_k (c e_t - t e_c)
-                          + alpha_k c e_c + beta_k c^2 e_c + gamma_k c^2 e_t + eta_k c^3 e_t ]
+                          + gamma_k c^2 e_t + eta_k c^3 e_t ]
            + (small rigid motion) ,
 
 ``B_k`` cubic B-splines along the span that vanish with value, slope and curvature at the
@@ -20,6 +20,16 @@ root (platform exact), ``(c, t)`` chord / thickness coordinates (scaled), ``e_c,
 the chord and thickness axes; plus one scanner offset along the normal. No term changes
 the thickness (both flanks move together), so a biased noise mean is taken for the offset,
 not for a thicker blade, and the damaged tip follows the smooth span-wise continuation.
+
+No term stretches a section along its chord (``c e_c``, ``c^2 e_c``): service deformation
+does not strain the chord measurably, and only the points on the LE/TE noses (normals
+along the chord) see such a term, so it fits whatever is wrong there: edge outliers, and
+on a nominal whose facets cut the thin nose off (a 0.6-1 mm remesh or gmsh mesh misses the
+0.1 mm-radius nose by 0.2-0.38 mm) the missing nose itself. The section was stretched to
+reach the scanned nose and the rebuilt LE tip landed 0.2 mm outside the blade (tiny case,
+``benchmarks/diag_foreign_reconstruction.py``: rebuilt vertex error on the gmsh nominal
+0.23 -> 0.02 mm, on the remeshed capless nominal 0.21 -> 0.04 mm, on our own nominal
+0.051 -> 0.035 mm without the two terms).
 """
 
 from __future__ import annotations
@@ -180,7 +190,7 @@ def _section_coordinates(
 
 
 def _mode_weights(c: np.ndarray, t: np.ndarray, along_c: np.ndarray, along_t: np.ndarray):
-    """The 7 section modes' components along a direction (k, 7).
+    """The 5 section modes' components along a direction (k, 5).
 
     ``along_c``, ``along_t``: the direction's components on the chord and thickness axes
     (the unit vectors themselves for the displacement, a normal for point-to-plane rows).
@@ -191,9 +201,7 @@ def _mode_weights(c: np.ndarray, t: np.ndarray, along_c: np.ndarray, along_t: np
             along_c,
             along_t,
             c * along_t - t * along_c,  # rotation about the span axis
-            c * along_c,  # chord stretch
-            c2 * along_c,
-            c2 * along_t,  # camber bow
+            c2 * along_t,  # camber bow (no chord stretch: see the module docstring)
             c2 * c * along_t,
         ]
     )
@@ -208,9 +216,9 @@ def _section_factors(
     -------
     splines : (n, k) float
         Cubic B-splines along the span, zero with two derivatives at the root.
-    modes : (n, 3, 7) float
+    modes : (n, 3, 5) float
         Displacement modes of one section at each point (chord and thickness translation,
-        rotation about the span axis, chord stretch, camber bow terms).
+        rotation about the span axis, camber bow terms).
     """
     splines, c, t, ec, et = _section_coordinates(
         V, frame, span_segments=span_segments, scales=scales
@@ -245,7 +253,7 @@ def section_field_basis(
     -------
     (n, 3, b) float
         Displacement of every point per unknown (``u = basis @ coef``); unknown
-        ``7 * spline + mode``.
+        ``5 * spline + mode``.
     """
     Bs, M = _section_factors(
         V, frame, span_segments=span_segments, scales=scales or _BasisScales.of(V, frame)
@@ -277,8 +285,8 @@ def _normal_equations(
     """``A^T A`` and ``A^T b`` of the point-to-plane rows ``[n . basis(q0), 1]``.
 
     A point's row is non-zero only on the (at most 4) cubic splines of its span segment,
-    times the 7 section modes, plus the 6 rigid and the offset columns: 35 values. Points
-    are grouped by their spline window and each group adds a 35 x 35 product to its block
+    times the 5 section modes, plus the 6 rigid and the offset columns: 27 values. Points
+    are grouped by their spline window and each group adds a 27 x 27 product to its block
     (6.6x fewer flops than the dense 91-column rows, which took 60 % of the pipeline).
 
     Parameters
@@ -314,7 +322,7 @@ def _add_rows(AtA, Atb, q0, normals, rhs, weights, frame, span_segments, scales)
     """Add one chunk of rows to ``AtA``, ``Atb`` (allocated on the first chunk)."""
     Bs, c, t, ec, et = _section_coordinates(q0, frame, span_segments=span_segments, scales=scales)
     nspl = Bs.shape[1]
-    nM = _mode_weights(c, t, normals @ ec, normals @ et)  # n . modes, (k, 7)
+    nM = _mode_weights(c, t, normals @ ec, normals @ et)  # n . modes, (k, 5)
     nmodes = nM.shape[1]
     nb = nspl * nmodes
     if AtA is None:
