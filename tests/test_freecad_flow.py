@@ -79,7 +79,11 @@ def test_flow_creates_the_expected_objects(flow_run):
     assert repair["g1"] > 0 and repair["tc"]["diameter"] == pytest.approx(6.0)
     # The ToolController's bit is FreeCAD's ball-end tool bit (its shape file) sized as the
     # engine's tool (the report's program.tool: diameter, flute, shank and overall length).
-    engine_tool = json.loads(Path(flow["simulation"]).read_text())["program"]["tool"]
+    report = json.loads(Path(flow["simulation"]).read_text())
+    engine_tool = report["program"]["tool"]
+    # The Repair's Strategies went to the engine (repair --strategy finishing).
+    assert flow["strategies"] == ["finishing"]
+    assert report["toolpaths"]["source"] == "strategies: finishing"
     assert repair["tc"]["shape"] == "ballend.fcstd"
     assert repair["tc"]["number"] == engine_tool["tool_number"]
     for key in ("diameter_mm", "flute_length_mm", "shank_diameter_mm", "overall_length_mm"):

@@ -279,6 +279,8 @@ class Repair(_Proxy):
             "scallop_mm": obj.Scallop.Value,
             "gouge_check": bool(obj.GougeCheck),
         }
+        if getattr(obj, "Strategies", None):  # only when set: older documents' keys stand
+            params["strategies"] = list(obj.Strategies)
         files = [
             engine_file(obj.Nominal, folder),
             engine_file(obj.Scan, folder),
@@ -307,6 +309,7 @@ class Repair(_Proxy):
                 toolpaths_file=toolpaths,
                 deformed_file=deformed or reuse,
                 gouge_check=params["gouge_check"],
+                strategies=tuple(params.get("strategies", ())),
             )
         finally:
             if reuse:
@@ -552,6 +555,7 @@ def make_repair(doc, nominal, scan, *, name: str = "RepairToolpath", files=None,
     obj.Machine = str(params.get("machine") or "")
     obj.Dialect = str(params.get("dialect") or "linuxcnc")
     obj.GougeCheck = bool(params.get("gouge_check", True))
+    obj.Strategies = list(params.get("strategies") or [])
     deformed = doc.addObject("Mesh::Feature", "Deformed")
     deformed.Label = "Deformed"
     deformed.addProperty("App::PropertyFile", "SourceFile", "BladeCAM", "deformed model file")

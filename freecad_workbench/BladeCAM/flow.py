@@ -180,6 +180,7 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
         toolpaths_file=features.toolpath_file(params.get("toolpaths")),
         deformed_file=importers.engine_file(rec, folder) if rec is not None else "",
         gouge_check=bool(params.get("gouge_check", True)),
+        strategies=tuple(params.get("strategies") or ()),
     )
     with transaction(doc, "Repair toolpath"):
         obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
@@ -218,7 +219,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         Nominal model (STEP or mesh) and scan points.
     **params
         ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``, ``output_folder``,
-        ``rotary``, ``gouge_check`` (default True).
+        ``rotary``, ``gouge_check`` (default True), ``strategies`` (default: the engine's).
 
     Returns
     -------
@@ -240,6 +241,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         tool_diameter_mm=params.get("tool_diameter_mm"),
         scallop_mm=params.get("scallop_mm"),
         gouge_check=bool(params.get("gouge_check", True)),
+        strategies=tuple(params.get("strategies") or ()),
     )
     with transaction(doc, "BladeCAM repair flow"):
         nominal = importers.import_nominal(doc, str(nominal_file))

@@ -232,6 +232,15 @@ _REPAIR_PROPS = [
     ),
     *_TOOL,
     (
+        "App::PropertyStringList",
+        "Strategies",
+        "Tool",
+        "Engine strategies for blade-cam repair --strategy (roughing, finishing, tip); empty: "
+        "the engine's default (all three)",
+        [],
+        False,
+    ),
+    (
         "App::PropertyString",
         "Machine",
         "Machine",

@@ -311,6 +311,7 @@ def compute_repair(
     toolpaths_file: str = "",
     deformed_file: str = "",
     gouge_check: bool = True,
+    strategies: tuple[str, ...] = (),
 ) -> dict:
     """Run ``blade-cam repair``; return the result files.
 
@@ -343,6 +344,8 @@ def compute_repair(
         args += ["--deformed", deformed_file]
     if not gouge_check:
         args.append("--no-gouge-check")
+    for strategy in strategies:
+        args += ["--strategy", strategy]
     args = _with_options(args, {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm})
     result = jobs.blade_cam(args, label="repair: reconstruct, transfer, clip, simulate, post")
     files = {

@@ -21,6 +21,9 @@ from BladeCAM import features, flow, preferences, toolcontroller  # noqa: E402
 CASE = os.environ["BLADECAM_CASE"]
 #: Finishing scallop (mm): coarse, so the tiny case programs few passes (engine time).
 SCALLOP_MM = 0.1
+#: The repair's strategies: finishing only (roughing's layers make the tiny case's repair
+#: ~3x dearer, mostly in the engine's clip step; the Toolpaths steps keep all three).
+STRATEGIES = ["finishing"]
 WORK = os.environ["BLADECAM_WORK"]
 MACHINE = os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt")
 preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
@@ -57,6 +60,7 @@ def _flow():
         os.path.join(CASE, "scan.ply"),
         tool_diameter_mm=6.0,
         scallop_mm=SCALLOP_MM,
+        strategies=STRATEGIES,
         machine=MACHINE,
         dialect="linuxcnc",
         gouge_check=os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1",
@@ -80,6 +84,7 @@ def _flow():
         "simulation_png": repair.SimulationImage,
         "summary": repair.Summary,
         "tool_diameter": repair.ToolDiameter.Value,
+        "strategies": list(repair.Strategies),
     }
 
 

@@ -22,6 +22,9 @@ from BladeCAM import flow, preferences, toolcontroller  # noqa: E402
 CASE = os.environ["BLADECAM_CASE"]
 #: Finishing scallop (mm): coarse, so the tiny case programs few passes (engine time).
 SCALLOP_MM = 0.1
+#: The repair's strategies: finishing only (roughing's layers make the tiny case's repair
+#: ~3x dearer, mostly in the engine's clip step; the Toolpaths steps keep all three).
+STRATEGIES = ["finishing"]
 WORK = os.environ["BLADECAM_WORK"]
 GOUGE = os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1"
 preferences.save({"EnginePath": os.environ.get("BLADECAM_ENGINE", ""), "OutputFolder": WORK})
@@ -74,6 +77,7 @@ def _flow():
         os.path.join(CASE, "scan.ply"),
         tool_diameter_mm=6.0,
         scallop_mm=SCALLOP_MM,
+        strategies=STRATEGIES,
         machine="generic-3axis",
         gouge_check=GOUGE,
     )
