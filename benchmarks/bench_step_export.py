@@ -3,6 +3,7 @@
 Run once (not part of the test suite)::
 
     .venv/bin/python benchmarks/bench_step_export.py [--case DIR] [--tolerance 0.005]
+        [--rows reconstruction analytic rotor37]
 
 Rows, each on a nominal STEP tessellated as ``read_mesh`` does (``--tolerance``):
 
@@ -40,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 ROTOR37 = Path("/work/shared/data/rotor37")
+ROWS = ("reconstruction", "analytic", "rotor37")
 
 _FREECAD_SCRIPT = """
 import json, os
@@ -125,8 +127,8 @@ def _mesh_volume(V: np.ndarray, F: np.ndarray) -> float:
 def brep_distance(shape, P: np.ndarray, reach: float = 0.05) -> np.ndarray:
     """(k,) exact distance of points to the faces of a B-rep (BRepExtrema).
 
-    Only faces whose bounding box, widened by ``reach``, holds the point are measured; a
-    point near none of them gets ``inf`` (farther than ``reach``).
+    Only faces whose bounding box, widened by ``reach``, holds the point are measured (all
+    faces for a point near none).
     """
     from OCP.Bnd import Bnd_Box
     from OCP.BRepBndLib import BRepBndLib
@@ -140,12 +142,11 @@ def brep_distance(shape, P: np.ndarray, reach: float = 0.05) -> np.ndarray:
         box = Bnd_Box()
         BRepBndLib.Add_s(f, box)
         boxes.append(np.array(box.Get()).reshape(2, 3) + [[-reach], [reach]])
-    out = np.full(len(P), np.inf)
+    out = np.empty(len(P))
     for k, p in enumerate(P):
         v = BRepBuilderAPI_MakeVertex(gp_Pnt(*map(float, p))).Vertex()
-        for f, b in zip(faces, boxes, strict=True):
-            if np.all(p >= b[0]) and np.all(p <= b[1]):
-                out[k] = min(out[k], BRepExtrema_DistShapeShape(v, f).Value())
+        near = [f for f, b in zip(faces, boxes, strict=True) if np.all((p >= b[0]) & (p <= b[1]))]
+        out[k] = min(BRepExtrema_DistShapeShape(v, f).Value() for f in near or faces)
     return out
 
 
@@ -185,7 +186,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tolerance", type=float, default=0.005, help="STEP tessellation, mm")
     ap.add_argument("--case", type=Path, default=None, help="a make-case default folder")
-    ap.add_argument("--no-rotor37", action="store_true", help="skip the Rotor 37 row")
+    ap.add_argument(
+        "--rows",
+        nargs="+",
+        choices=ROWS,
+        default=list(ROWS),
+        help="rows to measure (default all)",
+    )
     args = ap.parse_args(argv)
 
     from blade_cam.io import read_mesh
@@ -208,10 +215,12 @@ def main(argv=None) -> int:
         nominal = case / "nominal.step"
         V, F = read_mesh(nominal, step_tolerance_mm=args.tolerance)
         rows = []
-        V_def, T = reconstruction_field(case, args.tolerance)
-        rows.append(("default case, reconstruction", nominal, V, F, V_def, T))
-        rows.append(("default case, analytic", nominal, V, F, *analytic_field(V)))
-        if ROTOR37.is_dir() and not args.no_rotor37:
+        if "reconstruction" in args.rows:
+            V_def, T = reconstruction_field(case, args.tolerance)
+            rows.append(("default case, reconstruction", nominal, V, F, V_def, T))
+        if "analytic" in args.rows:
+            rows.append(("default case, analytic", nominal, V, F, *analytic_field(V)))
+        if ROTOR37.is_dir() and "rotor37" in args.rows:
             from blade_cam.synth.rotor37 import rotor37_solid
 
             r37 = export_step(rotor37_solid(ROTOR37), d / "rotor37.step")

@@ -10,17 +10,20 @@ B-rep is converted to a B-spline surface (``BRepBuilderAPI_NurbsConvert``) and r
 2. the pole displacements are the least-squares fit (with a small second-difference
    smoothing) of the field sampled on a tensor grid of (u, v) — the Greville abscissae of
    the knots and their midpoints, over the face's (u, v) box. Weights are kept: the fit is
-   linear in the homogeneous poles, and the tensor grid makes it two 1-D solves;
-3. the refitted face is checked at the nodes and triangle centres of the nominal face's own
-   tessellation; every knot span holding a point off by more than
+   linear in the homogeneous poles, and the tensor grid makes it two 1-D solves. A face
+   filling less than ``STEP_EXPORT.tensor_fill`` of its box (a trimmed one: the field
+   beyond its boundary is no data) is fitted at its check points instead, one sparse solve;
+3. the refitted face is checked at the nodes, triangle centres and edge midpoints of the
+   nominal face's own tessellation, on a 0.5 mm grid inside the face and every 0.1 mm
+   along its edges; every knot span holding a point off by more than
    ``STEP_EXPORT.fit_tolerance_mm`` is split (in its longer direction) and the face refitted.
 
 Moving poles by the field sampled AT the poles (the first version) is exact only for
 affine fields: 0.048 mm off on the default blade. Knot insertion and degree elevation keep
 the (u, v) parametrisation, so every face's trimming curves in (u, v) (its pcurves) stay
 valid: the edges are rebuilt on the refitted surfaces from the pcurves, the faces sewn (both
-faces of a shared edge meet the field there within the fit tolerance, so the gap is at most
-twice it) and the shell closed into a solid.
+faces of a shared edge are checked along it, so the gap is about twice the fit tolerance at
+most) and the shell closed into a solid.
 """
 
 from __future__ import annotations
