@@ -124,29 +124,40 @@ def _mesh_volume(V: np.ndarray, F: np.ndarray) -> float:
     return float(np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0)
 
 
-def brep_distance(shape, P: np.ndarray, reach: float = 0.05) -> np.ndarray:
-    """(k,) exact distance of points to the faces of a B-rep (BRepExtrema).
+def brep_distance(shape, P: np.ndarray) -> np.ndarray:
+    """(k,) exact distance of points to the faces of a B-rep.
 
-    Only faces whose bounding box, widened by ``reach``, holds the point are measured (all
-    faces for a point near none).
+    The nearest foot on each face's surface (``GeomAPI_ProjectPointOnSurf``) counts when it
+    lies inside the face (``BRepTopAdaptor_FClass2d``), else the distance to the face with
+    its boundary (``BRepExtrema_DistShapeShape``). (Skipping faces by their bounding boxes,
+    ``BRepBndLib``, missed the nearest face on Rotor 37.)
     """
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
+    from OCP.BRep import BRep_Tool
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
     from OCP.BRepExtrema import BRepExtrema_DistShapeShape
-    from OCP.gp import gp_Pnt
+    from OCP.BRepTopAdaptor import BRepTopAdaptor_FClass2d
+    from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+    from OCP.gp import gp_Pnt, gp_Pnt2d
+    from OCP.TopAbs import TopAbs_OUT
 
-    faces = [f.wrapped for f in shape.Faces()]
-    boxes = []
-    for f in faces:
-        box = Bnd_Box()
-        BRepBndLib.Add_s(f, box)
-        boxes.append(np.array(box.Get()).reshape(2, 3) + [[-reach], [reach]])
+    faces = [
+        (f.wrapped, BRep_Tool.Surface_s(f.wrapped), BRepTopAdaptor_FClass2d(f.wrapped, 1e-7))
+        for f in shape.Faces()
+    ]
     out = np.empty(len(P))
     for k, p in enumerate(P):
-        v = BRepBuilderAPI_MakeVertex(gp_Pnt(*map(float, p))).Vertex()
-        near = [f for f, b in zip(faces, boxes, strict=True) if np.all((p >= b[0]) & (p <= b[1]))]
-        out[k] = min(BRepExtrema_DistShapeShape(v, f).Value() for f in near or faces)
+        q = gp_Pnt(*map(float, p))
+        best = np.inf
+        for face, surface, cls in faces:
+            proj = GeomAPI_ProjectPointOnSurf(q, surface)
+            if proj.NbPoints() > 0:
+                u, v = proj.LowerDistanceParameters()
+                if cls.Perform(gp_Pnt2d(u, v)) != TopAbs_OUT:
+                    best = min(best, proj.LowerDistance())
+                    continue
+            edge_dist = BRepExtrema_DistShapeShape(BRepBuilderAPI_MakeVertex(q).Vertex(), face)
+            best = min(best, edge_dist.Value())
+        out[k] = best
     return out
 
 
