@@ -24,6 +24,18 @@ def box():
     return np.asarray(m.vertices), np.asarray(m.faces, dtype=np.int64)
 
 
+def vertical_program(tips, motion, feed_mm_per_min=1000.0):
+    """A program of ``tips`` (k, 3) with a vertical tool axis and the given motions."""
+    k = len(tips)
+    return ClProgram(
+        tip=np.array(tips, dtype=float),
+        axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
+        motion=np.array(motion, dtype=np.int8),
+        feed_mm_per_min=np.full(k, feed_mm_per_min),
+        tool=TOOL,
+    )
+
+
 def raster(z_tip, stepover=1.0, half=8.0):
     """Parallel x passes over the top, tip at ``z_tip``, rapid over the part between."""
     tips, motion = [], []
@@ -32,14 +44,7 @@ def raster(z_tip, stepover=1.0, half=8.0):
         tips += [(half, y, 2.0), (half, y, 20.0)]
         motion += [Motion.RAPID, Motion.RAPID, Motion.FEED, Motion.FEED, Motion.FEED]
         motion += [Motion.RAPID]
-    k = len(tips)
-    return ClProgram(
-        tip=np.array(tips),
-        axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
-        motion=np.array(motion, dtype=np.int8),
-        feed_mm_per_min=np.full(k, 1000.0),
-        tool=TOOL,
-    )
+    return vertical_program(tips, motion)
 
 
 def top_region(V, half=6.0):
@@ -164,20 +169,10 @@ def test_a_rapid_through_deposit_an_earlier_feed_cut_away_is_not_listed():
     over = [(-30.0, 0.0, 0.5), (30.0, 0.0, 0.5)]  # the ball passes through the bump
     cut = [(0.0, 0.0, 10.0), (0.0, 0.0, 0.0), (0.0, 0.0, 10.0)]  # a plunge whose ball cuts it
 
-    def prog(tips, motion):
-        k = len(tips)
-        return ClProgram(
-            tip=np.array(tips),
-            axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
-            motion=np.array(motion, dtype=np.int8),
-            feed_mm_per_min=np.full(k, 1000.0),
-            tool=TOOL,
-        )
-
     R, Fe = Motion.RAPID, Motion.FEED
-    after = prog(cut + over, [R, Fe, R, R, R])
+    after = vertical_program(cut + over, [R, Fe, R, R, R])
     assert sweep_verify(after, V, F, deposit_points=bump).links_inside == ()
-    before = prog(over + cut, [R, R, R, Fe, R])
+    before = vertical_program(over + cut, [R, R, R, Fe, R])
     assert sweep_verify(before, V, F, deposit_points=bump).links_inside == (1,)
 
 
@@ -186,15 +181,8 @@ def test_setups_swept_as_a_sequence_do_not_travel_between_them():
 
     V, F = box()
 
-    def prog(tips):
-        k = len(tips)
-        return ClProgram(
-            tip=np.array(tips, dtype=float),
-            axis=np.tile([0.0, 0.0, 1.0], (k, 1)),
-            motion=np.zeros(k, np.int8),
-            feed_mm_per_min=np.zeros(k),
-            tool=TOOL,
-        )
+    def prog(tips):  # rapids only
+        return vertical_program(tips, [Motion.RAPID] * len(tips), feed_mm_per_min=0.0)
 
     # Each set-up keeps beside the box; the straight way from one to the other crosses it.
     a, b = prog([(-30.0, 0.0, 20.0), (-30.0, 0.0, -3.0)]), prog([(30.0, 0.0, -3.0), (30, 0, 20)])

@@ -20,9 +20,13 @@ def _sphere_scan(n, *, outliers, seed):
     return V, F, P
 
 
+#: The trimming settings of these tests (a 1.5 mm first trimming annealed to 0.02 mm).
+MATCH_KW = dict(max_distance_mm=1.5, trim_sigma=3.0, min_trim_mm=0.02, offset=0.0, min_points=10)
+
+
 def test_trimming_anneals_and_drops_outliers():
     V, F, P = _sphere_scan(4000, outliers=100, seed=0)
-    kw = dict(max_distance_mm=1.5, trim_sigma=3.0, min_trim_mm=0.02, offset=0.0, min_points=10)
+    kw = MATCH_KW
     _, _, _, used0, _ = trimmed_matches(V, F, P, None, iteration=0, **kw)
     face, bary, nrm, used, med = trimmed_matches(V, F, P, None, iteration=6, **kw)
     assert used0[:100].all()  # wide first trimming: 1.5 mm
@@ -51,14 +55,7 @@ def test_no_point_near_the_model_is_refused():
 
 def test_same_faces_refresh_keeps_each_point_on_its_face():
     V, F, P = _sphere_scan(3000, outliers=0, seed=2)
-    kw = dict(
-        iteration=6,
-        max_distance_mm=1.5,
-        trim_sigma=3.0,
-        min_trim_mm=0.02,
-        offset=0.0,
-        min_points=10,
-    )
+    kw = dict(MATCH_KW, iteration=6)
     face, bary, _, used, med = trimmed_matches(V, F, P, None, **kw)
     X = V * 1.001  # a model moved by a small fraction of a triangle (0.01 mm)
     f2, b2, n2, u2, m2 = trimmed_matches(X, F, P, face, same_faces=True, **kw)
@@ -75,14 +72,7 @@ def test_same_faces_refresh_searches_again_where_the_projection_left_its_face():
     from blade_cam.geometry.closest_point import MeshQuery
 
     V, F, P = _sphere_scan(2000, outliers=0, seed=3)
-    kw = dict(
-        iteration=6,
-        max_distance_mm=1.5,
-        trim_sigma=3.0,
-        min_trim_mm=0.02,
-        offset=0.0,
-        min_points=10,
-    )
+    kw = dict(MATCH_KW, iteration=6)
     face, bary, _, _, _ = trimmed_matches(V, F, P, None, **kw)
     wrong = (face + 7) % len(F)  # other faces: the projection is clamped to their edges
     clamped = np.any(MeshQuery(V, F).closest_on_faces(P, wrong).barycentric <= 0.0, axis=1)
