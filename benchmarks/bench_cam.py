@@ -67,6 +67,11 @@ def main(argv=None) -> int:
     ap.add_argument("--machine", action="append", default=None, help="with --foreign")
     ap.add_argument("--md", help="with --foreign: write the table as markdown here")
     ap.add_argument("--keep", help="with --foreign: keep the case and repair folders here")
+    ap.add_argument(
+        "--machines-first",
+        action="store_true",
+        help="with --foreign: every nominal on the first machine, then on the next",
+    )
     args = ap.parse_args(argv)
     if args.foreign:
         return _foreign(args)
@@ -247,11 +252,32 @@ def _foreign(args) -> int:
     with tempfile.TemporaryDirectory(prefix="bench_cam_foreign_") as tmp:
         work = Path(args.keep or tmp)
         work.mkdir(parents=True, exist_ok=True)
-        for k, name in enumerate(nominals):
-            rows += bfn._run_nominal(name, size, machines, args.seed, work)
-            # Written after every nominal: a long run stopped early keeps what it measured.
-            _write_foreign(args, rows, size, t0, c0, done=k + 1 == len(nominals))
+        # machines first: every case built up front, so a nominal whose case cannot be
+        # built at this size says so before the long run, not at its turn
+        states = (
+            {n: bfn.build_nominal(n, size, args.seed, work) for n in nominals}
+            if args.machines_first
+            else {}
+        )
+        jobs = (
+            [(n, m) for m in machines for n in nominals]
+            if args.machines_first
+            else [(n, m) for n in nominals for m in machines]
+        )
+        for k, (name, machine) in enumerate(jobs):
+            if name not in states:
+                states[name] = bfn.build_nominal(name, size, args.seed, work)
+            if "error" in states[name] and any(r["nominal"] == name for r in rows):
+                continue  # a case that could not be built: one row says so
+            rows.append(bfn.run_machine(states[name], machine, work))
+            # Written after every row: a long run stopped early keeps what it measured.
+            _write_foreign(args, _by_nominal(rows, nominals), size, t0, c0, done=k + 1 == len(jobs))
     return 0
+
+
+def _by_nominal(rows: list[dict], nominals) -> list[dict]:
+    """The rows grouped by nominal (in ``nominals``' order), machines in run order."""
+    return sorted(rows, key=lambda r: list(nominals).index(r["nominal"]))
 
 
 def _write_foreign(args, rows, size, t0, c0, *, done: bool) -> None:
@@ -277,7 +303,8 @@ def _write_foreign(args, rows, size, t0, c0, *, done: bool) -> None:
         head = [
             "# Foreign-nominal repair table (`benchmarks/bench_cam.py --foreign`)",
             "",
-            f"Command: `.venv/bin/python benchmarks/bench_cam.py --foreign --size {size}`; "
+            f"Command: `.venv/bin/python benchmarks/bench_cam.py --foreign --size {size}"
+            f"{' --machines-first' if args.machines_first else ''}`; "
             f"one run ({state}), {platform.node()}, shared 2-core machine (wall times disturbed "
             "by other jobs; CPU is this process's).",
             "",

@@ -179,89 +179,124 @@ def _floor(fc) -> float:
 
 
 def _run_nominal(name: str, size: str, machines, seed: int, work: Path) -> list[dict]:
-    from blade_cam.cam.repair import prepare_nominal, run_repair
-    from blade_cam.cam.tools import default_tool
-    from blade_cam.io.mesh_io import read_mesh
+    """Every machine's row of one nominal (the case built once, reconstructed once)."""
+    state = build_nominal(name, size, seed, work)
+    rows = [run_machine(state, machine, work) for machine in machines]
+    return rows
+
+
+def build_nominal(name: str, size: str, seed: int, work: Path) -> dict:
+    """The case folder of one nominal and what its machines' rows share.
+
+    Returns a dict: ``name``, ``case`` (the structured case: physical truth), ``fc`` (the
+    case on the foreign nominal), ``folder``, ``labels``, ``build_wall_s``, ``kind``, and
+    ``prepared`` / ``deformed`` (filled by the first :func:`run_machine`: the machine does
+    not change either); or ``name`` and ``error`` when the case could not be built.
+    """
     from blade_cam.synth.case import make_case, write_case
     from blade_cam.synth.foreign import foreign_case, scale_case
 
     base_kw, scale, kind, opts = NOMINALS[name]
     if "rotor37" in base_kw and not ROTOR37.is_dir():
-        return [{"nominal": name, "error": f"{ROTOR37} not found"}]
+        return {"name": name, "error": f"{ROTOR37} not found"}
     t0 = _clock()
-    case = make_case("paper", seed=seed, size=size, **base_kw)
-    if scale != 1.0:
-        case = scale_case(case, scale)
-    fc = case if kind is None else foreign_case(case, kind, **opts)
-    folder = write_case(fc, work / name)
-    build_s = _since(t0)
-    labels = _labels(fc.nominal_vertices, fc.nominal_faces)
-    tool = default_tool()
-    rows = []
-    deformed = prepared = None
-    for machine in machines:
-        row = {
-            "nominal": name,
-            "machine": machine,
-            "vertices": len(fc.nominal_vertices),
-            "build_wall_s": round(build_s[0], 1),
-            "floor_mm": _floor(fc),
-            **labels,
-        }
-        t1 = _clock()
-        try:
-            if prepared is None:
-                prepared = prepare_nominal(folder / "nominal.ply", tool=tool)
-            result = run_repair(
-                folder / "nominal.ply",
-                folder / "scan.ply",
-                work / f"{name}-{machine}",
-                machine=machine,
-                deformed=deformed,
-                prepared=prepared,
-            )
-            wall, cpu = _since(t1)
-            seconds = result.report["seconds"]
-            row.update(
-                moves=len(result.program),
-                wall_s=round(wall, 1),
-                cpu_s=round(cpu, 1),
-                correct_s=round(seconds.get("correct_s", 0.0), 1),
-                reconstruction="yes" if deformed is None else "reused",
-            )
-            if deformed is None:
-                deformed = result.files["deformed"]
-            row.update(
-                _independent_check(
-                    result,
-                    case.reference_vertices,
-                    case.nominal_faces,
-                    case.damaged,
-                    case.scan_points,
-                    tool,
-                )
-            )
-            if kind is not None:  # own mesh: its own topology is the physical truth
-                row.update(
-                    _surface_check(
-                        result, fc.reference_vertices, fc.nominal_faces, fc.damaged, tool, "own"
-                    )
-                )
-            else:
-                row.update(gouge_own_mm=row["gouge_mm"], left_own_mm=row["left_mm"])
-            Vd, Fd = read_mesh(result.files["deformed"])
-            row.update(_surface_check(result, Vd, Fd, fc.damaged, tool, "model"))
-        except Exception as exc:  # a benchmark reports every failure and goes on
-            wall, cpu = _since(t1)
-            row.update(
-                error=f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}",
-                wall_s=round(wall, 1),
-                cpu_s=round(cpu, 1),
-            )
-            traceback.print_exc(file=sys.stderr)
-        rows.append(row)
+    try:
+        case = make_case("paper", seed=seed, size=size, **base_kw)
+        if scale != 1.0:
+            case = scale_case(case, scale)
+        fc = case if kind is None else foreign_case(case, kind, **opts)
+        folder = write_case(fc, work / name)
+        labels = _labels(fc.nominal_vertices, fc.nominal_faces)
+    except Exception as exc:  # a benchmark reports every failure and goes on
+        traceback.print_exc(file=sys.stderr)
+        return {"name": name, "error": f"build: {type(exc).__name__}: {str(exc)[:160]}"}
+    return {
+        "name": name,
+        "case": case,
+        "fc": fc,
+        "kind": kind,
+        "folder": folder,
+        "labels": labels,
+        "build_wall_s": round(_since(t0)[0], 1),
+        "prepared": None,
+        "deformed": None,
+    }
+
+
+def run_machine(state: dict, machine: str, work: Path) -> dict:
+    """One row: the repair of ``state``'s nominal on ``machine`` and its three sweeps."""
+    from blade_cam.cam.repair import prepare_nominal, run_repair
+    from blade_cam.cam.tools import default_tool
+    from blade_cam.io.mesh_io import read_mesh
+
+    name = state["name"]
+    if "error" in state:
+        row = {"nominal": name, "error": state["error"]}
         print(json.dumps(row), flush=True)
-    return rows
+        return row
+    case, fc, folder, kind = state["case"], state["fc"], state["folder"], state["kind"]
+    tool = default_tool()
+    row = {
+        "nominal": name,
+        "machine": machine,
+        "vertices": len(fc.nominal_vertices),
+        "build_wall_s": state["build_wall_s"],
+        "floor_mm": _floor(fc),
+        **state["labels"],
+    }
+    t1 = _clock()
+    try:
+        if state["prepared"] is None:
+            state["prepared"] = prepare_nominal(folder / "nominal.ply", tool=tool)
+        result = run_repair(
+            folder / "nominal.ply",
+            folder / "scan.ply",
+            work / f"{name}-{machine}",
+            machine=machine,
+            deformed=state["deformed"],
+            prepared=state["prepared"],
+        )
+        wall, cpu = _since(t1)
+        seconds = result.report["seconds"]
+        row.update(
+            moves=len(result.program),
+            wall_s=round(wall, 1),
+            cpu_s=round(cpu, 1),
+            correct_s=round(seconds.get("correct_s", 0.0), 1),
+            reconstruction="yes" if state["deformed"] is None else "reused",
+        )
+        if state["deformed"] is None:
+            state["deformed"] = result.files["deformed"]
+        row.update(
+            _independent_check(
+                result,
+                case.reference_vertices,
+                case.nominal_faces,
+                case.damaged,
+                case.scan_points,
+                tool,
+            )
+        )
+        if kind is not None:  # own mesh: its own topology is the physical truth
+            row.update(
+                _surface_check(
+                    result, fc.reference_vertices, fc.nominal_faces, fc.damaged, tool, "own"
+                )
+            )
+        else:
+            row.update(gouge_own_mm=row["gouge_mm"], left_own_mm=row["left_mm"])
+        Vd, Fd = read_mesh(result.files["deformed"])
+        row.update(_surface_check(result, Vd, Fd, fc.damaged, tool, "model"))
+    except Exception as exc:  # a benchmark reports every failure and goes on
+        wall, cpu = _since(t1)
+        row.update(
+            error=f"{type(exc).__name__}: {str(exc).splitlines()[0][:160]}",
+            wall_s=round(wall, 1),
+            cpu_s=round(cpu, 1),
+        )
+        traceback.print_exc(file=sys.stderr)
+    print(json.dumps(row), flush=True)
+    return row
 
 
 def _mm(r: dict, key: str) -> str:
