@@ -229,6 +229,19 @@ def test_job_stock_is_the_deposit_when_the_engine_wrote_it(addon_run):
     assert stocks["Open"]["source"] == "scan hull" and stocks["Open"]["valid"]
 
 
+def test_a_recomputed_repair_gets_the_stock_of_its_new_deposit(addon_run):
+    results, _, root, _ = addon_run
+    refresh = harness.value(results, "job_stock_refresh")
+    ring = trimesh.load(root / "ring.ply", process=False)
+    welded = trimesh.load(root / "ring_deposited.ply", process=False)
+    assert refresh["first"]["volume"] == pytest.approx(ring.volume, rel=1e-9)
+    # The same Stock object (set in place), now the welded ring's solid.
+    assert refresh["second"]["name"] == refresh["first"]["name"]
+    assert refresh["second"]["volume"] == pytest.approx(welded.volume, rel=1e-9)
+    assert refresh["source"] == "deposit"
+    assert refresh["again"] == [] and refresh["touched"] == []
+
+
 def test_a_fine_deposit_mesh_is_decimated_for_the_stock(addon_run):
     results, _, root, _ = addon_run
     fine = trimesh.load(root / "fine_deposited.ply", process=False)  # 3,072 triangles

@@ -36,6 +36,7 @@ import tempfile
 
 import FreeCAD
 
+from . import job as path_job
 from . import jobs, toolcontroller
 from .importers import WorkbenchInputError, engine_file
 from .pathing import apply_program, ensure_tool_axes, render_program
@@ -423,6 +424,7 @@ def apply_repair(obj, files: dict) -> None:
     if "DeformedKey" in obj.PropertiesList:
         obj.DeformedKey = str(files.get("deformed_key", ""))
     sync_setup_paths(obj, infos)
+    path_job.refresh_stocks(obj)  # Jobs made from an earlier run: their Stock as welded now
 
 
 # ---- object creation ----

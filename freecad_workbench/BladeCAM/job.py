@@ -23,6 +23,7 @@ The module names moved between versions (``PathScripts.PathJob`` in 0.20/0.21,
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import json
 import os
@@ -43,6 +44,8 @@ __all__ = [
     "export_job",
     "job_module",
     "make_jobs",
+    "refresh_stocks",
+    "stock_key",
 ]
 
 #: SetupSheet heights above the stock top (mm) and the stock's margin around the scan.
@@ -217,7 +220,21 @@ class StockViewProvider:
     loads = __setstate__
 
 
-def _stock_feature(doc, solid, label: str, source: str):
+def stock_key(deposit_path: str, points) -> str:
+    """Fingerprint of what a Job's stock is made from: the bytes of the engine's
+    ``deposited.ply`` when there is one, else the scan points (``FreeCAD.Vector`` s)."""
+    digest = hashlib.sha1()
+    if deposit_path and os.path.isfile(deposit_path):
+        with open(deposit_path, "rb") as source:
+            digest.update(source.read())
+        return f"deposit:{digest.hexdigest()}"
+    import numpy as np
+
+    digest.update(np.array([tuple(p) for p in points], dtype=float).tobytes())
+    return f"scan:{digest.hexdigest()}"
+
+
+def _stock_feature(doc, solid, label: str, source: str, key: str):
     """A ``Part::FeaturePython`` holding ``solid`` as a Job's existing-solid stock."""
     stock = doc.addObject("Part::FeaturePython", "Stock")
     stock.Shape = solid
@@ -229,6 +246,9 @@ def _stock_feature(doc, solid, label: str, source: str):
     stock.addProperty("App::PropertyString", "StockSource", "Stock", "What the solid is")
     stock.StockSource = source
     stock.setEditorMode("StockSource", 1)
+    stock.addProperty("App::PropertyString", "StockKey", "Stock", "Fingerprint of its source")
+    stock.StockKey = key
+    stock.setEditorMode("StockKey", 2)
     view = getattr(stock, "ViewObject", None)
     if view is not None:
         StockViewProvider(view)
@@ -239,13 +259,14 @@ def _stock_feature(doc, solid, label: str, source: str):
     return stock
 
 
-def _use_solid_stock(doc, job, points, matrix, deposit) -> None:
-    """Replace the template's box Stock by the deposit's solid (``deposit``: scan frame,
-    or None) mapped by ``matrix``, else by the scan hull's; the box stays when both fail."""
+def _use_solid_stock(doc, job, points, matrix, deposit, key: str) -> None:
+    """Replace the Job's Stock (the template's box, or an older solid) by the deposit's
+    solid (``deposit``: scan frame, or None) mapped by ``matrix``, else by the scan hull's;
+    the Stock stays when both fail. ``key``: :func:`stock_key` of the source."""
     if deposit is not None:
         solid = deposit.copy()
         solid.transformShape(matrix)
-        stock = _stock_feature(doc, solid, f"{job.Label} stock (as welded)", "deposit")
+        stock = _stock_feature(doc, solid, f"{job.Label} stock (as welded)", "deposit", key)
     else:
         solid = _hull_solid(points, matrix)
         if solid is None:
@@ -254,10 +275,10 @@ def _use_solid_stock(doc, job, points, matrix, deposit) -> None:
                 "scan): the stock is the scan's bounding box\n"
             )
             return
-        stock = _stock_feature(doc, solid, f"{job.Label} stock (scan hull)", "scan hull")
-    box, job.Stock = job.Stock, stock
-    if box is not None:
-        doc.removeObject(box.Name)
+        stock = _stock_feature(doc, solid, f"{job.Label} stock (scan hull)", "scan hull", key)
+    old, job.Stock = job.Stock, stock
+    if old is not None:
+        doc.removeObject(old.Name)
 
 
 def _attach_job_view(job) -> None:
@@ -277,7 +298,7 @@ def _attach_job_view(job) -> None:
         return
 
 
-def _make_job(doc, module, label, model, points, matrix, operations, tool_controller, deposit):
+def _make_job(doc, module, label, model, points, matrix, operations, tool_controller, source):
     handle, template = tempfile.mkstemp(suffix=".json", prefix="bladecam_job_")
     with os.fdopen(handle, "w", encoding="utf-8") as out:
         json.dump(_stock_template(points, matrix), out)
@@ -288,7 +309,7 @@ def _make_job(doc, module, label, model, points, matrix, operations, tool_contro
     job.Label = label
     for clone in job.Model.Group:  # the model in this Job's frame
         clone.Placement = FreeCAD.Placement(matrix).multiply(clone.Placement)
-    _use_solid_stock(doc, job, points, matrix, deposit)
+    _use_solid_stock(doc, job, points, matrix, *source)
     if tool_controller is not None:
         defaults = [tc for tc in job.Tools.Group if tc is not tool_controller]
         job.Proxy.addToolController(tool_controller)
@@ -321,7 +342,8 @@ def make_jobs(doc, repair_obj) -> list:
     if module is None or repair_obj.Deformed is None or repair_obj.Scan is None:
         return []
     points = repair_obj.Scan.Points.Points
-    deposit = deposit_solid(str(getattr(repair_obj, "DepositedFile", "") or ""))
+    deposit_path = str(getattr(repair_obj, "DepositedFile", "") or "")
+    source = (deposit_solid(deposit_path), stock_key(deposit_path, points))
     tc = repair_obj.ToolController
     setups = [o for o in (getattr(repair_obj, "SetupPaths", None) or []) if o is not None]
     base = repair_obj.Label
@@ -340,7 +362,7 @@ def make_jobs(doc, repair_obj) -> list:
                     op.ScanToMachine,
                     [op],
                     op.ToolController,
-                    deposit,
+                    source,
                 )
             )
     else:
@@ -354,7 +376,7 @@ def make_jobs(doc, repair_obj) -> list:
                 FreeCAD.Matrix(),
                 [repair_obj],
                 tc,
-                deposit,
+                source,
             )
         )
         if getattr(repair_obj, "MultiAxis", False):
@@ -368,6 +390,68 @@ def make_jobs(doc, repair_obj) -> list:
         for obj in (item, *item.Model.Group, item.Stock):
             obj.purgeTouched()
     return jobs
+
+
+def _is_job(obj) -> bool:
+    return all(hasattr(obj, name) for name in ("Operations", "Stock", "Model", "Tools"))
+
+
+def _job_matrix(job):
+    """The scan-to-machine matrix of a Job's set-up (identity for a one-program Job)."""
+    for op in job.Operations.Group:
+        matrix = getattr(op, "ScanToMachine", None)
+        if matrix is not None:
+            return matrix
+    return FreeCAD.Matrix()
+
+
+def refresh_stocks(repair_obj) -> list:
+    """Remake the Stock of the Jobs of ``repair_obj`` whose source changed since they were
+    made: a Repair recomputed on another scan or reconstruction welds another deposit.
+
+    Returns
+    -------
+    list of Job objects
+        The Jobs whose Stock was replaced (none when nothing changed, or no Job exists).
+    """
+    doc = repair_obj.Document
+    setups = [o for o in (getattr(repair_obj, "SetupPaths", None) or []) if o is not None]
+    names = {repair_obj.Name, *(o.Name for o in setups)}
+    jobs = [
+        o for o in doc.Objects if _is_job(o) and any(op.Name in names for op in o.Operations.Group)
+    ]
+    if not jobs or repair_obj.Scan is None:
+        return []
+    points = repair_obj.Scan.Points.Points
+    deposit_path = str(getattr(repair_obj, "DepositedFile", "") or "")
+    key = stock_key(deposit_path, points)
+    stale = [job for job in jobs if getattr(job.Stock, "StockKey", None) != key]
+    if stale:
+        deposit = deposit_solid(deposit_path)
+        for job in stale:
+            _replace_stock(doc, job, points, deposit, key)
+    return stale
+
+
+def _replace_stock(doc, job, points, deposit, key: str) -> None:
+    """A new source in a stock of ours: its shape and properties set in place (this runs
+    inside a Repair's recompute, where adding and removing objects is not safe); another
+    stock (one a user chose in the Job) is replaced as :func:`make_jobs` does."""
+    stock, matrix = job.Stock, _job_matrix(job)
+    if stock is None or "StockKey" not in stock.PropertiesList:
+        _use_solid_stock(doc, job, points, matrix, deposit, key)
+    elif deposit is not None:
+        solid = deposit.copy()
+        solid.transformShape(matrix)
+        stock.Shape, stock.StockSource, stock.StockKey = solid, "deposit", key
+        stock.Label = f"{job.Label} stock (as welded)"
+    else:
+        solid = _hull_solid(points, matrix)
+        if solid is not None:
+            stock.Shape, stock.StockSource, stock.StockKey = solid, "scan hull", key
+            stock.Label = f"{job.Label} stock (scan hull)"
+    for obj in (job, job.Stock):
+        obj.purgeTouched()
 
 
 def export_job(job, path: str = "-", *, post: str = "linuxcnc") -> str:

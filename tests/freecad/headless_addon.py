@@ -219,6 +219,36 @@ def _job_deposit_stock():
     return out
 
 
+@check("job_stock_refresh")
+def _job_stock_refresh():
+    # A Repair whose result is replaced (a recompute on another scan) welds another
+    # deposit: its Job's Stock follows, in place; the same result again changes nothing.
+    from BladeCAM import features, flow
+    from BladeCAM import job as path_job
+
+    doc = FreeCAD.getDocument("CL")
+    files = {"mesh": os.environ["BLADECAM_RING"], "cldata": os.environ["BLADECAM_CLDATA"]}
+    files.update(gcode="", simulation_file="", simulation_png="", report={}, seconds=0.0)
+    files["deposited"] = os.environ["BLADECAM_RING"]  # first run: the bare ring
+    with flow.transaction(doc, "Refresh"):
+        obj = features.make_repair(
+            doc, doc.getObject("Nominal"), doc.getObject("Scan"), files=files, name="Refresh"
+        )
+        (job,) = path_job.make_jobs(doc, obj)
+    first = {"name": job.Stock.Name, "volume": job.Stock.Shape.Volume}
+    with flow.transaction(doc, "Refresh again"):
+        features.apply_repair(obj, dict(files, deposited=os.environ["BLADECAM_RING_DEPOSITED"]))
+        second = {"name": job.Stock.Name, "volume": job.Stock.Shape.Volume}
+        unchanged = path_job.refresh_stocks(obj)
+    return {
+        "first": first,
+        "second": second,
+        "source": job.Stock.StockSource,
+        "again": [j.Name for j in unchanged],
+        "touched": [o.Name for o in (job, job.Stock) if "Touched" in o.State],
+    }
+
+
 @check("deposit_decimated")
 def _deposit_decimated():
     # A deposit mesh above the triangle limit is decimated (FreeCAD's Mesh.decimate) before
