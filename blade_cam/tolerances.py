@@ -177,6 +177,9 @@ class RegistrationTolerances:
 
     #: Scan/nominal extent ratio outside [1/x, x] is a scale mismatch (coarse alignment).
     coarse_scale_ratio_limit: float = 1.5
+    #: A scan up to x times the nominal's extent (not a unit factor) may hold a fixture or
+    #: clamp far from the blade: the alignment is tried before a scale mismatch is named.
+    coarse_clutter_ratio_limit: float = 8.0
     #: Largest accepted coarse-alignment score (trimmed median distance) as a fraction of
     #: the nominal's bounding-box diagonal.
     coarse_max_score_fraction: float = 0.02

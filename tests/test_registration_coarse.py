@@ -17,6 +17,7 @@ from blade_cam.registration.coarse import (
     proper_signed_permutations,
     surface_moments,
 )
+from blade_cam.tolerances import REGISTRATION
 
 
 @pytest.fixture(scope="module")
@@ -101,6 +102,33 @@ def test_scan_with_a_fixture_larger_than_the_blade(blade):
     assert keep[2000:].mean() < 0.15  # only the plate's strip next to the blade's end
     fine = rigid_icp(scan[keep], q, init=pose)
     assert np.abs(apply_transform(fine.transform, scan[:2000]) - P).max() < 0.1
+
+
+def test_far_fixture_cluster_is_not_a_scale_mismatch(blade):
+    """A clamp 3 blade lengths away triples the scan's extent: aligned, not refused."""
+    V, F, q = blade
+    rng = np.random.default_rng(11)
+    P = sample_surface(V, F, 3000, rng)
+    far = P.mean(axis=0) + [0.0, 0.0, 3.0 * np.ptp(V[:, 0])]
+    clamp = far + rng.normal(scale=2.0, size=(600, 3))
+    T = rigid(random_rotation(rng), rng.normal(size=3) * 100.0)
+    both = np.vstack([P, clamp])
+    scan = apply_transform(np.linalg.inv(T), both) + rng.normal(scale=0.02, size=both.shape)
+    res = coarse_align(scan, V, F, query=q)
+    assert res.scale_ratio > REGISTRATION.coarse_scale_ratio_limit
+    pose, keep = on_nominal(scan, q, res.transform)
+    assert rotation_angle_deg(pose[:3, :3].T @ T[:3, :3]) < 0.5
+    assert keep[:3000].all() and not keep[3000:].any()
+    # the same extent from a scaled blade is still refused, naming the scale
+    with pytest.raises(RegistrationError, match="scale mismatch.*holds more than the part"):
+        coarse_align(scan[:3000] * 3.0, V, F, query=q)
+
+
+def test_nominal_in_metres_is_named(blade):
+    V, F, q = blade
+    _, scan, _ = _scan(V, F, 0)
+    with pytest.raises(RegistrationError, match="nominal looks like metres"):
+        coarse_align(scan, V / 1000.0, F)
 
 
 def test_full_overlap_is_not_partial(blade):

@@ -195,6 +195,11 @@ def _scale_message(ratio: float, scan_ext: float, nom_ext: float) -> str:
                 f"scan looks like {unit}: extent {scan_ext:.4g} vs nominal {nom_ext:.4g} mm; "
                 "convert the scan to millimetres"
             )
+        if abs(ratio * r - 1.0) < 0.15:
+            return (
+                f"nominal looks like {unit}: extent {nom_ext:.4g} vs scan {scan_ext:.4g} mm; "
+                "convert the nominal to millimetres"
+            )
     return f"scale mismatch: {base}; both must be in millimetres"
 
 
@@ -553,14 +558,46 @@ def coarse_align(
 
     mean_n, cov_n = surface_moments(V, F)
     axes_n = principal_frame(cov_n)
-    mean_s = P.mean(axis=0)
     axes_s = principal_frame(np.cov(P.T))
     ext_n = _extents(V, axes_n, robust=False)
     ext_s = _extents(P, axes_s, robust=True)
     ratio = float(ext_s[0] / max(ext_n[0], 1e-300))
-    limit = tol.coarse_scale_ratio_limit
-    if not 1.0 / limit <= ratio <= limit:
-        raise RegistrationError(f"coarse alignment: {_scale_message(ratio, ext_s[0], ext_n[0])}")
+    scale_message = f"coarse alignment: {_scale_message(ratio, ext_s[0], ext_n[0])}"
+    if _refused_scale(ratio):
+        raise RegistrationError(scale_message)
+    if ratio > tol.coarse_scale_ratio_limit:  # more than the part (a far fixture): try
+        try:
+            return _align(P, V, F, S, query, hint, ratio, rng)
+        except RegistrationError as exc:
+            raise RegistrationError(
+                f"{scale_message} (or the scan holds more than the part and no part of it "
+                f"fits the nominal: {str(exc).removeprefix('coarse alignment: ')})"
+            ) from None
+    return _align(P, V, F, S, query, hint, ratio, rng)
+
+
+def _refused_scale(ratio: float) -> bool:
+    """True for a scan/nominal extent ratio no clutter explains: a unit factor, or too far.
+
+    A scan smaller than the nominal beyond ``coarse_scale_ratio_limit``, a ratio within 15 %
+    of a unit factor either way (inches, centimetres, metres), or a scan more than
+    ``coarse_clutter_ratio_limit`` times the nominal. A scan up to that much larger may hold
+    a fixture or clamp far from the blade: the alignment is tried (partial overlap).
+    """
+    tol = REGISTRATION
+    if ratio < 1.0 / tol.coarse_scale_ratio_limit or ratio > tol.coarse_clutter_ratio_limit:
+        return True
+    return any(abs(ratio * r - 1.0) < 0.15 for r in _UNIT_RATIOS.values())
+
+
+def _align(P, V, F, S, query, hint, ratio, rng) -> CoarseAlignment:
+    """:func:`coarse_align` once the scale is accepted."""
+    tol = REGISTRATION
+    mean_n, cov_n = surface_moments(V, F)
+    axes_n = principal_frame(cov_n)
+    mean_s = P.mean(axis=0)
+    axes_s = principal_frame(np.cov(P.T))
+    ext_n = _extents(V, axes_n, robust=False)
 
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     max_score = tol.coarse_max_score_fraction * diag
