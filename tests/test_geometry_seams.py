@@ -1,6 +1,9 @@
 """Seams and triangle soups of a nominal: merged for the fit, the given vertices kept."""
 
 import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from blade_cam.geometry.seams import weld_seams
 from blade_cam.io.mesh_io import read_mesh
@@ -64,11 +67,52 @@ def test_only_coincident_boundary_vertices_merge():
     assert weld_seams(Vf, Fc).merged == 0
 
 
-def test_reconstruction_of_a_soup_nominal_matches_the_welded_one(tiny_case_dir):
+@settings(max_examples=60, deadline=None)
+@given(
+    repeats=st.lists(st.tuples(st.integers(0, 11), st.booleans(), st.integers(0, 12)), max_size=12),
+    collapsed=st.lists(
+        st.tuples(st.integers(0, 7), st.integers(0, 7), st.integers(0, 12)), max_size=6
+    ),
+)
+def test_repeated_and_collapsed_triangles_are_dropped_for_the_fit(repeats, collapsed):
+    """Any mix of repeats (either winding) and repeated-corner rows: the cube's 12 faces."""
+    V, F = _cube()
+    rows = [list(f) for f in F]
+    for face, flip, at in repeats:  # a repeat goes after its first row
+        first = next(i for i, r in enumerate(rows) if sorted(r) == sorted(F[face]))
+        rows.insert(max(first + 1, at), list(F[face][::-1] if flip else F[face]))
+    for a, b, at in collapsed:
+        rows.insert(at, [a, a, b])
+    w = weld_seams(V, np.array(rows))
+    np.testing.assert_array_equal(w.faces, F)
+    np.testing.assert_array_equal(w.vertices, V)
+    assert w.merged == 0
+
+
+@pytest.fixture(scope="module")
+def tiny_clean(tiny_case_dir):
     V, F = read_mesh(tiny_case_dir / "nominal.ply")
     P = read_points(tiny_case_dir / "scan.ply")
+    return V, F, P, reconstruct((V, F), P)
+
+
+def test_a_nominal_with_repeated_and_collapsed_faces_reconstructs_as_the_clean_one(tiny_clean):
+    """An STL-style export: 10 % of the triangles twice (half reversed), 5 % collapsed."""
+    V, F, P, clean = tiny_clean
+    rng = np.random.default_rng(0)
+    k = rng.choice(len(F), len(F) // 10, replace=False)
+    again = F[k].copy()
+    again[::2] = again[::2, ::-1]
+    bad = np.column_stack([F[k[::2], 0], F[k[::2], 0], F[k[::2], 1]])
+    Fd = np.vstack([F, again, bad])
+    rec = reconstruct((V, Fd), P)  # refused before: "cannot be wound consistently"
+    np.testing.assert_array_equal(rec.faces, Fd)  # the given rows
+    np.testing.assert_allclose(rec.vertices, clean.vertices, atol=1e-9)
+
+
+def test_reconstruction_of_a_soup_nominal_matches_the_welded_one(tiny_clean):
+    V, F, P, welded = tiny_clean
     Vs, Fs = _soup(V, F)
-    welded = reconstruct((V, F), P)
     soup = reconstruct((Vs, Fs), P)
     np.testing.assert_array_equal(soup.faces, Fs)  # the given topology, row for row
     assert soup.report["trust"]["merged_seam_vertices"] == len(Vs) - len(V)

@@ -8,6 +8,9 @@ readers keep it; but a fit that uses the mesh's connectivity (winding, regions, 
 pairs, the residual field's Laplacian) sees every seam as a cut. :func:`weld_seams` merges
 only *boundary* vertices that coincide (a closed shell, or separate closed shells that
 merely touch, are left as they are) and returns the map back to the file's vertices.
+Triangles written twice (either winding) and triangles with a repeated corner (an STL or
+mesher artefact) are dropped from the fit's faces too: they make an edge look shared by
+three or four triangles, so no consistent winding exists.
 """
 
 from __future__ import annotations
@@ -31,7 +34,8 @@ class SeamWeld:
     vertices : (p, 3) float
         Merged vertices (the first of each coincident group, in order of appearance).
     faces : (q, 3) int
-        The given faces on the merged vertices, those that collapse dropped.
+        The given faces on the merged vertices, in order; those that collapse (a repeated
+        corner) and repeats of an earlier triangle (either winding) dropped.
     to_welded : (n,) int
         Merged vertex of each given vertex: ``values_given = values_merged[to_welded]``.
     merged : int
@@ -61,7 +65,7 @@ def weld_seams(V: np.ndarray, F: np.ndarray, *, tolerance_mm: float | None = Non
     SeamWeld
     """
     V = np.asarray(V, dtype=np.float64)
-    F = np.asarray(F, dtype=np.int64)
+    F = _distinct_faces(np.asarray(F, dtype=np.int64))
     n = len(V)
     identity = SeamWeld(V, F, np.arange(n), 0)
     rim = np.unique(boundary_edges(F))
@@ -77,6 +81,15 @@ def weld_seams(V: np.ndarray, F: np.ndarray, *, tolerance_mm: float | None = Non
     keep_vertex = target == np.arange(n)
     rank = np.cumsum(keep_vertex) - 1
     to_welded = rank[target]
-    Fw = to_welded[F]
-    ok = (Fw[:, 0] != Fw[:, 1]) & (Fw[:, 1] != Fw[:, 2]) & (Fw[:, 0] != Fw[:, 2])
-    return SeamWeld(V[keep_vertex], Fw[ok], to_welded, int(n - keep_vertex.sum()))
+    Fw = _distinct_faces(to_welded[F])
+    return SeamWeld(V[keep_vertex], Fw, to_welded, int(n - keep_vertex.sum()))
+
+
+def _distinct_faces(F: np.ndarray) -> np.ndarray:
+    """``F`` without rows that repeat a corner or an earlier row's triangle (any winding)."""
+    ok = (F[:, 0] != F[:, 1]) & (F[:, 1] != F[:, 2]) & (F[:, 0] != F[:, 2])
+    _, first = np.unique(np.sort(F, axis=1), axis=0, return_index=True)
+    keep = np.zeros(len(F), dtype=bool)
+    keep[first] = True
+    keep &= ok
+    return F if keep.all() else F[keep]
