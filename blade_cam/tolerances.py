@@ -107,6 +107,10 @@ INSPECTION = InspectionTolerances()
 class SegmentationTolerances:
     """Defaults of the segmentation layer (Su et al., Section 3.2)."""
 
+    #: Cuts across the airfoil (fractions of root -> tip) that count its airfoils: a mesh
+    #: with more than one in every cut (a blisk sector) is refused.
+    airfoil_count_levels: tuple = (0.3, 0.5, 0.7)
+
     #: Paper's curvature threshold of Algorithm 1 (1/mm), valid at ``paper_blade_size_mm``.
     paper_curvature_threshold_per_mm: float = 0.015
     #: Paper's smoothness threshold of Algorithm 1 (1/mm²), valid at ``paper_blade_size_mm``.

@@ -129,3 +129,34 @@ def test_segment_nominal_on_foreign_meshes(kind):
     for region in (Region.LEADING_EDGE, Region.TRAILING_EDGE):
         assert np.mean(lab[fc.labels == region] == region) > 0.9
         assert _band_components(lab, region, F) == 1
+
+
+def _pair(V, F, turn_deg: float, hub_mm: float):
+    """The blade and a copy turned about an axis across the span ``hub_mm`` below it."""
+    R = rotation_about_axis(np.array([1.0, 0.0, 0.0]), np.radians(turn_deg))
+    c = np.array([0.0, 0.0, -hub_mm])
+    return np.vstack([V, (V - c) @ R.T + c]), np.vstack([F, F + len(V)])
+
+
+def test_two_blades_in_one_mesh_are_refused():
+    """A blisk sector (two blades about a hub axis) is refused, naming what is expected."""
+    V, F, _, _ = blade_mesh(n_side=20, n_span=10)
+    for turn, hub in ((30.0, 60.0), (12.0, 150.0)):  # apart, and overlapping boxes
+        V2, F2 = _pair(V, F, turn, hub)
+        with pytest.raises(BladeCamInputError, match="2 separate airfoils.*one mesh per blade"):
+            segment_nominal(V2, F2)
+
+
+def test_a_cavity_or_a_snubber_is_still_one_blade():
+    """A loop inside the airfoil's box (a cooling passage) or a mid-span snubber: one blade."""
+    import trimesh
+
+    V, F, _, _ = blade_mesh(n_side=20, n_span=10)
+    mid = V.mean(axis=0)
+    inner = (V - mid) * [0.3, 0.3, 0.8] + mid  # a shrunken inner shell, wound inward
+    z = float(np.median(V[:, 2]))
+    x = float(V[:, 0].max())
+    snubber = trimesh.creation.box(bounds=[[x + 0.5, -2.0, z - 1.0], [x + 6.0, 2.0, z + 1.0]])
+    for extra_V, extra_F in ((inner, F[:, ::-1]), (snubber.vertices, snubber.faces)):
+        seg = segment_nominal(np.vstack([V, extra_V]), np.vstack([F, extra_F + len(V)]))
+        assert (seg.labels[: len(V)] == Region.LEADING_EDGE).any()

@@ -127,6 +127,7 @@ def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmenta
     cos_cap = np.cos(np.radians(SEGMENTATION.nominal_cap_angle_deg))
     cap_face = np.abs(fn @ span) > cos_cap
     labels = np.full(n, -1, dtype=np.int8)
+    _refuse_several_airfoils(V, F, s, _span_range(frame, s), frame)
     airfoil = _label_caps(labels, V, F, fn, s, cap_face, up, _span_range(frame, s))
     if airfoil.sum() < 10:
         raise BladeCamInputError("nominal mesh: no airfoil surface found between root and tip")
@@ -135,6 +136,60 @@ def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmenta
     return NominalSegmentation(
         labels=labels, mean_curvature=H, frame=frame, face_labels=face_labels
     )
+
+
+def _refuse_several_airfoils(V, F, s, span_range, frame) -> None:
+    """Refuse a mesh holding more than one blade (a blisk sector, a blade pair).
+
+    The mesh is cut at ``SEGMENTATION.airfoil_count_levels`` of the airfoil's span; a cut
+    whose loops (chains of crossing triangles joined through the edges they cross) do not
+    lie inside another loop's box (a cooling cavity does) counts its airfoils. A snubber
+    or a hole changes the count of one cut only: the fewest over the cuts is the count.
+    """
+    lo, hi = span_range
+    counts = [
+        _outer_loops(V, F, s, lo + f * (hi - lo), frame) for f in SEGMENTATION.airfoil_count_levels
+    ]
+    n = min(counts)
+    if n > 1:
+        raise BladeCamInputError(
+            f"nominal mesh: {n} separate airfoils in every cut across the span (expected "
+            "one blade); split a blisk sector or blade pair into one mesh per blade"
+        )
+
+
+def _outer_loops(V, F, s, level: float, frame) -> int:
+    """Loops of the cut ``s = level`` that are not inside another loop's box."""
+    above = s[F] > level
+    cross = np.flatnonzero(above.any(axis=1) & ~above.all(axis=1))
+    if len(cross) == 0:
+        return 0
+    Fc = F[cross]
+    edges = np.concatenate([Fc[:, [0, 1]], Fc[:, [1, 2]], Fc[:, [2, 0]]])
+    owner = np.tile(np.arange(len(cross)), 3)
+    straddle = above[cross][:, [0, 1, 2]]
+    cut = np.concatenate(
+        [straddle[:, 0] != straddle[:, 1], straddle[:, 1] != straddle[:, 2],
+         straddle[:, 2] != straddle[:, 0]]
+    )  # fmt: skip
+    edges, owner = np.sort(edges[cut], axis=1), owner[cut]
+    _, key = np.unique(edges, axis=0, return_inverse=True)
+    key = key.reshape(-1)
+    graph = sp.coo_matrix(
+        (np.ones(len(key)), (owner, key)), shape=(len(cross), int(key.max()) + 1)
+    ).tocsr()
+    count, comp = connected_components(graph @ graph.T, directed=False)
+    if count == 1:
+        return 1
+    axes = np.column_stack([frame.chord_axis, frame.thickness_axis])
+    xy = V[F[cross]].mean(axis=1) @ axes
+    lo = np.array([xy[comp == c].min(axis=0) for c in range(count)])
+    hi = np.array([xy[comp == c].max(axis=0) for c in range(count)])
+    inside = (lo[:, None] >= lo[None]).all(-1) & (hi[:, None] <= hi[None]).all(-1)
+    first = np.arange(count)[:, None] < np.arange(count)[None]
+    inside &= ~(inside.T & first)  # of two equal boxes the first one is outside
+    np.fill_diagonal(inside, False)
+    return int(np.count_nonzero(~inside.any(axis=1)))
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
