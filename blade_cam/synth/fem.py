@@ -17,16 +17,19 @@ The elastic span-wise stretch under the centrifugal load is part of the solution
 creep stretch it is hardly visible in a scan of a blade whose tip is rebuilt (see
 :mod:`blade_cam.synth.deformation_kinds`).
 
-So is the tilt of the sections: an elastic blade's sections turn with the slope of its
-bending (at the small case's tip, seed 0, the span displacement is ``-0.0055 - 0.0094 t`` mm,
-``t`` the thickness coordinate in mm: a 0.0094 rad tilt about the chord, plus 0.013 mm of
-stretch over the span), while the untwist/bend/camber family of
-:mod:`blade_cam.synth.deformation` moves its sections in their own planes (no tilt). The
-tip cap of a damaged blade is not scanned, and its span displacement is not seen on the
-flanks (their normals are across the span): a model that follows the family puts the
-rebuilt cap up to 0.05 mm off this field (the ``fem`` kind's rebuilt-region figure in
-``benchmarks/results_reconstruction.md``), and one that tilts its sections with the bending
-would be as far off the family.
+So is the tilt of the sections. At the small case's tip (seed 0, span 60 mm) the span
+displacement of a section is a plane in its chord / thickness coordinates (mm),
+``u_s = 0.014 - 0.0026 c - 0.0109 t`` (to 0.003 mm): the stretch, a turn of the section about
+its thickness axis (chord tilt) and a turn about its chord (thickness tilt, 85 % of the
+Kirchhoff slope ``-du_t/ds`` of the section's thickness-axis translation), while the
+untwist/bend/camber family of :mod:`blade_cam.synth.deformation` moves its sections in their
+own planes (all three zero). The tip cap of a damaged blade is not scanned, and the span
+displacement is not seen on the flanks (their normals are across the span; on the twisted
+flanks a chord tilt looks like the section's camber bow): a model that follows the family puts
+the rebuilt cap 0.05 mm off this field at the chord's end (-0.015 stretch, -0.032 chord tilt,
+-0.004 thickness tilt; the ``fem`` kind's rebuilt-region figure in
+``benchmarks/results_reconstruction.md``), and a prior that tilted the sections like this field
+would be about as far off the family (``benchmarks/results_fem_tip.md``).
 """
 
 from __future__ import annotations
