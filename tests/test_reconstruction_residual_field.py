@@ -11,12 +11,14 @@ from blade_cam.geometry.laplacian import cotangent_laplacian
 from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
 from blade_cam.reconstruction.residual_field import (
     ResidualFieldConfig,
+    _thickness_matrix,
     coarse_basis,
     fit_residual_field,
     linear_precision_laplacian,
     pairs_along_directions,
     plate_directions,
     thickness_pairs,
+    thickness_penalty,
 )
 
 _THICK = 2.0
@@ -229,3 +231,70 @@ def test_the_facet_sag_is_the_chordal_sag_of_a_cylinder():
     exact = R * (1.0 - np.cos(np.pi / k))  # a facet's midpoint off the circle: 0.012 mm
     inner = (V[:, 2] > 0) & (V[:, 2] < levels - 1)
     np.testing.assert_allclose(sag[inner], exact, rtol=0.01)
+
+
+@pytest.fixture(scope="module")
+def thick_plate():
+    """A 6 mm plate of 1.5 mm triangles whose lower face's vertices are staggered.
+
+    Every pair's opposite point falls inside a facet (as on a real blade), so its linear
+    interpolation misses part of a feature two or three edges wide.
+    """
+    m = trimesh.creation.box(extents=[40.0, 20.0, 6.0]).subdivide_to_size(1.5)
+    V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    V[V[:, 2] < 0, :2] += [0.7, 0.4]
+    pairs = thickness_pairs(V, F, max_thickness_mm=10.0)
+    dirs = plate_directions(V, F, pairs, thickness_axis=np.array([0.0, 0.0, 1.0]))
+    return V, F, pairs, dirs
+
+
+def test_the_thickness_penalty_charges_thickening_fully_and_interpolation_misfit_weakly(
+    thick_plate,
+):
+    V, F, pairs, dirs = thick_plate
+    pairs = pairs_along_directions(V, F, pairs, dirs)
+    n = len(V)
+    T = _thickness_matrix(F, n, pairs, dirs)
+    adj = vertex_adjacency(F, n)
+    cfg = ResidualFieldConfig()
+    G = thickness_penalty(V, pairs, T, adj, cfg)
+    # a uniform thickening (the upper face out by 0.01 mm) costs about what it costs on
+    # every pair (a patch sum's square over its count equals the sum of the squares when
+    # the pairs agree, and is below it by Cauchy-Schwarz otherwise: the rim's pairs)
+    w = np.where(V[:, 2] > 0, 0.01, 0.0)
+    t = T @ w
+    full = (1.0 + cfg.pair_thickness_fraction) * float(t @ t)
+    assert 0.9 * full < w @ G @ w <= full * (1 + 1e-12)  # measured 0.96
+    # a change that sums to zero in every patch costs only the pairs' small fraction
+    M = thickness_penalty(V, pairs, T, adj, ResidualFieldConfig(pair_thickness_fraction=0.0))
+    r = np.random.default_rng(0).normal(size=n)
+    full = float(
+        r @ thickness_penalty(V, pairs, T, adj, ResidualFieldConfig(thickness_patch_edges=0.0)) @ r
+    )  # the pairs alone
+    np.testing.assert_allclose(
+        r @ G @ r, cfg.pair_thickness_fraction * full + r @ M @ r, rtol=1e-10
+    )
+
+
+def test_a_dent_few_vertices_resolve_keeps_its_depth_on_a_thick_plate(thick_plate):
+    V, F, pairs, dirs = thick_plate
+    truth = V + _dent(V, radius=3.0)  # 0.08 mm deep, 1.5 mm sigma: two edges
+    P = _scan(truth, F, 30000, mean=0.02, std=0.02, seed=1)
+    X, info = fit_residual_field(V, F, V, P, noise_mm=0.02, directions=dirs, pairs=pairs)
+    err = np.linalg.norm(X - truth, axis=1)
+    assert err.max() < 0.012  # measured 0.0068
+    assert abs(info["offset_mm"] - 0.02) < 0.002  # the bias still goes to the offset
+    # the strong penalty on every pair (the former model) holds the dent back
+    per_pair = ResidualFieldConfig(thickness_patch_edges=0.0, pair_thickness_fraction=1.0)
+    Xp, _ = fit_residual_field(
+        V, F, V, P, noise_mm=0.02, directions=dirs, pairs=pairs, config=per_pair
+    )
+    assert np.linalg.norm(Xp - truth, axis=1).max() > 2.0 * err.max()  # measured 0.023
+
+
+def test_a_pure_thickness_bias_goes_to_the_offset_on_a_thick_staggered_plate(thick_plate):
+    V, F, pairs, dirs = thick_plate
+    P = _scan(V, F, 20000, mean=0.03, std=0.005, seed=2)
+    X, info = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs)
+    assert abs(info["offset_mm"] - 0.03) < 0.002
+    assert np.abs(X - V).max() < 0.005

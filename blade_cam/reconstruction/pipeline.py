@@ -405,6 +405,22 @@ def _curved_facets(V, F, sec) -> np.ndarray | None:
     return phong_height_coefficients(V, F, corner_normals(V, F, crease_deg=sec.crease_deg))
 
 
+def _grown_by_facets(mask: np.ndarray, F: np.ndarray, face: np.ndarray) -> np.ndarray:
+    """``mask`` of scan points grown to every point on a facet touching a masked one.
+
+    The model's vertices cannot follow a deposit's blend into a facet they span: on a
+    coarse nominal (Rotor 37, 1.3 mm edges) the blend's thin end, 0.01-0.4 mm proud, lay
+    beyond the metric margin, and the local residual field fitted it and bent the intact
+    vertices under it (clean chordwise case 0.044 mm intact, 0.0038 with this; see
+    ``benchmarks/results_rotor37_diag.md``). ``face`` (k,) is each point's closest facet.
+    """
+    if not mask.any():
+        return mask
+    touched = np.zeros(int(F.max()) + 1, dtype=bool)
+    touched[F[face[mask]].ravel()] = True
+    return mask | touched[F[face]].any(axis=1)
+
+
 def _on_tip_cap(V, F, labels, frame, query: MeshQuery, points: np.ndarray) -> np.ndarray:
     """Scan points whose closest nominal face is on the tip cap (``face_regions``).
 
@@ -456,6 +472,7 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
     if sec.curved_facets:  # outside the curved nominal, not its facets
         excess = excess - curved_height(heights, on_first.face, on_first.barycentric)
     dep = deposit_mask(fit_points, excess, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
+    dep = _grown_by_facets(dep, F, on_first.face)
     pts = fit_points[~dep]
     final = dataclasses.replace(sec, iterations=sec.final_iterations)
     X, fit = fit_section_field(

@@ -11,7 +11,8 @@ flanks):
 
     min_{w, delta}  sum_j (n_j . B_j (w d) + delta - r_j)^2              data (trimmed)
                   + sum_i lam_i ((L w)_i)^2 / m_i                      thin plate (Δ²)
-                  + kappa sum_(i, i') (n_i . (u_i - u_i'))^2            thickness kept
+                  + kappa sum_P (sum_(i, i') in P n_i . (u_i - u_i'))^2 / |P|  thickness kept
+                  + f kappa sum_(i, i') (n_i . (u_i - u_i'))^2
 
 A scalar field (one unknown per vertex, not three): its factorisation costs about a tenth
 of a vector field's (measured 6.9 s against 78 s wall for 35k vertices on the loaded
@@ -23,7 +24,10 @@ machine), and the residual of a thin blade is along its plate normal.
 the surface folds (:func:`linear_precision_laplacian`: a plate's tilt costs nothing at the
 noses and the tip cap either) and ``m`` its Voronoi areas, ``(i, i')`` a vertex
 and the point of the opposite face across the blade, along the plate direction ``d`` (so a
-plate motion ``w d`` changes no pair's thickness, whatever the faces' wedge or camber).
+plate motion ``w d`` changes no pair's thickness, whatever the faces' wedge or camber),
+``P`` patches of a few edge lengths and ``f`` small (:func:`thickness_penalty`: a pair's
+linear interpolation across misses part of a feature the mesh barely resolves, and a strong
+penalty on every pair would smooth it away).
 
 Choice of the smoothness from the data. With point density ``rho`` (points / mm²) and noise
 ``sigma`` (the scanner's, with the facets' own chordal sag ``kappa |e|^2 / 8`` added in
@@ -77,6 +81,7 @@ __all__ = [
     "pairs_along_directions",
     "plate_directions",
     "thickness_pairs",
+    "thickness_penalty",
 ]
 
 
@@ -91,7 +96,12 @@ class ResidualFieldConfig:
         thin-plate weight from the point density and the noise.
     thickness_weight : float
         Weight of the thickness-change penalty relative to the mean data weight of a
-        vertex.
+        vertex, on the thickness change averaged over patches of the blade ...
+    thickness_patch_edges : float
+        ... of this many median edge lengths (cubic cells of the nominal's vertices) ...
+    pair_thickness_fraction : float
+        ... and this fraction of it on each pair's own thickness change (see
+        :func:`thickness_penalty`).
     density_floor : float
         Fraction of the median point density below which the density is floored (regions
         without data get the smoothness of sparse data, not an infinite one).
@@ -128,6 +138,8 @@ class ResidualFieldConfig:
 
     target_noise_mm: float = RECONSTRUCTION.residual_target_noise_mm
     thickness_weight: float = 100.0
+    thickness_patch_edges: float = 6.0
+    pair_thickness_fraction: float = 0.01
     density_floor: float = 0.25
     relative_noise: float = 0.3
     max_noise_mm: float = 0.008
@@ -410,6 +422,54 @@ def _thickness_matrix(F, n, pairs: ThicknessPairs, direction) -> sp.csr_matrix:
     return sp.csr_matrix((vals.reshape(-1), (rows, verts.reshape(-1))), shape=(p, n))
 
 
+def thickness_penalty(
+    V: np.ndarray, pairs: ThicknessPairs, T: sp.csr_matrix, adjacency, cfg: ResidualFieldConfig
+) -> sp.csr_matrix:
+    """Gram matrix of the thickness-change penalty: patch means, and each pair weakly.
+
+    A pair's thickness change ``(T w)_k`` compares the field at a vertex with its linear
+    interpolation on the opposite face. For a plate motion resolved by few vertices (a
+    3 mm dent on Rotor 37's 1.3 mm edges) that interpolation misses a tenth of the peak,
+    and a strong penalty on every pair then demands ``w`` equal its own interpolation
+    across and back -- a low-pass filter: the dent was held to half its depth (0.034 mm
+    left of 0.077 on the clean case). The interpolation error is ``~ h^2 w'' / 8``, whose
+    integral over a feature vanishes, while a thickening (a biased scanner read as a
+    thicker blade) does not average out. So the strong penalty acts on the thickness
+    change summed over patches of ``thickness_patch_edges`` median edge lengths (cubic
+    cells of the pairs' vertices), each sum divided by the square root of its count (a
+    uniform thickening costs what it cost on every pair), and ``pair_thickness_fraction``
+    of it on each pair (both faces still move together at the mesh's scale).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Nominal vertices.
+    pairs : ThicknessPairs
+    T : (p, n) scipy.sparse matrix
+        Thickness-change rows of the pairs (:func:`_thickness_matrix`).
+    adjacency : (n, n) scipy.sparse matrix
+    cfg : ResidualFieldConfig
+
+    Returns
+    -------
+    (n, n) scipy.sparse.csr_matrix
+        ``f T'T + (C T)'(C T)``, ``C`` the scaled patch sums.
+    """
+    pairs_gram = (T.T @ T).tocsr()
+    if cfg.thickness_patch_edges <= 0:
+        return pairs_gram
+    cell = cfg.thickness_patch_edges * float(np.median(_edge_lengths(V, adjacency)))
+    key = np.floor(V[pairs.vertex] / max(cell, 1e-12)).astype(np.int64)
+    _, patch, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    patch = patch.ravel()
+    C = sp.csr_matrix(
+        (1.0 / np.sqrt(count[patch]), (patch, np.arange(len(patch)))),
+        shape=(len(count), len(patch)),
+    )
+    M = (C @ T).tocsr()
+    return (cfg.pair_thickness_fraction * pairs_gram + M.T @ M).tocsr()
+
+
 def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
     """Points per mm² around each vertex, smoothed over two rings and floored."""
     count = np.bincount(F[face].ravel(), weights=bary.ravel(), minlength=n)
@@ -686,7 +746,7 @@ def _bordered_inverse(solve, a: np.ndarray, k: int, n: int):
     return inv
 
 
-def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, T, sigma, cfg, details) -> dict:
+def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -> dict:
     """The system of the first matches, factored once (CHOLMOD).
 
     The local targets are read from the first residuals ``e``; later refreshes only change
@@ -706,8 +766,8 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, T, sigma, cfg, details) -> di
     lam = sig**4 / (256.0 * tau**4 * rho)
     lam = _smooth_log(lam, adj)
     Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
-    if T is not None:
-        Wm = Wm + cfg.thickness_weight * per_vertex * (T.T @ T)
+    if thick is not None:
+        Wm = Wm + cfg.thickness_weight * per_vertex * thick
     H = (D.T @ D + Wm + 1e-9 * per_vertex * sp.identity(n, format="csr")).tocsr()
     a = np.asarray(D.T @ np.ones(len(fu))).ravel()
     basis = None
@@ -792,6 +852,7 @@ def fit_residual_field(
         if directions is not None:
             pairs = pairs_along_directions(V0, F, pairs, d)
         T = _thickness_matrix(F, n, pairs, d)
+    thick = None if T is None else thickness_penalty(V0, pairs, T, adj, cfg)
     state: dict = {"w": np.zeros(n), "solve": None}
     details: dict = {}
 
@@ -805,7 +866,7 @@ def fit_residual_field(
         D = _data_matrix(F, n, fu, bu, nu, d)
         e = r - D @ w - offset
         if state["solve"] is None:
-            state.update(_factor(D, e, fu, bu, V0, n0, F, L, area, adj, T, sigma, cfg, details))
+            state.update(_factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details))
         # Newton step from (w, delta) on the energy of these matches (the bordered system
         # of the field and the offset, [[H, a], [a', k]]).
         delta = state["solve"](np.append(D.T @ e - state["Wm"] @ w, e.sum()))
