@@ -202,9 +202,23 @@ def main(argv=None) -> None:
         X = apply_transform(case.scan_to_blade, rec.vertices)
         print("\n### rebuilt-region error of the default reconstruction\n")
         error_table(case, X)
-        conf = rec.confidence[np.asarray(case.damaged, bool)]
+        dmg = np.asarray(case.damaged, bool)
+        conf = rec.confidence[dmg]
+        print(f"confidence, rebuilt region: median {np.median(conf):.3f}, max {conf.max():.3f}")
+        cap = np.abs(_vertex_normals(case.nominal_vertices, case.nominal_faces)[:, 2]) > 0.7
+        on_cap = rec.confidence[dmg & cap]
         print(
-            f"confidence on the rebuilt region: median {np.median(conf):.3f}, max {conf.max():.3f}"
+            f"confidence, rebuilt tip cap: median {np.median(on_cap):.3f}, max {on_cap.max():.3f}"
+        )
+        truth = apply_transform(case.scan_to_blade, case.reference_vertices)
+        back = MeshQuery(X, case.nominal_faces).closest(truth).distance
+        i = int(np.argmax(back))
+        where = "cap" if cap[i] else ("rebuilt" if dmg[i] else "intact")
+        span = float(case.parameters["span_mm"])
+        print(
+            f"truth->model max {back[i]:.4f} mm at a {where} vertex, span fraction "
+            f"{case.nominal_vertices[i, 2] / span:.3f}; over the cap {back[cap & dmg].max():.4f}, "
+            f"elsewhere {back[~(cap & dmg)].max():.4f}"
         )
 
 
