@@ -15,11 +15,13 @@ x size (small, default) x seed. Methods:
   blade_cam's rigid alignment, target = 30k scan points; few steps: slow).
 
 Columns: surface deviation of the model's vertices from the true (deformed, undamaged)
-surface, max over the intact vertices and over the rebuilt (damaged) ones, mean over all;
-the distance of the true surface's vertices to the model (truth->model); the estimated
-scanner offset beside the scan's true noise mean; wall and process CPU seconds of the
-reconstruction alone (the machine is shared: CPU time is the steadier figure); pass/fail
-against issue 9's targets (:func:`verdict`).
+surface without its span-wise stretch (``blade_cam.synth.span_stretch``: no scan sees it,
+issue 9 leaves it out; non-zero for the FEM kinds only, whose raw figures are kept as the
+``*_raw`` fields and the ``raw`` column), max over the intact vertices and over the rebuilt
+(damaged) ones, mean over all; the distance of the true surface's vertices to the model
+(truth->model); the estimated scanner offset beside the scan's true noise mean; wall and
+process CPU seconds of the reconstruction alone (the machine is shared: CPU time is the
+steadier figure); pass/fail against issue 9's targets (:func:`verdict`).
 
 Every finished row is appended at once to a JSON-lines cache (``--cache``) keyed by case,
 method and code version (a hash of the engine's source, :func:`code_version`), so a crash or
@@ -60,6 +62,11 @@ from blade_cam.geometry.rigid import apply_transform, invert_transform
 from blade_cam.reconstruction import ReconstructionConfig, reconstruct
 from blade_cam.registration.nonrigid_icp import subsample_points
 from blade_cam.synth.case import make_case
+
+try:  # an engine before the stretch-free scoring (``--code`` of an older commit): raw figures
+    from blade_cam.synth.span_stretch import span_stretch
+except ImportError:  # pragma: no cover - old engines only
+    span_stretch = None
 
 REPO = Path(__file__).resolve().parents[1]
 KINDS = (
@@ -168,17 +175,57 @@ def true_offset_mm(case) -> float:
     return 0.0 if scan.get("noise") == "none" else float(scan.get("noise_mean_mm", 0.0))
 
 
-def score(case, V: np.ndarray) -> dict:
-    """Deviation of model vertices ``V`` (scan frame, nominal topology) from the truth."""
-    F = case.nominal_faces
-    d = MeshQuery(case.reference_vertices, F).closest(V).distance
-    back = MeshQuery(V, F).closest(case.reference_vertices).distance
-    dmg = np.asarray(case.damaged, dtype=bool)
+def stretch_free_truth(case) -> np.ndarray | None:
+    """The case's truth (scan frame) without its span-wise stretch; None if it has none.
+
+    Issue 9 leaves the span stretch out of the accuracy figures: no scan point sees it
+    (:mod:`blade_cam.synth.span_stretch`; the FEM kinds' elastic stretch, 0.011 mm at the
+    small case's tip). Tilts and all other motion stay.
+    """
+    if span_stretch is None:
+        return None
+    T = np.asarray(case.scan_to_blade, dtype=np.float64)
+    blade = apply_transform(T, case.reference_vertices)
+    a = span_stretch(
+        case.nominal_vertices, case.nominal_faces, blade, span_mm=case.parameters["span_mm"]
+    )
+    if not a.any():
+        return None
+    span_in_scan = invert_transform(T)[:3, 2]  # the blade frame's z axis in the scan frame
+    return case.reference_vertices - a[:, None] * span_in_scan[None, :]
+
+
+def _deviation(truth: np.ndarray, F: np.ndarray, V: np.ndarray, dmg: np.ndarray) -> dict:
+    d = MeshQuery(truth, F).closest(V).distance
+    back = MeshQuery(V, F).closest(truth).distance
     return {
         "intact_max": float(d[~dmg].max()),
         "rebuilt_max": float(d[dmg].max()) if dmg.any() else None,
         "mean": float(d.mean()),
         "back_max": float(back.max()),
+    }
+
+
+def score(case, V: np.ndarray) -> dict:
+    """Deviation of model vertices ``V`` (scan frame, nominal topology) from the truth.
+
+    Against the truth without its span-wise stretch (:func:`stretch_free_truth`; with an
+    engine older than it, ``stretch_removed`` is False and the figures are the raw ones); the
+    figures against the raw truth are the ``*_raw`` fields (``truth_to_model_raw`` for
+    ``back_max``), equal to the others when the truth has no stretch.
+    """
+    F = case.nominal_faces
+    dmg = np.asarray(case.damaged, dtype=bool)
+    raw = _deviation(case.reference_vertices, F, V, dmg)
+    free = stretch_free_truth(case)
+    out = raw if free is None else _deviation(free, F, V, dmg)
+    return {
+        **out,
+        "stretch_removed": span_stretch is not None,
+        "intact_raw": raw["intact_max"],
+        "rebuilt_raw": raw["rebuilt_max"],
+        "mean_raw": raw["mean"],
+        "truth_to_model_raw": raw["back_max"],
     }
 
 
@@ -398,8 +445,17 @@ def _f(x, digits: int = 4) -> str:
 
 HEAD = (
     "| size | nominal | preset | seed | method | intact max (mm) | rebuilt max (mm) | mean (mm) "
-    "| truth->model max (mm) | offset (true) (mm) | wall s | CPU s | pass |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "| truth->model max (mm) | raw: rebuilt / truth->model (mm) | offset (true) (mm) | wall s "
+    "| CPU s | pass |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+STRETCH_NOTE = (
+    "Figures are against the truth without its span-wise stretch (the span displacement of "
+    "each section's centroid, `blade_cam.synth.span_stretch`): issue 9 leaves the stretch out "
+    "of the accuracy figures because no scan point sees it (flank and edge normals are across "
+    "the span, the tip cap is under the weld); it is zero for every kind but the FEM ones, "
+    "whose figures against the raw truth are the `raw` column."
 )
 
 
@@ -408,12 +464,15 @@ def table_row(r: dict, name: str) -> str:
     lead = f"| {c['size']} | {c['nominal']} | {c['preset']} | {c['seed']} | {name} |"
     if r["status"] != "ok":
         tag = "n/a: " if not_applicable(r) else ""
-        return lead + f" {tag}{r['error']} |" + " |" * 7
+        return lead + f" {tag}{r['error']} |" + " |" * 8
     bad = verdict(c["kind"], r)
     off = f"{_f(r['offset'])} ({r['true_offset']:.2f})"
+    raw = "-"  # rows scored before the stretch-free scoring: their figures are raw
+    if r.get("stretch_removed"):
+        raw = f"{_f(r['rebuilt_raw'])} / {_f(r['truth_to_model_raw'])}"
     return (
         f"{lead} {r['intact_max']:.4f} | {_f(r['rebuilt_max'])} | {r['mean']:.4f} | "
-        f"{r['back_max']:.4f} | {off} | {r['wall']:.1f} | {r['cpu']:.1f} | "
+        f"{r['back_max']:.4f} | {raw} | {off} | {r['wall']:.1f} | {r['cpu']:.1f} | "
         f"{'**FAIL** ' + ', '.join(bad) if bad else 'pass'} |"
     )
 
@@ -486,7 +545,7 @@ def report(cache: Cache, code: str, baseline: str | None) -> None:
     print(
         "# Reconstruction benchmark matrix (issue 9)\n\n"
         f"Default-method rows: code {mine[0]['code']} (commit {', '.join(commits)}), "
-        f"{len(mine)} rows, {mine[0]['started']} - {mine[-1]['started']} UTC."
+        f"{len(mine)} rows, {mine[0]['started']} - {mine[-1]['started']} UTC.\n\n{STRETCH_NOTE}"
     )
     kinds = [k for k in KINDS if any(r["case"]["kind"] == k for r, _ in chosen)]
     summary(chosen, kinds)

@@ -83,6 +83,11 @@ class SynthTolerances:
     #: FEM deformation: most surface nodes of the gmsh mesh before the volume is meshed (the
     #: parametric blade has ~900 at 2.5 mm; Rotor 37's lofted faces give 84k).
     fem_max_surface_nodes: int = 20_000
+    #: Degree of the span polynomial of a truth's span-wise stretch (``synth.span_stretch``;
+    #: at the small FEM case's tip, degrees 4 / 6 / 8 give 0.0111 / 0.0112 / 0.0113 mm).
+    stretch_degree: int = 6
+    #: Span motion below this is none (the rounding of the scan-to-blade transform) (mm).
+    stretch_zero_mm: float = 1e-9
 
 
 SYNTH = SynthTolerances()

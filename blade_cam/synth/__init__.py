@@ -49,6 +49,7 @@ from blade_cam.synth.foreign import (
 )
 from blade_cam.synth.rotor37 import load_rotor37_sections, rotor37_mesh, rotor37_solid
 from blade_cam.synth.scanner import NOISE_PROFILES, ScanParams, ScanResult, simulate_scan
+from blade_cam.synth.span_stretch import span_stretch, without_span_stretch
 
 __all__ = [
     "ALONE",
@@ -63,6 +64,8 @@ __all__ = [
     "SectionFrames",
     "SpanMode",
     "section_frames",
+    "span_stretch",
+    "without_span_stretch",
     "NOISE_PROFILES",
     "PRESETS",
     "SIZES",
