@@ -471,6 +471,9 @@ class CliLimits:
     #: ``--tool-diameter`` at most this fraction of the nominal's middle bounding-box extent
     #: (about the chord): a 1000 mm ball on a 60 mm blade ran 67 s and wrote 2.4 M contacts.
     tool_to_blade_fraction: float = 0.5
+    #: A nominal shorter than this (largest extent, mm) is named as perhaps in metres or
+    #: inches when the tool does not fit it (blades are 20-300 mm).
+    smallest_blade_mm: float = 10.0
     #: ``--shank-diameter`` range as multiples of the ball diameter (necked to oversized).
     shank_to_diameter: tuple[float, float] = (0.25, 4.0)
     #: ``--flute-length`` and ``--tool-length`` as multiples of the ball diameter.

@@ -100,13 +100,20 @@ def check_tool_fits_blade(tool, vertices, *, nominal: str) -> None:
 
     from blade_cam.tolerances import CLI
 
-    extent = float(np.sort(np.ptp(np.asarray(vertices), axis=0))[1])
+    extents = np.sort(np.ptp(np.asarray(vertices), axis=0))
+    extent = float(extents[1])
     limit = CLI.tool_to_blade_fraction * extent
     if tool.diameter_mm > limit:
+        units = (
+            f"; {nominal} is only {extents[2]:.3g} mm long: is it in metres or inches? "
+            "blade_cam reads millimetres"
+            if extents[2] < CLI.smallest_blade_mm
+            else ""
+        )
         raise BladeCamInputError(
             f"--tool-diameter: {tool.diameter_mm:g} mm is too large for {nominal} (expected "
             f"at most {limit:.3g} mm, {CLI.tool_to_blade_fraction:g} x its chord-wise extent "
-            f"{extent:.3g} mm)"
+            f"{extent:.3g} mm){units}"
         )
 
 

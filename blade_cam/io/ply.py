@@ -15,7 +15,13 @@ import numpy as np
 
 from blade_cam.errors import BladeCamInputError
 
-__all__ = ["PlyElement", "PlyHeader", "check_ply_body", "read_ply_header"]
+__all__ = [
+    "PlyElement",
+    "PlyHeader",
+    "check_ply_body",
+    "read_binary_ply_mesh",
+    "read_ply_header",
+]
 
 _TYPES = {
     "char": "i1",
@@ -250,3 +256,73 @@ def _walk_lists(el: PlyElement, order: str, body: bytes, pos: int) -> int | None
             if pos > len(body):
                 return None
     return pos - start
+
+
+def read_binary_ply_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and fan-triangulated faces of a binary PLY whose face lists vary in length.
+
+    trimesh 4 reads binary PLY face lists of one length only ("PLY is unexpected length!"
+    on a binary file mixing triangles and quads, which MeshLab and scanners write); this
+    decodes every element record by record (structured arrays where the lengths agree).
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+        Polygon ``[a, b, c, d, ...]`` becomes ``[a, b, c], [a, c, d], ...``.
+    """
+    p = Path(path)
+    header = check_ply_body(p)
+    if header.format == "ascii":
+        raise BladeCamInputError(f"{p}: expected a binary PLY file")
+    order = "<" if header.format == "binary_little_endian" else ">"
+    with open(p, "rb") as fh:
+        fh.seek(header.header_bytes)
+        body = fh.read()
+    pos, vertices, faces = 0, None, None
+    for el in header.elements:
+        size = _element_bytes(el, order, body, pos)
+        if el.name == "vertex":
+            vertices = _vertex_xyz(p, el, order, body, pos)
+        elif el.name == "face":
+            faces = _face_fans(p, el, order, body, pos)
+        pos += size
+    if vertices is None or faces is None:
+        raise BladeCamInputError(f"{p}: PLY file has no vertex or no face element")
+    return vertices, faces
+
+
+def _vertex_xyz(path: Path, el: PlyElement, order: str, body: bytes, pos: int) -> np.ndarray:
+    if el.has_lists:
+        raise BladeCamInputError(f"{path}: PLY vertex element holds a list property")
+    rec = np.dtype([(name, np.dtype(order + t)) for name, t in el.properties])
+    arr = np.frombuffer(body, rec, el.count, pos)
+    missing = [c for c in "xyz" if c not in rec.names]
+    if missing:
+        raise BladeCamInputError(f"{path}: PLY vertex element has no {missing[0]!r} property")
+    return np.column_stack([arr[c].astype(np.float64) for c in "xyz"])
+
+
+def _face_fans(path: Path, el: PlyElement, order: str, body: bytes, pos: int) -> np.ndarray:
+    lists = [n for n, t in el.properties if isinstance(t, tuple)]
+    key = next((n for n in ("vertex_indices", "vertex_index") if n in lists), None)
+    if key is None:
+        raise BladeCamInputError(f"{path}: PLY face element has no vertex_indices list")
+    fans = []
+    for _ in range(el.count):
+        for name, t in el.properties:
+            if isinstance(t, tuple):
+                cnt_t, item_t = np.dtype(order + t[0]), np.dtype(order + t[1])
+                n = int(np.frombuffer(body, cnt_t, 1, pos)[0])
+                pos += cnt_t.itemsize
+                if name == key:
+                    idx = np.frombuffer(body, item_t, n, pos).astype(np.int64)
+                    if n < 3:
+                        raise BladeCamInputError(
+                            f"{path}: PLY face {len(fans)} has {n} vertices (expected 3 or more)"
+                        )
+                    fans.append(np.column_stack([np.full(n - 2, idx[0]), idx[1:-1], idx[2:]]))
+                pos += n * item_t.itemsize
+            else:
+                pos += np.dtype(t).itemsize
+    return np.concatenate(fans) if fans else np.zeros((0, 3), dtype=np.int64)

@@ -567,7 +567,7 @@ def coarse_align(
         raise RegistrationError(scale_message)
     if ratio > tol.coarse_scale_ratio_limit:  # more than the part (a far fixture): try
         try:
-            return _align(P, V, F, S, query, hint, ratio, rng)
+            return _align(P, V, F, S, query, hint, ratio, rng, clutter=True)
         except RegistrationError as exc:
             raise RegistrationError(
                 f"{scale_message} (or the scan holds more than the part and no part of it "
@@ -590,8 +590,13 @@ def _refused_scale(ratio: float) -> bool:
     return any(abs(ratio * r - 1.0) < 0.15 for r in _UNIT_RATIOS.values())
 
 
-def _align(P, V, F, S, query, hint, ratio, rng) -> CoarseAlignment:
-    """:func:`coarse_align` once the scale is accepted."""
+def _align(P, V, F, S, query, hint, ratio, rng, *, clutter=False) -> CoarseAlignment:
+    """:func:`coarse_align` once the scale is accepted.
+
+    ``clutter``: the scan is larger than the nominal (a fixture far from the blade), so its
+    principal frame and centroid are not the blade's: only the partial-overlap search runs
+    (a median score over the whole scan accepted a pose 8 mm off with 17 % clutter).
+    """
     tol = REGISTRATION
     mean_n, cov_n = surface_moments(V, F)
     axes_n = principal_frame(cov_n)
@@ -642,6 +647,11 @@ def _align(P, V, F, S, query, hint, ratio, rng) -> CoarseAlignment:
             partial=True,
         )
 
+    if clutter:
+        return partial_or(
+            "coarse alignment failed: no patch of the scan fits the nominal (the scan is "
+            f"{ratio:.3g} x the nominal's extent)"
+        )
     if screened[0][0] > 3.0 * max_score:
         return partial_or(
             f"coarse alignment failed: best median distance {screened[0][0]:.3g} mm (limit "

@@ -1,0 +1,636 @@
+"""Benchmark: inputs blade_cam never made, run through the CLI as a new user would.
+
+::
+
+    .venv/bin/python benchmarks/bench_unseen_inputs.py [--only NAME ...] [--list]
+        [--keep DIR] [--timeout S] [--json OUT.json] [--repair]
+
+One tiny case (``blade-cam make-case --size tiny``) gives the truth: its nominal, its scan
+and the true deformed blade in the scan frame (``reference.ply``). Every other input is
+built from those files by hand (numpy, trimesh, pymeshlab), never by blade_cam's mesher:
+the nominal turned so its span lies along -z, +x, -y or an oblique axis, in metres or
+inches, with a tip shroud, as a two-blade sector, with duplicate, degenerate or flipped
+faces, small holes, quads in OBJ, binary/ASCII STL and PLY with normals and colours; the
+scan of one flank, with a far fixture cluster, 2 M points, sparser than the nominal, in
+metres. Each row runs ``blade-cam reconstruct`` (or ``repair`` with ``--repair``) in a
+subprocess with a time limit and reports either the output's distance to the truth (the
+max / mean distance of the output vertices to the true blade's surface and of the true
+blade's vertices to the output's surface, mm) or the error line and exit code: a refusal
+is correct only when it is one line, exit 2, with no output written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+PY = sys.executable
+CLI = [PY, "-m", "blade_cam"]
+
+
+@dataclass
+class Row:
+    """One input and what the CLI made of it."""
+
+    name: str
+    what: str
+    expect: str  # "works" or "refuse"
+    args: list = field(default_factory=list)
+    rc: int | None = None
+    line: str = ""
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    dist: dict = field(default_factory=dict)
+    verdict: str = ""
+    #: reference vertex of each of the output's first vertices (None: by surface distance)
+    vmap: np.ndarray | None = None
+    #: the case whose truth judges this row (default the base case)
+    case: Path | None = None
+    #: truth vertices of the repaired region (default the case's damaged vertices)
+    region: np.ndarray | None = None
+
+
+# --------------------------------------------------------------------------------------
+# inputs
+
+
+def _rot(axis, deg) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_rotvec(np.radians(deg) * np.asarray(axis, float)).as_matrix()
+
+
+def _span_to(target) -> np.ndarray:
+    """Rotation taking +z (the case's span) to ``target``."""
+    from scipy.spatial.transform import Rotation
+
+    t = np.asarray(target, float) / np.linalg.norm(target)
+    if np.allclose(t, [0, 0, -1]):
+        return _rot([1, 0, 0], 180)
+    r, _ = Rotation.align_vectors([t], [[0.0, 0.0, 1.0]])
+    return r.as_matrix()
+
+
+def _write_ply(path: Path, V, F, *, binary=True, normals=False, colours=False) -> Path:
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    if colours:
+        m.visual.vertex_colors = np.tile([200, 120, 40, 255], (len(V), 1)).astype(np.uint8)
+    data = trimesh.exchange.ply.export_ply(
+        m, encoding="binary" if binary else "ascii", vertex_normal=normals
+    )
+    path.write_bytes(data)
+    return path
+
+
+def _write_stl(path: Path, V, F, *, binary=True) -> Path:
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    path.write_bytes(
+        trimesh.exchange.stl.export_stl(m)
+        if binary
+        else trimesh.exchange.stl.export_stl_ascii(m).encode()
+    )
+    return path
+
+
+def _write_quad_obj(path: Path, V, F) -> Path:
+    """OBJ whose faces are quads where two triangles share an edge (pairs greedily)."""
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    used = np.zeros(len(F), bool)
+    lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in V]
+    for a, b in m.face_adjacency:
+        if used[a] or used[b]:
+            continue
+        fa, fb = F[a], F[b]
+        shared = set(fa) & set(fb)
+        other_b = [v for v in fb if v not in shared][0]
+        # insert other_b into fa's cycle between the shared pair
+        for k in range(3):
+            p, q = fa[k], fa[(k + 1) % 3]
+            if {p, q} == shared:
+                quad = [fa[k], other_b, fa[(k + 1) % 3], fa[(k + 2) % 3]]
+                break
+        lines.append("f " + " ".join(str(i + 1) for i in quad))
+        used[a] = used[b] = True
+    for i in np.flatnonzero(~used):
+        lines.append("f " + " ".join(str(j + 1) for j in F[i]))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _write_xyz(path: Path, P) -> Path:
+    np.savetxt(path, P, fmt="%.6f")
+    return path
+
+
+def _shroud(V, F, *, thickness=2.0, margin=3.0):
+    """A box shroud on the blade's tip (separate shell, overlapping the tip by 0.5 mm)."""
+    import trimesh
+
+    top = V[:, 2].max()
+    lo, hi = V[V[:, 2] > top - 5, :2].min(0) - margin, V[V[:, 2] > top - 5, :2].max(0) + margin
+    box = trimesh.creation.box(
+        extents=[hi[0] - lo[0], hi[1] - lo[1], thickness],
+        transform=trimesh.transformations.translation_matrix(
+            [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, top - 0.5 + thickness / 2]
+        ),
+    )
+    box = box.subdivide().subdivide().subdivide()
+    return np.vstack([V, box.vertices]), np.vstack([F, box.faces + len(V)]), box
+
+
+def _shroud_points(case: Path, box, n: int = 6000, seed: int = 2):
+    """Scan points of the shroud: its box, moved as the case's tip moved, scan frame."""
+    from blade_cam.io.mesh_io import read_mesh
+
+    meta = json.loads((case / "case.json").read_text())
+    to_blade = np.asarray(meta["scan_to_blade"])
+    V, _ = read_mesh(case / "nominal.ply")
+    Vr, _ = read_mesh(case / "reference.ply")
+    tip = np.asarray(meta["labels"]["tip"])
+    R, t = to_blade[:3, :3], to_blade[:3, 3]
+    moved = Vr[tip] @ R.T + t  # the true tip in the blade frame
+    shift = (moved - V[tip]).mean(axis=0)
+    P = _sample(np.asarray(box.vertices) + shift, np.asarray(box.faces), n, seed)
+    return (P - t) @ R  # blade -> scan frame: R^T (p - t), rows
+
+
+def _sample(V, F, n, seed, noise=0.02):
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    P, fi = trimesh.sample.sample_surface(m, n, seed=seed)
+    rng = np.random.default_rng(seed)
+    return P + rng.normal(0.0, noise, (n, 1)) * m.face_normals[fi]
+
+
+def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
+    """Every input row, its files written under ``work``."""
+    from blade_cam.io.mesh_io import read_mesh
+    from blade_cam.io.points_io import read_points
+
+    V, F = read_mesh(case / "nominal.ply")
+    S = read_points(case / "scan.ply")
+    Vr, Fr = read_mesh(case / "reference.ply")
+    rng = np.random.default_rng(0)
+    rows: list[Row] = []
+    cmd = "repair" if repair else "reconstruct"
+
+    same = np.arange(len(V))
+
+    def nominal_row(name, what, path, expect="works", scan=case / "scan.ply", vmap=same):
+        rows.append(Row(name, what, expect, [cmd, str(path), str(scan)], vmap=vmap))
+
+    def scan_row(name, what, path, expect="works", nominal=case / "nominal.ply"):
+        rows.append(Row(name, what, expect, [cmd, str(nominal), str(path)], vmap=same))
+
+    nominal_row("peer", "the case's own nominal and scan", case / "nominal.ply")
+    for name, axis in {
+        "span_-z": [0, 0, -1],
+        "span_+x": [1, 0, 0],
+        "span_-y": [0, -1, 0],
+        "span_oblique": [1, -2, 0.7],
+    }.items():
+        R = _span_to(axis) @ _rot([0, 0, 1], 37)
+        p = _write_ply(work / f"{name}.ply", V @ R.T + [12.0, -40.0, 7.0], F)
+        nominal_row(name, f"nominal turned, span along {axis}", p)
+    nominal_row("metres", "nominal in metres", _write_ply(work / "m.ply", V / 1000, F), "refuse")
+    nominal_row("inches", "nominal in inches", _write_ply(work / "in.ply", V / 25.4, F), "refuse")
+    Vs, Fs, box = _shroud(V, F)
+    nominal_row(
+        "tip_shroud",
+        "nominal with a box tip shroud (second shell), scan without",
+        _write_ply(work / "shroud.ply", Vs, Fs),
+    )
+    shroud_scan = _write_xyz(work / "scan_shroud.xyz", np.vstack([S, _shroud_points(case, box)]))
+    nominal_row(
+        "tip_shroud_scanned",
+        "nominal and scan with a box tip shroud",
+        work / "shroud.ply",
+        "refuse",
+        scan=shroud_scan,
+    )
+    R2 = _rot([1, 0, 0], 25)  # a second blade turned about an axial hub axis below
+    c = np.array([0.0, 0.0, -80.0])
+    V2 = np.vstack([V, (V - c) @ R2.T + c])
+    F2 = np.vstack([F, F + len(V)])
+    nominal_row(
+        "two_blades",
+        "blisk sector: two blades in one mesh",
+        _write_ply(work / "two.ply", V2, F2),
+        "refuse",
+    )
+    k = rng.choice(len(F), len(F) // 10, replace=False)
+    nominal_row(
+        "dup_faces",
+        "10 % of the faces written twice",
+        _write_ply(work / "dup.ply", V, np.vstack([F, F[k]])),
+    )
+    deg = np.column_stack([F[k, 0], F[k, 0], F[k, 1]])
+    nominal_row(
+        "degenerate",
+        "10 % extra zero-area triangles",
+        _write_ply(work / "deg.ply", V, np.vstack([F, deg])),
+    )
+    Ff = F.copy()
+    Ff[k] = Ff[k][:, ::-1]
+    nominal_row(
+        "flipped", "10 % of the faces wound backwards", _write_ply(work / "flip.ply", V, Ff)
+    )
+    nm = np.column_stack([F[k[:20], 0], F[k[:20], 1], np.full(20, len(V))])
+    Vn = np.vstack([V, V[F[k[0]]].mean(0) + [0.0, 0.0, 0.3]])
+    nominal_row(
+        "non_manifold",
+        "20 fins on edges (non-manifold edges)",
+        _write_ply(work / "nm.ply", Vn, np.vstack([F, nm])),
+    )
+    holes = _holes(V, F, rng)
+    nominal_row(
+        "holes",
+        "six small holes (faces and vertices removed)",
+        _write_ply(work / "holes.ply", *holes[:2]),
+        vmap=holes[2],
+    )
+    nominal_row(
+        "quads_obj",
+        "OBJ of quads (pairs of triangles) and triangles",
+        _write_quad_obj(work / "quads.obj", V, F),
+    )
+    nominal_row("stl_binary", "binary STL", _write_stl(work / "b.stl", V, F), vmap=None)
+    nominal_row("stl_ascii", "ASCII STL", _write_stl(work / "a.stl", V, F, binary=False), vmap=None)
+    nominal_row(
+        "ply_ascii_normals_colours",
+        "ASCII PLY with normals and colours",
+        _write_ply(work / "nc.ply", V, F, binary=False, normals=True, colours=True),
+    )
+    for k, label in ((20.0 / 60.0, "20mm"), (5.0, "300mm")):
+        sc = _scaled_case(case, work / f"case_{label}", k)
+        rows.append(
+            Row(
+                f"blade_{label}",
+                f"the blade scaled x{k:.3g} (span {label})",
+                "works",
+                [cmd, str(sc / "nominal.ply"), str(sc / "scan.ply")],
+                vmap=same,
+                case=sc,
+            )
+        )
+        Vk, Fk = read_mesh(sc / "nominal.ply")
+        rm = _write_ply(work / f"remesh_{label}.ply", *_pymeshlab_remesh(Vk, Fk, 0.02 * k * 60))
+        rows.append(
+            Row(
+                f"blade_{label}_remesh",
+                f"x{k:.3g}, pymeshlab isotropic remesh",
+                "works",
+                [cmd, str(rm), str(sc / "scan.ply")],
+                vmap=None,
+                case=sc,
+            )
+        )
+    # scans
+    scan_row("scan_inches", "scan in inches", _write_xyz(work / "scan_in.xyz", S / 25.4), "refuse")
+    le_scan, le_region = _le_deposit_scan(Vr, Fr, case, rng)
+    rows.append(
+        Row(
+            "scan_le_deposit",
+            "weld deposit on the leading edge at mid-span, tip intact",
+            "works",
+            [cmd, str(case / "nominal.ply"), str(_write_xyz(work / "scan_le.xyz", le_scan))],
+            vmap=same,
+            region=le_region,
+        )
+    )
+    nrm = _normals_at(Vr, Fr, S)
+    scan_row("scan_metres", "scan in metres", _write_xyz(work / "scan_m.xyz", S / 1000), "refuse")
+    P = S.copy()
+    centre = S.mean(0) + 100.0 * _unit(rng.normal(size=3))
+    fixture = centre + rng.normal(0.0, 3.0, (4000, 3))
+    scan_row(
+        "scan_fixture",
+        "scan + a far 4000-point fixture cluster 100 mm away",
+        _write_xyz(work / "scan_fix.xyz", np.vstack([P, fixture])),
+    )
+    scan_row(
+        "scan_sparse",
+        "scan of 1500 points (fewer than the 3,356 vertices)",
+        _write_xyz(work / "scan_sparse.xyz", S[rng.choice(len(S), 1500, replace=False)]),
+    )
+    big = _sample(Vr, Fr, 2_000_000, 1)
+    np.save(work / "scan_2m.npy", big)
+    scan_row("scan_2M", "2 M points sampled from the true blade (no deposit)", work / "scan_2m.npy")
+    side = _one_side(Vr, Fr, S, nrm)
+    scan_row(
+        "scan_one_side", "only one flank scanned", _write_xyz(work / "side.xyz", side), "refuse"
+    )
+    return rows
+
+
+def _scaled_case(case: Path, folder: Path, k: float) -> Path:
+    """The case's nominal, scan and truth scaled by ``k`` (labels kept)."""
+    from blade_cam.io.mesh_io import read_mesh, write_mesh
+    from blade_cam.io.points_io import read_points, write_points
+
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in ("nominal.ply", "reference.ply"):
+        Vk, Fk = read_mesh(case / name)
+        write_mesh(folder / name, Vk * k, Fk)
+    write_points(folder / "scan.ply", read_points(case / "scan.ply") * k)
+    (folder / "case.json").write_text((case / "case.json").read_text())
+    return folder
+
+
+def _pymeshlab_remesh(V, F, edge_mm: float):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(V, F))
+    ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(edge_mm))
+    m = ms.current_mesh()
+    return np.asarray(m.vertex_matrix(), float), np.asarray(m.face_matrix(), np.int64)
+
+
+def _le_deposit_scan(Vr, Fr, case: Path, rng, *, n=20000, height=1.0, radius=4.0):
+    """A scan of the true blade with a weld bead on its leading edge at mid-span.
+
+    No tip weld: the blade as it stands, sampled (0.02 mm noise), the points within
+    ``radius`` mm of the LE point at mid-span pushed out along their normal by a smooth
+    bead ``height`` (1 - (d/r)^2)^2. Returns the points and the truth vertices under it.
+    """
+    import trimesh
+
+    labels = json.loads((case / "case.json").read_text())["labels"]
+    le = np.asarray(labels["LE"])
+    m = trimesh.Trimesh(Vr, Fr, process=False)
+    P, fi = trimesh.sample.sample_surface(m, n, seed=5)
+    N = m.face_normals[fi]
+    span = _principal_axis(Vr)
+    s = Vr[le] @ span
+    c = Vr[le[np.argmin(np.abs(s - np.median(s)))]]
+    d = np.linalg.norm(P - c, axis=1)
+    bead = height * np.clip(1.0 - (d / radius) ** 2, 0.0, None) ** 2
+    P = P + (bead + rng.normal(0.0, 0.02, n))[:, None] * N
+    region = np.flatnonzero(np.linalg.norm(Vr - c, axis=1) < radius)
+    return P, region
+
+
+def _principal_axis(V):
+    X = V - V.mean(0)
+    return np.linalg.svd(X, full_matrices=False)[2][0]
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def _normals_at(V, F, P):
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    _, _, tri = trimesh.proximity.closest_point(m, P)
+    return m.face_normals[tri]
+
+
+def _one_side(V, F, S, nrm):
+    """Points whose surface normal faces the +thickness side of the blade only."""
+    c = V.mean(0)
+    X = V - c
+    _, _, vt = np.linalg.svd(X - X.mean(0), full_matrices=False)
+    thick = vt[2]
+    return S[nrm @ thick > 0.2]
+
+
+def _holes(V, F, rng):
+    """Remove the faces around six random vertices (and the vertices left unused)."""
+    keep = np.ones(len(F), bool)
+    for v in rng.choice(len(V), 6, replace=False):
+        keep &= ~(F == v).any(1)
+    Fk = F[keep]
+    used = np.unique(Fk)
+    remap = -np.ones(len(V), np.int64)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[Fk], used
+
+
+# --------------------------------------------------------------------------------------
+# running and judging
+
+
+def run_row(row: Row, work: Path, timeout: float) -> None:
+    out = work / f"out_{row.name}"
+    args = list(row.args)
+    if args[0] == "reconstruct":
+        args += ["-o", str(out) + ".ply"]
+    else:
+        args += ["-o", str(out)]
+    for old in (Path(str(out) + ".ply"), out):  # a previous run's output
+        if old.is_file():
+            old.unlink()
+        elif old.is_dir():
+            shutil.rmtree(old)
+    t0 = time.perf_counter()
+    cmd = ["nice", "-n", "10", "/usr/bin/time", "-f", "CPU %U %S"] + CLI + args
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+        rc, err = p.returncode, p.stderr
+    except subprocess.TimeoutExpired:
+        rc, err = None, f"timeout after {timeout:.0f} s"
+    row.wall_s = time.perf_counter() - t0
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    cpu = [ln for ln in lines if ln.startswith("CPU ")]
+    if cpu:
+        u, s = cpu[-1].split()[1:3]
+        row.cpu_s = float(u) + float(s)
+    lines = [ln for ln in lines if not ln.startswith(("CPU ", "[", "Command exited"))]
+    row.rc = rc
+    errs = [ln for ln in lines if "error" in ln.lower() or "Traceback" in ln]
+    row.line = (errs[-1] if errs else (lines[-1] if lines else ""))[:300]
+    row.traceback = "Traceback" in err
+
+
+def judge(row: Row, work: Path, truth) -> None:
+    out = work / f"out_{row.name}.ply"
+    folder = work / f"out_{row.name}"
+    written = out.exists() or folder.exists()
+    if row.rc == 0 and out.exists():
+        row.dist = _distances(out, *truth, row.vmap)
+    if row.rc == 0 and folder.is_dir():
+        out = folder / "deformed.ply"
+        row.dist = _distances(out, *truth, row.vmap)
+        row.dist.update(_sweep(folder, truth))
+    if row.expect == "refuse":
+        ok = row.rc == 2 and not written and not row.traceback and "error" in row.line
+        row.verdict = "refused clearly" if ok else "NOT refused clearly"
+        if row.rc == 0 and row.dist:
+            row.verdict = "worked (accepted)" if row.dist["max_mm"] < 0.1 else "WRONG RESULT"
+    else:
+        if row.rc == 0 and row.dist:
+            row.verdict = "works" if row.dist["max_mm"] < 0.1 else "WRONG RESULT"
+        elif row.rc == 2 and not written and not row.traceback:
+            row.verdict = "refused (expected to work)"
+        else:
+            row.verdict = "FAILED"
+
+
+def _distances(out: Path, Vr, Fr, airfoil, _damaged, _scan, vmap) -> dict:
+    """Distance of the output's blade vertices to the truth (mm).
+
+    With ``vmap`` (the reference vertex of each of the output's first vertices): the vertex
+    error, as ``blade-cam compare``; without: the output vertices' distance to the true
+    surface and the true airfoil vertices' distance to the output surface.
+    """
+    import trimesh
+
+    from blade_cam.io.mesh_io import read_mesh
+
+    Vo, Fo = read_mesh(out)
+    if vmap is not None:
+        e = np.linalg.norm(Vo[: len(vmap)] - Vr[vmap], axis=1)
+        return {
+            "max_mm": round(float(e.max()), 4),
+            "mean_mm": round(float(e.mean()), 4),
+            "by": "vertex",
+        }
+    truth = trimesh.Trimesh(Vr, Fr, process=False)
+    model = trimesh.Trimesh(Vo, Fo, process=False)
+    d1 = np.abs(trimesh.proximity.signed_distance(truth, Vo))
+    d2 = np.abs(trimesh.proximity.signed_distance(model, Vr[airfoil]))
+    return {
+        "max_mm": round(float(max(d1.max(), d2.max())), 4),
+        "mean_mm": round(float(d1.mean()), 4),
+        "by": "surface",
+    }
+
+
+def _sweep(folder: Path, truth) -> dict:
+    """Independent sweep of the posted CLDATA against the true deformed blade."""
+    from blade_cam.cam.sweep import sweep_verify
+    from blade_cam.io.points_io import read_points
+
+    Vr, Fr, _, damaged, scan = truth
+    cl = sorted(folder.glob("repair_setup*.cl")) or [folder / "repair.cl"]
+    rep = sweep_verify(
+        [str(p) for p in cl] if len(cl) > 1 else str(cl[0]),
+        Vr,
+        Fr,
+        region_mask=damaged,
+        deposit_points=read_points(scan),
+        surface_spacing_mm=0.15,
+    )
+    left = rep.material_left_mm
+    return {
+        "gouge_mm": round(float(rep.gouge_mm), 4),
+        "left_mm": None if left is None else round(float(left), 4),
+        "links_inside": len(rep.links_inside),
+        "moves": int(rep.n_moves),
+        "rs274": _rs274(folder),
+    }
+
+
+def _rs274(folder: Path) -> str:
+    """LinuxCNC's interpreter on every posted .ngc file: 'ok' or its first error."""
+    for ngc in sorted(folder.glob("*.ngc")):
+        p = subprocess.run(
+            ["rs274", "-g", str(ngc)],
+            stdin=subprocess.DEVNULL,
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        if p.returncode != 0:
+            return f"{ngc.name}: {(p.stdout + p.stderr).strip().splitlines()[-1][:80]}"
+    return "ok"
+
+
+def _table(rows: list[Row]) -> str:
+    head = "| input | what | expected | exit | result | max / mean mm | wall / CPU s | message |"
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        d = f"{r.dist['max_mm']:.3f} / {r.dist['mean_mm']:.4f}" if r.dist else ""
+        if "gouge_mm" in r.dist:
+            d += (
+                f"; gouge {r.dist['gouge_mm']:.3f}, left {r.dist['left_mm']}, "
+                f"{r.dist['links_inside']} links in, rs274 {r.dist['rs274']}"
+            )
+        msg = r.line.replace("|", "/")
+        lines.append(
+            f"| {r.name} | {r.what} | {r.expect} | {r.rc} | {r.verdict} | {d} "
+            f"| {r.wall_s:.1f} / {r.cpu_s:.1f} | {msg} |"
+        )
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", action="append", default=[])
+    ap.add_argument("--list", action="store_true")
+    ap.add_argument("--keep", type=Path)
+    ap.add_argument("--timeout", type=float, default=240.0)
+    ap.add_argument("--json", type=Path)
+    ap.add_argument("--repair", action="store_true", help="run repair instead of reconstruct")
+    ap.add_argument("--case", type=Path, help="an existing tiny case folder")
+    a = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory(prefix="bladecam_unseen_") as tmp:
+        work = a.keep or Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        case = a.case or work / "case"
+        if not (case / "case.json").exists():
+            subprocess.run(
+                CLI + ["make-case", str(case), "--size", "tiny", "--seed", "0"],
+                check=True,
+                capture_output=True,
+            )
+        rows = build_inputs(case, work, repair=a.repair)
+        if a.list:
+            print("\n".join(f"{r.name}: {r.what}" for r in rows))
+            return 0
+        if a.only:
+            rows = [r for r in rows if r.name in a.only]
+        truths = {}
+        for r in rows:
+            c = r.case or case
+            if c not in truths:
+                truths[c] = _truth(c)
+            truth = truths[c]
+            if r.region is not None:
+                region = np.zeros(len(truth[0]), bool)
+                region[r.region] = True
+                truth = (*truth[:3], region, Path(r.args[2]))
+            run_row(r, work, a.timeout)
+            judge(r, work, truth)
+            print(f"{r.name}: {r.verdict} rc={r.rc} {r.dist} {r.line}", flush=True)
+        print(_table(rows))
+        if a.json:
+            a.json.write_text(json.dumps([r.__dict__ for r in rows], indent=1, default=str))
+    return 0
+
+
+def _truth(case: Path):
+    from blade_cam.io.mesh_io import read_mesh
+
+    Vr, Fr = read_mesh(case / "reference.ply")
+    labels = json.loads((case / "case.json").read_text())["labels"]
+    airfoil = np.ones(len(Vr), bool)
+    airfoil[labels["platform"]] = False
+    damaged = np.zeros(len(Vr), bool)
+    damaged[labels["damaged"]] = True
+    return Vr, Fr, airfoil, damaged, case / "scan.ply"
+
+
+if __name__ == "__main__":
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    raise SystemExit(main())
