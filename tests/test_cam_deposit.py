@@ -179,3 +179,21 @@ def test_deposited_surface_rejects_a_bad_mask():
         deposit_estimate(P, V, F, blend_margin_mm=-1.0)
     empty = deposited_surface(P, V, F, np.zeros(len(V), dtype=bool))
     assert np.array_equal(empty.vertices, V) and empty.n_points == 0
+
+
+def test_a_displacement_that_folds_the_surface_is_taken_back_there_only():
+    from blade_cam.cam.deposit import _unfolded
+
+    V, F = slab(2.0)
+    top = V[:, 2] > 3 - 1e-9
+    D = np.zeros_like(V)
+    D[top, 2] = 0.5 * smooth(8.0 - np.abs(V[top, 0]))  # a weld on the top: no fold
+    assert np.array_equal(_unfolded(V, F, D), D)
+    i = int(np.argmin(np.linalg.norm(V - [0.0, 0.0, 3.0], axis=1)))
+    D[i, 0] = 5.0  # pulled across its neighbours (2 mm edges): faces turn over
+    n0 = face_normals(V, F)
+    assert np.any(np.einsum("ij,ij->i", n0, face_normals(V + D, F)) < 0)
+    out = _unfolded(V, F, D)
+    assert np.all(np.einsum("ij,ij->i", n0, face_normals(V + out, F)) >= 0)
+    far = np.linalg.norm(V - V[i], axis=1) > 6.0
+    assert np.array_equal(out[far], D[far]) and 0 < out[i, 0] < 5.0

@@ -31,3 +31,21 @@ def test_a_tilted_link_through_the_part_goes_round_the_clearance_sphere():
         assert any(np.allclose(t, c) for t in fixed.tip[feed])
     assert len(fixed) > len(prog)
     assert not np.allclose(fixed.axis, fixed.axis[0])
+
+
+def test_a_link_no_route_clears_that_misses_the_target_is_cut_at_the_plunge_feed():
+    # The deposited part as an inside-out shell (its point reflection: every point outside
+    # it reads as inside), so no rapid and no route round the part is clear of it; the
+    # link never touches the target: its failing moves become plunge-feed moves, not
+    # rapids left into the part.
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)))
+    Vd = 2.0 * V.mean(axis=0) - V
+    tips = [(-8, 0, 10), (-8, 0, 0), (-4, 0, 0), (-4, 0, 10), (4, 0, 10), (4, 0, 2), (4, 0, 0)]
+    prog = program(tips, [0, 1, 1, 0, 0, 0, 1])
+    assert np.all(rapid_clearance(prog, [MeshQuery(V, F)], clearance_mm=0.0)[3:6] >= -1e-9)
+    assert np.all(rapid_clearance(prog, [MeshQuery(Vd, F)])[3:6] < 0)
+    fixed, changed = safe_links(prog, V, F, deposited_V=Vd)
+    assert len(fixed) == len(prog) and np.array_equal(fixed.tip, prog.tip)
+    assert list(fixed.motion[3:6]) == [Motion.FEED] * 3 and changed == 3
+    assert np.all(fixed.feed_mm_per_min[3:6] == prog.tool.plunge_feed_mm_per_min)
+    assert np.all(rapid_clearance(fixed, [MeshQuery(Vd, F)]) >= 0)

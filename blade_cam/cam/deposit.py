@@ -523,6 +523,7 @@ def _fit_surface(P, V, F, mask, cp, near, excess, offset, *, robust) -> Deposite
         if step < cfg.converged_mm:
             break
     D[free] = _within_envelope(D[free], _envelope(F, cp, near, n)[free])
+    D = _unfolded(V, F, D)
     height = np.einsum("ij,ij->i", D, normals)
     return DepositedSurface(V + D, height, offset, n_used, rms, rounds)
 
@@ -551,6 +552,33 @@ def _within_envelope(d, bound) -> np.ndarray:
     d = d.copy()
     d[over] *= (bound[over] / length[over])[:, None]
     return d
+
+
+#: Rounds of :func:`_unfolded` halving a folding vertex's displacement before it is dropped.
+_UNFOLD_ROUNDS = 6
+
+
+def _unfolded(V, F, D) -> np.ndarray:
+    """Displacements ``D`` (n, 3) with those that turn a face of the surface over taken back.
+
+    Where the fit pulls a vertex across its neighbours (long thin crease triangles of a
+    foreign nominal's rim), a face of ``V + D`` faces away from the model's face: the
+    part's surface folds over itself, and a signed distance to it (pseudo-normal sign)
+    then reads points millimetres outside the part as inside it (measured: rapid links
+    refused round a capless nominal's tip). The displacements of every vertex of such a
+    face are halved, round after round, then dropped (the model's position there): the
+    part before machining is never a folded surface.
+    """
+    n0 = face_normals(V, F)
+    D = D.copy()
+    k = 0
+    while True:  # ends: a dropping round zeroes at least one displaced vertex
+        flipped = np.einsum("ij,ij->i", n0, face_normals(V + D, F)) < 0.0
+        if not np.any(flipped):
+            return D
+        verts = np.unique(F[flipped])
+        D[verts] *= 0.5 if k < _UNFOLD_ROUNDS else 0.0
+        k += 1
 
 
 def _matches(P, V, F, cp, cand, crease):

@@ -17,9 +17,12 @@ taken for one far outside). What fails is corrected:
   clearance sphere around the part (a fixed-axis program, 3-axis: up to the plane above
   the part), around it as rapids, and in along the end point's axis at the plunge feed;
   larger spheres are tried when that is not clear either. The route's first and last
-  moves are feed moves: they may cut the stock, they must not touch the target.
+  moves are feed moves: they may cut the stock, they must not touch the target;
+- a link that no route clears and that does not touch the target is slowed to the plunge
+  feed where it fails (it cuts the stock it runs into).
 
-A link that no route clears is left and counted (the gouge check then refuses it).
+A link that touches the target and that no route clears is left (the gouge check then
+refuses it).
 """
 
 from __future__ import annotations
@@ -299,6 +302,13 @@ def safe_links(
         if route is not None:
             inserts[first - 1] = route
             changed += 1
+        elif not np.any(touching):
+            # No route clears, but the tool does not touch the target: the moves that come
+            # near it or run into the stock are cut at the plunge feed (feed moves, checked
+            # for gouges like the cut) rather than left as rapids into the part.
+            motion[bad] = Motion.FEED
+            feed[bad] = plunge
+            changed += int(bad.size)
     if not inserts:
         out = ClProgram(tip, axis, motion, feed, tool, program.name)
         return out, changed
