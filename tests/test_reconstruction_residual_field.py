@@ -215,8 +215,8 @@ def test_a_linear_field_continues_linearly_into_a_region_without_data(plate):
     assert np.abs(w - _linear(V))[~beyond].max() < 0.008  # measured 0.0052 (rim corners)
 
 
-def test_the_facet_sag_is_the_chordal_sag_of_a_cylinder():
-    from blade_cam.reconstruction.residual_field import _facet_sag
+def test_the_facet_sag_is_the_chordal_sag_of_a_cylinder_and_zero_at_creases():
+    from blade_cam.reconstruction.residual_field import _vertex_sag
 
     R, k, levels = 10.0, 64, 6  # an open cylinder: 64 facets around, 6 rings
     phi = 2.0 * np.pi * np.arange(k) / k
@@ -227,10 +227,13 @@ def test_the_facet_sag_is_the_chordal_sag_of_a_cylinder():
             a, b = z * k + i, z * k + (i + 1) % k
             F += [[a, b, b + k], [a, b + k, a + k]]
     F = np.asarray(F, dtype=np.int64)
-    sag = _facet_sag(V, vertex_normals(V, F), vertex_adjacency(F, len(V)))
+    sag = _vertex_sag(V, F)
     exact = R * (1.0 - np.cos(np.pi / k))  # a facet's midpoint off the circle: 0.012 mm
-    inner = (V[:, 2] > 0) & (V[:, 2] < levels - 1)
-    np.testing.assert_allclose(sag[inner], exact, rtol=0.01)
+    np.testing.assert_allclose(sag, exact, rtol=0.01)
+    # a box: flat facets meeting at 90-degree creases stand off nothing
+    m = trimesh.creation.box(extents=[4.0, 3.0, 2.0]).subdivide_to_size(0.7)
+    Vb, Fb = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    np.testing.assert_array_equal(_vertex_sag(Vb, Fb), 0.0)
 
 
 @pytest.fixture(scope="module")

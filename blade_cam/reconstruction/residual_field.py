@@ -30,7 +30,8 @@ linear interpolation across misses part of a feature the mesh barely resolves, a
 penalty on every pair would smooth it away).
 
 Choice of the smoothness from the data. With point density ``rho`` (points / mm²) and noise
-``sigma`` (the scanner's, with the facets' own chordal sag ``kappa |e|^2 / 8`` added in
+``sigma`` (the scanner's, with the facets' own sag, ``kappa |e|^2 / 8`` of the Phong
+patches of :mod:`~blade_cam.geometry.curved_facets` (creases stay flat), added in
 quadrature: the misfit of a flat facet to the curved surface a scan samples, which no field
 of the vertices can resolve; it smooths the tight LE/TE noses of a coarse nominal), the
 thin-plate smoother with weight ``lam`` has the cut-off length ``l = (lam / rho)^(1/4)`` and
@@ -65,12 +66,17 @@ import scipy.sparse as sp
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery
+from blade_cam.geometry.curved_facets import (
+    corner_normals,
+    facet_sag,
+    phong_height_coefficients,
+)
 from blade_cam.geometry.laplacian import cotangent_laplacian, mass_matrix
 from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.fit_loop import Matches, TrimmedFitConfig, trimmed_fit
 from blade_cam.registration.nonrigid_icp import factor_spd
-from blade_cam.tolerances import RECONSTRUCTION
+from blade_cam.tolerances import RECONSTRUCTION, SECTION_SHAPE
 
 __all__ = [
     "ResidualFieldConfig",
@@ -483,19 +489,24 @@ def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
     return np.maximum(rho, max(floor, 1e-12))
 
 
-def _facet_sag(V: np.ndarray, N: np.ndarray, adjacency) -> np.ndarray:
-    """Largest chordal sag of the edges at each vertex, ``|(n_j - n_i) . e_ij| / 8``: (n,).
+def _vertex_sag(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Largest sag of the facets around each vertex: (n,).
 
-    ``kappa |e|^2 / 8`` with the normal curvature ``kappa = (n_j - n_i) . e / |e|^2`` along
-    the edge: a flat facet stands off the curved surface it approximates by about this much
-    (0.2 mm on a coarse sharp trailing edge, microns on a fine flank), a misfit no field of
-    the nominal's vertices can resolve, so it is smoothed like scanner noise.
+    :func:`~blade_cam.geometry.curved_facets.facet_sag`, the one estimate of it.
+
+    How far the curved surface the facets approximate stands off them (Phong patches on
+    corner normals averaged within ``SECTION_SHAPE.crease_deg``): 0.2 mm on a coarse sharp
+    trailing edge, microns on a fine flank, a misfit no field of the nominal's vertices can
+    resolve, so it is smoothed like scanner noise. A crease (the tip cap rim, a platform
+    corner) is flat facets on both sides, no sag: the former per-edge estimate
+    ``|(n_j - n_i) . e| / 8`` on smooth vertex normals read 0.04 mm on Rotor 37's whole
+    tip cap and 1.2 mm at its platform corners (against a 4x finer mesh of the same
+    surface: true nose sag up to 0.06 mm, flank 0.013 mm; see
+    ``benchmarks/results_rotor37_diag.md``).
     """
-    A = sp.coo_matrix(adjacency)
-    e = V[A.col] - V[A.row]
-    sag = np.abs(np.einsum("kd,kd->k", N[A.col] - N[A.row], e)) / 8.0
+    K = phong_height_coefficients(V, F, corner_normals(V, F, crease_deg=SECTION_SHAPE.crease_deg))
     out = np.zeros(len(V))
-    np.maximum.at(out, A.row, sag)
+    np.maximum.at(out, F.ravel(), np.repeat(facet_sag(K), 3))
     return out
 
 
@@ -762,7 +773,7 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -
         rings = int(np.clip(round(cfg.test_radius_mm / max(h, 1e-12)), 1, cfg.rings))
         tau = _local_targets(D, e - np.median(e), sigma, adj, cfg, rings)
     # the noise of the data as the field sees them: the scanner's and the facets' own misfit
-    sig = np.sqrt(sigma**2 + _facet_sag(V0, n0, adj) ** 2)
+    sig = np.sqrt(sigma**2 + _vertex_sag(V0, F) ** 2)
     lam = sig**4 / (256.0 * tau**4 * rho)
     lam = _smooth_log(lam, adj)
     Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
