@@ -227,3 +227,13 @@ def test_continuous_c_is_rewound_at_retracts(tmp_path):
     limited = replace(get_machine("generic-5axis-ac-trt"), c_limits_deg=(-2000.0, 2000.0))
     c_lim = post_gcode_detailed(loops, limited).joints[:, 4]
     assert np.nanmax(c_lim) - np.nanmin(c_lim) > 4 * 360
+
+
+def test_thick_is_the_design_stock_of_each_pass_not_its_settle_lifts():
+    from blade_cam.cam.posts.cldata import pass_allowance
+
+    # a roughing layer 1.5 mm up whose middle ball settle lifted 0.02 mm more, then a
+    # finishing pass on the surface with one lifted ball
+    offset = [1.5, 1.52, 1.5, 0.0, 0.02, 0.0]
+    np.testing.assert_array_equal(pass_allowance(offset, [4, 4, 4, 7, 7, 7]), [1.5] * 3 + [0] * 3)
+    assert len(pass_allowance([], [])) == 0

@@ -52,11 +52,15 @@ def _partno(name: str) -> str:
 
 
 def pass_allowance(offset_mm, pass_id) -> np.ndarray:
-    """Part-surface allowance of each move for APT ``THICK``: its pass's largest offset.
+    """Part-surface allowance of each move for APT ``THICK``: its pass's smallest offset.
 
-    Roughing layers stand above the surface by design; the allowance of a pass (a run of
-    moves with one ``pass_id``) is its largest offset (layer offset plus the loops' settle
-    lift), rounded up to the CLDATA's length decimals (an upper bound), 0 for finishing.
+    Roughing layers stand above the surface by design. A point's ``offset_mm`` is that
+    design stock plus the lift :func:`blade_cam.cam.gouge.settle` gave its ball where it
+    would cut into the facets (a few hundredths of a millimetre over a coarse edge); the
+    lift only ever adds, so the stock a pass (a run of moves with one ``pass_id``) leaves
+    everywhere is its smallest offset: the layer's own for a roughing layer, 0 for a
+    finishing pass (its settle lifts are no allowance). Rounded to the CLDATA's length
+    decimals.
 
     Parameters
     ----------
@@ -74,9 +78,8 @@ def pass_allowance(offset_mm, pass_id) -> np.ndarray:
     if len(pid) == 0:
         return np.zeros(0)
     start = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
-    layer = np.repeat(np.maximum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
-    step = 10.0**-CLDATA_LENGTH_DECIMALS
-    return np.round(np.ceil(np.maximum(layer, 0.0) / step) * step, CLDATA_LENGTH_DECIMALS)
+    layer = np.repeat(np.minimum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
+    return np.round(np.maximum(layer, 0.0), CLDATA_LENGTH_DECIMALS)
 
 
 def write_cldata(program: ClProgram, *, comments=(), thick_mm=None) -> str:
