@@ -189,6 +189,15 @@ class RegistrationTolerances:
     #: A scan up to x times the nominal's extent (not a unit factor) may hold a fixture or
     #: clamp far from the blade: the alignment is tried before a scale mismatch is named.
     coarse_clutter_ratio_limit: float = 8.0
+    #: Separate pieces of a scan (coarse alignment): subsample size, the gap that
+    #: separates two pieces (times the subsample's median spacing), smallest piece tried
+    #: on its own (fraction of the points).
+    pieces_sample_points: int = 20000
+    pieces_gap_spacings: float = 6.0
+    pieces_min_fraction: float = 0.05
+    #: A whole-scan coarse pose with fewer inliers than this also tries the partial-overlap
+    #: search (clutter touching the blade); the pose with more points on the nominal wins.
+    coarse_clutter_inlier_fraction: float = 0.8
     #: Largest accepted coarse-alignment score (trimmed median distance) as a fraction of
     #: the nominal's bounding-box diagonal.
     coarse_max_score_fraction: float = 0.02

@@ -15,6 +15,7 @@ from blade_cam.registration import coarse_align, rigid_icp
 from blade_cam.registration.coarse import (
     on_nominal,
     proper_signed_permutations,
+    separate_pieces,
     surface_moments,
 )
 from blade_cam.tolerances import REGISTRATION
@@ -122,6 +123,18 @@ def test_far_fixture_cluster_is_not_a_scale_mismatch(blade):
     # the same extent from a scaled blade is still refused, naming the scale
     with pytest.raises(RegistrationError, match="scale mismatch.*holds more than the part"):
         coarse_align(scan[:3000] * 3.0, V, F, query=q)
+
+
+def test_separate_pieces_of_a_scan():
+    """A blade-like sheet and a plate 30 mm away are two pieces; a sheet alone is one."""
+    rng = np.random.default_rng(5)
+    sheet = np.column_stack([rng.uniform(0, 60, 3000), rng.uniform(0, 30, 3000), np.zeros(3000)])
+    plate = np.column_stack([rng.uniform(0, 20, 900), rng.uniform(0, 20, 900), np.full(900, 30.0)])
+    stray = rng.uniform(-200, -100, (20, 3))  # isolated outliers: no piece of their own
+    pieces = separate_pieces(np.vstack([sheet, plate, stray]))
+    assert [len(p) for p in pieces] == [3000, 900]
+    np.testing.assert_array_equal(pieces[1], np.arange(3000, 3900))
+    assert separate_pieces(sheet) == []
 
 
 def test_nominal_in_metres_is_named(blade):

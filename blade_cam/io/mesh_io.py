@@ -13,7 +13,7 @@ import numpy as np
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import atomic_output
 from blade_cam.io.formats import Kind, format_for, read_suffixes, write_suffixes
-from blade_cam.io.ply import check_ply_body, read_binary_ply_mesh
+from blade_cam.io.ply import check_ply_body, has_mixed_lists, read_binary_ply_mesh
 from blade_cam.io.scan_formats import read_with_pymeshlab
 from blade_cam.io.validation import as_mesh
 from blade_cam.tolerances import IO
@@ -109,15 +109,14 @@ def _read_any_mesh(p: Path, suffix: str, step_tolerance_mm, step_angular_toleran
         elif suffix in (".off", ".3mf"):
             vertices, faces = read_with_pymeshlab(p)
         else:
-            header = check_ply_body(p) if suffix == ".ply" else None
-            try:
-                vertices, faces = _read_with_trimesh(p, weld=suffix == ".stl")
-            except ValueError:
-                if header is None or header.format == "ascii":
-                    raise
+            if suffix == ".ply":
+                check_ply_body(p)
+            if suffix == ".ply" and has_mixed_lists(p):
                 # binary face lists of mixed lengths (triangles and quads): trimesh
-                # reads one length only; the body's lengths were checked just above
+                # misreads them silently or refuses them
                 vertices, faces = read_binary_ply_mesh(p)
+            else:
+                vertices, faces = _read_with_trimesh(p, weld=suffix == ".stl")
     except BladeCamInputError:
         raise
     except Exception as exc:  # parsers raise anything on a corrupt file

@@ -19,6 +19,7 @@ __all__ = [
     "PlyElement",
     "PlyHeader",
     "check_ply_body",
+    "has_mixed_lists",
     "read_binary_ply_mesh",
     "read_ply_header",
 ]
@@ -213,7 +214,15 @@ def _element_bytes(el: PlyElement, order: str, body: bytes, pos: int) -> int | N
         return el.count * sum(np.dtype(t).itemsize for _, t in el.properties)
     if el.count == 0:
         return 0
-    # Fast path: every list of the first record's lengths (triangles: all 3) -> one dtype.
+    uniform = _uniform_bytes(el, order, body, pos)
+    return uniform if uniform is not None else _walk_lists(el, order, body, pos)
+
+
+def _uniform_bytes(el: PlyElement, order: str, body: bytes, pos: int) -> int | None:
+    """Bytes of ``el`` when every record's lists have the first record's lengths, else None.
+
+    (Triangles: all 3 -> one structured dtype for the whole element.)
+    """
     fields, offset, first = [], pos, []
     for name, t in el.properties:
         if isinstance(t, tuple):
@@ -235,7 +244,29 @@ def _element_bytes(el: PlyElement, order: str, body: bytes, pos: int) -> int | N
         lists = [nm for nm, t in el.properties if isinstance(t, tuple)]
         if all(np.all(arr[f"{nm}_n"] == n) for nm, n in zip(lists, first, strict=True)):
             return el.count * rec.itemsize
-    return _walk_lists(el, order, body, pos)
+    return None
+
+
+def has_mixed_lists(path: str | Path) -> bool:
+    """True for a binary PLY with an element whose lists vary in length.
+
+    trimesh 4 reads those wrongly without an error (a binary file of triangles and quads
+    came back as other triangles) or refuses them; :func:`read_binary_ply_mesh` reads them.
+    """
+    p = Path(path)
+    header = read_ply_header(p)
+    if header.format == "ascii":
+        return False
+    order = "<" if header.format == "binary_little_endian" else ">"
+    with open(p, "rb") as fh:
+        fh.seek(header.header_bytes)
+        body = fh.read()
+    pos = 0
+    for el in header.elements:
+        if el.has_lists and el.count and _uniform_bytes(el, order, body, pos) is None:
+            return True
+        pos += _element_bytes(el, order, body, pos) or 0
+    return False
 
 
 def _walk_lists(el: PlyElement, order: str, body: bytes, pos: int) -> int | None:

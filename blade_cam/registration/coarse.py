@@ -15,9 +15,11 @@ distance wins. A scale mismatch (e.g. a scan in inches) or a poor best score rai
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError, RegistrationError
@@ -546,12 +548,92 @@ def coarse_align(
     RegistrationError
         Scale mismatch between scan and nominal, or no candidate fits well.
     """
-    tol = REGISTRATION
     P = as_points(points, name="points", min_count=10)
     V, F = as_mesh(vertices, faces, name="nominal")
     hint = _checked_root_hint(root_hint)
     query = query or MeshQuery(V, F)
+    pieces = separate_pieces(P, seed=seed)
+    if len(pieces) < 2:
+        res = _coarse(P, V, F, query, hint, seed)
+        if res.partial or res.inlier_fraction >= REGISTRATION.coarse_clutter_inlier_fraction:
+            return res
+        # many points off the nominal but touching the blade (a clamp, a plate): the
+        # partial-overlap search too, the pose with the most points on the nominal wins
+        try:
+            alt = _coarse(P, V, F, query, hint, seed, partial_only=True)
+        except RegistrationError:
+            return res
+        return max((res, alt), key=lambda r: _points_on(P, query, r.transform, seed))
+    # A scan of separate pieces (the blade and a fixture apart from it): the whole scan
+    # and each piece on its own; the pose bringing the most scan points onto the nominal
+    # wins (the whole scan's principal frame and centroid are biased by the fixture: a
+    # pose 8 mm off passed the median score with 17 % of the points on a far fixture).
+    first_error, found = None, []
+    for idx in [None, *pieces]:
+        try:
+            res = _coarse(P if idx is None else P[idx], V, F, query, hint, seed)
+        except RegistrationError as exc:
+            first_error = first_error or exc
+            continue
+        found.append((_points_on(P, query, res.transform, seed), idx is not None, res))
+    if not found:
+        raise first_error
+    _, piece, best = max(found, key=lambda item: item[0])
+    return replace(best, partial=best.partial or piece)
 
+
+def separate_pieces(points, *, seed: int = 0) -> list[np.ndarray]:
+    """Indices of the scan's pieces that lie apart from each other (largest first).
+
+    Connected components of a subsample of ``REGISTRATION.pieces_sample_points`` points
+    joined within ``pieces_gap_spacings`` times its median nearest-neighbour spacing;
+    every point belongs to the piece of its nearest subsample point. Pieces holding less
+    than ``pieces_min_fraction`` of the points are left out (stray outliers); an empty
+    list or one piece: the scan is one piece.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    seed : int
+        Seed of the subsample.
+
+    Returns
+    -------
+    list of (j,) int64 ndarray
+    """
+    tol = REGISTRATION
+    P = np.asarray(points, dtype=np.float64)
+    rng = np.random.default_rng(seed)
+    m = min(len(P), tol.pieces_sample_points)
+    sub = P[rng.choice(len(P), size=m, replace=False)] if m < len(P) else P
+    tree = cKDTree(sub)
+    spacing = float(np.median(tree.query(sub, k=2)[0][:, 1]))
+    pairs = tree.query_pairs(tol.pieces_gap_spacings * spacing, output_type="ndarray")
+    graph = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+    count, label = connected_components(graph, directed=False)
+    if count < 2:
+        return []
+    label = label[tree.query(P)[1]] if m < len(P) else label
+    sizes = np.bincount(label, minlength=count)
+    big = [c for c in np.argsort(sizes)[::-1] if sizes[c] >= tol.pieces_min_fraction * len(P)]
+    return [np.flatnonzero(label == c) for c in big]
+
+
+def _points_on(P: np.ndarray, query: MeshQuery, T: np.ndarray, seed: int) -> int:
+    """Scan points (of a subsample) within ``PARTIAL_OVERLAP.close_fraction`` of the diagonal."""
+    rng = np.random.default_rng(seed)
+    sub = P[rng.choice(len(P), size=min(len(P), 5000), replace=False)]
+    diag = float(np.linalg.norm(np.ptp(query.vertices, axis=0)))
+    d = query.closest(apply_transform(T, sub)).distance
+    return int(np.count_nonzero(d <= PARTIAL_OVERLAP.close_fraction * diag))
+
+
+def _coarse(P, V, F, query, hint, seed, *, partial_only=False) -> CoarseAlignment:
+    """:func:`coarse_align` of validated inputs (one piece or the whole scan).
+
+    ``partial_only``: only the partial-overlap search (as for a scan larger than the part).
+    """
+    tol = REGISTRATION
     rng = np.random.default_rng(seed)
     n_sample = min(len(P), tol.coarse_sample_points)
     S = P[np.sort(rng.choice(len(P), size=n_sample, replace=False))]
@@ -565,7 +647,7 @@ def coarse_align(
     scale_message = f"coarse alignment: {_scale_message(ratio, ext_s[0], ext_n[0])}"
     if _refused_scale(ratio):
         raise RegistrationError(scale_message)
-    if ratio > tol.coarse_scale_ratio_limit:  # more than the part (a far fixture): try
+    if partial_only or ratio > tol.coarse_scale_ratio_limit:  # more than the part: try
         try:
             return _align(P, V, F, S, query, hint, ratio, rng, clutter=True)
         except RegistrationError as exc:
