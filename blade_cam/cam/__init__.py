@@ -3,9 +3,9 @@
 The public API, loaded lazily (``import blade_cam.cam`` stays cheap; each name imports its
 module on first use):
 
-- the repair flow as named steps: :func:`run_repair`, :func:`prepare_nominal`
-  (:class:`PreparedNominal`, compute once per nominal), :func:`nominal_toolpaths`,
-  :func:`find_deposit`, :func:`transfer_paths`, :func:`plan_setups`,
+- the repair flow as named steps: :func:`run_repair` (:class:`RepairOptions`),
+  :func:`prepare_nominal` (:class:`PreparedNominal`, compute once per nominal),
+  :func:`nominal_toolpaths`, :func:`find_deposit`, :func:`transfer_paths`, :func:`plan_setups`,
   :func:`correct_programs`, :func:`post_programs`, :func:`deformed_step`; the nominal as
   every step reads it: :func:`read_nominal` (outward oriented, :func:`oriented_nominal`);
 - programs and tools: :class:`ClProgram`, :class:`Motion`, :class:`BallEndMill`,
@@ -50,6 +50,7 @@ _WHERE = {
     "transfer": "transfer",
     "run_repair": "repair",
     "RepairResult": "repair",
+    "RepairOptions": "repair",
     "prepare_nominal": "repair",
     "PreparedNominal": "repair",
     "nominal_toolpaths": "repair",

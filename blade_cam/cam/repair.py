@@ -40,6 +40,7 @@ from __future__ import annotations
 import re
 import time
 from collections.abc import Callable, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
@@ -78,6 +79,7 @@ __all__ = [
     "STRATEGIES",
     "Deposit",
     "PreparedNominal",
+    "RepairOptions",
     "RepairResult",
     "correct_programs",
     "deformed_model",
@@ -614,37 +616,12 @@ def _check_outdir(out: Path) -> None:
             )
 
 
-def run_repair(
-    nominal_path,
-    scan_path,
-    outdir,
-    *,
-    machine="generic-5axis-ac-trt",
-    dialect: str | None = None,
-    tool: BallEndMill | None = None,
-    strategies: Sequence[str] = DEFAULT_STRATEGIES,
-    scallop_mm: float | None = None,
-    toolpaths=None,
-    import_max_distance_mm: float = 0.05,
-    reconstruction_config=None,
-    deformed=None,
-    prepared: PreparedNominal | None = None,
-    gouge_check: bool = True,
-    verify_rs274: bool = True,
-    coolant: bool = False,
-    program_number: int = 1000,
-    progress: Progress | None = None,
-) -> RepairResult:
-    """Run the whole adaptive repair flow and write its outputs to ``outdir`` as one set.
+@dataclass(frozen=True)
+class RepairOptions:
+    """How :func:`run_repair` programs, checks and posts (every field a keyword of it).
 
     Parameters
     ----------
-    nominal_path : str or Path
-        Nominal model (PLY, OBJ, STL, STEP).
-    scan_path : str or Path
-        Scan points of the welded blade (PLY, XYZ/TXT/CSV, NPY), any pose.
-    outdir : str or Path
-        Output folder: new, empty or a previous repair set (replaced whole on success).
     machine : str or Path or Machine
         Built-in machine name or machine JSON file.
     dialect : {"linuxcnc", "fanuc"}, optional
@@ -661,12 +638,6 @@ def run_repair(
     import_max_distance_mm : float
         Largest gap allowed between imported cutter locations and the nominal surface.
     reconstruction_config : ReconstructionConfig, optional
-    deformed : str or Path or tuple of ((n, 3), (m, 3)), optional
-        A deformed model already reconstructed, in the scan frame with the nominal's
-        faces: skips the reconstruction.
-    prepared : PreparedNominal, optional
-        :func:`prepare_nominal` of this nominal, computed once for many blades (then
-        ``tool``, ``strategies``, ``scallop_mm`` and ``toolpaths`` are not used).
     gouge_check : bool
         Correct and check the program against the deformed model and the sound surface
         (:func:`blade_cam.cam.correction.correct_program`); ``False`` skips both.
@@ -677,8 +648,120 @@ def run_repair(
         Flood coolant on in the G-code.
     program_number : int
         Fanuc ``O`` number.
+    """
+
+    machine: object = "generic-5axis-ac-trt"
+    dialect: str | None = None
+    tool: BallEndMill | None = None
+    strategies: Sequence[str] = DEFAULT_STRATEGIES
+    scallop_mm: float | None = None
+    toolpaths: object = None
+    import_max_distance_mm: float = 0.05
+    reconstruction_config: object = None
+    gouge_check: bool = True
+    verify_rs274: bool = True
+    coolant: bool = False
+    program_number: int = 1000
+
+
+@dataclass(frozen=True, eq=False)
+class _Inputs:
+    """Step 1's result: the files named and what they hold (nominal outward oriented)."""
+
+    nominal_path: object
+    scan_path: object
+    V_nom: np.ndarray
+    F: np.ndarray
+    P: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
+class _Model:
+    """Steps 2–3: the deformed model (scan frame), its query and the deposit on it."""
+
+    V: np.ndarray
+    rec_report: dict
+    query: MeshQuery
+    deposit: Deposit
+
+
+@dataclass(frozen=True, eq=False)
+class _Plan:
+    """Steps 4–7: the nominal side, the transferred path and the checked programs."""
+
+    prepared: PreparedNominal
+    nominal: BoundToolpath
+    planned: list
+    four_axis: dict | None
+    corrections: list | None
+
+
+@dataclass(frozen=True, eq=False)
+class _Written:
+    """Steps 8–9: what the set holds besides the meshes (report figures)."""
+
+    program: ClProgram
+    sim: object
+    air: object
+    posts: list
+    rs274_reports: list
+    step_export: dict | None
+
+
+class _Steps:
+    """The timed steps of one run: ``progress(name, fraction)`` then ``times[key]``."""
+
+    def __init__(self, progress: Progress | None):
+        self.progress = progress
+        self.times: dict[str, float] = {}
+        self.start = time.perf_counter()
+
+    def announce(self, name: str, fraction: float) -> None:
+        if self.progress is not None:
+            self.progress(name, fraction)
+
+    @contextmanager
+    def step(self, name: str, fraction: float, key: str):
+        self.announce(name, fraction)
+        t = time.perf_counter()
+        yield
+        self.times[key] = time.perf_counter() - t
+
+
+def run_repair(
+    nominal_path,
+    scan_path,
+    outdir,
+    options: RepairOptions | None = None,
+    *,
+    deformed=None,
+    prepared: PreparedNominal | None = None,
+    progress: Progress | None = None,
+    **overrides,
+) -> RepairResult:
+    """Run the whole adaptive repair flow and write its outputs to ``outdir`` as one set.
+
+    Parameters
+    ----------
+    nominal_path : str or Path
+        Nominal model (PLY, OBJ, STL, STEP).
+    scan_path : str or Path
+        Scan points of the welded blade (PLY, XYZ/TXT/CSV, NPY), any pose.
+    outdir : str or Path
+        Output folder: new, empty or a previous repair set (replaced whole on success).
+    options : RepairOptions, optional
+        Machine, tool, strategies, checks and post options (default ``RepairOptions()``).
+    deformed : str or Path or tuple of ((n, 3), (m, 3)), optional
+        A deformed model already reconstructed, in the scan frame with the nominal's
+        faces: skips the reconstruction.
+    prepared : PreparedNominal, optional
+        :func:`prepare_nominal` of this nominal, computed once for many blades (then
+        ``tool``, ``strategies``, ``scallop_mm`` and ``toolpaths`` are not used).
     progress : callable, optional
         ``progress(step, fraction)``.
+    **overrides
+        Fields of :class:`RepairOptions` replacing those of ``options``
+        (``run_repair(n, s, out, machine="generic-3axis")``).
 
     Returns
     -------
@@ -695,97 +778,145 @@ def run_repair(
     MachineLimitError
         The program does not fit the machine.
     """
-    t_all = time.perf_counter()
-    times: dict[str, float] = {}
-
-    def step(name: str, fraction: float) -> float:
-        if progress is not None:
-            progress(name, fraction)
-        return time.perf_counter()
-
-    mach = get_machine(machine, dialect=dialect)
+    opts = _options(options, overrides)
+    mach = get_machine(opts.machine, dialect=opts.dialect)
     if prepared is not None and not isinstance(prepared, PreparedNominal):
         raise BladeCamInputError(
             f"prepared: expected a PreparedNominal, got {type(prepared).__name__}"
         )
-    if tool is not None and not isinstance(tool, BallEndMill):
-        raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
+    if opts.tool is not None and not isinstance(opts.tool, BallEndMill):
+        raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(opts.tool).__name__}")
     out = Path(outdir)
     _check_outdir(out)
+    steps = _Steps(progress)
+    with steps.step("read", 0.0, "read_s"):
+        inputs = _read_step(nominal_path, scan_path, prepared)
+    model = _model_step(inputs, opts, deformed, steps)
+    plan = _plan_step(inputs, model, opts, prepared, mach, steps)
+    names = _file_names([number for number, _, _ in plan.planned], len(plan.planned) > 1)
+    if Path(nominal_path).suffix.lower() in _STEP_SUFFIXES:
+        names["deformed_step"] = "deformed.step"
+    files = {k: out / v for k, v in names.items()}
+    with atomic_directory(out) as work:
+        written = _write_set(work, names, inputs, model, plan, mach, opts, steps)
+        steps.times["total_s"] = time.perf_counter() - steps.start
+        report = _report(inputs, model, plan, written, mach, files, steps.times)
+        write_json(work / names["report"], report)
+    steps.announce("done", 1.0)
+    planned = plan.planned
+    return RepairResult(
+        outdir=out,
+        files=files,
+        program=written.program,
+        machine=mach,
+        setup=planned[0][1],
+        deposit_mask=model.deposit.mask,
+        report=report,
+        setups=tuple(setup for _, setup, _ in planned),
+        programs=tuple(prog for _, _, prog in planned),
+    )
 
-    t = step("read", 0.0)
+
+def _options(options: RepairOptions | None, overrides: dict) -> RepairOptions:
+    """``options`` (default ``RepairOptions()``) with the keyword ``overrides`` applied."""
+    if options is not None and not isinstance(options, RepairOptions):
+        raise BladeCamInputError(f"options: expected a RepairOptions, got {type(options).__name__}")
+    known = {f.name for f in fields(RepairOptions)}
+    unknown = sorted(set(overrides) - known)
+    if unknown:
+        raise TypeError(f"run_repair() got unexpected keyword arguments {unknown}")
+    return replace(options or RepairOptions(), **overrides)
+
+
+def _read_step(nominal_path, scan_path, prepared: PreparedNominal | None) -> _Inputs:
+    """Step 1, and the prepared nominal's faces checked against the nominal read."""
     V_nom, F, P = read_inputs(nominal_path, scan_path)
     if prepared is not None and not np.array_equal(prepared.faces, F):
         raise BladeCamInputError(
             f"prepared: its nominal has other faces than {nominal_path} ({len(prepared.faces)} "
             f"vs {len(F)})"
         )
-    times["read_s"] = time.perf_counter() - t
+    return _Inputs(nominal_path, scan_path, V_nom, F, P)
 
-    t = step("reconstruct", 0.05)
-    V, rec_report = deformed_model(V_nom, F, P, config=reconstruction_config, deformed=deformed)
-    times["reconstruct_s"] = time.perf_counter() - t
 
-    t = step("deposit", 0.45)
-    query = MeshQuery(V, F)
-    deposit = find_deposit(P, V, F, query=query, where=str(scan_path))
-    times["deposit_s"] = time.perf_counter() - t
-
-    t = step("toolpaths", 0.5)
-    if prepared is None:
-        prepared = prepare_nominal(
-            (V_nom, F),
-            tool=tool,
-            strategies=strategies,
-            scallop_mm=scallop_mm,
-            toolpaths=toolpaths,
-            import_max_distance_mm=import_max_distance_mm,
+def _model_step(inputs: _Inputs, opts: RepairOptions, deformed, steps: _Steps) -> _Model:
+    """Steps 2–3: the deformed model and the deposit on it."""
+    F, P = inputs.F, inputs.P
+    with steps.step("reconstruct", 0.05, "reconstruct_s"):
+        V, rec_report = deformed_model(
+            inputs.V_nom, F, P, config=opts.reconstruction_config, deformed=deformed
         )
+    with steps.step("deposit", 0.45, "deposit_s"):
+        query = MeshQuery(V, F)
+        deposit = find_deposit(P, V, F, query=query, where=str(inputs.scan_path))
+    return _Model(V, rec_report, query, deposit)
+
+
+def _plan_step(
+    inputs: _Inputs, model: _Model, opts: RepairOptions, prepared, mach: Machine, steps: _Steps
+) -> _Plan:
+    """Steps 4–7: nominal toolpaths, transfer, set-ups and clipping, correction."""
+    V, F, deposit = model.V, inputs.F, model.deposit
+    with steps.step("toolpaths", 0.5, "toolpaths_s"):
+        if prepared is None:
+            prepared = prepare_nominal(
+                (inputs.V_nom, F),
+                tool=opts.tool,
+                strategies=opts.strategies,
+                scallop_mm=opts.scallop_mm,
+                toolpaths=opts.toolpaths,
+                import_max_distance_mm=opts.import_max_distance_mm,
+            )
     tool = prepared.tool
-    times["toolpaths_s"] = time.perf_counter() - t
-
-    t = step("transfer", 0.6)
-    nominal, geometry = transfer_paths(prepared, V, F)
-    times["transfer_s"] = time.perf_counter() - t
-
-    t = step("clip", 0.65)
-    setups = machine_setups(mach, V, F)
-    planned, four_axis = plan_setups(geometry, nominal, deposit, V, F, tool, mach, setups)
-    _refuse_empty(
-        planned, four_axis if mach.kind == "xyza" else None, mach, deposit, prepared.source
-    )
-    times["clip_s"] = time.perf_counter() - t
-
-    corrections = None
-    if gouge_check:
-        t = step("correct", 0.7)
-        planned, corrections = correct_programs(
-            planned, V, F, tool, deposit, mach, query=query, scan_points=P
+    with steps.step("transfer", 0.6, "transfer_s"):
+        nominal, geometry = transfer_paths(prepared, V, F)
+    with steps.step("clip", 0.65, "clip_s"):
+        setups = machine_setups(mach, V, F)
+        planned, four_axis = plan_setups(geometry, nominal, deposit, V, F, tool, mach, setups)
+        _refuse_empty(
+            planned, four_axis if mach.kind == "xyza" else None, mach, deposit, prepared.source
         )
-        times["correct_s"] = time.perf_counter() - t
+    corrections = None
+    if opts.gouge_check:
+        with steps.step("correct", 0.7, "correct_s"):
+            planned, corrections = correct_programs(
+                planned, V, F, tool, deposit, mach, query=model.query, scan_points=inputs.P
+            )
+    return _Plan(prepared, nominal, planned, four_axis, corrections)
 
-    multi = len(planned) > 1
+
+def _write_set(
+    work: Path,
+    names: dict,
+    inputs: _Inputs,
+    model: _Model,
+    plan: _Plan,
+    mach: Machine,
+    opts: RepairOptions,
+    steps: _Steps,
+) -> _Written:
+    """Steps 8–9 into ``work``: the meshes, the deformed STEP, simulation, CLDATA, G-code."""
+    V, F, deposit, planned = model.V, inputs.F, model.deposit, plan.planned
+    tool = plan.prepared.tool
     program = (
         planned[0][2]
-        if not multi
+        if len(planned) == 1
         else concat_programs([p for _, _, p in planned], name="blade_cam repair (all set-ups)")
     )
-    names = _file_names([number for number, _, _ in planned], multi)
-    is_step = Path(nominal_path).suffix.lower() in _STEP_SUFFIXES
-    if is_step:
-        names["deformed_step"] = "deformed.step"
-    files = {k: out / v for k, v in names.items()}
-    with atomic_directory(out) as work:
-        write_mesh(work / names["deformed"], V, F)
-        write_mesh(work / names["deposited"], deposit.deposited_V, F)
-        step_export = None
-        if is_step:
-            t = step("step", 0.72)
+    write_mesh(work / names["deformed"], V, F)
+    write_mesh(work / names["deposited"], deposit.deposited_V, F)
+    step_export = None
+    if "deformed_step" in names:
+        with steps.step("step", 0.72, "step_s"):
             step_export = deformed_step(
-                work / names["deformed_step"], nominal_path, V_nom, V, F, rec_report
+                work / names["deformed_step"],
+                inputs.nominal_path,
+                inputs.V_nom,
+                V,
+                F,
+                model.rec_report,
             )
-            times["step_s"] = time.perf_counter() - t
-        t = step("simulate", 0.75)
+    with steps.step("simulate", 0.75, "simulate_s"):
         sim = simulate(
             program,
             V,
@@ -796,59 +927,19 @@ def run_repair(
             png_path=work / names["png"],
         )
         air = air_cut(program, deposit.deposited_V, F)
-        times["simulate_s"] = time.perf_counter() - t
-
-        t = step("post", 0.9)
+    with steps.step("post", 0.9, "post_s"):
         write_text_atomic(work / names["cldata"], write_cldata(program))
         posts, rs274_reports = post_programs(
             planned,
             mach,
             work,
             names,
-            verify_rs274=verify_rs274,
-            program_number=program_number,
-            coolant=coolant,
-            comment=f"blade_cam repair of {Path(nominal_path).name}",
+            verify_rs274=opts.verify_rs274,
+            program_number=opts.program_number,
+            coolant=opts.coolant,
+            comment=f"blade_cam repair of {Path(inputs.nominal_path).name}",
         )
-        times["post_s"] = time.perf_counter() - t
-        times["total_s"] = time.perf_counter() - t_all
-        report = _report(
-            inputs={"nominal": str(nominal_path), "scan": str(scan_path)},
-            V=V,
-            F=F,
-            P=P,
-            rec_report=rec_report,
-            prepared=prepared,
-            nominal=nominal,
-            deposit=deposit,
-            program=program,
-            tool=tool,
-            air=air,
-            corrections=corrections,
-            four_axis=four_axis,
-            sim=sim,
-            mach=mach,
-            planned=planned,
-            posts=posts,
-            rs274_reports=rs274_reports,
-            files=files,
-            times=times,
-        )
-        if step_export is not None:
-            report["deformed_step"] = step_export
-        write_json(work / names["report"], report)
-    step("done", 1.0)
-    return RepairResult(
-        outdir=out,
-        files=files,
-        program=program,
-        machine=mach,
-        setup=planned[0][1],
-        deposit_mask=deposit.mask,
-        report=report,
-        setups=tuple(setup for _, setup, _ in planned),
-        programs=tuple(prog for _, _, prog in planned),
-    )
+    return _Written(program, sim, air, posts, rs274_reports, step_export)
 
 
 def deformed_step(path: Path, nominal_path, V_nom, V, F, rec_report: dict) -> dict:
@@ -916,30 +1007,18 @@ def _file_names(numbers: list[int], multi: bool) -> dict[str, str]:
 
 
 def _report(
-    *,
-    inputs,
-    V,
-    F,
-    P,
-    rec_report,
-    prepared,
-    nominal,
-    deposit,
-    program,
-    tool,
-    air,
-    corrections,
-    four_axis,
-    sim,
-    mach,
-    planned,
-    posts,
-    rs274_reports,
-    files,
-    times,
-):
+    inputs: _Inputs,
+    model: _Model,
+    plan: _Plan,
+    written: _Written,
+    mach: Machine,
+    files: dict,
+    times: dict,
+) -> dict:
     """The ``simulation.json`` document."""
+    planned, corrections, program = plan.planned, plan.corrections, written.program
     multi = len(planned) > 1
+    deposit = model.deposit
     mask = deposit.mask
     entries = [
         {
@@ -951,23 +1030,30 @@ def _report(
             "gouge": None if corrections is None else corrections[j].gouge.to_dict(),
             "correction": None if corrections is None else corrections[j].to_dict(),
             "gcode": _gcode_summary(mach, posted),
-            "rs274": rs274_reports[j],
+            "rs274": written.rs274_reports[j],
             "files": {
                 "cldata": str(files.get(f"cldata_setup{number}", files["cldata"])),
                 "gcode": str(files.get(f"gcode_setup{number}", files.get("gcode"))),
             },
         }
-        for j, ((number, setup, prog), posted) in enumerate(zip(planned, posts, strict=True))
+        for j, ((number, setup, prog), posted) in enumerate(
+            zip(planned, written.posts, strict=True)
+        )
     ]
-    return {
-        "inputs": inputs,
-        "mesh": {"n_vertices": int(len(V)), "n_faces": int(len(F)), "n_scan_points": int(len(P))},
-        "reconstruction": rec_report,
+    four_axis = plan.four_axis
+    report = {
+        "inputs": {"nominal": str(inputs.nominal_path), "scan": str(inputs.scan_path)},
+        "mesh": {
+            "n_vertices": int(len(model.V)),
+            "n_faces": int(len(inputs.F)),
+            "n_scan_points": int(len(inputs.P)),
+        },
+        "reconstruction": model.rec_report,
         "toolpaths": {
-            "source": prepared.source,
-            "name": nominal.name,
-            "n_points": int(len(nominal)),
-            "n_passes": int(nominal.n_passes),
+            "source": plan.prepared.source,
+            "name": plan.nominal.name,
+            "n_points": int(len(plan.nominal)),
+            "n_passes": int(plan.nominal.n_passes),
         },
         "deposit": {
             "n_vertices": int(mask.sum()),
@@ -977,22 +1063,25 @@ def _report(
         "program": {
             "n_moves": int(len(program)),
             "n_feed_moves": int(np.count_nonzero(program.motion == 1)),
-            "tool": tool.to_dict(),
-            "feed_length_mm": air.feed_length_mm,
-            "air_cut_fraction": air.air_fraction,
+            "tool": plan.prepared.tool.to_dict(),
+            "feed_length_mm": written.air.feed_length_mm,
+            "air_cut_fraction": written.air.air_fraction,
         },
         "gouge": None if corrections is None else _worst_gouge([c.gouge for c in corrections]),
         "correction": None if corrections is None else _merge_corrections(corrections),
         **({} if four_axis is None else {_notes_key(mach): four_axis}),
-        "simulation": sim.to_dict(),
+        "simulation": written.sim.to_dict(),
         "machine": mach.to_dict(),
         "setup": {"scan_to_machine": planned[0][1].workpiece_to_machine.tolist()},
         "setups": entries,
         "gcode": entries[0]["gcode"] if not multi else _merge_gcode(entries),
-        "rs274": rs274_reports[0] if not multi else _merge_rs274(rs274_reports),
+        "rs274": written.rs274_reports[0] if not multi else _merge_rs274(written.rs274_reports),
         "seconds": times,
         "files": {k: str(v) for k, v in files.items()},
     }
+    if written.step_export is not None:
+        report["deformed_step"] = written.step_export
+    return report
 
 
 def _notes_key(mach: Machine) -> str:
