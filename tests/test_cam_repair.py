@@ -506,3 +506,22 @@ def test_repair_on_a_4axis_machine_keeps_the_axes_in_the_a_plane(tiny_case, tmp_
     if find_rs274() is not None:
         assert report["rs274"]["checked"] and report["rs274"]["ok"]
         assert report["rs274"]["max_tip_error_mm"] < 1e-3
+
+
+def test_repair_options_take_keyword_overrides_and_refuse_unknown_ones(tmp_path):
+    from dataclasses import FrozenInstanceError
+
+    from blade_cam.cam.repair import RepairOptions, run_repair
+
+    base = RepairOptions(machine="generic-3axis", coolant=True)
+    with pytest.raises(FrozenInstanceError):
+        base.coolant = False
+    # an override replaces the option's field (checked before any file is read: the
+    # machine name is refused first)
+    with pytest.raises(BladeCamInputError, match="no-such-mill"):
+        run_repair("n.ply", "s.ply", tmp_path / "o", base, machine="no-such-mill")
+    with pytest.raises(TypeError, match="machin"):
+        run_repair("n.ply", "s.ply", tmp_path / "o", machin="generic-3axis")
+    with pytest.raises(BladeCamInputError, match="options: expected a RepairOptions"):
+        run_repair("n.ply", "s.ply", tmp_path / "o", {"machine": "generic-3axis"})
+    assert not (tmp_path / "o").exists()
