@@ -19,7 +19,12 @@ Run once (not part of the test suite)::
 ``--foreign`` runs the foreign-nominal table instead (one run, rows side by side)::
 
     .venv/bin/python benchmarks/bench_cam.py --foreign [--size tiny] [--md out.md]
-        [--nominal own --nominal gmsh ...] [--machine generic-3axis ...]
+        [--nominal own --nominal gmsh ...] [--machine generic-3axis ...] [--keep DIR]
+        [--machines-first]
+
+``--machines-first`` runs every nominal on the first machine before the next machine (a
+long run stopped early has every nominal on the 5-axis machine); the table is written
+after every row either way.
 
 Each nominal (blade_cam's own mesh as the peer; gmsh, pymeshlab remeshing/decimation,
 the capless two-shell mesh, the CAD tessellation, Rotor 37 remeshed, the blade scaled
