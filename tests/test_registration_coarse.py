@@ -18,7 +18,6 @@ from blade_cam.registration.coarse import (
     separate_pieces,
     surface_moments,
 )
-from blade_cam.tolerances import REGISTRATION
 
 
 @pytest.fixture(scope="module")
@@ -64,7 +63,7 @@ def test_scan_in_inches_is_detected(blade):
     _, scan, _ = _scan(V, F, 0)
     with pytest.raises(RegistrationError, match="scan looks like inches: extent"):
         coarse_align(scan / 25.4, V, F, query=q)
-    with pytest.raises(RegistrationError, match="scale mismatch"):
+    with pytest.raises(RegistrationError, match="scale mismatch.*holds more than the part"):
         coarse_align(scan * 3.0, V, F, query=q)
 
 
@@ -116,13 +115,10 @@ def test_far_fixture_cluster_is_not_a_scale_mismatch(blade):
     both = np.vstack([P, clamp])
     scan = apply_transform(np.linalg.inv(T), both) + rng.normal(scale=0.02, size=both.shape)
     res = coarse_align(scan, V, F, query=q)
-    assert res.scale_ratio > REGISTRATION.coarse_scale_ratio_limit
+    assert res.partial  # the pipeline crops the scan to the part (on_nominal)
     pose, keep = on_nominal(scan, q, res.transform)
     assert rotation_angle_deg(pose[:3, :3].T @ T[:3, :3]) < 0.5
     assert keep[:3000].all() and not keep[3000:].any()
-    # the same extent from a scaled blade is still refused, naming the scale
-    with pytest.raises(RegistrationError, match="scale mismatch.*holds more than the part"):
-        coarse_align(scan[:3000] * 3.0, V, F, query=q)
 
 
 def test_separate_pieces_of_a_scan():

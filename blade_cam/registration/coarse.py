@@ -555,7 +555,7 @@ def coarse_align(
     pieces = separate_pieces(P, seed=seed)
     if len(pieces) < 2:
         res = _coarse(P, V, F, query, hint, seed)
-        if res.partial or res.inlier_fraction >= REGISTRATION.coarse_clutter_inlier_fraction:
+        if res.partial or _clean_fit(res):
             return res
         # many points off the nominal but touching the blade (a clamp, a plate): the
         # partial-overlap search too, the pose with the most points on the nominal wins
@@ -568,8 +568,11 @@ def coarse_align(
     # and each piece on its own; the pose bringing the most scan points onto the nominal
     # wins (the whole scan's principal frame and centroid are biased by the fixture: a
     # pose 8 mm off passed the median score with 17 % of the points on a far fixture).
+    # The whole scan is tried too unless a piece fits cleanly (its search is the slow one).
     first_error, found = None, []
-    for idx in [None, *pieces]:
+    for idx in [*pieces, None]:
+        if idx is None and any(not r.partial and _clean_fit(r) for *_, r in found):
+            break
         try:
             res = _coarse(P if idx is None else P[idx], V, F, query, hint, seed)
         except RegistrationError as exc:
@@ -580,6 +583,11 @@ def coarse_align(
         raise first_error
     _, piece, best = max(found, key=lambda item: item[0])
     return replace(best, partial=best.partial or piece)
+
+
+def _clean_fit(res: CoarseAlignment) -> bool:
+    """Most of the points fit: no clutter to look for."""
+    return res.inlier_fraction >= REGISTRATION.coarse_clutter_inlier_fraction
 
 
 def separate_pieces(points, *, seed: int = 0) -> list[np.ndarray]:
