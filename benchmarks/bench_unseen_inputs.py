@@ -58,6 +58,8 @@ class Row:
     case: Path | None = None
     #: truth vertices of the repaired region (default the case's damaged vertices)
     region: np.ndarray | None = None
+    #: the blade's size relative to the base case (the limits scale with it)
+    scale: float = 1.0
 
 
 # --------------------------------------------------------------------------------------
@@ -165,8 +167,12 @@ def _shroud_points(case: Path, box, n: int = 6000, seed: int = 2):
     tip = np.asarray(meta["labels"]["tip"])
     R, t = to_blade[:3, :3], to_blade[:3, 3]
     moved = Vr[tip] @ R.T + t  # the true tip in the blade frame
-    shift = (moved - V[tip]).mean(axis=0)
-    P = _sample(np.asarray(box.vertices) + shift, np.asarray(box.faces), n, seed)
+    # the shroud moves rigidly with the tip cap (Kabsch fit of the cap's motion)
+    a, b = V[tip] - V[tip].mean(0), moved - moved.mean(0)
+    u, _, vt = np.linalg.svd(a.T @ b)
+    Q = (u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt).T
+    box_v = (np.asarray(box.vertices) - V[tip].mean(0)) @ Q.T + moved.mean(0)
+    P = _sample(box_v, np.asarray(box.faces), n, seed)
     return (P - t) @ R  # blade -> scan frame: R^T (p - t), rows
 
 
@@ -222,7 +228,6 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
         "tip_shroud_scanned",
         "nominal and scan with a box tip shroud",
         work / "shroud.ply",
-        "refuse",
         scan=shroud_scan,
     )
     R2 = _rot([1, 0, 0], 25)  # a second blade turned about an axial hub axis below
@@ -258,6 +263,7 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
         "non_manifold",
         "20 fins on edges (non-manifold edges)",
         _write_ply(work / "nm.ply", Vn, np.vstack([F, nm])),
+        "refuse",
     )
     holes = _holes(V, F, rng)
     nominal_row(
@@ -288,6 +294,7 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
                 [cmd, str(sc / "nominal.ply"), str(sc / "scan.ply")],
                 vmap=same,
                 case=sc,
+                scale=k,
             )
         )
         Vk, Fk = read_mesh(sc / "nominal.ply")
@@ -300,6 +307,7 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
                 [cmd, str(rm), str(sc / "scan.ply")],
                 vmap=None,
                 case=sc,
+                scale=k,
             )
         )
     # scans
@@ -462,7 +470,7 @@ def run_row(row: Row, work: Path, timeout: float) -> None:
     row.traceback = "Traceback" in err
 
 
-def judge(row: Row, work: Path, truth) -> None:
+def judge(row: Row, work: Path, truth, case: Path) -> None:
     out = work / f"out_{row.name}.ply"
     folder = work / f"out_{row.name}"
     written = out.exists() or folder.exists()
@@ -472,18 +480,35 @@ def judge(row: Row, work: Path, truth) -> None:
         out = folder / "deformed.ply"
         row.dist = _distances(out, *truth, row.vmap)
         row.dist.update(_sweep(folder, truth))
+    if row.dist and row.vmap is None:  # what the input mesh itself misses of the blade
+        row.dist["floor_mm"] = _floor(Path(row.args[1]), truth, case)
+    limit = LIMIT_MM * row.scale + row.dist.get("floor_mm", 0.0)
+    good = bool(row.dist) and row.dist["max_mm"] < limit
     if row.expect == "refuse":
         ok = row.rc == 2 and not written and not row.traceback and "error" in row.line
         row.verdict = "refused clearly" if ok else "NOT refused clearly"
         if row.rc == 0 and row.dist:
-            row.verdict = "worked (accepted)" if row.dist["max_mm"] < 0.1 else "WRONG RESULT"
+            row.verdict = "worked (accepted)" if good else "WRONG RESULT"
     else:
         if row.rc == 0 and row.dist:
-            row.verdict = "works" if row.dist["max_mm"] < 0.1 else "WRONG RESULT"
+            row.verdict = "works" if good else "WRONG RESULT"
         elif row.rc == 2 and not written and not row.traceback:
             row.verdict = "refused (expected to work)"
         else:
             row.verdict = "FAILED"
+
+
+#: A reconstruction within this of the truth (mm, times the blade's scale; plus the input
+#: mesh's own distance from the blade when its vertices are not the truth's) "works".
+LIMIT_MM = 0.1
+
+
+def _floor(nominal: Path, truth, case: Path) -> float:
+    """How far the input nominal's surface lies from the case's nominal (same metric)."""
+    from blade_cam.io.mesh_io import read_mesh
+
+    Vn, Fn = read_mesh(case / "nominal.ply")
+    return _distances(nominal, Vn, Fn, truth[2], None, None, None)["max_mm"]
 
 
 def _distances(out: Path, Vr, Fr, airfoil, _damaged, _scan, vmap) -> dict:
@@ -561,6 +586,8 @@ def _table(rows: list[Row]) -> str:
     lines = [head, "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         d = f"{r.dist['max_mm']:.3f} / {r.dist['mean_mm']:.4f}" if r.dist else ""
+        if "floor_mm" in r.dist:
+            d += f" (surface; the input's own {r.dist['floor_mm']:.3f})"
         if "gouge_mm" in r.dist:
             d += (
                 f"; gouge {r.dist['gouge_mm']:.3f}, left {r.dist['left_mm']}, "
@@ -611,7 +638,7 @@ def main(argv=None) -> int:
                 region[r.region] = True
                 truth = (*truth[:3], region, Path(r.args[2]))
             run_row(r, work, a.timeout)
-            judge(r, work, truth)
+            judge(r, work, truth, c)
             print(f"{r.name}: {r.verdict} rc={r.rc} {r.dist} {r.line}", flush=True)
         print(_table(rows))
         if a.json:
