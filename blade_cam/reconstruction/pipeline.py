@@ -412,7 +412,9 @@ def _grown_by_facets(mask: np.ndarray, F: np.ndarray, face: np.ndarray) -> np.nd
     coarse nominal (Rotor 37, 1.3 mm edges) the blend's thin end, 0.01-0.4 mm proud, lay
     beyond the metric margin, and the local residual field fitted it and bent the intact
     vertices under it (clean chordwise case 0.044 mm intact, 0.0038 with this; see
-    ``benchmarks/results_rotor37_diag.md``). ``face`` (k,) is each point's closest facet.
+    ``benchmarks/results_rotor37_diag.md``). Only the residual field's points: the section
+    field without them lost its hold on the tip (own mesh, hard torsion2 seed 1: rebuilt
+    0.039 -> 0.059 mm). ``face`` (k,) is each point's closest facet.
     """
     if not mask.any():
         return mask
@@ -472,7 +474,6 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
     if sec.curved_facets:  # outside the curved nominal, not its facets
         excess = excess - curved_height(heights, on_first.face, on_first.barycentric)
     dep = deposit_mask(fit_points, excess, noise_mm=noise, margin_mm=sec.deposit_margin_mm)
-    dep = _grown_by_facets(dep, F, on_first.face)
     pts = fit_points[~dep]
     final = dataclasses.replace(sec, iterations=sec.final_iterations)
     X, fit = fit_section_field(
@@ -498,6 +499,10 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
             V, F, max_thickness_mm=_max_thickness_mm(V, labels, frame), query=query
         )
         dirs = plate_directions(V, F, pairs, thickness_axis=np.asarray(frame.thickness_axis))
+        # the local field on the points off the facets the deposit touches (the section
+        # field, global, is not bent by a few blend points and needs the data up to them)
+        dep = _grown_by_facets(dep, F, on_first.face)
+        pts = fit_points[~dep]
         X, res = fit_residual_field(
             V, F, X, pts, noise_mm=noise, directions=dirs, pairs=pairs, config=cfg.residual
         )
