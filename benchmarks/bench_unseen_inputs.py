@@ -601,6 +601,42 @@ def _table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+def fixture_sweep(cases: list[Path]) -> str:
+    """Coarse alignment of each case's scan plus a fixture slab at 4 placements (a table).
+
+    The slab: Gaussian in two directions (3 mm, or 8 mm for the 20k-point one), 10 times
+    thinner in the third, centred 40-200 mm from the scan's centroid in a seeded direction.
+    The pose error is the largest distance between the scan's blade points placed by the
+    found pose (refined by ``on_nominal`` when partial) and by the case's true pose.
+    """
+    from blade_cam.geometry.closest_point import MeshQuery
+    from blade_cam.geometry.rigid import apply_transform
+    from blade_cam.io.mesh_io import read_mesh
+    from blade_cam.io.points_io import read_points
+    from blade_cam.registration.coarse import coarse_align, on_nominal
+
+    lines = ["| case | fixture | points | result |", "|---|---|---|---|"]
+    for case in cases:
+        V, F = read_mesh(case / "nominal.ply")
+        S = read_points(case / "scan.ply")
+        T = np.asarray(json.loads((case / "case.json").read_text())["scan_to_blade"])
+        q = MeshQuery(V, F)
+        for k, (dist, n) in enumerate(((60, 4000), (100, 2000), (200, 8000), (40, 20000))):
+            rng = np.random.default_rng(k)
+            d = _unit(rng.normal(size=3))
+            blob = rng.normal(0.0, 3.0 + 5.0 * (k == 3), (n, 3)) * [1.0, 1.0, 0.1]
+            P = np.vstack([S, S.mean(0) + dist * d + blob])
+            try:
+                r = coarse_align(P, V, F, query=q)
+                pose = on_nominal(P, q, r.transform)[0] if r.partial else r.transform
+                err = np.linalg.norm(apply_transform(pose, S) - apply_transform(T, S), axis=1)
+                out = f"pose error {err.max():.3f} mm"
+            except Exception as exc:  # a benchmark reports every failure
+                out = f"refused: {str(exc)[:90]}"
+            lines.append(f"| {case.name} | {dist} mm away | {n} | {out} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", action="append", default=[])
@@ -610,7 +646,17 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path)
     ap.add_argument("--repair", action="store_true", help="run repair instead of reconstruct")
     ap.add_argument("--case", type=Path, help="an existing tiny case folder")
+    ap.add_argument(
+        "--fixtures",
+        type=Path,
+        nargs="+",
+        metavar="CASE",
+        help="only the coarse alignment with a fixture slab at 4 placements, per case folder",
+    )
     a = ap.parse_args(argv)
+    if a.fixtures:
+        print(fixture_sweep(a.fixtures))
+        return 0
     with tempfile.TemporaryDirectory(prefix="bladecam_unseen_") as tmp:
         work = a.keep or Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
