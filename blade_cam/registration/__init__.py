@@ -14,7 +14,7 @@ from blade_cam.registration.arap import (
     match_with_rigidity,
     rigidity_keeping,
 )
-from blade_cam.registration.coarse import CoarseAlignment, coarse_align
+from blade_cam.registration.coarse import CoarseAlignment, coarse_align, separate_pieces
 from blade_cam.registration.nonrigid_icp import (
     NonrigidIcpConfig,
     NonrigidIcpResult,
@@ -54,5 +54,6 @@ __all__ = [
     "rigidity_keeping",
     "spanwise_fit",
     "select_correspondences",
+    "separate_pieces",
     "subsample_points",
 ]
