@@ -237,3 +237,28 @@ def test_thick_is_the_design_stock_of_each_pass_not_its_settle_lifts():
     offset = [1.5, 1.52, 1.5, 0.0, 0.02, 0.0]
     np.testing.assert_array_equal(pass_allowance(offset, [4, 4, 4, 7, 7, 7]), [1.5] * 3 + [0] * 3)
     assert len(pass_allowance([], [])) == 0
+
+
+def test_linearized_points_of_a_steep_rotary_move_stay_within_the_a_limits():
+    # Two feed poses tilted 118 deg from +Z (A within the 5-axis machine's +-120), C 90
+    # deg apart: the chord between the two axes, normalised, tilts 126 deg, but the
+    # controller turns A and C linearly between the two (A stays at 118): the inserted
+    # cutter locations must take the joints' axes, not the chord's.
+    from blade_cam.cam.tools import default_tool
+
+    machine = get_machine("generic-5axis-ac-trt")
+    t = np.radians(118.0)
+    axes = [(np.sin(t), 0.0, np.cos(t)), (0.0, np.sin(t), np.cos(t))]
+    prog = ClProgram(
+        tip=np.array([[20.0, 0.0, 10.0], [20.0, 0.5, 10.0]]),
+        axis=np.array(axes),
+        motion=np.array([Motion.RAPID, Motion.FEED], dtype=np.int8),
+        feed_mm_per_min=np.array([0.0, 500.0]),
+        tool=default_tool(),
+    )
+    posted = post_gcode_detailed(prog, machine)
+    assert len(posted.joints) > len(prog)  # the move was split
+    a = posted.joints[:, 3]
+    a = a[np.isfinite(a)]  # the rows before the first move have no joints
+    assert len(a) > len(prog) and np.all(np.abs(a) <= 120.0 + 1e-9)
+    assert np.ptp(a) < 1e-6  # the tilt holds while C turns

@@ -59,8 +59,9 @@ def _linearize(machine: Machine, tip_m, axis_m, motion, feed):
     Between two cutter locations the controller interpolates the joints linearly; where
     the rotaries turn, the tip then runs on a curve. A feed move whose tip strays more than
     ``POST.linearize_mm`` from the segment (measured at a quarter, half and three quarters)
-    gets ``n - 1`` intermediate cutter locations (tip on the segment, axis interpolated)
-    with ``n = ceil(sqrt(deviation / tolerance))`` (the deviation falls as ``1 / n²``).
+    gets ``n - 1`` intermediate cutter locations (tip on the segment, axis where the joint
+    interpolation turns it) with ``n = ceil(sqrt(deviation / tolerance))`` (the deviation
+    falls as ``1 / n²``).
 
     Returns
     -------
@@ -97,8 +98,10 @@ def _linearize(machine: Machine, tip_m, axis_m, motion, feed):
         frac[at] = np.arange(1, n + 1) / n
     prev = np.maximum(row - 1, 0)
     tip2 = (1 - frac)[:, None] * tip_m[prev] + frac[:, None] * tip_m[row]
-    ax2 = (1 - frac)[:, None] * axis_m[prev] + frac[:, None] * axis_m[row]
-    ax2 /= np.linalg.norm(ax2, axis=1)[:, None]
+    # the axis the controller's own joint interpolation turns through: its rotaries stay
+    # between the two moves' (within the limits), where the chord between the two axes
+    # can tilt past a limit (two axes at A = 118 deg, C 90 deg apart: the chord 126 deg)
+    _, ax2 = forward(machine, (1 - frac)[:, None] * J[prev] + frac[:, None] * J[row])
     exact = frac == 1.0
     tip2[exact], ax2[exact] = tip_m[row[exact]], axis_m[row[exact]]
     return tip2, ax2, motion[row], feed[row], np.where(last, row, -1)
