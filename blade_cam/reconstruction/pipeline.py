@@ -405,22 +405,28 @@ def _curved_facets(V, F, sec) -> np.ndarray | None:
     return phong_height_coefficients(V, F, corner_normals(V, F, crease_deg=sec.crease_deg))
 
 
-def _grown_by_facets(mask: np.ndarray, F: np.ndarray, face: np.ndarray) -> np.ndarray:
-    """``mask`` of scan points grown to every point on a facet touching a masked one.
+def _grown_by_facets(
+    mask: np.ndarray, V: np.ndarray, F: np.ndarray, face: np.ndarray, margin_mm: float
+) -> np.ndarray:
+    """``mask`` grown to the points on facets longer than ``margin_mm`` touching it.
 
     The model's vertices cannot follow a deposit's blend into a facet they span: on a
     coarse nominal (Rotor 37, 1.3 mm edges) the blend's thin end, 0.01-0.4 mm proud, lay
     beyond the metric margin, and the local residual field fitted it and bent the intact
     vertices under it (clean chordwise case 0.044 mm intact, 0.0038 with this; see
-    ``benchmarks/results_rotor37_diag.md``). Only the residual field's points: the section
-    field without them lost its hold on the tip (own mesh, hard torsion2 seed 1: rebuilt
-    0.039 -> 0.059 mm). ``face`` (k,) is each point's closest facet.
+    ``benchmarks/results_rotor37_diag.md``). Where the facets are shorter than the margin
+    the margin already covers the blend, and growing there only widens the holes a mask
+    has elsewhere: the outward face of a 0.08 mm plate dent under 0.02 mm noise has points
+    above the deposit threshold, and their facets took the dent's data away (default-size
+    dent case 0.019 -> 0.032 mm intact). ``face`` (k,) is each point's closest facet.
     """
     if not mask.any():
         return mask
-    touched = np.zeros(int(F.max()) + 1, dtype=bool)
+    tri = V[F]
+    longest = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    touched = np.zeros(len(V), dtype=bool)
     touched[F[face[mask]].ravel()] = True
-    return mask | touched[F[face]].any(axis=1)
+    return mask | (touched[F[face]].any(axis=1) & (longest[face] > margin_mm))
 
 
 def _on_tip_cap(V, F, labels, frame, query: MeshQuery, points: np.ndarray) -> np.ndarray:
@@ -501,7 +507,7 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
         dirs = plate_directions(V, F, pairs, thickness_axis=np.asarray(frame.thickness_axis))
         # the local field on the points off the facets the deposit touches (the section
         # field, global, is not bent by a few blend points and needs the data up to them)
-        dep = _grown_by_facets(dep, F, on_first.face)
+        dep = _grown_by_facets(dep, V, F, on_first.face, sec.deposit_margin_mm)
         pts = fit_points[~dep]
         X, res = fit_residual_field(
             V, F, X, pts, noise_mm=noise, directions=dirs, pairs=pairs, config=cfg.residual
