@@ -552,15 +552,16 @@ def coarse_align(
     V, F = as_mesh(vertices, faces, name="nominal")
     hint = _checked_root_hint(root_hint)
     query = query or MeshQuery(V, F)
+    nominal = _NominalFrame.of(V, F)
     pieces = separate_pieces(P, seed=seed)
     if len(pieces) < 2:
-        res = _coarse(P, V, F, query, hint, seed)
+        res = _coarse(P, V, F, nominal, query, hint, seed)
         if res.partial or _clean_fit(res):
             return res
         # many points off the nominal but touching the blade (a clamp, a plate): the
         # partial-overlap search too, the pose with the most points on the nominal wins
         try:
-            alt = _coarse(P, V, F, query, hint, seed, partial_only=True)
+            alt = _coarse(P, V, F, nominal, query, hint, seed, partial_only=True)
         except RegistrationError:
             return res
         return max((res, alt), key=lambda r: _points_on(P, query, r.transform, seed))
@@ -574,7 +575,7 @@ def coarse_align(
         if idx is None and any(not r.partial and _clean_fit(r) for *_, r in found):
             break
         try:
-            res = _coarse(P if idx is None else P[idx], V, F, query, hint, seed)
+            res = _coarse(P if idx is None else P[idx], V, F, nominal, query, hint, seed)
         except RegistrationError as exc:
             first_error = first_error or exc
             continue
@@ -636,20 +637,38 @@ def _points_on(P: np.ndarray, query: MeshQuery, T: np.ndarray, seed: int) -> int
     return int(np.count_nonzero(d <= PARTIAL_OVERLAP.close_fraction * diag))
 
 
-def _coarse(P, V, F, query, hint, seed, *, partial_only=False) -> CoarseAlignment:
+@dataclass(frozen=True)
+class _NominalFrame:
+    """The nominal's surface moments, principal axes and extents along them.
+
+    Computed once per :func:`coarse_align`, whatever the number of scan pieces tried.
+    """
+
+    mean: np.ndarray
+    cov: np.ndarray
+    axes: np.ndarray
+    extents: np.ndarray
+
+    @classmethod
+    def of(cls, V: np.ndarray, F: np.ndarray) -> _NominalFrame:
+        mean, cov = surface_moments(V, F)
+        axes = principal_frame(cov)
+        return cls(mean, cov, axes, _extents(V, axes, robust=False))
+
+
+def _coarse(P, V, F, nominal, query, hint, seed, *, partial_only=False) -> CoarseAlignment:
     """:func:`coarse_align` of validated inputs (one piece or the whole scan).
 
-    ``partial_only``: only the partial-overlap search (as for a scan larger than the part).
+    ``nominal``: the :class:`_NominalFrame` of ``V, F``. ``partial_only``: only the
+    partial-overlap search (as for a scan larger than the part).
     """
     tol = REGISTRATION
     rng = np.random.default_rng(seed)
     n_sample = min(len(P), tol.coarse_sample_points)
     S = P[np.sort(rng.choice(len(P), size=n_sample, replace=False))]
 
-    mean_n, cov_n = surface_moments(V, F)
-    axes_n = principal_frame(cov_n)
     axes_s = principal_frame(np.cov(P.T))
-    ext_n = _extents(V, axes_n, robust=False)
+    ext_n = nominal.extents
     ext_s = _extents(P, axes_s, robust=True)
     ratio = float(ext_s[0] / max(ext_n[0], 1e-300))
     scale_message = f"coarse alignment: {_scale_message(ratio, ext_s[0], ext_n[0])}"
@@ -657,13 +676,13 @@ def _coarse(P, V, F, query, hint, seed, *, partial_only=False) -> CoarseAlignmen
         raise RegistrationError(scale_message)
     if partial_only or ratio > tol.coarse_scale_ratio_limit:  # more than the part: try
         try:
-            return _align(P, V, F, S, query, hint, ratio, rng, clutter=True)
+            return _align(P, V, F, S, (nominal, axes_s), query, hint, ratio, rng, clutter=True)
         except RegistrationError as exc:
             raise RegistrationError(
                 f"{scale_message} (or the scan holds more than the part and no part of it "
                 f"fits the nominal: {str(exc).removeprefix('coarse alignment: ')})"
             ) from None
-    return _align(P, V, F, S, query, hint, ratio, rng)
+    return _align(P, V, F, S, (nominal, axes_s), query, hint, ratio, rng)
 
 
 def _refused_scale(ratio: float) -> bool:
@@ -680,19 +699,18 @@ def _refused_scale(ratio: float) -> bool:
     return any(abs(ratio * r - 1.0) < 0.15 for r in _UNIT_RATIOS.values())
 
 
-def _align(P, V, F, S, query, hint, ratio, rng, *, clutter=False) -> CoarseAlignment:
+def _align(P, V, F, S, frames, query, hint, ratio, rng, *, clutter=False) -> CoarseAlignment:
     """:func:`coarse_align` once the scale is accepted.
 
+    ``frames``: the nominal's :class:`_NominalFrame` and the scan's principal axes (3, 3).
     ``clutter``: the scan is larger than the nominal (a fixture far from the blade), so its
     principal frame and centroid are not the blade's: only the partial-overlap search runs
     (a median score over the whole scan accepted a pose 8 mm off with 17 % clutter).
     """
     tol = REGISTRATION
-    mean_n, cov_n = surface_moments(V, F)
-    axes_n = principal_frame(cov_n)
+    nominal, axes_s = frames
+    mean_n, cov_n, axes_n, ext_n = nominal.mean, nominal.cov, nominal.axes, nominal.extents
     mean_s = P.mean(axis=0)
-    axes_s = principal_frame(np.cov(P.T))
-    ext_n = _extents(V, axes_n, robust=False)
 
     diag = float(np.linalg.norm(V.max(axis=0) - V.min(axis=0)))
     max_score = tol.coarse_max_score_fraction * diag
