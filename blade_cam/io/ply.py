@@ -192,11 +192,16 @@ def _check_ascii(path: Path, header: PlyHeader) -> None:
         )
 
 
-def _check_binary(path: Path, header: PlyHeader) -> None:
+def _binary_body(path: Path, header: PlyHeader) -> tuple[str, bytes]:
+    """Byte order (``"<"`` or ``">"``) and the bytes after the header of a binary PLY."""
     order = "<" if header.format == "binary_little_endian" else ">"
     with open(path, "rb") as fh:
         fh.seek(header.header_bytes)
-        body = fh.read()
+        return order, fh.read()
+
+
+def _check_binary(path: Path, header: PlyHeader) -> None:
+    order, body = _binary_body(path, header)
     pos = 0
     for el in header.elements:
         need = _element_bytes(el, order, body, pos)
@@ -257,10 +262,7 @@ def has_mixed_lists(path: str | Path) -> bool:
     header = read_ply_header(p)
     if header.format == "ascii":
         return False
-    order = "<" if header.format == "binary_little_endian" else ">"
-    with open(p, "rb") as fh:
-        fh.seek(header.header_bytes)
-        body = fh.read()
+    order, body = _binary_body(p, header)
     pos = 0
     for el in header.elements:
         if el.has_lists and el.count and _uniform_bytes(el, order, body, pos) is None:
@@ -306,10 +308,7 @@ def read_binary_ply_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
     header = check_ply_body(p)
     if header.format == "ascii":
         raise BladeCamInputError(f"{p}: expected a binary PLY file")
-    order = "<" if header.format == "binary_little_endian" else ">"
-    with open(p, "rb") as fh:
-        fh.seek(header.header_bytes)
-        body = fh.read()
+    order, body = _binary_body(p, header)
     pos, vertices, faces = 0, None, None
     for el in header.elements:
         size = _element_bytes(el, order, body, pos)
