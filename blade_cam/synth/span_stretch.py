@@ -23,16 +23,9 @@ import numpy as np
 from numpy.polynomial import legendre
 
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.laplacian import mass_matrix
 from blade_cam.io.validation import as_mesh
 from blade_cam.tolerances import SYNTH
-
-
-def _vertex_areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    """A third of the area of every triangle at each vertex, (n,)."""
-    area = 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
-    out = np.zeros(len(V))
-    np.add.at(out, F.ravel(), np.repeat(area / 3.0, 3))
-    return out
 
 
 def span_stretch(
@@ -76,7 +69,7 @@ def span_stretch(
     out = np.zeros(len(V))
     if not np.any(np.abs(u_s[above]) > SYNTH.stretch_zero_mm):  # none: nothing, exactly
         return out
-    w = np.sqrt(_vertex_areas(V, F)[above])
+    w = np.sqrt(mass_matrix(V, F, kind="barycentric").diagonal()[above])
 
     def design(x):  # s P(s), P in Legendre polynomials on [0, 1]
         return x[:, None] * legendre.legvander(2.0 * x - 1.0, degree - 1)
