@@ -259,23 +259,35 @@ def _stock_feature(doc, solid, label: str, source: str, key: str):
     return stock
 
 
-def _use_solid_stock(doc, job, points, matrix, deposit, key: str) -> None:
-    """Replace the Job's Stock (the template's box, or an older solid) by the deposit's
-    solid (``deposit``: scan frame, or None) mapped by ``matrix``, else by the scan hull's;
-    the Stock stays when both fail. ``key``: :func:`stock_key` of the source."""
+#: A stock's source -> the words its label ends in.
+_STOCK_LABELS = {"deposit": "as welded", "scan hull": "scan hull"}
+
+
+def _stock_solid(points, matrix, deposit):
+    """``(solid, source)`` of a Job's stock mapped by ``matrix``: the deposit's solid
+    (``deposit``: scan frame, or None), else the scan hull's; None when both fail."""
     if deposit is not None:
         solid = deposit.copy()
         solid.transformShape(matrix)
-        stock = _stock_feature(doc, solid, f"{job.Label} stock (as welded)", "deposit", key)
-    else:
-        solid = _hull_solid(points, matrix)
-        if solid is None:
-            FreeCAD.Console.PrintWarning(
-                f"BladeCAM: {job.Label}: no convex hull of the scan (SciPy missing or flat "
-                "scan): the stock is the scan's bounding box\n"
-            )
-            return
-        stock = _stock_feature(doc, solid, f"{job.Label} stock (scan hull)", "scan hull", key)
+        return solid, "deposit"
+    solid = _hull_solid(points, matrix)
+    return None if solid is None else (solid, "scan hull")
+
+
+def _use_solid_stock(doc, job, points, matrix, deposit, key: str) -> None:
+    """Replace the Job's Stock (the template's box, or an older solid) by
+    :func:`_stock_solid`; the Stock stays when it fails. ``key``: :func:`stock_key` of
+    the source."""
+    made = _stock_solid(points, matrix, deposit)
+    if made is None:
+        FreeCAD.Console.PrintWarning(
+            f"BladeCAM: {job.Label}: no convex hull of the scan (SciPy missing or flat "
+            "scan): the stock is the scan's bounding box\n"
+        )
+        return
+    solid, source = made
+    label = f"{job.Label} stock ({_STOCK_LABELS[source]})"
+    stock = _stock_feature(doc, solid, label, source, key)
     old, job.Stock = job.Stock, stock
     if old is not None:
         doc.removeObject(old.Name)
@@ -440,16 +452,11 @@ def _replace_stock(doc, job, points, deposit, key: str) -> None:
     stock, matrix = job.Stock, _job_matrix(job)
     if stock is None or "StockKey" not in stock.PropertiesList:
         _use_solid_stock(doc, job, points, matrix, deposit, key)
-    elif deposit is not None:
-        solid = deposit.copy()
-        solid.transformShape(matrix)
-        stock.Shape, stock.StockSource, stock.StockKey = solid, "deposit", key
-        stock.Label = f"{job.Label} stock (as welded)"
     else:
-        solid = _hull_solid(points, matrix)
-        if solid is not None:
-            stock.Shape, stock.StockSource, stock.StockKey = solid, "scan hull", key
-            stock.Label = f"{job.Label} stock (scan hull)"
+        made = _stock_solid(points, matrix, deposit)
+        if made is not None:
+            stock.Shape, stock.StockSource, stock.StockKey = *made, key
+            stock.Label = f"{job.Label} stock ({_STOCK_LABELS[made[1]]})"
     for obj in (job, job.Stock):
         obj.purgeTouched()
 
