@@ -127,8 +127,9 @@ def segment_nominal(V, F, *, frame: BladeFrame | None = None) -> NominalSegmenta
     cos_cap = np.cos(np.radians(SEGMENTATION.nominal_cap_angle_deg))
     cap_face = np.abs(fn @ span) > cos_cap
     labels = np.full(n, -1, dtype=np.int8)
-    _refuse_several_airfoils(V, F, s, _span_range(frame, s), frame)
-    airfoil = _label_caps(labels, V, F, fn, s, cap_face, up, _span_range(frame, s))
+    span_range = _span_range(frame, s)
+    _refuse_several_airfoils(V, F, s, span_range, frame)
+    airfoil = _label_caps(labels, V, F, fn, s, cap_face, up, span_range)
     if airfoil.sum() < 10:
         raise BladeCamInputError("nominal mesh: no airfoil surface found between root and tip")
     _label_airfoil(labels, airfoil, V, H, normals, s, span, frame, adjacency)
