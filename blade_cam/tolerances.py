@@ -648,3 +648,27 @@ class DepositSurfaceTolerances:
 
 
 DEPOSIT_SURFACE = DepositSurfaceTolerances()
+
+
+# ---- scan density before the fit (owner: helper S): reconstruction/scan_density.py ----
+@dataclass(frozen=True)
+class ScanDensityTolerances:
+    """When a scan is too sparse for the noise estimate the fit relies on."""
+
+    #: The noise estimator's reading on a noise-free sample of the airfoil (its bias from
+    #: curvature and thickness at the scan's density) may reach this (mm): the deposit
+    #: threshold is max(0.1 mm, 5 × noise), so a bias of 0.1 / 5 leaves it at its floor ...
+    bias_floor_mm: float = 0.02
+    #: ... or this fraction of the noise the scan reads (the reading then overstates the
+    #: noise by at most 1 / sqrt(1 - 0.5²) - 1 = 15 %).
+    bias_fraction: float = 0.5
+    #: The bias is first measured with at most this many samples (it falls with density:
+    #: passing here passes any denser scan) ...
+    probe_points: int = 50_000
+    #: ... and the points needed are searched up to this many.
+    max_probe_points: int = 4_000_000
+    #: Relative resolution of the points-needed search.
+    need_resolution: float = 0.1
+
+
+SCAN_DENSITY = ScanDensityTolerances()
