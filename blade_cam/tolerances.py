@@ -241,6 +241,10 @@ class RegistrationTolerances:
     #: Regularisation added to the sparse systems to keep them positive definite
     #: (relative to the mean diagonal).
     sparse_regularisation: float = 1e-10
+    #: ``factor_spd_low_rank``: a refined LDL' solve of ``A + R'R`` with a relative
+    #: residual above this falls back to the Cholesky factor of the formed matrix (the
+    #: default case's solves: 6e-11).
+    low_rank_solve_residual: float = 1e-8
     #: Negative cotangent weights are clamped to this fraction of the mean weight.
     arap_min_weight_fraction: float = 1e-6
     #: Rigidity loop (paper ε_d): stop when the RMS distance of the rigidity-kept points to

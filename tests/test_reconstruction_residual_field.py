@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 import trimesh
 
 from blade_cam.errors import BladeCamInputError
@@ -11,6 +12,7 @@ from blade_cam.geometry.laplacian import cotangent_laplacian
 from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
 from blade_cam.reconstruction.residual_field import (
     ResidualFieldConfig,
+    _reduced_inverse,
     _thickness_matrix,
     coarse_basis,
     fit_residual_field,
@@ -260,7 +262,7 @@ def test_the_thickness_penalty_charges_thickening_fully_and_interpolation_misfit
     T = _thickness_matrix(F, n, pairs, dirs)
     adj = vertex_adjacency(F, n)
     cfg = ResidualFieldConfig()
-    G = thickness_penalty(V, pairs, T, adj, cfg)
+    G = thickness_penalty(V, pairs, T, adj, cfg).gram()
     # a uniform thickening (the upper face out by 0.01 mm) costs about what it costs on
     # every pair (a patch sum's square over its count equals the sum of the squares when
     # the pairs agree, and is below it by Cauchy-Schwarz otherwise: the rim's pairs)
@@ -269,11 +271,12 @@ def test_the_thickness_penalty_charges_thickening_fully_and_interpolation_misfit
     full = (1.0 + cfg.pair_thickness_fraction) * float(t @ t)
     assert 0.9 * full < w @ G @ w <= full * (1 + 1e-12)  # measured 0.96
     # a change that sums to zero in every patch costs only the pairs' small fraction
-    M = thickness_penalty(V, pairs, T, adj, ResidualFieldConfig(pair_thickness_fraction=0.0))
+    no_pairs = ResidualFieldConfig(pair_thickness_fraction=0.0)
+    M = thickness_penalty(V, pairs, T, adj, no_pairs).gram()
     r = np.random.default_rng(0).normal(size=n)
-    full = float(
-        r @ thickness_penalty(V, pairs, T, adj, ResidualFieldConfig(thickness_patch_edges=0.0)) @ r
-    )  # the pairs alone
+    alone = thickness_penalty(V, pairs, T, adj, ResidualFieldConfig(thickness_patch_edges=0.0))
+    assert alone.patch_rows.shape == (0, n)
+    full = float(r @ alone.gram() @ r)  # the pairs alone
     np.testing.assert_allclose(
         r @ G @ r, cfg.pair_thickness_fraction * full + r @ M @ r, rtol=1e-10
     )
@@ -301,3 +304,34 @@ def test_a_pure_thickness_bias_goes_to_the_offset_on_a_thick_staggered_plate(thi
     X, info = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs)
     assert abs(info["offset_mm"] - 0.03) < 0.002
     assert np.abs(X - V).max() < 0.005
+
+
+@pytest.mark.parametrize("coarse", [False, True])
+def test_the_bordered_solve_with_patch_rows_equals_the_dense_block_solve(coarse):
+    """``H + R'R`` never formed, the offset's border, the coarse unknowns: exact."""
+    m = trimesh.creation.box(extents=[20.0, 10.0, 2.0]).subdivide_to_size(1.5)
+    V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    n = len(V)
+    rng = np.random.default_rng(7)
+    adj = vertex_adjacency(F, n)
+    L = cotangent_laplacian(V, F)
+    H = (L.T @ L + sp.diags(rng.uniform(0.5, 2.0, n))).tocsr()  # SPD, two rings
+    # patch rows: sums over cells of the vertices (dense blocks in R'R), weighted strongly
+    cell = np.floor(V / 6.0).astype(np.int64)
+    _, patch = np.unique(cell, axis=0, return_inverse=True)
+    R = 40.0 * sp.csr_matrix((rng.normal(size=n), (patch.ravel(), np.arange(n))))
+    a, k = rng.normal(size=n), 5.0 * n
+    basis = None
+    if coarse:
+        fine = np.zeros(n, dtype=bool)
+        fine[: n // 5] = True
+        basis = coarse_basis(adj, fine, levels=1, vertices=V, normals=vertex_normals(V, F))
+    B = sp.identity(n, format="csr") if basis is None else basis
+    Hc = (B.T @ (H + R.T @ R) @ B).toarray()
+    ac = B.T @ a
+    dense = np.block([[Hc, ac[:, None]], [ac[None, :], np.array([[k]])]])
+    b = rng.normal(size=n + 1)
+    x = np.linalg.solve(dense, np.append(B.T @ b[:n], b[n]))
+    want = np.append(B @ x[:-1], x[-1])
+    got = _reduced_inverse(H, R, a, k, basis)(b)
+    np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())

@@ -9,6 +9,7 @@ from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.registration import (
     NonrigidIcpConfig,
     factor_spd,
+    factor_spd_low_rank,
     knn_edges,
     nonrigid_icp,
     spanwise_fit,
@@ -143,6 +144,51 @@ def test_factor_spd(backend):
     assert np.abs(A @ x - b).max() < 1e-9
     with pytest.raises(BladeCamInputError, match="backend"):
         factor_spd(A, backend="mkl")
+
+
+def _spd_and_rows(n=120, p=6, seed=4):
+    """A sparse SPD matrix and a few sparse rows of 15-25 entries (patch sums)."""
+    rng = np.random.default_rng(seed)
+    A = sp.random(n, n, density=0.03, random_state=seed)
+    A = (A @ A.T + 0.5 * sp.eye(n)).tocsr()
+    rows, cols = [], []
+    for k in range(p):
+        c = rng.choice(n, size=int(rng.integers(15, 26)), replace=False)
+        rows += [k] * len(c)
+        cols += list(c)
+    R = sp.csr_matrix((30.0 * rng.normal(size=len(rows)), (rows, cols)), shape=(p, n))
+    return A, R
+
+
+@pytest.mark.parametrize("backend", ["auto", "qdldl", "cholesky"])
+def test_factor_spd_low_rank_solves_the_formed_system(backend):
+    A, R = _spd_and_rows()
+    dense = (A + R.T @ R).toarray()
+    b = np.random.default_rng(5).normal(size=(A.shape[0], 2))
+    solve = factor_spd_low_rank(A, R, backend=backend)
+    np.testing.assert_allclose(solve(b), np.linalg.solve(dense, b), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(solve(b[:, 0]), np.linalg.solve(dense, b[:, 0]), rtol=1e-9)
+    # no rows: A alone
+    none = factor_spd_low_rank(A, sp.csr_matrix((0, A.shape[0])), backend=backend)
+    np.testing.assert_allclose(none(b[:, 0]), np.linalg.solve(A.toarray(), b[:, 0]), rtol=1e-9)
+
+
+def test_factor_spd_low_rank_where_only_the_rows_make_it_definite():
+    # A singular on the last vertices (a zero pivot for the LDL'): the Cholesky decides
+    A, R = _spd_and_rows()
+    n = A.shape[0]
+    keep = sp.diags((np.arange(n) < n - 3).astype(float))
+    A0 = (keep @ A @ keep).tocsr()
+    R0 = sp.vstack([R, sp.csr_matrix(np.eye(n)[n - 3 :])]).tocsr()
+    b = np.random.default_rng(6).normal(size=n)
+    x = factor_spd_low_rank(A0, R0)(b)
+    np.testing.assert_allclose(x, np.linalg.solve((A0 + R0.T @ R0).toarray(), b), rtol=1e-8)
+    with pytest.raises(RegistrationError, match="not positive definite"):
+        factor_spd_low_rank(A0, R)
+    with pytest.raises(BladeCamInputError, match="backend"):
+        factor_spd_low_rank(A, R, backend="mkl")
+    with pytest.raises(BladeCamInputError, match="R: expected"):
+        factor_spd_low_rank(A, R[:, :-1])
 
 
 def test_factor_spd_rejects_an_indefinite_matrix():

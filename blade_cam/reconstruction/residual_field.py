@@ -52,9 +52,12 @@ continuation flattened towards it: le_curl small seed 0 rebuilt 0.021 -> 0.016 m
 term makes both faces of the blade move together (a dent moves a thin plate, it does not
 thin it); a biased scanner therefore cannot thicken the blade and goes into ``delta``.
 
-One sparse Cholesky factorisation (CHOLMOD via ``factor_spd``) for the whole fit: the bordered
-system of the field and the offset is solved through its Schur complement, and a refresh of
-the closest points only changes the right-hand side.
+One sparse factorisation for the whole fit: the bordered system of the field and the offset
+is solved through its Schur complement, and a refresh of the closest points only changes the
+right-hand side. The patch sums of the thickness term are kept as rows ``R`` (their Gram
+matrix would be a dense block per patch) and the system ``H + R'R`` is factored as the
+quasi-definite ``[[H, R'], [R, -I]]`` (``factor_spd_low_rank``): the default case's
+factorisation 1.2 -> 0.6 s CPU, its assembly 0.8 -> 0.1 s, the same solution to 1e-10.
 """
 
 from __future__ import annotations
@@ -75,12 +78,13 @@ from blade_cam.geometry.laplacian import cotangent_laplacian, mass_matrix
 from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.fit_loop import Matches, TrimmedFitConfig, trimmed_fit
-from blade_cam.registration.nonrigid_icp import factor_spd
+from blade_cam.registration.nonrigid_icp import factor_spd, factor_spd_low_rank
 from blade_cam.tolerances import RECONSTRUCTION, SECTION_SHAPE
 
 __all__ = [
     "ResidualFieldConfig",
     "ThicknessPairs",
+    "ThicknessPenalty",
     "coarse_basis",
     "fit_residual_field",
     "linear_precision_laplacian",
@@ -428,10 +432,39 @@ def _thickness_matrix(F, n, pairs: ThicknessPairs, direction) -> sp.csr_matrix:
     return sp.csr_matrix((vals.reshape(-1), (rows, verts.reshape(-1))), shape=(p, n))
 
 
+@dataclass(frozen=True)
+class ThicknessPenalty:
+    """The thickness-change penalty ``w' (G + R' R) w`` as a sparse part and patch rows.
+
+    ``R' R`` is never formed: each patch row puts a dense block into it (721 patches of
+    ~65 vertices on the default case: 5.7M nonzeros, against 0.25M of ``G``), and the
+    solver takes the rows as they are (:func:`~blade_cam.registration.factor_spd_low_rank`).
+
+    Attributes
+    ----------
+    pairs_gram : (n, n) scipy.sparse.csr_matrix
+        ``f T' T``: each pair's thickness change, weakly.
+    patch_rows : (P, n) scipy.sparse.csr_matrix
+        ``C T``: the thickness change summed over each patch, over the square root of
+        its count (no rows without patches).
+    """
+
+    pairs_gram: sp.csr_matrix
+    patch_rows: sp.csr_matrix
+
+    def gram(self) -> sp.csr_matrix:
+        """The penalty's matrix ``G + R' R``, formed: (n, n) (for checks; dense blocks)."""
+        return (self.pairs_gram + self.patch_rows.T @ self.patch_rows).tocsr()
+
+    def apply(self, w: np.ndarray) -> np.ndarray:
+        """``(G + R' R) w`` without forming ``R' R``: (n,)."""
+        return self.pairs_gram @ w + self.patch_rows.T @ (self.patch_rows @ w)
+
+
 def thickness_penalty(
     V: np.ndarray, pairs: ThicknessPairs, T: sp.csr_matrix, adjacency, cfg: ResidualFieldConfig
-) -> sp.csr_matrix:
-    """Gram matrix of the thickness-change penalty: patch means, and each pair weakly.
+) -> ThicknessPenalty:
+    """The thickness-change penalty: patch means, and each pair weakly.
 
     A pair's thickness change ``(T w)_k`` compares the field at a vertex with its linear
     interpolation on the opposite face. For a plate motion resolved by few vertices (a
@@ -458,12 +491,14 @@ def thickness_penalty(
 
     Returns
     -------
-    (n, n) scipy.sparse.csr_matrix
-        ``f T'T + (C T)'(C T)``, ``C`` the scaled patch sums.
+    ThicknessPenalty
+        ``f T'T`` and ``C T``, ``C`` the scaled patch sums; without patches
+        (``thickness_patch_edges <= 0``) ``T'T`` and no rows.
     """
+    T = sp.csr_matrix(T)
     pairs_gram = (T.T @ T).tocsr()
     if cfg.thickness_patch_edges <= 0:
-        return pairs_gram
+        return ThicknessPenalty(pairs_gram, sp.csr_matrix((0, T.shape[1])))
     cell = cfg.thickness_patch_edges * float(np.median(_edge_lengths(V, adjacency)))
     key = np.floor(V[pairs.vertex] / max(cell, 1e-12)).astype(np.int64)
     _, patch, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
@@ -472,8 +507,7 @@ def thickness_penalty(
         (1.0 / np.sqrt(count[patch]), (patch, np.arange(len(patch)))),
         shape=(len(count), len(patch)),
     )
-    M = (C @ T).tocsr()
-    return (cfg.pair_thickness_fraction * pairs_gram + M.T @ M).tocsr()
+    return ThicknessPenalty(cfg.pair_thickness_fraction * pairs_gram, (C @ T).tocsr())
 
 
 def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
@@ -727,14 +761,19 @@ def coarse_basis(
     return basis
 
 
-def _reduced_inverse(H, a, k: int, basis: sp.csr_matrix | None):
-    """Inverse of the bordered system, on the unknowns ``w = basis c`` if given."""
+def _reduced_inverse(H, R, a, k: int, basis: sp.csr_matrix | None):
+    """Inverse of the bordered system of ``H + R' R``, on ``w = basis c`` if given.
+
+    ``H`` sparse, ``R`` the few rows of the patch penalty (never multiplied out: see
+    :func:`~blade_cam.registration.factor_spd_low_rank`), ``a`` the offset's column, ``k``
+    its diagonal.
+    """
     n = H.shape[0]
     if basis is None:
-        return _bordered_inverse(factor_spd(H), a, k, n)
+        return _bordered_inverse(factor_spd_low_rank(H, R), a, k, n)
     Hc = (basis.T @ H @ basis).tocsr()
     m = Hc.shape[0]
-    inner = _bordered_inverse(factor_spd(Hc), basis.T @ a, k, m)
+    inner = _bordered_inverse(factor_spd_low_rank(Hc, R @ basis), basis.T @ a, k, m)
 
     def inv(b):
         x = inner(np.append(basis.T @ b[:n], b[n]))
@@ -758,11 +797,12 @@ def _bordered_inverse(solve, a: np.ndarray, k: int, n: int):
 
 
 def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -> dict:
-    """The system of the first matches, factored once (CHOLMOD).
+    """The system of the first matches, factored once.
 
     The local targets are read from the first residuals ``e``; later refreshes only change
     the right-hand side (the matches move by a fraction of the residual, the matrix hardly
-    changes). Returns ``solve``, the penalty matrix ``Wm``, ``lam`` and ``rho``.
+    changes). Returns ``solve``, ``penalty`` (``w -> Wm w``, the smoothness and thickness
+    terms' gradient), ``lam`` and ``rho``.
     """
     n = len(V0)
     rho = _density(F, n, fu, bu, area, adj, cfg.density_floor)
@@ -777,8 +817,11 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -
     lam = sig**4 / (256.0 * tau**4 * rho)
     lam = _smooth_log(lam, adj)
     Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
-    if thick is not None:
-        Wm = Wm + cfg.thickness_weight * per_vertex * thick
+    R = sp.csr_matrix((0, n))
+    if thick is not None:  # the patch rows stay rows (their product would be dense blocks)
+        kappa = cfg.thickness_weight * per_vertex
+        Wm = Wm + kappa * thick.pairs_gram
+        R = np.sqrt(kappa) * thick.patch_rows
     H = (D.T @ D + Wm + 1e-9 * per_vertex * sp.identity(n, format="csr")).tocsr()
     a = np.asarray(D.T @ np.ones(len(fu))).ravel()
     basis = None
@@ -791,7 +834,12 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -
         feature = _dilate((tau > cfg.target_noise_mm * (1.0 + 1e-9)) | bare, adj, cfg.fine_rings)
         basis = coarse_basis(adj, feature, levels=cfg.coarse_levels, vertices=V0, normals=n0)
         details["unknowns"] = int(basis.shape[1])
-    return {"solve": _reduced_inverse(H, a, len(fu), basis), "Wm": Wm, "lam": lam, "rho": rho}
+    return {
+        "solve": _reduced_inverse(H, R, a, len(fu), basis),
+        "penalty": lambda w: Wm @ w + R.T @ (R @ w),
+        "lam": lam,
+        "rho": rho,
+    }
 
 
 def fit_residual_field(
@@ -880,7 +928,7 @@ def fit_residual_field(
             state.update(_factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details))
         # Newton step from (w, delta) on the energy of these matches (the bordered system
         # of the field and the offset, [[H, a], [a', k]]).
-        delta = state["solve"](np.append(D.T @ e - state["Wm"] @ w, e.sum()))
+        delta = state["solve"](np.append(D.T @ e - state["penalty"](w), e.sum()))
         state["w"] = w + delta[:n]
         return X0 + state["w"][:, None] * d, offset + float(delta[n])
 

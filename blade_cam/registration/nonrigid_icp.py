@@ -32,6 +32,11 @@ try:  # cholespy bundles CHOLMOD; it is a declared dependency, SuperLU is the fa
 except ImportError:  # pragma: no cover - exercised only without cholespy
     _cholespy = None
 
+try:  # qdldl: LDL' of quasi-definite systems (AMD ordering); declared, the fallback is cholespy
+    import qdldl as _qdldl
+except ImportError:  # pragma: no cover - exercised only without qdldl
+    _qdldl = None
+
 
 def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray], np.ndarray]:
     """Factor a sparse symmetric positive-definite matrix once; return its solve function.
@@ -88,6 +93,99 @@ def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray
         sp.csc_matrix(A), permc_spec="MMD_AT_PLUS_A", options={"SymmetricMode": True}
     )
     return lu.solve
+
+
+def factor_spd_low_rank(
+    A: sp.spmatrix, R: sp.spmatrix, *, backend: str = "auto"
+) -> Callable[[np.ndarray], np.ndarray]:
+    """Factor ``A + R' R`` once (``A`` sparse SPD, ``R`` few sparse rows); return its solve.
+
+    A row of ``R`` with ``q`` entries puts a dense ``q x q`` block into ``R' R``, and the
+    Cholesky factor of ``A + R' R`` takes all of them in (the residual field's thickness
+    penalty on patch means: 721 rows of ~50 entries, 6x the nonzeros of ``A``). The
+    quasi-definite augmented system
+
+        [[A, R'], [R, -I]] [x; y] = [b; 0]      (so ``y = R x``, ``(A + R' R) x = b``)
+
+    stays as sparse as ``A`` and ``R`` and has an ``L D L'`` factorisation for every
+    symmetric ordering (Vanderbei 1995); ``qdldl`` (AMD ordering) computes it. Each solve
+    is followed by one step of iterative refinement on ``A + R' R`` (applied as products,
+    never formed); a solve whose relative residual stays above
+    ``REGISTRATION.low_rank_solve_residual`` (an ill-conditioned ``A`` the indefinite
+    pivoting cannot take) falls back to the Cholesky factor of the formed ``A + R' R``.
+
+    Measured on the default case's residual field (15.8k unknowns, ``R`` 721 x 15.8k with
+    37k entries; idle machine, CPU s): cholespy's Cholesky of the formed matrix (simplicial
+    CHOLMOD, nested-dissection ordering) 1.19 s; this LDL' 0.64 s; qdldl on the formed
+    matrix 1.04 s; Woodbury on a Cholesky of ``A`` (0.54 s) needs ``A^-1 R'`` for 721
+    right-hand sides (1.64 s) and its capacitance (0.37 s); SuperLU on the augmented
+    system 1.2-16 s (COLAMD / MMD). Relative residuals 6e-11 either way.
+
+    Parameters
+    ----------
+    A : (n, n) scipy.sparse matrix
+        Symmetric positive definite.
+    R : (p, n) scipy.sparse matrix
+    backend : {"auto", "qdldl", "cholesky"}
+        ``auto``: qdldl when importable (and ``R`` has rows), else ``cholesky``: the
+        formed ``A + R' R`` through :func:`factor_spd`.
+
+    Returns
+    -------
+    callable
+        ``solve(b)`` for ``b`` of shape (n,) or (n, r).
+
+    Raises
+    ------
+    RegistrationError
+        ``A + R' R`` is not positive definite (cholespy's Cholesky, also tried when the
+        LDL' meets a zero pivot).
+    """
+    if backend not in ("auto", "qdldl", "cholesky"):
+        raise BladeCamInputError(
+            f"backend: expected 'auto', 'qdldl' or 'cholesky', got {backend!r}"
+        )
+    A, R = sp.csr_matrix(A), sp.csr_matrix(R)
+    n, p = A.shape[0], R.shape[0]
+    if R.shape[1] != n:
+        raise BladeCamInputError(f"R: expected (p, {n}) rows, got {R.shape}")
+    if backend == "qdldl" and _qdldl is None:
+        raise BladeCamInputError("backend: 'qdldl' requested but qdldl is not installed")
+    if backend == "cholesky" or p == 0 or _qdldl is None:
+        return factor_spd((A + R.T @ R).tocsr())
+    K = sp.bmat([[A, R.T], [R, -sp.identity(p)]], format="csc")
+    try:
+        ldl = _qdldl.Solver(K)
+    except RuntimeError:  # a zero pivot (A singular, or a structurally empty diagonal):
+        return factor_spd((A + R.T @ R).tocsr())  # the Cholesky factor decides
+    pad = np.zeros(p)
+
+    def apply(x: np.ndarray) -> np.ndarray:
+        return A @ x + R.T @ (R @ x)
+
+    def solve_one(b: np.ndarray) -> np.ndarray:
+        x = ldl.solve(np.concatenate([b, pad]))[:n]
+        r = b - apply(x)
+        x = x + ldl.solve(np.concatenate([r, pad]))[:n]
+        return x
+
+    state: dict = {"fallback": None}
+
+    def solve(b: np.ndarray) -> np.ndarray:
+        b = np.asarray(b, dtype=np.float64)
+        cols = b.reshape(n, -1)
+        out = np.empty_like(cols)
+        for c in range(cols.shape[1]):
+            bc = np.ascontiguousarray(cols[:, c])
+            x = solve_one(bc) if state["fallback"] is None else state["fallback"](bc)
+            scale = max(float(np.linalg.norm(bc)), 1e-300)
+            if np.linalg.norm(bc - apply(x)) > REGISTRATION.low_rank_solve_residual * scale:
+                state["fallback"] = state["fallback"] or factor_spd((A + R.T @ R).tocsr())
+                x = state["fallback"](bc)
+            out[:, c] = x
+        return out.reshape(b.shape)
+
+    return solve
 
 
 def subsample_points(points, n: int, *, seed: int = 0) -> np.ndarray:
