@@ -13,6 +13,7 @@ import numpy as np
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import atomic_output
 from blade_cam.io.formats import Kind, format_for, read_suffixes, write_suffixes
+from blade_cam.io.off import read_off
 from blade_cam.io.ply import check_ply_body, has_mixed_lists, read_binary_ply_mesh
 from blade_cam.io.scan_formats import read_with_pymeshlab
 from blade_cam.io.validation import as_mesh
@@ -106,7 +107,9 @@ def _read_any_mesh(p: Path, suffix: str, step_tolerance_mm, step_angular_toleran
                     f"got {tol}, {ang}"
                 )
             vertices, faces = _read_step(p, tol, ang)
-        elif suffix in (".off", ".3mf"):
+        elif suffix == ".off":  # our reader: pymeshlab crashes on a damaged face count
+            vertices, faces = read_off(p)
+        elif suffix == ".3mf":
             vertices, faces = read_with_pymeshlab(p)
         else:
             if suffix == ".ply":

@@ -186,7 +186,7 @@ def _read_text_points(path: Path) -> np.ndarray:
             text = line.split("#", 1)[0].strip()
             if not text:
                 continue
-            tokens = text.replace(",", " ").replace(";", " ").split()
+            tokens = _text_tokens(text)
             try:
                 values = [float(t) for t in tokens[:3]]
             except ValueError:
@@ -201,6 +201,21 @@ def _read_text_points(path: Path) -> np.ndarray:
                 )
             rows.append(values)
     return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
+
+
+def _text_tokens(text: str) -> list[str]:
+    """The numbers of one text line: separators ';', ',', tabs or spaces.
+
+    A decimal comma (European exports: ``12,5;3,25;7,0`` or ``12,5<TAB>3,25<TAB>7,0``) is
+    told from a comma separator by the separators around it: with ';' present, or with
+    whitespace between numbers that hold a comma inside, the commas are decimal points.
+    """
+    if ";" in text:
+        return [t.strip().replace(",", ".") for t in text.split(";") if t.strip()]
+    words = text.split()
+    if len(words) >= 3 and any("," in w.strip(",") for w in words):
+        return [w.replace(",", ".") for w in words]
+    return text.replace(",", " ").split()
 
 
 def write_points(

@@ -64,7 +64,7 @@ def read_e57(path: str | Path) -> np.ndarray:
 
 
 def read_with_pymeshlab(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
-    """An OFF or 3MF mesh (every object merged, 3MF units to mm).
+    """A 3MF mesh (every object merged, units to mm; OFF has its own reader, io.off).
 
     Returns
     -------
