@@ -17,6 +17,7 @@ from blade_cam.geometry.curvature import (
 from blade_cam.geometry.laplacian import cotangent_laplacian, cotangent_weights, mass_matrix
 from blade_cam.geometry.mesh_ops import (
     boundary_edges,
+    consistent_winding,
     edges,
     face_areas,
     face_normals,
@@ -46,6 +47,7 @@ __all__ = [
     "boundary_edges",
     "closest_point_on_triangles",
     "compose",
+    "consistent_winding",
     "cotangent_laplacian",
     "cotangent_weights",
     "edges",

@@ -32,7 +32,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.mesh_ops import _mesh, _pair_keys, _unit
+from blade_cam.geometry.mesh_ops import _mesh, _pair_keys, _unit, consistent_winding
 from blade_cam.tolerances import GEOMETRY
 
 #: Barycentric coordinates this small count as zero in the sign test.
@@ -287,6 +287,7 @@ class MeshQuery:
         self._b = tri[:, 1].copy()
         self._c = tri[:, 2].copy()
         self._face_normals: np.ndarray | None = None
+        self._sign_faces: np.ndarray | None = None
         self._pseudo: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self._aabb = None
 
@@ -429,7 +430,7 @@ class MeshQuery:
             return np.zeros(0)
         kind = igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
         s, _, _, _ = igl.signed_distance(
-            P, self.vertices, self.faces, sign_type=kind, upper_bound=ub
+            P, self.vertices, self._winding(), sign_type=kind, upper_bound=ub
         )
         return np.clip(s, -ub, ub)
 
@@ -457,9 +458,32 @@ class MeshQuery:
         d = self.signed_distance(P, upper_bound=max(bound, 1e-9))
         return np.minimum(d - need, cap_mm)
 
+    def _winding(self) -> np.ndarray:
+        """The faces the sign rule uses: wound consistently, each patch as most of it is.
+
+        A triangle turned over (mixed winding) would flip the pseudo-normal sign around
+        it and cancel its edges' normals; :func:`consistent_winding` turns it back (an
+        already consistent mesh, the usual case, is used as given: one O(m) check).
+        """
+        if self._sign_faces is None:
+            F = consistent_winding(self.vertices, self.faces)
+            if np.array_equal(F, self.faces):
+                F = self.faces
+            else:
+                F = np.ascontiguousarray(F)
+                F.setflags(write=False)
+            self._sign_faces = F
+        return self._sign_faces
+
     def _normals(self) -> np.ndarray:
+        """Unit normals of the faces as :meth:`_winding` winds them (rows as given)."""
         if self._face_normals is None:
-            self._face_normals = _unit(np.cross(self._b - self._a, self._c - self._a))
+            n = _unit(np.cross(self._b - self._a, self._c - self._a))
+            W = self._winding()
+            if W is not self.faces:
+                t = self.vertices[W]
+                n = _unit(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]))
+            self._face_normals = n
         return self._face_normals
 
     def _pseudo_normals(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -217,6 +217,46 @@ def is_consistently_oriented(F: np.ndarray) -> bool:
     return bool(np.all(counts == 1))
 
 
+def consistent_winding(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """``F`` with every connected patch wound one way: the way most of its area is wound.
+
+    A few triangles turned over (an exporter's slip, a hand-edited mesh) are turned back;
+    which side is outside stays the caller's (a patch whose given winding is mostly inward
+    stays inward; an open plate keeps the side its faces mostly face). Rows keep their
+    vertex sets; a consistently wound mesh is returned as it is.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices.
+    F : (m, 3) int
+        Triangles.
+
+    Returns
+    -------
+    (m, 3) int64
+        Same rows, some reversed. Where an edge is non-manifold or the patch is not
+        orientable (a Möbius strip) no winding is consistent: breadth-first order decides.
+    """
+    V, F = _mesh(V, F)
+    if len(F) == 0 or is_consistently_oriented(F):
+        return F
+    import igl
+
+    FF, patch = igl.bfs_orient(np.ascontiguousarray(F))
+    FF = np.asarray(FF, dtype=np.int64)
+    patch = np.asarray(patch, dtype=np.int64).ravel()
+    same = np.zeros(len(F), dtype=bool)
+    for k in range(3):  # a row is kept when it is a rotation of the given one
+        same |= np.all(FF == np.roll(F, k, axis=1), axis=1)
+    area = face_areas(V, F)
+    reversed_area = np.bincount(patch, weights=area * ~same, minlength=patch.max() + 1)
+    total = np.bincount(patch, weights=area, minlength=patch.max() + 1)
+    back = (reversed_area > 0.5 * total)[patch]  # the patch's majority was reversed: undo
+    FF[back] = FF[back][:, ::-1]
+    return FF
+
+
 def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
     """Signed enclosed volume; positive for a closed mesh with outward normals.
 
