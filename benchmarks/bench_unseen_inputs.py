@@ -60,6 +60,10 @@ class Row:
     region: np.ndarray | None = None
     #: the blade's size relative to the base case (the limits scale with it)
     scale: float = 1.0
+    #: offset of the input's frame from the case's (the output is moved back by it)
+    shift: np.ndarray | None = None
+    #: rotation and offset (R, t) the scan was moved by: output = R x + t of the truth's
+    frame: tuple | None = None
 
 
 # --------------------------------------------------------------------------------------
@@ -135,8 +139,8 @@ def _write_quad_obj(path: Path, V, F) -> Path:
     return path
 
 
-def _write_xyz(path: Path, P) -> Path:
-    np.savetxt(path, P, fmt="%.6f")
+def _write_xyz(path: Path, P, fmt: str = "%.6f") -> Path:
+    np.savetxt(path, P, fmt=fmt)
     return path
 
 
@@ -241,6 +245,7 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
         "refuse",
     )
     k = rng.choice(len(F), len(F) // 10, replace=False)
+    dup_k = k
     nominal_row(
         "dup_faces",
         "10 % of the faces written twice",
@@ -337,6 +342,7 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
         "scan_sparse",
         "scan of 1500 points (fewer than the 3,356 vertices)",
         _write_xyz(work / "scan_sparse.xyz", S[rng.choice(len(S), 1500, replace=False)]),
+        "refuse",
     )
     big = _sample(Vr, Fr, 2_000_000, 1)
     np.save(work / "scan_2m.npy", big)
@@ -345,7 +351,221 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
     scan_row(
         "scan_one_side", "only one flank scanned", _write_xyz(work / "side.xyz", side), "refuse"
     )
+    _new_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd)
+    if repair:  # the true deformed blade given as the model, on the nominal with duplicates
+        dup_ref = _write_ply(work / "dup_ref.ply", Vr, np.vstack([F, F[dup_k]]))
+        rows.append(
+            Row(
+                "dup_faces_deformed",
+                "10 % duplicate faces, repair --deformed (the truth with the same faces)",
+                "works",
+                [cmd, str(work / "dup.ply"), str(case / "scan.ply"), "--deformed", str(dup_ref)],
+                vmap=same,
+            )
+        )
     return rows
+
+
+def _new_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd) -> None:
+    """Second round (issue 10, helper S): winding, far origin, clutter, columns, frames."""
+    rng = np.random.default_rng(7)
+    half = rng.random(len(F)) < 0.5
+    Fh = F.copy()
+    Fh[half] = Fh[half][:, ::-1]
+    nominal_row(
+        "half_flipped", "half the faces wound backwards", _write_ply(work / "half.ply", V, Fh)
+    )
+    nominal_row(
+        "all_flipped",
+        "every face wound backwards (inward normals)",
+        _write_ply(work / "allflip.ply", V, F[:, ::-1]),
+    )
+    bow = _bowtie(V, F)
+    nominal_row(
+        "nm_vertex",
+        "two holes' rims pinched into one non-manifold vertex",
+        _write_ply(work / "bowtie.ply", *bow[:2]),
+        vmap=bow[2],
+    )
+    off = np.array([5000.0, -5000.0, 5000.0])
+    far_scan = _write_xyz(work / "scan_far.xyz", S + off, fmt="%.6f")
+    rows.append(
+        Row(
+            "far_origin",
+            "nominal and scan 5000 mm from the origin (same offset)",
+            "works",
+            [cmd, str(_write_ply(work / "far.ply", V + off, F)), str(far_scan)],
+            vmap=np.arange(len(V)),
+            shift=off,
+        )
+    )
+    nominal_row(
+        "far_nominal",
+        "nominal 5000 mm from the origin, scan as scanned",
+        _write_ply(work / "far_nom.ply", V + off, F),
+    )
+    scan_row(
+        "scan_clutter",
+        "scan + a fixture plane under the root, 1 % spikes and 300 stray points",
+        _write_xyz(work / "scan_clutter.xyz", _cluttered(S, Vr, case, rng)),
+    )
+    nrm = _normals_at(Vr, Fr, S)
+    scan_row(
+        "scan_ply_props",
+        "binary PLY scan: intensity before x y z, normals, colours (uchar)",
+        _write_point_ply(work / "scan_props.ply", S, nrm, binary=True),
+    )
+    scan_row(
+        "scan_ply_props_ascii",
+        "ASCII PLY scan: intensity, x y z as double, normals, colours",
+        _write_point_ply(work / "scan_props_a.ply", S, nrm, binary=False),
+    )
+    cols = np.column_stack([S, nrm, np.tile([200, 120, 40], (len(S), 1))])
+    scan_row(
+        "scan_xyz_columns",
+        "XYZ text: x y z nx ny nz r g b, a header line",
+        _write_text(work / "scan_cols.xyz", "X Y Z NX NY NZ R G B", cols, " "),
+    )
+    scan_row(
+        "scan_csv_semicolon",
+        "CSV with ';' separators and decimal commas (European export)",
+        _write_text(work / "scan_eu.csv", "x;y;z", S, ";", decimal_comma=True),
+    )
+    nominal_row(
+        "stl_ascii_crlf",
+        "ASCII STL, CRLF line ends, tabs, upper-case keywords",
+        _write_odd_stl(work / "odd.stl", V, F),
+        vmap=None,
+    )
+    R = _rot([0.3, -0.8, 0.52], 137.0)
+    rows.append(
+        Row(
+            "scan_rotated",
+            "scan in scanner coordinates: turned 137 deg about an oblique axis, 800 mm off",
+            "works",
+            [
+                cmd,
+                str(case / "nominal.ply"),
+                str(_write_xyz(work / "scan_rot.xyz", S @ R.T + [800.0, 250.0, -400.0])),
+            ],
+            vmap=np.arange(len(V)),
+            frame=(R, np.array([800.0, 250.0, -400.0])),
+        )
+    )
+    rows.append(
+        Row(
+            "metres_nominal_mm_scan",
+            "nominal in metres (STL), scan in mm",
+            "refuse",
+            [cmd, str(_write_stl(work / "m.stl", V / 1000.0, F)), str(case / "scan.ply")],
+        )
+    )
+
+
+def _bowtie(V, F):
+    """Two small holes whose rims share one vertex: a non-manifold (pinched) vertex."""
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    # a vertex v on a flank and two of its neighbours a, b not adjacent to each other:
+    # removing the faces around a and around b except those touching v leaves v on two rims
+    for v in range(len(V) // 3, len(V)):
+        ring = m.vertex_neighbors[v]
+        pairs = [(a, b) for a in ring for b in ring if a < b and b not in m.vertex_neighbors[a]]
+        if len(ring) >= 6 and pairs:
+            a, b = pairs[0]
+            break
+    drop = ((F == a).any(1) | (F == b).any(1)) & ~(F == v).any(1)
+    Fk = F[~drop]
+    used = np.unique(Fk)
+    remap = -np.ones(len(V), np.int64)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[Fk], used
+
+
+def _cluttered(S, Vr, case: Path, rng):
+    """The scan plus a fixture plane under the root, 1 % spikes and stray points."""
+    meta = json.loads((case / "case.json").read_text())
+    to_blade = np.asarray(meta["scan_to_blade"])
+    R, t = to_blade[:3, :3], to_blade[:3, 3]
+    B = S @ R.T + t  # blade frame: span along +z, root at the bottom
+    lo, hi = B.min(0), B.max(0)
+    n = 6000
+    plane = np.column_stack(
+        [
+            rng.uniform(lo[0] - 20, hi[0] + 20, n),
+            rng.uniform(lo[1] - 20, hi[1] + 20, n),
+            np.full(n, lo[2] - 2.0) + rng.normal(0, 0.02, n),
+        ]
+    )
+    k = rng.choice(len(B), len(B) // 100, replace=False)
+    spikes = B[k] + rng.normal(0, 1, (len(k), 3)) * rng.uniform(0.5, 5.0, (len(k), 1))
+    stray = rng.uniform(lo - 30, hi + 30, (300, 3))
+    return (np.vstack([B, plane, spikes, stray]) - t) @ R  # back to the scan frame
+
+
+def _write_point_ply(path: Path, P, N, *, binary: bool) -> Path:
+    """A point PLY with an intensity before x y z, normals and uchar colours."""
+    n = len(P)
+    ftype = "float" if binary else "double"
+    head = [
+        "ply",
+        f"format {'binary_little_endian' if binary else 'ascii'} 1.0",
+        "comment scanner export",
+        f"element vertex {n}",
+        "property float intensity",
+        *(f"property {ftype} {c}" for c in "xyz"),
+        *(f"property float n{c}" for c in "xyz"),
+        *(f"property uchar {c}" for c in ("red", "green", "blue")),
+        "end_header",
+    ]
+    inten = np.linspace(0.1, 0.9, n)
+    if binary:
+        dt = np.dtype(
+            [("i", "<f4"), ("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+            + [(f"n{c}", "<f4") for c in "xyz"]
+            + [(c, "u1") for c in "rgb"]
+        )
+        body = np.zeros(n, dt)
+        body["i"], body["x"], body["y"], body["z"] = inten, *P.T
+        body["nx"], body["ny"], body["nz"] = N.T
+        body["r"], body["g"], body["b"] = 200, 120, 40
+        path.write_bytes(("\n".join(head) + "\n").encode() + body.tobytes())
+    else:
+        lines = [
+            f"{i:.3f} {x:.6f} {y:.6f} {z:.6f} {a:.4f} {b:.4f} {c:.4f} 200 120 40"
+            for i, (x, y, z), (a, b, c) in zip(inten, P, N, strict=True)
+        ]
+        path.write_text("\n".join(head + lines) + "\n")
+    return path
+
+
+def _write_text(path: Path, header: str, X, sep: str, *, decimal_comma=False) -> Path:
+    def num(v):
+        t = f"{v:.6f}"
+        return t.replace(".", ",") if decimal_comma else t
+
+    lines = [header] + [sep.join(num(v) for v in row) for row in X]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _write_odd_stl(path: Path, V, F) -> Path:
+    """ASCII STL with CRLF line ends, tabs, upper-case keywords and a named solid."""
+    import trimesh
+
+    fn = trimesh.Trimesh(V, F, process=False).face_normals
+    out = ["SOLID blade exported by hand"]
+    for f, n in zip(F, fn, strict=True):
+        out.append(f"\tFACET NORMAL {n[0]:e}\t{n[1]:e} {n[2]:e}")
+        out.append("\t\tOUTER LOOP")
+        for v in V[f]:
+            out.append(f"\t\t\tVERTEX\t{v[0]:.7e}  {v[1]:.7e}\t{v[2]:.7e}")
+        out.append("\t\tENDLOOP")
+        out.append("\tENDFACET")
+    out.append("ENDSOLID blade")
+    path.write_bytes(("\r\n".join(out) + "\r\n").encode())
+    return path
 
 
 def _scaled_case(case: Path, folder: Path, k: float) -> Path:
@@ -474,6 +694,9 @@ def judge(row: Row, work: Path, truth, case: Path) -> None:
     out = work / f"out_{row.name}.ply"
     folder = work / f"out_{row.name}"
     written = out.exists() or folder.exists()
+    if row.shift is not None or row.frame is not None:  # the truth in the input's frame
+        R, t = row.frame if row.frame is not None else (np.eye(3), row.shift)
+        truth = (truth[0] @ R.T + t, *truth[1:4], Path(row.args[2]))
     if row.rc == 0 and out.exists():
         row.dist = _distances(out, *truth, row.vmap)
     if row.rc == 0 and folder.is_dir():

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import face_areas
 from blade_cam.geometry.seams import weld_seams
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.deposit import local_noise_mm
@@ -97,7 +98,7 @@ def scan_density(V, F, points, *, seed: int = 0) -> ScanDensity:
     V, F = as_mesh(V, F, name="nominal")
     P = as_points(points, name="scan")
     Vw, airfoil, judged = _airfoil_faces(V, F)
-    area = float(_areas(Vw, airfoil).sum())
+    area = float(face_areas(Vw, airfoil).sum())
     n = len(P)
     if not judged:
         return ScanDensity(n, area, 0.0, 0.0, n, True, judged=False)
@@ -150,7 +151,7 @@ class _Sampler:
 
     def __init__(self, V: np.ndarray, F: np.ndarray, seed: int) -> None:
         self.V, self.F, self.seed = V, F, seed
-        w = _areas(V, F)
+        w = face_areas(V, F)
         self.cdf = np.cumsum(w) / w.sum()
 
     def bias(self, n: int) -> float:
@@ -196,7 +197,3 @@ def _airfoil_faces(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray
         return V, F, False
     keep = labels != int(Region.PLATFORM)
     return V, (F[keep] if keep.any() else F), True
-
-
-def _areas(V: np.ndarray, F: np.ndarray) -> np.ndarray:
-    return 0.5 * np.linalg.norm(np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]]), axis=1)
