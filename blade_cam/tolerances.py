@@ -279,6 +279,9 @@ class ReconstructionTolerances:
     residual_noise_factor: float = 4.0
     #: Floor of the final-check threshold whatever the noise estimate (mm).
     residual_floor_mm: float = 0.03
+    #: Floor of the refinement's scan-noise estimate (mm): a 3-decimal point file's
+    #: rounding; points sampled off a CAD surface read ~1e-9 mm (owner: helper R).
+    noise_floor_mm: float = 1e-3
     #: Noise (standard deviation) the local residual field may keep; sets its thin-plate
     #: weight from the local point density and noise (mm).
     residual_target_noise_mm: float = 0.0015

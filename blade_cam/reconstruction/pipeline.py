@@ -458,8 +458,10 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
     cand = _fit_points(Pn, sec)
     fit_points = Pn[cand]
     # the noise at the density of the points fitted (all of a usual scan; a 1M-point scan
-    # thinned to 200k: its k-d tree over all points took 1 s)
-    noise = local_noise_mm(fit_points, seed=cfg.seed)
+    # thinned to 200k: its k-d tree over all points took 1 s); floored: points sampled off
+    # a CAD surface read ~1e-9 mm, and a residual field weighted by that noise put the
+    # default case's tip cap 85 mm off (``benchmarks/results_rebuilt_diag.md``)
+    noise = max(local_noise_mm(fit_points, seed=cfg.seed), RECONSTRUCTION.noise_floor_mm)
     search = fit_points
     if len(search) > sec.search_points:
         search = search[subsample_points(search, sec.search_points, seed=sec.seed)]
