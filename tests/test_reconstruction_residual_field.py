@@ -8,6 +8,7 @@ import scipy.sparse as sp
 import trimesh
 
 from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.geometry.laplacian import cotangent_laplacian
 from blade_cam.geometry.mesh_ops import vertex_adjacency, vertex_normals
 from blade_cam.reconstruction.residual_field import (
@@ -147,6 +148,12 @@ def test_a_pure_thickness_bias_goes_to_the_offset(plate):
     X, info = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs)
     assert abs(info["offset_mm"] - 0.03) < 0.002
     assert np.abs(X - V).max() < 0.005  # not a thicker plate
+    # started on the points' closest faces (a matching made anyway): the same fit
+    faces = MeshQuery(V, F).closest(P).face
+    Xs, _ = fit_residual_field(
+        V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs, start_faces=faces
+    )
+    np.testing.assert_allclose(Xs, X, atol=1e-9)
     # without the thickness term and the offset... the faces themselves would move out
     Xf, _ = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=None)
     top = V[:, 2] > 0.99 * _THICK / 2
@@ -178,6 +185,8 @@ def test_bad_inputs(plate):
         fit_residual_field(V, F, V, P, noise_mm=0.01, config=ResidualFieldConfig(iterations=0))
     with pytest.raises(BladeCamInputError, match="model_V"):
         fit_residual_field(V, F, V[:-1], P, noise_mm=0.01)
+    with pytest.raises(BladeCamInputError, match="start_faces"):
+        fit_residual_field(V, F, V, P, noise_mm=0.01, start_faces=np.zeros(len(P) - 1, int))
     with pytest.raises(BladeCamInputError, match="max_thickness_mm"):
         thickness_pairs(V, F, max_thickness_mm=0.0)
 

@@ -852,6 +852,7 @@ def fit_residual_field(
     directions: np.ndarray | None = None,
     pairs: ThicknessPairs | None = None,
     config: ResidualFieldConfig | None = None,
+    start_faces: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict]:
     """Fit a local thin-plate displacement of ``model_V`` to the scan (see module doc).
 
@@ -865,7 +866,8 @@ def fit_residual_field(
     points : (k, 3) float
         Scan points without the deposit.
     noise_mm : float
-        Scan noise (standard deviation along the normal).
+        Scan noise (standard deviation along the normal), at least
+        ``RECONSTRUCTION.noise_floor_mm``.
     directions : (n, 3) float, optional
         Unit displacement direction per vertex (:func:`plate_directions`); default the
         vertex normals of ``rest_V``.
@@ -874,6 +876,10 @@ def fit_residual_field(
         ``directions`` they are paired again along them (:func:`pairs_along_directions`).
         None: no thickness term (a single-sided surface).
     config : ResidualFieldConfig, optional
+    start_faces : (k,) int, optional
+        Closest faces of ``points`` on (a model close to) ``model_V``, e.g. the last
+        matches of the fit that made it: the first matching keeps each point on its face
+        where its projection stays inside, instead of searching the whole mesh.
 
     Returns
     -------
@@ -902,7 +908,9 @@ def fit_residual_field(
     d = n0 if directions is None else np.asarray(directions, float)
     if d.shape != V0.shape:
         raise BladeCamInputError(f"directions: expected shape {V0.shape}, got {d.shape}")
-    sigma = max(float(noise_mm), 1e-6)
+    # floored like the pipeline's estimate: with a noise of ~1e-9 mm (points sampled off a
+    # CAD surface) the thin-plate weight vanishes and the tip cap's continuation with it
+    sigma = max(float(noise_mm), RECONSTRUCTION.noise_floor_mm)
     area = np.maximum(mass_matrix(V0, F).diagonal(), 1e-12)
     L = linear_precision_laplacian(V0, F, d)
     adj = vertex_adjacency(F, n)
@@ -950,6 +958,7 @@ def fit_residual_field(
         # first a wide trimming (0.18 mm: a dent's own points stay in), then its final
         # width (3 robust sigmas)
         stage=lambda it: 2 if it == 0 else 8,
+        start_faces=start_faces,
     )
     m = fit.matches
     fu, bu = m.face[m.used], m.barycentric[m.used]
