@@ -679,3 +679,20 @@ class ScanDensityTolerances:
 
 
 SCAN_DENSITY = ScanDensityTolerances()
+
+
+# ---- one blade per scan (owner: helper S): reconstruction/scan_blades.py ----
+@dataclass(frozen=True)
+class ScanBladesTolerances:
+    """When a separate piece of a scan is shaped like the nominal blade."""
+
+    #: Each principal extent of the piece within this factor of the nominal's (or its
+    #: airfoil's): a damaged or welded tip changes the span by a few per cent, a fixture
+    #: plane or a bolt differs by far more in one extent.
+    extent_ratio: float = 1.5
+    #: Percentiles bounding the robust extents (stray points and spikes beyond them).
+    percentiles: tuple[float, float] = (2.0, 98.0)
+    #: Area-weighted samples of the nominal measured for its extents.
+    sample_points: int = 20_000
+
+SCAN_BLADES = ScanBladesTolerances()

@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.io.formats import Kind, write_suffixes
     from blade_cam.io.points_io import read_scan
     from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
+    from blade_cam.reconstruction.scan_blades import check_one_blade
     from blade_cam.reconstruction.scan_density import check_scan_density
     from blade_cam.reconstruction.step_export import write_deformed_step
 
@@ -131,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
     P = scan.points
     say(scan.note)
     check_scan_density(V, F, P, name=args.scan, seed=args.seed)  # before the work
+    check_one_blade(V, F, P, name=args.scan, seed=args.seed)
     cfg = ReconstructionConfig(method=args.method, span_axis=args.span_axis, seed=args.seed)
     if args.match_points is not None:
         cfg = dataclasses.replace(cfg, match_points=args.match_points)

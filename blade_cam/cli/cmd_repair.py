@@ -180,11 +180,14 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _check_scan(V_nom, F_nom, scan: str) -> None:
-    """Refuse a scan too sparse for the fit before the work starts (one line, exit 2)."""
+    """Refuse a scan too sparse for the fit, or of several blades, before the work starts."""
     from blade_cam.io.points_io import read_scan
+    from blade_cam.reconstruction.scan_blades import check_one_blade
     from blade_cam.reconstruction.scan_density import check_scan_density
 
-    check_scan_density(V_nom, F_nom, read_scan(scan).points, name=scan)
+    P = read_scan(scan).points
+    check_scan_density(V_nom, F_nom, P, name=scan)
+    check_one_blade(V_nom, F_nom, P, name=scan)
 
 
 def _tool_options_given(args: argparse.Namespace) -> bool:

@@ -257,6 +257,34 @@ def consistent_winding(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     return FF
 
 
+def sample_surface(V: np.ndarray, F: np.ndarray, n: int, *, seed: int = 0) -> np.ndarray:
+    """``n`` points spread uniformly over the surface (area-weighted faces, seeded).
+
+    Parameters
+    ----------
+    V : (n, 3) float
+        Vertices.
+    F : (m, 3) int
+        Triangles, of positive total area.
+    n : int
+        Points wanted.
+    seed : int
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    V, F = _mesh(V, F)
+    w = face_areas(V, F)
+    rng = np.random.default_rng(seed)
+    f = np.minimum(np.searchsorted(np.cumsum(w) / w.sum(), rng.random(n)), len(F) - 1)
+    r = rng.random((n, 2))
+    fold = r.sum(axis=1) > 1.0
+    r[fold] = 1.0 - r[fold]
+    a, b, c = (V[F[f, i]] for i in range(3))
+    return a + r[:, :1] * (b - a) + r[:, 1:] * (c - a)
+
+
 def signed_volume(V: np.ndarray, F: np.ndarray) -> float:
     """Signed enclosed volume; positive for a closed mesh with outward normals.
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.mesh_ops import face_areas
+from blade_cam.geometry.mesh_ops import face_areas, sample_surface
 from blade_cam.geometry.seams import weld_seams
 from blade_cam.io.validation import as_mesh, as_points
 from blade_cam.reconstruction.deposit import local_noise_mm
@@ -35,7 +35,7 @@ from blade_cam.regions import Region
 from blade_cam.segmentation import segment_nominal
 from blade_cam.tolerances import SCAN_DENSITY
 
-__all__ = ["ScanDensity", "check_scan_density", "scan_density"]
+__all__ = ["ScanDensity", "airfoil_faces", "check_scan_density", "scan_density"]
 
 
 @dataclass(frozen=True)
@@ -97,7 +97,7 @@ def scan_density(V, F, points, *, seed: int = 0) -> ScanDensity:
     """
     V, F = as_mesh(V, F, name="nominal")
     P = as_points(points, name="scan")
-    Vw, airfoil, judged = _airfoil_faces(V, F)
+    Vw, airfoil, judged = airfoil_faces(V, F)
     area = float(face_areas(Vw, airfoil).sum())
     n = len(P)
     if not judged:
@@ -147,21 +147,13 @@ def check_scan_density(V, F, points, *, name: str = "scan", seed: int = 0) -> Sc
 
 
 class _Sampler:
-    """Noise-free area-weighted samples of the airfoil faces and the estimator on them."""
+    """Noise-free samples of the airfoil faces and the estimator's reading on them."""
 
     def __init__(self, V: np.ndarray, F: np.ndarray, seed: int) -> None:
         self.V, self.F, self.seed = V, F, seed
-        w = face_areas(V, F)
-        self.cdf = np.cumsum(w) / w.sum()
 
     def bias(self, n: int) -> float:
-        rng = np.random.default_rng(self.seed)
-        f = np.minimum(np.searchsorted(self.cdf, rng.random(n)), len(self.F) - 1)
-        r = rng.random((n, 2))
-        flip = r.sum(axis=1) > 1.0
-        r[flip] = 1.0 - r[flip]
-        a, b, c = (self.V[self.F[f, i]] for i in range(3))
-        P = a + r[:, :1] * (b - a) + r[:, 1:] * (c - a)
+        P = sample_surface(self.V, self.F, n, seed=self.seed)
         return local_noise_mm(P, seed=self.seed)
 
 
@@ -181,7 +173,7 @@ def _needed(sample: _Sampler, n: int) -> int:
     return int(np.ceil(hi / 100.0) * 100)
 
 
-def _airfoil_faces(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+def airfoil_faces(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
     """The nominal's distinct faces off the platform, and whether they were found.
 
     Seams and repeated triangles merged, winding repaired, as the fit does

@@ -1,0 +1,69 @@
+"""A scan holding a second blade is refused before the work (it was reconstructed instead).
+
+Before: the tiny case's scan plus the true blade sampled again 120 mm away, turned 60°,
+gave the neighbour's reconstruction — 155 mm off, exit 0.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from blade_cam.cli.main import main
+from blade_cam.errors import BladeCamInputError
+from blade_cam.geometry.mesh_ops import sample_surface
+from blade_cam.io.mesh_io import read_mesh
+from blade_cam.io.points_io import read_points, write_points
+from blade_cam.reconstruction.scan_blades import check_one_blade, scan_blade_pieces
+
+
+def _turned(P, deg, shift):
+    t = np.radians(deg)
+    R = np.array([[np.cos(t), -np.sin(t), 0.0], [np.sin(t), np.cos(t), 0.0], [0.0, 0.0, 1.0]])
+    c = P.mean(axis=0)
+    return (P - c) @ R.T + c + shift
+
+
+@pytest.fixture(scope="module")
+def parts(tiny_case_dir):
+    V, F = read_mesh(tiny_case_dir / "nominal.ply")
+    S = read_points(tiny_case_dir / "scan.ply")
+    Vr, Fr = read_mesh(tiny_case_dir / "reference.ply")
+    second = _turned(sample_surface(Vr, Fr, 15000, seed=3), 60.0, [120.0, 0.0, 0.0])
+    return V, F, S, second
+
+
+def test_a_second_blade_apart_is_refused_naming_both(parts):
+    V, F, S, second = parts
+    P = np.vstack([S, second])
+    blades = scan_blade_pieces(V, F, P)  # the scan's outliers (1 %) are no piece of it
+    assert len(blades) == 2 and len(blades[1]) == len(second)
+    assert 0.99 * len(S) < len(blades[0]) <= len(S) and blades[0].max() < len(S)
+    with pytest.raises(BladeCamInputError, match=r"^s\.xyz: 2 separate pieces shaped like"):
+        check_one_blade(V, F, P, name="s.xyz")
+
+
+def test_fixtures_planes_and_strays_apart_are_not_blades(parts):
+    V, F, S, _ = parts
+    rng = np.random.default_rng(0)
+    far = S.mean(axis=0) + [0.0, 150.0, 0.0]
+    blob = far + rng.normal(0.0, 3.0, (4000, 3))  # a clamp
+    g = rng.uniform(-40.0, 40.0, (8000, 2))
+    plane = S.mean(axis=0) + [0.0, -150.0, 0.0] + np.column_stack([g, np.zeros(8000)])
+    P = np.vstack([S, blob, plane])
+    assert len(scan_blade_pieces(V, F, P)) == 1
+    check_one_blade(V, F, P)  # no error
+    assert scan_blade_pieces(V, F, S) == []  # one piece: nothing to tell apart
+
+
+def test_the_cli_refuses_before_writing(tmp_path, capsys, tiny_case_dir, parts):
+    _, _, S, second = parts
+    write_points(tmp_path / "two.xyz", np.vstack([S, second]))
+    argv = ["reconstruct", str(tiny_case_dir / "nominal.ply"), str(tmp_path / "two.xyz")]
+    try:
+        code = main([*argv, "-o", str(tmp_path / "d.ply")])
+    except SystemExit as exc:
+        code = exc.code
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("blade-cam:")]
+    assert code == 2 and len(err) == 1 and "crop the neighbouring blades" in err[0]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["two.xyz"]
