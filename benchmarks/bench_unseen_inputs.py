@@ -352,6 +352,30 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
         "scan_one_side", "only one flank scanned", _write_xyz(work / "side.xyz", side), "refuse"
     )
     _new_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd)
+    second, neighbour = _other_blades(Vr, Fr, case)
+    scan_row(
+        "scan_second_blade",
+        "scan + a second (unwelded) blade lying 120 mm away, turned 60 deg",
+        _write_xyz(work / "scan_second.xyz", np.vstack([S, second])),
+        "refuse",
+    )
+    scan_row(
+        "scan_neighbour_blade",
+        "scan + the neighbouring blade of a blisk (25 deg round a hub 80 mm below)",
+        _write_xyz(work / "scan_neighbour.xyz", np.vstack([S, neighbour])),
+        "refuse",
+    )
+    sq = _squat_case(case, work / "case_squat", 0.3)
+    rows.append(
+        Row(
+            "squat_blade",
+            "span x0.3 in the blade frame (20 mm span over a 50 x 35 mm platform)",
+            "works",
+            [cmd, str(sq / "nominal.ply"), str(sq / "scan.ply")],
+            vmap=same,
+            case=sq,
+        )
+    )
     if repair:  # the true deformed blade given as the model, on the nominal with duplicates
         dup_ref = _write_ply(work / "dup_ref.ply", Vr, np.vstack([F, F[dup_k]]))
         rows.append(
@@ -578,6 +602,40 @@ def _scaled_case(case: Path, folder: Path, k: float) -> Path:
         Vk, Fk = read_mesh(case / name)
         write_mesh(folder / name, Vk * k, Fk)
     write_points(folder / "scan.ply", read_points(case / "scan.ply") * k)
+    (folder / "case.json").write_text((case / "case.json").read_text())
+    return folder
+
+
+def _other_blades(Vr, Fr, case: Path):
+    """The true blade sampled again (scan frame): lying apart, and as a blisk neighbour."""
+    meta = json.loads((case / "case.json").read_text())
+    T = np.asarray(meta["scan_to_blade"])
+    R, t = T[:3, :3], T[:3, 3]
+    P = _sample(Vr, Fr, 20000, 3)
+    c = P.mean(0)
+    second = (P - c) @ _rot([0, 0, 1], 60).T + c + [120.0, 0.0, 0.0]
+    B = P @ R.T + t  # blade frame: the hub axis along x, 80 mm below the root
+    hub = np.array([0.0, 0.0, -80.0])
+    neighbour = ((B - hub) @ _rot([1, 0, 0], 25).T + hub - t) @ R
+    return second, neighbour
+
+
+def _squat_case(case: Path, folder: Path, k: float) -> Path:
+    """The case with its span (blade frame z) scaled by ``k``: nominal, truth and scan."""
+    from blade_cam.io.mesh_io import read_mesh, write_mesh
+    from blade_cam.io.points_io import read_points, write_points
+
+    folder.mkdir(parents=True, exist_ok=True)
+    meta = json.loads((case / "case.json").read_text())
+    T = np.asarray(meta["scan_to_blade"])
+    R, t = T[:3, :3], T[:3, 3]
+    s = np.array([1.0, 1.0, k])
+    Vn, Fn = read_mesh(case / "nominal.ply")
+    write_mesh(folder / "nominal.ply", Vn * s, Fn)
+    Vr, Fr = read_mesh(case / "reference.ply")
+    write_mesh(folder / "reference.ply", ((Vr @ R.T + t) * s - t) @ R, Fr)
+    P = read_points(case / "scan.ply")
+    write_points(folder / "scan.ply", ((P @ R.T + t) * s - t) @ R)
     (folder / "case.json").write_text((case / "case.json").read_text())
     return folder
 

@@ -692,7 +692,13 @@ class ScanBladesTolerances:
     extent_ratio: float = 1.5
     #: Percentiles bounding the robust extents (stray points and spikes beyond them).
     percentiles: tuple[float, float] = (2.0, 98.0)
-    #: Area-weighted samples of the nominal measured for its extents.
+    #: Area-weighted samples of the nominal measured for its extents (and scan points
+    #: tested against a fitted model).
     sample_points: int = 20_000
+    #: After the fit, scan points farther than this fraction of the nominal's diagonal
+    #: from the model are unexplained (a weld bead stands a few mm: 0.1 x 90 mm = 9 mm) ...
+    unexplained_fraction: float = 0.1
+    #: ... and are tested for a blade's shape when they are at least this share of the scan.
+    unexplained_min_fraction: float = 0.1
 
 SCAN_BLADES = ScanBladesTolerances()

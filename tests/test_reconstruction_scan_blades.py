@@ -14,7 +14,11 @@ from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.mesh_ops import sample_surface
 from blade_cam.io.mesh_io import read_mesh
 from blade_cam.io.points_io import read_points, write_points
-from blade_cam.reconstruction.scan_blades import check_one_blade, scan_blade_pieces
+from blade_cam.reconstruction.scan_blades import (
+    check_no_other_blade,
+    check_one_blade,
+    scan_blade_pieces,
+)
 
 
 def _turned(P, deg, shift):
@@ -67,3 +71,38 @@ def test_the_cli_refuses_before_writing(tmp_path, capsys, tiny_case_dir, parts):
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("blade-cam:")]
     assert code == 2 and len(err) == 1 and "crop the neighbouring blades" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["two.xyz"]
+
+
+def _blisk_neighbour(Vr, Fr, tiny_case_dir):
+    """The true blade sampled again as its blisk neighbour: 25 deg round a hub 80 mm below."""
+    import json
+
+    T = np.asarray(json.loads((tiny_case_dir / "case.json").read_text())["scan_to_blade"])
+    R, t = T[:3, :3], T[:3, 3]
+    a = np.radians(25.0)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+    hub = np.array([0.0, 0.0, -80.0])
+    B = sample_surface(Vr, Fr, 15000, seed=4) @ R.T + t
+    return ((B - hub) @ Rx.T + hub - t) @ R
+
+
+def test_a_joined_neighbour_left_unexplained_by_the_fit_is_refused(parts, tiny_case_dir):
+    V, F, S, _ = parts
+    Vr, Fr = read_mesh(tiny_case_dir / "reference.ply")
+    neighbour = _blisk_neighbour(Vr, Fr, tiny_case_dir)
+    P = np.vstack([S, neighbour])
+    assert len(scan_blade_pieces(V, F, P)) < 2  # joined: no separate piece to see before
+    with pytest.raises(BladeCamInputError, match=r"^n\.xyz: \d+% of its points lie off"):
+        check_no_other_blade(V, F, Vr, P, name="n.xyz")  # Vr: the model fitted to S
+    check_no_other_blade(V, F, Vr, S)  # the scan alone is explained
+
+
+def test_a_fixture_plane_under_the_root_is_no_other_blade(parts, tiny_case_dir):
+    V, F, S, _ = parts
+    Vr, _ = read_mesh(tiny_case_dir / "reference.ply")
+    rng = np.random.default_rng(1)
+    c = S.mean(axis=0)
+    _, _, vt = np.linalg.svd(S - c, full_matrices=False)  # vt[0]: the span
+    g = rng.uniform(-60.0, 60.0, (10000, 2))
+    plane = c - 40.0 * vt[0] + g[:, :1] * vt[1] + g[:, 1:] * vt[2]
+    check_no_other_blade(V, F, Vr, np.vstack([S, plane]))  # no error

@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.io.formats import Kind, write_suffixes
     from blade_cam.io.points_io import read_scan
     from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
-    from blade_cam.reconstruction.scan_blades import check_one_blade
+    from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
     from blade_cam.reconstruction.scan_density import check_scan_density
     from blade_cam.reconstruction.step_export import write_deformed_step
 
@@ -141,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
         say(f"[{100 * fraction:5.1f}%] {step.replace('_', ' ')}")
 
     rec = reconstruct((V, F), P, cfg, progress=progress)
+    check_no_other_blade(V, F, rec.vertices, P, name=args.scan, seed=args.seed)  # a neighbour
     doc = None
     if args.report is not None:
         counts = {

@@ -26,7 +26,12 @@ from blade_cam.reconstruction.scan_density import airfoil_faces
 from blade_cam.registration.coarse import separate_pieces
 from blade_cam.tolerances import SCAN_BLADES
 
-__all__ = ["check_one_blade", "robust_extents", "scan_blade_pieces"]
+__all__ = [
+    "check_no_other_blade",
+    "check_one_blade",
+    "robust_extents",
+    "scan_blade_pieces",
+]
 
 
 def robust_extents(points: np.ndarray) -> np.ndarray:
@@ -73,11 +78,67 @@ def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
     pieces = separate_pieces(P, seed=seed)
     if len(pieces) < 2:
         return []
+    shapes = _blade_shapes(V, F, seed)
+    return [idx for idx in pieces if _like_any(robust_extents(P[idx]), shapes)]
+
+
+def check_no_other_blade(V_nom, F, V_model, points, *, name: str = "scan", seed: int = 0) -> None:
+    """Raise when the scan points the fitted model leaves unexplained form another blade.
+
+    A neighbouring blade joined to the scanned one (a blisk's hub, a fixture plate) is no
+    separate piece, so :func:`check_one_blade` cannot see it; after the fit the points
+    farther than ``SCAN_BLADES.unexplained_fraction`` of the nominal's diagonal from the
+    model (a weld bead stands a few mm at most) are tested for the blade's shape.
+
+    Parameters
+    ----------
+    V_nom : (n, 3) float
+        Nominal vertices (its shape).
+    F : (m, 3) int
+        The nominal's (and the model's) triangles.
+    V_model : (n, 3) float
+        The fitted model, in the scan frame.
+    points : (k, 3) float
+        Scan points.
+    name : str
+    seed : int
+
+    Raises
+    ------
+    BladeCamInputError
+        One line naming the scan and how many of its points form the other blade.
+    """
+    from blade_cam.geometry.closest_point import MeshQuery
+
+    V_nom, F = as_mesh(V_nom, F, name="nominal")
+    P = as_points(points, name="scan")
+    diag = float(np.linalg.norm(np.ptp(V_nom, axis=0)))
+    rng = np.random.default_rng(seed)
+    sub = P[rng.choice(len(P), size=min(len(P), SCAN_BLADES.sample_points), replace=False)]
+    d = MeshQuery(V_model, F).closest(sub).distance
+    far = sub[d > SCAN_BLADES.unexplained_fraction * diag]
+    if len(far) < SCAN_BLADES.unexplained_min_fraction * len(sub):
+        return
+    pieces = separate_pieces(far, seed=seed) or [np.arange(len(far))]
+    shapes = _blade_shapes(V_nom, F, seed)
+    for idx in pieces:
+        if _like_any(robust_extents(far[idx]), shapes):
+            share = len(idx) / len(sub)
+            raise BladeCamInputError(
+                f"{name}: {100 * share:.0f}% of its points lie off the fitted blade and are "
+                f"shaped like another blade: expected one blade per scan; crop the "
+                f"neighbouring blades from the scan"
+            )
+
+
+def _blade_shapes(V: np.ndarray, F: np.ndarray, seed: int) -> list[np.ndarray]:
+    """Robust extents of the whole nominal and of its airfoil (an airfoil-only scan)."""
     n = SCAN_BLADES.sample_points
     Va, Fa, _ = airfoil_faces(V, F)
-    shapes = [robust_extents(sample_surface(V, F, n, seed=seed))]  # the whole nominal ...
-    shapes.append(robust_extents(sample_surface(Va, Fa, n, seed=seed)))  # ... its airfoil
-    return [idx for idx in pieces if _like_any(robust_extents(P[idx]), shapes)]
+    return [
+        robust_extents(sample_surface(V, F, n, seed=seed)),
+        robust_extents(sample_surface(Va, Fa, n, seed=seed)),
+    ]
 
 
 def _like_any(extents: np.ndarray, shapes: list[np.ndarray]) -> bool:
