@@ -167,6 +167,9 @@ def test_factor_spd_low_rank_solves_the_formed_system(backend):
     b = np.random.default_rng(5).normal(size=(A.shape[0], 2))
     solve = factor_spd_low_rank(A, R, backend=backend)
     np.testing.assert_allclose(solve(b), np.linalg.solve(dense, b), rtol=1e-9, atol=1e-12)
+    # no residual accepted: refined, then the Cholesky factor of the formed matrix
+    strict = factor_spd_low_rank(A, R, backend=backend, residual_limit=0.0)
+    np.testing.assert_allclose(strict(b), np.linalg.solve(dense, b), rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(solve(b[:, 0]), np.linalg.solve(dense, b[:, 0]), rtol=1e-9)
     # no rows: A alone
     none = factor_spd_low_rank(A, sp.csr_matrix((0, A.shape[0])), backend=backend)

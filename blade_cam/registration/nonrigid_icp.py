@@ -96,7 +96,11 @@ def factor_spd(A: sp.spmatrix, *, backend: str = "auto") -> Callable[[np.ndarray
 
 
 def factor_spd_low_rank(
-    A: sp.spmatrix, R: sp.spmatrix, *, backend: str = "auto"
+    A: sp.spmatrix,
+    R: sp.spmatrix,
+    *,
+    backend: str = "auto",
+    residual_limit: float = REGISTRATION.low_rank_solve_residual,
 ) -> Callable[[np.ndarray], np.ndarray]:
     """Factor ``A + R' R`` once (``A`` sparse SPD, ``R`` few sparse rows); return its solve.
 
@@ -108,11 +112,11 @@ def factor_spd_low_rank(
         [[A, R'], [R, -I]] [x; y] = [b; 0]      (so ``y = R x``, ``(A + R' R) x = b``)
 
     stays as sparse as ``A`` and ``R`` and has an ``L D L'`` factorisation for every
-    symmetric ordering (Vanderbei 1995); ``qdldl`` (AMD ordering) computes it. Each solve
-    is followed by one step of iterative refinement on ``A + R' R`` (applied as products,
-    never formed); a solve whose relative residual stays above
-    ``REGISTRATION.low_rank_solve_residual`` (an ill-conditioned ``A`` the indefinite
-    pivoting cannot take) falls back to the Cholesky factor of the formed ``A + R' R``.
+    symmetric ordering (Vanderbei 1995); ``qdldl`` (AMD ordering) computes it. A solve
+    whose relative residual on ``A + R' R`` (applied as products, never formed) exceeds
+    ``residual_limit`` takes one step of iterative refinement, and if it still does (an
+    ill-conditioned ``A`` the indefinite pivots cannot take) this and every later solve
+    use the Cholesky factor of the formed ``A + R' R``.
 
     Measured on the default case's residual field (15.8k unknowns, ``R`` 721 x 15.8k with
     37k entries; idle machine, CPU s): cholespy's Cholesky of the formed matrix (simplicial
@@ -129,6 +133,9 @@ def factor_spd_low_rank(
     backend : {"auto", "qdldl", "cholesky"}
         ``auto``: qdldl when importable (and ``R`` has rows), else ``cholesky``: the
         formed ``A + R' R`` through :func:`factor_spd`.
+    residual_limit : float
+        Largest accepted relative residual of a solve (default
+        ``REGISTRATION.low_rank_solve_residual``).
 
     Returns
     -------
@@ -159,30 +166,31 @@ def factor_spd_low_rank(
     except RuntimeError:  # a zero pivot (A singular, or a structurally empty diagonal):
         return factor_spd((A + R.T @ R).tocsr())  # the Cholesky factor decides
     pad = np.zeros(p)
+    fallback: list = []
 
     def apply(x: np.ndarray) -> np.ndarray:
         return A @ x + R.T @ (R @ x)
 
     def solve_one(b: np.ndarray) -> np.ndarray:
+        if fallback:
+            return fallback[0](b)
+        limit = residual_limit * max(float(np.linalg.norm(b)), 1e-300)
         x = ldl.solve(np.concatenate([b, pad]))[:n]
         r = b - apply(x)
-        x = x + ldl.solve(np.concatenate([r, pad]))[:n]
+        if np.linalg.norm(r) > limit:  # one step of iterative refinement
+            x = x + ldl.solve(np.concatenate([r, pad]))[:n]
+            r = b - apply(x)
+        if np.linalg.norm(r) > limit:  # the indefinite pivots lost too much: Cholesky
+            fallback.append(factor_spd((A + R.T @ R).tocsr()))
+            x = fallback[0](b)
         return x
-
-    state: dict = {"fallback": None}
 
     def solve(b: np.ndarray) -> np.ndarray:
         b = np.asarray(b, dtype=np.float64)
         cols = b.reshape(n, -1)
         out = np.empty_like(cols)
         for c in range(cols.shape[1]):
-            bc = np.ascontiguousarray(cols[:, c])
-            x = solve_one(bc) if state["fallback"] is None else state["fallback"](bc)
-            scale = max(float(np.linalg.norm(bc)), 1e-300)
-            if np.linalg.norm(bc - apply(x)) > REGISTRATION.low_rank_solve_residual * scale:
-                state["fallback"] = state["fallback"] or factor_spd((A + R.T @ R).tocsr())
-                x = state["fallback"](bc)
-            out[:, c] = x
+            out[:, c] = solve_one(np.ascontiguousarray(cols[:, c]))
         return out.reshape(b.shape)
 
     return solve
