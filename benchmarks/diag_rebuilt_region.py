@@ -41,6 +41,13 @@ def _load(args):
 
     if args.case:
         return read_case(args.case), None
+    if args.spec:  # a bench_reconstruction case: kind/preset/nominal/size/seed
+        import bench_reconstruction as br
+
+        kind, preset, nominal, size, seed = args.spec.split("/")
+        spec = br.CaseSpec(kind, preset, nominal, size, int(seed))
+        case = br.build_case(spec)
+        return case, (case if nominal in br.NOMINALS else None)
     import bench_foreign_nominals as bfn
 
     state = bfn.build_nominal(args.nominal, args.size, args.seed, Path(args.work))
@@ -235,6 +242,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", help="a case folder (write_case)")
     ap.add_argument("--nominal", default="cad", help="bench_foreign_nominals name")
+    ap.add_argument(
+        "--spec",
+        help="a bench_reconstruction case kind/preset/nominal/size/seed, e.g. "
+        "family/hard/rotor37/small/0 (its own nominals: the truth is the physical one)",
+    )
     ap.add_argument("--size", default="small")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--work", default="/tmp/R/diag")
