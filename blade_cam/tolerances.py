@@ -220,6 +220,9 @@ class RegistrationTolerances:
     coarse_shift_fractions: tuple[float, ...] = (0.1, 0.2)
     #: Best screened candidates refined and scored on the exact triangles.
     coarse_exact_candidates: int = 3
+    #: At most this many screened candidates refined to find ``coarse_exact_candidates``
+    #: distinct poses (candidates converging onto a pose already found do not count).
+    coarse_exact_tries: int = 8
     #: Rigid ICP: stop when the update moves no point of the bounding box by more (mm).
     rigid_update_tolerance_mm: float = 1e-6
     #: Rigid ICP: weight of the point-to-point term blended into the point-to-plane step.

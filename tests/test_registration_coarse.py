@@ -218,3 +218,22 @@ def test_batched_screen_selection_equals_select_correspondences():
             for r in d
         ]
         np.testing.assert_array_equal(_batch_select(d, 0.5), np.array(want))
+
+
+def test_squat_blade_is_not_slid_onto_the_platform_underside():
+    """A 20 mm airfoil on a 50 x 35 mm platform (the tiny case, span x 0.3).
+
+    The two best screened starts converge onto one pose and the third onto the platform's
+    underside (2.4 mm off along the span); the search goes on until three distinct poses
+    are refined, which finds the true one (before: the slid pose won, 2.4 mm off).
+    """
+    from blade_cam.synth.case import make_case
+
+    case = make_case("paper", size="tiny", seed=0)
+    T = case.scan_to_blade  # scan -> blade frame, the nominal's
+    S = np.diag([1.0, 1.0, 0.3, 1.0])  # the span (blade frame z) squashed
+    V = apply_transform(S, case.nominal_vertices)
+    P = apply_transform(np.linalg.inv(T) @ S @ T, case.scan_points)
+    coarse = coarse_align(P, V, case.nominal_faces)
+    err = np.linalg.norm(apply_transform(coarse.transform, P) - apply_transform(T, P), axis=1)
+    assert err.max() < 0.5, err.max()

@@ -351,13 +351,21 @@ def _refine_candidates(search: _Search, candidates: list, S: np.ndarray, query: 
     )
     best = None
     refined: list[tuple[float, np.ndarray]] = []
-    for _, T0 in candidates[: tol.coarse_exact_candidates]:
+    distinct = 0
+    # Candidates that converge onto a pose already refined do not count: on a squat blade
+    # (a 20 mm airfoil on a 50 x 35 mm platform) the two best screened starts both slid to
+    # one pose and the third to the platform's underside (2.4 mm off along the span), while
+    # the fourth and fifth lay 0.4 mm from the truth (median 0.015 mm once refined).
+    for _, T0 in candidates[: tol.coarse_exact_tries]:
+        if distinct >= tol.coarse_exact_candidates:
+            break
         try:
             fit = rigid_icp(S, query, init=T0, config=config)
         except RegistrationError:
             continue
         d = query.closest(apply_transform(fit.transform, S)).distance
         score = float(np.median(d))
+        distinct += all(not _same_pose(fit.transform, T2, S) for _, T2 in refined)
         refined.append((score, fit.transform))
         if best is None or score < best[0]:
             best = (score, float(np.mean(d <= search.inlier_mm)), fit.transform)
