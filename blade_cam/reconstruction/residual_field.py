@@ -456,10 +456,6 @@ class ThicknessPenalty:
         """The penalty's matrix ``G + R' R``, formed: (n, n) (for checks; dense blocks)."""
         return (self.pairs_gram + self.patch_rows.T @ self.patch_rows).tocsr()
 
-    def apply(self, w: np.ndarray) -> np.ndarray:
-        """``(G + R' R) w`` without forming ``R' R``: (n,)."""
-        return self.pairs_gram @ w + self.patch_rows.T @ (self.patch_rows @ w)
-
 
 def thickness_penalty(
     V: np.ndarray, pairs: ThicknessPairs, T: sp.csr_matrix, adjacency, cfg: ResidualFieldConfig
