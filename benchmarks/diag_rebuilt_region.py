@@ -116,11 +116,16 @@ def _dropped(case, physical, what) -> np.ndarray:
     keep = np.ones(len(P), dtype=bool)
     if "outliers" in what:
         keep[np.asarray(case.parameters.get("scan_outlier_indices", []), dtype=np.int64)] = False
-    if "deposit" in what:
+    if "deposit" in what or "damaged" in what:
         if physical is None:
-            raise SystemExit("--drop deposit needs --nominal (the physical truth)")
+            raise SystemExit("--drop deposit/damaged needs the physical truth (--nominal, --spec)")
         q = MeshQuery(physical.reference_vertices, physical.nominal_faces)
-        keep &= q.closest(P, signed=True).distance < 0.1
+        cp = q.closest(P, signed=True)
+        if "deposit" in what:
+            keep &= cp.distance < 0.1
+        if "damaged" in what:
+            on = MeshQuery(physical.deposited_vertices, physical.nominal_faces).closest(P).face
+            keep &= ~physical.damaged[physical.nominal_faces[on]].any(axis=1)
     return P[keep]
 
 
@@ -263,9 +268,10 @@ def main(argv=None) -> int:
         "--drop",
         action="append",
         default=[],
-        choices=("outliers", "deposit"),
-        help="without --ideal: drop the scan's outliers (the case's indices) or the points "
-        "on the weld (farther than 0.1 mm outside the true deformed blade, needs --nominal)",
+        choices=("outliers", "deposit", "damaged"),
+        help="without --ideal: drop the scan's outliers (the case's indices), the points on "
+        "the weld (farther than 0.1 mm outside the true deformed blade) or every point over "
+        "a face with a damaged vertex (the weld and its blend; these two need the truth)",
     )
     ap.add_argument(
         "--set",
