@@ -125,7 +125,15 @@ def _surface_check(result, V, F, region, tool, prefix: str) -> dict:
         feed = ~poses.rapid
         centres.append(poses.tip[feed] + r * poses.axis[feed])
     C = np.vstack(centres)
-    sd = MeshQuery(V, F).signed_distance(C, upper_bound=r + 1.0)
+    q = MeshQuery(V, F)
+    sd = q.signed_distance(C, upper_bound=r + 1.0)
+    # libigl's pruned walk gives a point beyond the bound a wrong sign now and then
+    # (measured: 3 of 5000 points 4-40 mm off the decimated blade read -4 mm, "inside",
+    # and a centre 3.6 mm off a model read inside it): those and every reading that
+    # would be a gouge come from the exact closest point.
+    far = (np.abs(sd) >= r + 1.0 - 1e-9) | (sd < r)
+    if np.any(far):
+        sd[far] = np.clip(q.closest(C[far], signed=True).distance, -r - 1.0, r + 1.0)
     left, *_ = _material_left(
         V, F, region, C, r, spacing=0.15, edge_exclusion_mm=0.0, threshold=0.02, cap=1.0
     )

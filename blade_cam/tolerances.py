@@ -422,6 +422,16 @@ class ToolpathTolerances:
 
     #: Target scallop height of finishing passes (mm).
     finishing_scallop_mm: float = 0.01
+    #: Repair: stock the finishing and tip passes leave on the deformed model (mm), so
+    #: that the model's inward error (gouge on the truth) is traded against material left
+    #: (``RepairOptions.finish_allowance_mm``, ``--finish-allowance``). With
+    #: ``repair_scallop_mm`` chosen from the (allowance, scallop) grid measured on five
+    #: foreign nominals' default-size reconstructions (``benchmarks/results_cam_foreign.md``).
+    finish_allowance_mm: float = 0.005
+    #: Repair: scallop of the finishing and tip passes (mm): the reconstruction's band
+    #: (inward + outward error, 0.02-0.025 mm on the rebuilt tip) leaves this little room
+    #: under the 0.01 mm gouge / 0.02 mm left target.
+    repair_scallop_mm: float = 0.002
     #: Points per mm along a finishing pass (chordal step 1 / this).
     points_per_mm: float = 4.0
     #: Points per mm along a tip pass (short passes over the cap rim need denser points).
@@ -499,6 +509,8 @@ class CliLimits:
     length_to_diameter: tuple[float, float] = (0.5, 100.0)
     #: ``--scallop`` (mm); it must also stay below the tool radius.
     scallop_mm: tuple[float, float] = (1e-4, 1.0)
+    #: ``--finish-allowance`` (mm); it must also stay below the deposit's height.
+    finish_allowance_mm: tuple[float, float] = (0.0, 1.0)
     #: ``--spindle-rpm``.
     spindle_rpm: tuple[float, float] = (100.0, 100000.0)
     #: ``--feed`` and ``--plunge-feed`` (mm/min).

@@ -156,3 +156,20 @@ def test_settle_removes_facet_gouges_of_interpolated_normals():
     # The moves between the settled points may still cut the facet edges slightly.
     rep = check_gouge(prog(g2), V, F, tolerance_mm=0.05)
     assert rep.max_penetration_mm < 0.05
+
+
+def test_settling_a_settled_path_again_lifts_no_ball_a_second_time():
+    # A path settled on the nominal is settled again on the deformed model (repair's
+    # transfer step): on the same facets its balls must stay where they are, touching.
+    V, F = icosphere(1)
+    th = np.linspace(0, 2 * np.pi, 200)
+    d = np.column_stack([np.cos(th), np.sin(th), 0.2 * np.ones(200)])
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    once = settle(bind(10 * d, d, V, F, tool=default_tool(), name="ring"), V, F)
+    assert once.offset_mm.max() > 0.05  # the coarse facets did lift the balls
+    twice = settle(once, V, F)
+    np.testing.assert_allclose(twice.offset_mm, once.offset_mm, atol=1e-9)
+    c1, c2 = evaluate(once, V, F).centre, evaluate(twice, V, F).centre
+    np.testing.assert_allclose(c2, c1, atol=1e-9)
+    dist = MeshQuery(V, F).closest(c2, signed=True).distance
+    np.testing.assert_allclose(dist, 3.0, atol=2e-5)

@@ -452,6 +452,7 @@ def test_repair_on_a_3axis_machine_posts_one_verified_program_per_setup(tiny_cas
     out = tmp_path / "out3"
     args = [str(d / "nominal.ply"), str(d / "scan.ply"), "-o", str(out)]
     args += ["--machine", "generic-3axis", "--deformed", str(d / "reference.ply")]
+    args += ["--scallop", "0.01"]  # the set-ups are tested, not the repair's fine scallop
     assert main(["repair", *args]) == 0
     assert not (out / "repair.ngc").exists() and (out / "repair.cl").is_file()
     report = read_json(out / "simulation.json")
@@ -492,6 +493,7 @@ def test_repair_on_a_4axis_machine_keeps_the_axes_in_the_a_plane(tiny_case, tmp_
     out = tmp_path / "out4"
     args = [str(d / "nominal.ply"), str(d / "scan.ply"), "-o", str(out)]
     args += ["--machine", "generic-4axis-a", "--deformed", str(d / "reference.ply")]
+    args += ["--scallop", "0.01"]  # the set-ups are tested, not the repair's fine scallop
     assert main(["repair", *args]) == 0
     assert "4-axis: " in capsys.readouterr().out
     report = read_json(out / "simulation.json")

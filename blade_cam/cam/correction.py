@@ -105,12 +105,13 @@ def _protected_faces(F: np.ndarray, protected: np.ndarray) -> np.ndarray:
     return np.all(deep[F], axis=1)
 
 
-def _ball_need(tip, axis, motion, r, query, prot_face, tol, step):
+def _ball_need(tip, axis, motion, r, query, prot_face, tol, step, allowance=0.0):
     """Per point: the lift its ball needs (mm, 0 if none) and the unit push-out direction.
 
-    Samples of move i (from point i-1 to point i) that cut into the model by more than
-    ``tol``, or touch protected faces, ask both ends of the move for the missing distance
-    (to exact contact; off the protected faces by ``tol``).
+    Samples of move i (from point i-1 to point i) that cut into the model + ``allowance``
+    by more than ``tol``, or touch protected faces, ask both ends of the move for the
+    missing distance (to exact contact with the allowance; off the protected faces by
+    ``tol``).
     """
     k = len(tip)
     p0 = np.vstack([tip[:1], tip[:-1]])
@@ -118,11 +119,12 @@ def _ball_need(tip, axis, motion, r, query, prot_face, tol, step):
     seg, st, sa = sample_segments(p0, tip, a0, axis, step)
     centre = st + r * sa
     cp = query.closest(centre, signed=True)
-    need = r - cp.distance  # > 0: the ball cuts in by that much
+    cut = r - cp.distance  # > 0: the ball cuts into the model by that much
+    need = cut + allowance  # > 0: ... into the model + allowance
     bad = need > tol
     if prot_face is not None:
-        touch = prot_face[cp.face] & (need >= -tol)
-        need = np.where(touch & ~bad, need + tol, need)
+        touch = prot_face[cp.face] & (cut >= -tol)
+        need = np.where(touch & ~bad, np.maximum(need, cut + tol), need)
         bad |= touch
     bad &= motion[seg] == Motion.FEED
     lift = np.zeros(k)
@@ -329,6 +331,7 @@ def correct_program(
     max_lift_mm: float = CORRECTION.max_lift_mm,
     max_tilt_deg: float = CORRECTION.max_tilt_deg,
     check_body: bool = True,
+    allowance_mm: float = 0.0,
 ) -> tuple[ClProgram, CorrectionReport]:
     """Correct the moves of a program that would gouge, check again, drop the rest.
 
@@ -362,6 +365,10 @@ def correct_program(
         Largest tilt of the axis to clear the tool body.
     check_body : bool
         Also correct (tilt) and check the tool body.
+    allowance_mm : float
+        Finishing allowance: feed moves are corrected and checked against the model
+        offset by it (their balls held ``allowance_mm`` off it); rapids, the protected
+        surface and the tool body against the model itself.
 
     Returns
     -------
@@ -403,7 +410,9 @@ def correct_program(
     why: dict[int, str] = {}
     dirty = feed.copy()  # points whose body is (re-)checked: all, then the changed ones
     for _ in range(CORRECTION.rounds):
-        lift, direction = _ball_need(tip, axis, motion, r, q, prot_face, tolerance_mm, step)
+        lift, direction = _ball_need(
+            tip, axis, motion, r, q, prot_face, tolerance_mm, step, allowance_mm
+        )
         lift[~feed | dropped] = 0.0
         todo = np.flatnonzero(lift > 0)
         body_bad = np.zeros(0, np.int64)
@@ -447,7 +456,7 @@ def correct_program(
         dirty[body_bad] = True
     else:
         # Still failing after the last round: refuse those points.
-        lift, _ = _ball_need(tip, axis, motion, r, q, prot_face, tolerance_mm, step)
+        lift, _ = _ball_need(tip, axis, motion, r, q, prot_face, tolerance_mm, step, allowance_mm)
         for i in np.flatnonzero((lift > 0) & feed & ~dropped):
             dropped[i] = True
             amount[i] = float(lift[i])
@@ -489,6 +498,7 @@ def correct_program(
         protected_mask=protected_mask,
         check_body=check_body,
         query=q,
+        allowance_mm=allowance_mm,
     )
     named = tuple(
         {

@@ -17,7 +17,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 
 from blade_cam.cam.program import ClProgram, Motion
-from blade_cam.cam.toolpath import BoundToolpath, evaluate, face_frames
+from blade_cam.cam.toolpath import BoundToolpath, evaluate, face_frames, pass_floor
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError, ToolpathGougeError
 from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles
@@ -58,6 +58,9 @@ class GougeReport:
         :func:`body_clearance` proves a pose clear from afar.
     region_checked : bool
         Whether the cutting moves were checked against a protected mask.
+    allowance_mm : float
+        Finishing allowance the cutting moves were held to: ``max_penetration_mm`` is
+        ``max(0, allowance − min_clearance)``, the cut into the model + allowance.
     """
 
     moves_checked: int
@@ -67,6 +70,7 @@ class GougeReport:
     min_rapid_clearance_mm: float
     min_body_clearance_mm: float
     region_checked: bool
+    allowance_mm: float = 0.0
 
     def to_dict(self) -> dict:
         """Plain-dict form."""
@@ -271,13 +275,16 @@ def settle(
     interpolated and the face normal; about 0.02 mm at a coarse trailing edge). Each centre
     closer than ``r + offset`` to the faces around its contact (those sharing a vertex with
     the contact face) is pushed out from its nearest point there to that distance, a few
-    times over (concave corners). The search is local, so use :func:`check_gouge` to
-    verify a whole program. The contacts (face, barycentric) and axes stay; the corrected
-    centre is stored as ``centre_local`` (unit direction from the surface point to the
-    centre, in the face frame) and ``offset_mm`` (the extra lift, ``|centre − point| − r``).
-    Evaluated on a deformed mesh of the same topology the ball then sits on the deformed
-    facets the same way; a path that drops ``centre_local`` (and keeps ``offset_mm``) falls
-    back to the interpolated normals, lifted by the small correction.
+    times over (concave corners); ``offset`` is the pass's design offset
+    (:func:`~blade_cam.cam.toolpath.pass_floor`), so a ball of a path settled before (on the
+    nominal) is not lifted a second time by the lift it already has. The search is local, so
+    use :func:`check_gouge` to verify a whole program. The contacts (face, barycentric) and
+    axes stay; the corrected centre is stored as ``centre_local`` (unit direction from the
+    surface point to the centre, in the face frame) and ``offset_mm`` (the extra lift,
+    ``|centre − point| − r``). Evaluated on a deformed mesh of the same topology the ball
+    then sits on the deformed facets the same way; a path that drops ``centre_local`` (and
+    keeps ``offset_mm``) falls back to the interpolated normals, lifted by the small
+    correction.
 
     Parameters
     ----------
@@ -303,7 +310,10 @@ def settle(
     if len(path) == 0:
         return path
     r = path.tool.radius_mm
-    need = r + path.offset_mm
+    # Each ball keeps its pass's design offset (a roughing layer's, 0 for finishing) off
+    # the facets, not its whole offset: a path settled on the nominal carries the lifts
+    # made there, which on the deformed model's facets would count again (a second lift).
+    need = r + pass_floor(path.offset_mm, path.pass_id)
     ring = _face_rings(F, len(V))
     tri = V[F]
     c = g.centre.copy()
@@ -361,6 +371,7 @@ def check_gouge(
     sample_fraction: float = TOOLPATH.gouge_sample_fraction,
     check_body: bool = True,
     query: MeshQuery | None = None,
+    allowance_mm: float = 0.0,
 ) -> GougeReport:
     """Refuse a program whose ball gouges the target or whose tool touches the part.
 
@@ -388,6 +399,10 @@ def check_gouge(
         a quarter of the smaller tool radius (or the axis 2°) since the last checked pose.
     query : MeshQuery, optional
         Precomputed query of ``(V, F)`` (built here otherwise).
+    allowance_mm : float
+        Finishing allowance, >= 0: a cutting ball must keep this far off the target
+        (within ``tolerance_mm``); rapids, the protected surface and the body are checked
+        against the target itself.
 
     Returns
     -------
@@ -409,6 +424,8 @@ def check_gouge(
     V, F = as_mesh(V, F, name="target")
     if not (np.isfinite(tolerance_mm) and tolerance_mm >= 0):
         raise BladeCamInputError(f"tolerance_mm: expected a length >= 0, got {tolerance_mm}")
+    if not (np.isfinite(allowance_mm) and allowance_mm >= 0):
+        raise BladeCamInputError(f"allowance_mm: expected a length >= 0, got {allowance_mm}")
     if not (np.isfinite(sample_fraction) and 0 < sample_fraction <= 1):
         raise BladeCamInputError(
             f"sample_fraction: expected a value in (0, 1], got {sample_fraction}"
@@ -423,7 +440,7 @@ def check_gouge(
     k = len(program)
     inf = float("inf")
     if k == 0:
-        return GougeReport(0, 0, inf, 0.0, inf, inf, prot is not None)
+        return GougeReport(0, 0, inf, 0.0, inf, inf, prot is not None, float(allowance_mm))
     r = tool.radius_mm
     q = MeshQuery(V, F) if query is None else query
     tip, axis, motion = program.tip, program.axis, program.motion
@@ -444,13 +461,17 @@ def check_gouge(
             f"{depth:.4f} mm (tolerance {tolerance_mm:g} mm), tip at ({x:.4f}, {y:.4f}, {z:.4f})"
         )
 
-    bad = clearance < -tolerance_mm
+    floor = np.where(feed, float(allowance_mm), 0.0)  # cutting balls keep the allowance
+    bad = clearance < floor - tolerance_mm
     if np.any(bad):
         s = int(np.flatnonzero(bad)[0])
         i = int(seg[s])
-        worst = float(-clearance[seg == i].min())
+        worst = float((floor - clearance)[seg == i].max())
         if motion[i] == Motion.FEED:
-            fail(i, "the ball gouges the target surface", worst)
+            what = "the ball gouges the target surface"
+            if allowance_mm > 0:
+                what += f" + its finishing allowance {allowance_mm:g} mm"
+            fail(i, what, worst)
         fail(i, "a rapid move runs the ball into the part", worst)
     if prot is not None:
         touching = feed & (clearance <= tolerance_mm)
@@ -494,8 +515,9 @@ def check_gouge(
         moves_checked=k,
         samples_checked=int(len(seg)),
         min_clearance_mm=min_clear,
-        max_penetration_mm=max(0.0, -min_clear) if np.isfinite(min_clear) else 0.0,
+        max_penetration_mm=max(0.0, allowance_mm - min_clear) if np.isfinite(min_clear) else 0.0,
         min_rapid_clearance_mm=min_rapid,
         min_body_clearance_mm=min_body,
         region_checked=prot is not None,
+        allowance_mm=float(allowance_mm),
     )

@@ -61,7 +61,12 @@ from blade_cam.cam.program import concatenate as concat_programs
 from blade_cam.cam.rs274 import Rs274Error, find_rs274, rs274_readable, verify_posted
 from blade_cam.cam.setups import assign_setups, clear_columns, spindle_direction, vertical_geometry
 from blade_cam.cam.simulation import air_cut, simulate
-from blade_cam.cam.toolpath import BoundToolpath, concatenate_toolpaths, load_toolpath
+from blade_cam.cam.toolpath import (
+    BoundToolpath,
+    concatenate_toolpaths,
+    load_toolpath,
+    pass_floor,
+)
 from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.cam.transfer import transfer
 from blade_cam.errors import BladeCamInputError
@@ -94,6 +99,7 @@ __all__ = [
     "read_nominal",
     "run_repair",
     "transfer_paths",
+    "with_finish_allowance",
 ]
 
 #: Strategies ``run_repair`` can program on the nominal, in machining order.
@@ -326,6 +332,9 @@ def prepare_nominal(
     strategies : sequence of str
         See :func:`nominal_toolpaths`; ignored with ``toolpaths``.
     scallop_mm : float, optional
+        Finishing and tip scallop; default ``TOOLPATH.repair_scallop_mm`` (what the
+        reconstruction's error band leaves under the repair target, not the nominal
+        strategies' default).
     toolpaths : str or Path or BoundToolpath, optional
         A ``.npz`` bound path, APT CLDATA or 3-axis G-code in the nominal frame.
     import_max_distance_mm : float
@@ -340,6 +349,7 @@ def prepare_nominal(
     V, F = read_nominal(nominal)
     if toolpaths is None:
         tool = default_tool() if tool is None else tool
+        scallop_mm = TOOLPATH.repair_scallop_mm if scallop_mm is None else scallop_mm
         path = nominal_toolpaths(V, F, tool, strategies=strategies, scallop_mm=scallop_mm)
         source = "strategies: " + ", ".join(s for s in STRATEGIES if s in strategies)
     elif isinstance(toolpaths, BoundToolpath):
@@ -418,14 +428,43 @@ def find_deposit(P, V, F, *, query: MeshQuery, where: str = "scan") -> Deposit:
     return Deposit(est.mask, excess, surface.vertices, surface.to_dict())
 
 
-def transfer_paths(prepared: PreparedNominal, V, F):
+def transfer_paths(prepared: PreparedNominal, V, F, *, allowance_mm: float = 0.0):
     """Step 5: the balls settled on the deformed model's facets, then transferred.
 
-    Returns the settled bound path and its :class:`~blade_cam.cam.toolpath.PathGeometry`
-    on the deformed model.
+    Parameters
+    ----------
+    prepared : PreparedNominal
+    V : (n, 3) float
+        Deformed model.
+    F : (m, 3) int
+    allowance_mm : float
+        Finishing allowance: the balls of every finishing and tip pass (a pass whose
+        smallest offset is below ``TOOLPATH.roughing_clip_margin_mm``, the rule clipping
+        tells roughing layers by) stand this much further out along their settled normal.
+
+    Returns
+    -------
+    nominal : BoundToolpath
+        The settled bound path (allowance in its ``offset_mm``).
+    geometry : PathGeometry
+        Its evaluation on the deformed model.
     """
-    nominal = settle(prepared.toolpath, V, F)
+    nominal = with_finish_allowance(settle(prepared.toolpath, V, F), allowance_mm)
     return nominal, transfer(nominal, V, F)
+
+
+def with_finish_allowance(path: BoundToolpath, allowance_mm: float) -> BoundToolpath:
+    """``path`` with ``allowance_mm`` added to the offset of its finishing and tip passes.
+
+    A pass is finishing when its smallest ``offset_mm`` is below
+    ``TOOLPATH.roughing_clip_margin_mm`` (roughing layers stand at least the roughing
+    allowance above the surface); its points, settle lifts included, move out by exactly
+    ``allowance_mm`` along their centre direction.
+    """
+    if allowance_mm == 0.0 or len(path) == 0:
+        return path
+    finishing = pass_floor(path.offset_mm, path.pass_id) < TOOLPATH.roughing_clip_margin_mm
+    return replace(path, offset_mm=path.offset_mm + np.where(finishing, allowance_mm, 0.0))
 
 
 def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
@@ -517,7 +556,16 @@ def plan_setups(geometry, nominal, deposit: Deposit, V, F, tool, mach, setups):
 
 
 def correct_programs(
-    planned, V, F, tool, deposit: Deposit, mach, *, query: MeshQuery, scan_points=None
+    planned,
+    V,
+    F,
+    tool,
+    deposit: Deposit,
+    mach,
+    *,
+    query: MeshQuery,
+    scan_points=None,
+    allowance_mm: float = 0.0,
 ):
     """Step 7: correct every set-up's program where it would gouge, then check it again.
 
@@ -526,7 +574,9 @@ def correct_programs(
     (more than :data:`_REFIT_DEG`) the fitted program — the one that runs — is checked
     again (:func:`~blade_cam.cam.gouge.check_gouge`, which refuses a gouge it made) and its
     report replaces the correction's. The joint limits of every move are checked by the
-    post (:class:`~blade_cam.errors.MachineLimitError` naming the move).
+    post (:class:`~blade_cam.errors.MachineLimitError` naming the move). With
+    ``allowance_mm`` the feed moves are held off the model by that stock (checked against
+    model + allowance; rapids and the tool body against the model).
 
     Returns
     -------
@@ -547,21 +597,33 @@ def correct_programs(
             stock_points=scan_points,
             machine=mach,
             setup=setup,
+            allowance_mm=allowance_mm,
         )
         fitted = fit_axes_to_machine(fixed, mach, setup)
         cos = np.clip(np.einsum("ij,ij->i", fixed.axis, fitted.axis), -1.0, 1.0)
         if len(cos) and np.degrees(np.arccos(cos.min())) > _REFIT_DEG:
-            gouge = check_gouge(fitted, V, F, tool, protected_mask=~deposit.mask, query=query)
+            gouge = check_gouge(
+                fitted,
+                V,
+                F,
+                tool,
+                protected_mask=~deposit.mask,
+                query=query,
+                allowance_mm=allowance_mm,
+            )
             rep = replace(rep, gouge=gouge)
         out.append((number, setup, fitted))
         reports.append(rep)
     return out, reports
 
 
-def post_programs(planned, mach, work: Path, names: dict, *, verify_rs274, **post_options):
+def post_programs(
+    planned, mach, work: Path, names: dict, *, verify_rs274, allowance_mm=0.0, **post_options
+):
     """Step 9: post each set-up's G-code (verified by rs274 when installed) into ``work``.
 
-    Returns the posted programs and one rs274 report per set-up.
+    Returns the posted programs and one rs274 report per set-up; a set-up's CLDATA carries
+    the finishing allowance ``allowance_mm`` as ``THICK``.
 
     Raises
     ------
@@ -588,7 +650,11 @@ def post_programs(planned, mach, work: Path, names: dict, *, verify_rs274, **pos
         if multi:
             write_text_atomic(
                 work / names[f"cldata_setup{number}"],
-                write_cldata(prog.transformed(setup.workpiece_to_machine), comments=notes),
+                write_cldata(
+                    prog.transformed(setup.workpiece_to_machine),
+                    comments=notes,
+                    thick_mm=_thick(prog, allowance_mm),
+                ),
             )
         rep: dict = {"checked": False}
         if have_rs274 or (verify_rs274 and not rs274_readable(mach)):
@@ -632,7 +698,13 @@ class RepairOptions:
     strategies : sequence of str
         Nominal strategies (see :func:`nominal_toolpaths`); ignored with ``toolpaths``.
     scallop_mm : float, optional
-        Finishing scallop height.
+        Finishing scallop height (default ``TOOLPATH.repair_scallop_mm``).
+    finish_allowance_mm : float
+        Stock the finishing and tip passes leave on the deformed model (>= 0, below the
+        deposit's height): their balls stand that much further out, the correction and
+        gouge check hold them off the model by it, CLDATA says it (``THICK``). The
+        model's inward error on the truth then gouges that much less and its outward
+        error leaves that much more (``benchmarks/results_cam_foreign.md``).
     toolpaths : str or Path or BoundToolpath, optional
         Nominal toolpaths to use instead of programming them (see :func:`prepare_nominal`).
     import_max_distance_mm : float
@@ -655,6 +727,7 @@ class RepairOptions:
     tool: BallEndMill | None = None
     strategies: Sequence[str] = DEFAULT_STRATEGIES
     scallop_mm: float | None = None
+    finish_allowance_mm: float = TOOLPATH.finish_allowance_mm
     toolpaths: object = None
     import_max_distance_mm: float = 0.05
     reconstruction_config: object = None
@@ -800,7 +873,7 @@ def run_repair(
     with atomic_directory(out) as work:
         written = _write_set(work, names, inputs, model, plan, mach, opts, steps)
         steps.times["total_s"] = time.perf_counter() - steps.start
-        report = _report(inputs, model, plan, written, mach, files, steps.times)
+        report = _report(inputs, model, plan, written, mach, opts, files, steps.times)
         write_json(work / names["report"], report)
     steps.announce("done", 1.0)
     planned = plan.planned
@@ -825,7 +898,11 @@ def _options(options: RepairOptions | None, overrides: dict) -> RepairOptions:
     unknown = sorted(set(overrides) - known)
     if unknown:
         raise TypeError(f"run_repair() got unexpected keyword arguments {unknown}")
-    return replace(options or RepairOptions(), **overrides)
+    opts = replace(options or RepairOptions(), **overrides)
+    a = opts.finish_allowance_mm
+    if isinstance(a, bool) or not isinstance(a, int | float) or not (np.isfinite(a) and a >= 0):
+        raise BladeCamInputError(f"finish_allowance_mm: expected a length >= 0 mm, got {a!r}")
+    return opts
 
 
 def _read_step(nominal_path, scan_path, prepared: PreparedNominal | None) -> _Inputs:
@@ -868,8 +945,10 @@ def _plan_step(
                 import_max_distance_mm=opts.import_max_distance_mm,
             )
     tool = prepared.tool
+    allowance = float(opts.finish_allowance_mm)
+    _check_allowance(allowance, deposit, inputs.scan_path)
     with steps.step("transfer", 0.6, "transfer_s"):
-        nominal, geometry = transfer_paths(prepared, V, F)
+        nominal, geometry = transfer_paths(prepared, V, F, allowance_mm=allowance)
     with steps.step("clip", 0.65, "clip_s"):
         setups = machine_setups(mach, V, F)
         planned, four_axis = plan_setups(geometry, nominal, deposit, V, F, tool, mach, setups)
@@ -880,9 +959,27 @@ def _plan_step(
     if opts.gouge_check:
         with steps.step("correct", 0.7, "correct_s"):
             planned, corrections = correct_programs(
-                planned, V, F, tool, deposit, mach, query=model.query, scan_points=inputs.P
+                planned,
+                V,
+                F,
+                tool,
+                deposit,
+                mach,
+                query=model.query,
+                scan_points=inputs.P,
+                allowance_mm=allowance,
             )
     return _Plan(prepared, nominal, planned, four_axis, corrections)
+
+
+def _check_allowance(allowance: float, deposit: Deposit, where) -> None:
+    """Refuse a finishing allowance not below the deposit's height (nothing written yet)."""
+    height = float(deposit.excess[deposit.mask].max()) if deposit.mask.any() else 0.0
+    if allowance > 0 and not allowance < height:
+        raise BladeCamInputError(
+            f"--finish-allowance: expected a stock below the deposit's height {height:.3f} mm "
+            f"({where}), got {allowance:g} mm"
+        )
 
 
 def _write_set(
@@ -928,18 +1025,30 @@ def _write_set(
         )
         air = air_cut(program, deposit.deposited_V, F)
     with steps.step("post", 0.9, "post_s"):
-        write_text_atomic(work / names["cldata"], write_cldata(program))
+        thick = _thick(program, opts.finish_allowance_mm)
+        write_text_atomic(work / names["cldata"], write_cldata(program, thick_mm=thick))
         posts, rs274_reports = post_programs(
             planned,
             mach,
             work,
             names,
             verify_rs274=opts.verify_rs274,
+            allowance_mm=opts.finish_allowance_mm,
             program_number=opts.program_number,
             coolant=opts.coolant,
             comment=f"blade_cam repair of {Path(inputs.nominal_path).name}",
         )
     return _Written(program, sim, air, posts, rs274_reports, step_export)
+
+
+def _thick(program: ClProgram, allowance_mm: float) -> np.ndarray | None:
+    """CLDATA ``THICK`` of every move: the finishing allowance (``None`` when it is 0).
+
+    The roughing layers stand above it by their own design stock (at least
+    ``TOOLPATH.roughing_allowance_mm``); the allowance is the least stock any move leaves.
+    """
+    a = round(float(allowance_mm), 4)
+    return None if a == 0.0 else np.full(len(program), a)
 
 
 def deformed_step(path: Path, nominal_path, V_nom, V, F, rec_report: dict) -> dict:
@@ -1012,6 +1121,7 @@ def _report(
     plan: _Plan,
     written: _Written,
     mach: Machine,
+    opts: RepairOptions,
     files: dict,
     times: dict,
 ) -> dict:
@@ -1064,6 +1174,7 @@ def _report(
             "n_moves": int(len(program)),
             "n_feed_moves": int(np.count_nonzero(program.motion == 1)),
             "tool": plan.prepared.tool.to_dict(),
+            "finish_allowance_mm": float(opts.finish_allowance_mm),
             "feed_length_mm": written.air.feed_length_mm,
             "air_cut_fraction": written.air.air_fraction,
         },
@@ -1161,4 +1272,5 @@ def _worst_gouge(reports) -> dict:
         "min_rapid_clearance_mm": min(x["min_rapid_clearance_mm"] for x in d),
         "min_body_clearance_mm": min(x["min_body_clearance_mm"] for x in d),
         "region_checked": all(x["region_checked"] for x in d),
+        "allowance_mm": max(x["allowance_mm"] for x in d),
     }

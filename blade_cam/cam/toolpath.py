@@ -41,6 +41,7 @@ __all__ = [
     "evaluate",
     "face_frames",
     "load_toolpath",
+    "pass_floor",
     "save_toolpath",
 ]
 
@@ -393,6 +394,30 @@ def evaluate(
     for a in (contact, normal, axis, centre, tip):
         a.setflags(write=False)
     return PathGeometry(contact=contact, normal=normal, axis=axis, centre=centre, tip=tip)
+
+
+def pass_floor(offset_mm, pass_id) -> np.ndarray:
+    """The smallest offset of each point's pass: the stock the pass is designed to leave.
+
+    A roughing layer stands its layer offset above the surface, a finishing pass 0; the
+    lifts :func:`blade_cam.cam.gouge.settle` adds where a ball would cut a facet only ever
+    add, so the smallest offset of a pass (a run of equal ``pass_id``) is its design.
+
+    Parameters
+    ----------
+    offset_mm : (k,) float
+    pass_id : (k,) int
+
+    Returns
+    -------
+    (k,) float
+    """
+    offset = np.asarray(offset_mm, dtype=np.float64)
+    pid = np.asarray(pass_id)
+    if len(pid) == 0:
+        return np.zeros(0)
+    start = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
+    return np.repeat(np.minimum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
 
 
 def _defaults(k: int, tool: BallEndMill, motion, feed, pass_id, offset):

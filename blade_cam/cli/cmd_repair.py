@@ -21,6 +21,8 @@ def register(subparsers) -> argparse.ArgumentParser:
     """
     from blade_cam.cam.machines import DIALECTS, builtin_machine_names
     from blade_cam.cam.repair import STRATEGIES
+    from blade_cam.cli._options import number_in
+    from blade_cam.tolerances import CLI, TOOLPATH
 
     p = subparsers.add_parser(
         "repair",
@@ -62,7 +64,18 @@ def register(subparsers) -> argparse.ArgumentParser:
         choices=STRATEGIES,
         help="nominal strategy, repeatable (default: roughing, finishing and tip)",
     )
-    add_scallop_argument(p)
+    add_scallop_argument(p, TOOLPATH.repair_scallop_mm)
+    lo, hi = CLI.finish_allowance_mm
+    p.add_argument(
+        "--finish-allowance",
+        type=number_in(lo, hi, unit="mm"),
+        default=TOOLPATH.finish_allowance_mm,
+        metavar="MM",
+        help="stock the finishing and tip passes leave on the deformed model "
+        f"({lo:g} to {hi:g} mm, below the deposit's height; default "
+        f"{TOOLPATH.finish_allowance_mm:g}): trades the model's inward error against material "
+        "left; CLDATA THICK and simulation.json say it",
+    )
     p.add_argument(
         "--toolpaths",
         metavar="FILE",
@@ -130,6 +143,7 @@ def run(args: argparse.Namespace) -> int:
         tool=None if args.toolpaths and not _tool_options_given(args) else tool,
         strategies=tuple(args.strategy) if args.strategy else DEFAULT_STRATEGIES,
         scallop_mm=args.scallop,
+        finish_allowance_mm=args.finish_allowance,
         toolpaths=args.toolpaths,
         reconstruction_config=config,
         deformed=args.deformed,

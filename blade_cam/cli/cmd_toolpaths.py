@@ -60,17 +60,23 @@ def add_tool_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_scallop_argument(p: argparse.ArgumentParser) -> None:
-    """Add ``--scallop`` (finishing scallop height, below the tool radius)."""
+def add_scallop_argument(p: argparse.ArgumentParser, default_mm: float | None = None) -> None:
+    """Add ``--scallop`` (finishing scallop height, below the tool radius).
+
+    ``default_mm`` is the default the command applies when it is not given (help text;
+    default the strategies' ``TOOLPATH.finishing_scallop_mm``).
+    """
     from blade_cam.cli._options import number_in
-    from blade_cam.tolerances import CLI
+    from blade_cam.tolerances import CLI, TOOLPATH
 
     lo, hi = CLI.scallop_mm
+    default = TOOLPATH.finishing_scallop_mm if default_mm is None else default_mm
     p.add_argument(
         "--scallop",
         type=number_in(lo, hi, unit="mm"),
         metavar="MM",
-        help=f"finishing scallop height ({lo:g} to {hi:g} mm, below the tool radius)",
+        help=f"finishing scallop height ({lo:g} to {hi:g} mm, below the tool radius; "
+        f"default {default:g})",
     )
 
 

@@ -24,6 +24,7 @@ import re
 import numpy as np
 
 from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.cam.toolpath import pass_floor
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io.atomic import write_text_atomic
 
@@ -73,13 +74,7 @@ def pass_allowance(offset_mm, pass_id) -> np.ndarray:
     -------
     (k,) float
     """
-    offset = np.asarray(offset_mm, dtype=np.float64)
-    pid = np.asarray(pass_id)
-    if len(pid) == 0:
-        return np.zeros(0)
-    start = np.flatnonzero(np.r_[True, pid[1:] != pid[:-1]])
-    layer = np.repeat(np.minimum.reduceat(offset, start), np.diff(np.r_[start, len(pid)]))
-    return np.round(np.maximum(layer, 0.0), CLDATA_LENGTH_DECIMALS)
+    return np.round(np.maximum(pass_floor(offset_mm, pass_id), 0.0), CLDATA_LENGTH_DECIMALS)
 
 
 def write_cldata(program: ClProgram, *, comments=(), thick_mm=None) -> str:
