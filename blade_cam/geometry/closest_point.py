@@ -10,8 +10,8 @@ dependency):
   so barycentric coordinates are exactly zero outside the face's Voronoi region, and the
   sign is the angle-weighted pseudo-normal's (Bærentzen & Aanæs 2005) at the face, edge or
   vertex the closest point lies on;
-- :meth:`MeshQuery.signed_distance`: the same sign rule, with an optional upper bound
-  (libigl's ``signed_distance`` prunes the tree walk beyond it);
+- :meth:`MeshQuery.signed_distance`: the same query, clipped at an optional upper bound
+  (libigl's own ``signed_distance`` gave a wrong sign at some crease edges far away);
 - :meth:`MeshQuery.clearance`: ``signed distance − need``, capped, for tool checks;
 - :meth:`MeshQuery.ray_hits`: libigl's ``AABB.intersect_ray_first`` (both directions on
   request).
@@ -413,26 +413,29 @@ class MeshQuery:
             Query points.
         upper_bound : float, optional
             Only distances up to this are needed: larger ones come back as
-            ``± upper_bound`` (libigl prunes its tree walk beyond it: faster for queries
-            far from the surface). Same pseudo-normal sign as :meth:`closest`.
+            ``± upper_bound``. Same pseudo-normal sign as :meth:`closest` (it is
+            :meth:`closest`, clipped).
 
         Returns
         -------
         (k,) float
+
+        Notes
+        -----
+        libigl's own ``signed_distance`` (pseudo-normal sign, pruned by the bound) was
+        used here before. Its sign is wrong where a far query's closest point lies on a
+        crease edge it takes for the inside of one face: three points 50–67 mm outside a
+        decimated blade read −4 mm (``tests/data/igl_pseudonormal_sign_patch.npz``, 17
+        faces of it), a rapid judged inside the part. It was also slower: it builds its
+        own tree on every call (20,000 points, 17k faces: 0.98 s against 0.85 s for the
+        cached tree's exact query far from the part, 0.17 s against 0.12 s near it).
         """
         if upper_bound is None:
             return self.closest(points, signed=True).distance
         ub = float(upper_bound)
         if not (np.isfinite(ub) and ub > 0):
             raise BladeCamInputError(f"upper_bound: expected a positive length, got {upper_bound}")
-        P = self._points(points)
-        if len(P) == 0:
-            return np.zeros(0)
-        kind = igl.SignedDistanceType.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
-        s, _, _, _ = igl.signed_distance(
-            P, self.vertices, self._winding(), sign_type=kind, upper_bound=ub
-        )
-        return np.clip(s, -ub, ub)
+        return np.clip(self.closest(points, signed=True).distance, -ub, ub)
 
     def clearance(self, points: np.ndarray, need, *, cap_mm: float = 0.25) -> np.ndarray:
         """``signed distance − need`` per point, exact up to ``cap_mm`` and capped there.
