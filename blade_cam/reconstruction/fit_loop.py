@@ -10,7 +10,8 @@ the same loop:
 2. **solve**: the model's own linear least-squares step on those matches (the caller's
    ``step``: section coefficients, or the thin-plate field);
 3. **stop** once the trimming has annealed to its floor and an iteration moved no vertex
-   by more than ``converged_mm``; else refresh the matches (on the same faces, when the
+   by more than ``converged_mm`` (or, contracting, the next move is predicted below it);
+   else refresh the matches (on the same faces, when the
    model moved by less than ``same_faces_mm``).
 
 This module owns that loop; a model only supplies its ``step``.
@@ -85,6 +86,12 @@ class TrimmedFitConfig:
         keeps each point on its face; 0: always search the whole mesh.
     min_points : int
         Fewest points within ``max_distance_mm`` accepted.
+    contraction_stop : float
+        Also stop (annealed) when the moves of the last two iterations shrink by a ratio
+        ``q`` below this and the next one, predicted as ``q`` times the last, is within
+        ``converged_mm``: a linearly converging fit then stands within about
+        ``converged_mm / (1 - q)`` of its limit, as the plain rule leaves it within
+        ``q converged_mm / (1 - q)``; one matching and solve fewer. 0: off.
     """
 
     iterations: int
@@ -94,6 +101,7 @@ class TrimmedFitConfig:
     converged_mm: float
     same_faces_mm: float = 0.0
     min_points: int = 100
+    contraction_stop: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -131,6 +139,16 @@ Step = Callable[[Matches, np.ndarray, float], tuple[np.ndarray, float]]
 def _annealed(cfg: TrimmedFitConfig, stage: int) -> bool:
     """Whether the trimming of annealing ``stage`` is at its floor."""
     return cfg.max_distance_mm * _ANNEAL**stage <= cfg.min_trim_mm
+
+
+def _converged(cfg: TrimmedFitConfig, moved: float, before: float) -> bool:
+    """Whether a move ``moved`` after one of ``before`` (mm) ends the fit (annealed)."""
+    if moved <= cfg.converged_mm:
+        return True
+    if not 0.0 < before < np.inf:  # the fit's first move: no ratio yet
+        return False
+    q = moved / before
+    return q < cfg.contraction_stop and q * moved <= cfg.converged_mm
 
 
 def trimmed_fit(
@@ -181,7 +199,7 @@ def trimmed_fit(
         raise BladeCamInputError(f"config: expected iterations >= 1, got {cfg.iterations}")
     X = np.asarray(model_V, dtype=np.float64)
     P = np.asarray(points, dtype=np.float64)
-    face, moved = None, np.inf
+    face, moved, before = None, np.inf, np.inf
     if start_faces is not None:
         if np.shape(start_faces) != (len(P),):
             raise BladeCamInputError(
@@ -213,8 +231,9 @@ def trimmed_fit(
         X_new, offset = step(matches, X, offset)
         moved = float(np.sqrt(np.max(np.einsum("nd,nd->n", X_new - X, X_new - X))))
         X = X_new
-        if _annealed(cfg, stage(it + 1)) and moved <= cfg.converged_mm:
+        if _annealed(cfg, stage(it + 1)) and _converged(cfg, moved, before):
             break
+        before = moved
     return TrimmedFitResult(
         vertices=X,
         offset_mm=float(offset),
