@@ -39,3 +39,30 @@ def test_a_noise_free_scan_keeps_the_tip_on_the_blade(case):
     err = np.linalg.norm(rec.vertices - case.reference_vertices, axis=1)
     assert err.max() < 0.03
     assert rec.report["refinement"]["noise_mm"] == RECONSTRUCTION.noise_floor_mm
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return make_case("paper", seed=0, size="tiny")
+
+
+def test_a_nominal_wound_inward_is_turned_round(tiny):
+    from blade_cam.reconstruction.trust import orient_nominal
+
+    F = tiny.nominal_faces
+    fixed, details = orient_nominal(tiny.nominal_vertices, F[:, ::-1])
+    assert np.array_equal(fixed, F)
+    assert details["reoriented_faces"] == len(F)
+    same, details = orient_nominal(tiny.nominal_vertices, F)
+    assert same is F and details["reoriented_faces"] == 0
+
+
+def test_an_inward_nominal_reconstructs_like_the_outward_one(tiny):
+    # every face wound backwards is consistent: before, the fit read the weld as inside
+    # (0 deposit points excluded, offset -0.019 mm, 0.045 mm vertex error)
+    V, F = tiny.nominal_vertices, tiny.nominal_faces
+    out = reconstruct((V, F), tiny.scan_points)
+    inward = reconstruct((V, F[:, ::-1]), tiny.scan_points)
+    assert np.array_equal(inward.vertices, out.vertices)
+    assert np.array_equal(inward.faces, F[:, ::-1])  # the faces as given
+    assert inward.report["refinement"]["deposit_points_excluded"] > 0

@@ -32,7 +32,13 @@ from scipy.spatial import cKDTree
 
 from blade_cam.errors import BladeCamInputError
 from blade_cam.geometry.closest_point import MeshQuery
-from blade_cam.geometry.mesh_ops import face_areas, is_consistently_oriented, vertex_normals
+from blade_cam.geometry.mesh_ops import (
+    face_areas,
+    is_consistently_oriented,
+    mesh_components,
+    signed_volume,
+    vertex_normals,
+)
 from blade_cam.regions import REGION_NAMES, Region
 from blade_cam.tolerances import RECONSTRUCTION_TRUST
 
@@ -48,9 +54,10 @@ __all__ = [
 def orient_nominal(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, dict]:
     """Consistently wound, outward faces of the nominal (a copy), or raise.
 
-    A mesh already consistently oriented is returned unchanged (the common case; its
-    outward side is the user's). Otherwise each orientable patch is oriented by
-    breadth-first search and turned to face away from its centroid.
+    A mesh already consistently oriented keeps its winding (the common case) unless a shell
+    of it encloses a negative volume (every face wound backwards): that shell is turned
+    round. Otherwise each orientable patch is oriented by breadth-first search and turned
+    to face away from its centroid.
 
     Parameters
     ----------
@@ -79,23 +86,47 @@ def orient_nominal(V: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, dict]:
             f"nominal: {int((~used).sum())} of {len(V)} vertices belong to no face (first: "
             f"vertex {first}); remove unreferenced vertices before reconstructing"
         )
-    if is_consistently_oriented(F):
-        return F, {"reoriented_faces": 0}
-    import igl
-
     F64 = np.ascontiguousarray(F, dtype=np.int64)
-    FF, component = igl.bfs_orient(F64)
-    FF, _ = igl.orient_outward(
-        np.ascontiguousarray(V, dtype=np.float64), FF, component.reshape(-1, 1)
-    )
-    FF = np.ascontiguousarray(FF, dtype=np.int64)
-    if not is_consistently_oriented(FF):
-        raise BladeCamInputError(
-            "nominal: its triangles cannot be wound consistently (non-manifold or "
-            "non-orientable edges); repair the mesh before reconstructing"
+    FF = F64
+    if not is_consistently_oriented(F):
+        import igl
+
+        FF, component = igl.bfs_orient(F64)
+        FF, _ = igl.orient_outward(
+            np.ascontiguousarray(V, dtype=np.float64), FF, component.reshape(-1, 1)
         )
+        FF = np.ascontiguousarray(FF, dtype=np.int64)
+        if not is_consistently_oriented(FF):
+            raise BladeCamInputError(
+                "nominal: its triangles cannot be wound consistently (non-manifold or "
+                "non-orientable edges); repair the mesh before reconstructing"
+            )
+    FF = _outward_shells(V, FF)
     flipped = int(np.count_nonzero(np.any(FF != F64, axis=1)))
-    return FF, {"reoriented_faces": flipped}
+    return (F if flipped == 0 else FF), {"reoriented_faces": flipped}
+
+
+def _outward_shells(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """Each consistently wound shell turned round when it encloses a negative volume.
+
+    A mesh whose every face is wound backwards (inward normals; some exporters write them)
+    is consistent, so the winding repair leaves it alone, and the fit then reads the weld as
+    inside the blade: the deposit mask found nothing and the scanner offset came out with the
+    wrong sign (tiny case: 0 points excluded, offset -0.019 mm, 0.045 mm vertex error). The
+    volume is taken about the shell's own centroid (the same for a closed shell, the sensible
+    reference for a shell left open at a root).
+    """
+    shell = mesh_components(F, len(V))[F[:, 0]]
+    out = F
+    for c in np.unique(shell):
+        rows = shell == c
+        Fs = F[rows]
+        centre = V[np.unique(Fs)].mean(axis=0)
+        if signed_volume(V - centre, Fs) < 0.0:
+            if out is F:
+                out = F.copy()
+            out[rows] = Fs[:, ::-1]
+    return out
 
 
 @dataclass(frozen=True)
