@@ -12,7 +12,12 @@ the nominal turned so its span lies along -z, +x, -y or an oblique axis, in metr
 inches, with a tip shroud, as a two-blade sector, with duplicate, degenerate or flipped
 faces, small holes, quads in OBJ, binary/ASCII STL and PLY with normals and colours; the
 scan of one flank, with a far fixture cluster, 2 M points, sparser than the nominal, in
-metres. Each row runs ``blade-cam reconstruct`` (or ``repair`` with ``--repair``) in a
+metres. Round 2: half / all faces turned, a pinched (non-manifold) vertex, nominal and scan
+5000 mm from the origin, a fixture plane with spikes and strays, PLY scans with intensity /
+normals / colours, XYZ columns, a European CSV (decimal commas), an ASCII STL with CRLF and
+tabs, the scan in scanner coordinates, a metres STL, a second blade lying apart or joined
+as a blisk neighbour, a squat blade (span x0.3), and ``repair --deformed`` on duplicate
+faces. Each row runs ``blade-cam reconstruct`` (or ``repair`` with ``--repair``) in a
 subprocess with a time limit and reports either the output's distance to the truth (the
 max / mean distance of the output vertices to the true blade's surface and of the true
 blade's vertices to the output's surface, mm) or the error line and exit code: a refusal
