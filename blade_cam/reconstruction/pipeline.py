@@ -509,11 +509,22 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
         dirs = plate_directions(V, F, pairs, thickness_axis=np.asarray(frame.thickness_axis))
         # the local field on the points off the facets the deposit touches (the section
         # field, global, is not bent by a few blend points and needs the data up to them)
-        dep = _grown_by_facets(dep, V, F, on_first.face, sec.deposit_margin_mm)
-        pts = fit_points[~dep]
+        grown = _grown_by_facets(dep, V, F, on_first.face, sec.deposit_margin_mm)
+        pts = fit_points[~grown]
         X, res = fit_residual_field(
-            V, F, X, pts, noise_mm=noise, directions=dirs, pairs=pairs, config=cfg.residual
+            V,
+            F,
+            X,
+            pts,
+            noise_mm=noise,
+            directions=dirs,
+            pairs=pairs,
+            config=cfg.residual,
+            # its points are the section fit's without the grown mask: their last faces
+            # start its first matching (a full search of 188k points: 0.36 s CPU)
+            start_faces=fit["faces"][~grown[~dep]],
         )
+        dep = grown
         offset, used = res["offset_mm"], res["used_points"]
         history = history + res["residual_history_mm"]
         details["section_offset_mm"] = fit["offset_mm"]

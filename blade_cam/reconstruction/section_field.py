@@ -593,7 +593,8 @@ def fit_section_field(
         ``offset_mm`` (scanner offset along the normal), ``residual_history_mm``,
         ``used_points`` ((k,) bool: points used in the last iteration), ``iterations``
         (run), ``last_move_mm`` (largest vertex move of the last iteration), ``chords``,
-        ``turn`` (the rotation mode's span coefficients).
+        ``turn`` (the rotation mode's span coefficients), ``faces`` ((k,) int: the
+        points' closest faces in the last matching, on the model before its last step).
     """
     if start is not None and np.shape(start) != np.shape(nominal_V):
         raise BladeCamInputError(
@@ -671,4 +672,5 @@ def fit_section_field(
         "last_move_mm": fit.last_move_mm,
         "chords": scales.chords,
         "turn": turn,
+        "faces": fit.matches.face,
     }
