@@ -230,3 +230,30 @@ def test_a_corrected_program_the_machine_fit_turns_is_checked_again_as_fitted():
     # A 3-axis machine holds the tool vertical: then the shank is in the wall.
     with pytest.raises(ToolpathGougeError, match="tool body"):
         correct_programs(planned, V, F, tool, deposit, get_machine("generic-3axis"), query=q)
+
+
+def test_the_approach_and_retract_of_a_tilted_cut_are_tilted_with_it():
+    # The wall test with clipping's links: clearance and lead points above the first and
+    # last cut (rapid), straight along the untilted axis. Tilting the cut away from the
+    # wall must carry its approach and retract with it, else the rapid down the old axis
+    # runs the shank into the wall (a shrouded tip's first approach did).
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)), ((7.0, 0.0, 15.5), (7.0, 40.0, 30.0)))
+    tool = BallEndMill(diameter_mm=6.0, flute_length_mm=12.0, shank_diameter_mm=10.0)
+    y = np.linspace(-5.0, 5.0, 11)
+    tips = [(0.0, y[0], 6.0), (0.0, y[0], 1.0)] + [(0.0, yi, 0.0) for yi in y]
+    tips += [(0.0, y[-1], 1.0), (0.0, y[-1], 6.0)]
+    motion = [Motion.RAPID, Motion.RAPID] + [Motion.FEED] * (len(y) + 1) + [Motion.RAPID]
+    prog = program(tips, motion, tool=tool)
+    fixed, rep = correct_program(prog, V, F)
+    assert rep.n_tilted > 0 and rep.n_dropped == 0
+    first, last = 2, 2 + len(y) - 1
+    # The approach turned with the first cut about its ball centre: same axis, and the
+    # lead point still 1 mm from the cut's centre along the turned normal.
+    for m, j in ((0, first), (1, first), (len(fixed) - 1, last + 1)):
+        np.testing.assert_allclose(fixed.axis[m], fixed.axis[j], atol=1e-9)
+    c_cut = fixed.tip[first] + 3.0 * fixed.axis[first]
+    c_lead = fixed.tip[1] + 3.0 * fixed.axis[1]
+    assert np.linalg.norm(c_lead - c_cut) == pytest.approx(1.0, abs=1e-9)
+    assert fixed.axis[1][0] < -0.05  # away from the wall, like the cut
+    sw = sweep_verify(fixed, V, F)
+    assert sw.body_hits == () and sw.gouge_mm <= 0.005

@@ -276,8 +276,55 @@ def _tilt(tip, axis, idx, away, tool, query, machine, setup, max_tilt_deg):
     return done, tilt
 
 
+def _rotation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The rotation (3, 3) taking unit vector ``a`` to unit vector ``b`` (shortest arc)."""
+    v, c = np.cross(a, b), float(np.clip(a @ b, -1.0, 1.0))
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)
+    K = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    return np.eye(3) + K + K @ K / (1.0 + c)
+
+
+def _carry_to_links(program: ClProgram, tip, axis, tilted, r: float):
+    """The approach and retract rapids of a tilted feed point move with it.
+
+    The lead and clearance points clipping put before a piece's first cut and after its
+    last (along the normal, then along the axis) would otherwise keep the old axis and
+    position: a rapid down the old axis into a point whose tool was tilted away from the
+    part (a shrouded tip: the first approach ran 0.28 mm into the shroud). Each such rapid
+    point (at most two either side, within lead + clearance + r of the feed point) gets
+    the feed point's rigid motion: its ball centre turned about the feed point's old
+    centre by the tilt and moved with it, its axis turned by the tilt.
+    """
+    if not np.any(tilted):
+        return tip, axis
+    tip0, axis0, motion = program.tip, program.axis, program.motion
+    reach = TOOLPATH.lead_mm + TOOLPATH.clearance_mm + r
+    k = len(tip0)
+    for j in np.flatnonzero(tilted):
+        R = _rotation(axis0[j], axis[j])
+        c0, c1 = tip0[j] + r * axis0[j], tip[j] + r * axis[j]
+        for step in (-1, 1):
+            m = j + step
+            for _ in range(2):
+                if not (0 <= m < k) or motion[m] != Motion.RAPID:
+                    break
+                if np.linalg.norm(tip0[m] - tip0[j]) > reach:
+                    break
+                a = R @ axis0[m]
+                tip[m] = c1 + R @ (tip0[m] + r * axis0[m] - c0) - r * a
+                axis[m] = a
+                m += step
+    return tip, axis
+
+
 def _drop(prog: ClProgram, drop: np.ndarray, clearance_mm: float) -> ClProgram:
-    """Remove feed points; each gap becomes retract (feed), rapid, approach (feed)."""
+    """Remove feed points; each gap becomes retract (feed), rapid, approach (feed).
+
+    An approach (rapids) that led only to dropped points is removed with them: the retract
+    starts where the tool last cut (or at the start pose), not at a lead point next to
+    what could not be cut (a shrouded tip's first approach ran into the shroud).
+    """
     keep = ~drop
     tip, axis, motion, feed = prog.tip, prog.axis, prog.motion, prog.feed_mm_per_min
     plunge = prog.tool.plunge_feed_mm_per_min
@@ -289,9 +336,13 @@ def _drop(prog: ClProgram, drop: np.ndarray, clearance_mm: float) -> ClProgram:
             gap = gap or prev_kept is not None
             continue
         if gap and motion[i] == Motion.FEED and prev_kept is not None:
-            p = prev_kept
-            T += [tip[p] + clearance_mm * axis[p], tip[i] + clearance_mm * axis[i]]
-            A += [axis[p], axis[i]]
+            # An approach whose cut was dropped is not made: back to where the tool was
+            # before it (the last cut's end, or the start pose), then over to point i.
+            while len(M) > 1 and M[-1] == Motion.RAPID:
+                del T[-1], A[-1], M[-1], Fd[-1]
+            last_t, last_a = T[-1], A[-1]
+            T += [last_t + clearance_mm * last_a, tip[i] + clearance_mm * axis[i]]
+            A += [last_a, axis[i]]
             M += [Motion.FEED, Motion.RAPID]
             Fd += [plunge, 0.0]
             T.append(tip[i])
@@ -468,6 +519,7 @@ def correct_program(
             f"({tip[i][0]:.4f}, {tip[i][1]:.4f}, {tip[i][2]:.4f}); no move of the program "
             "can be corrected"
         )
+    tip, axis = _carry_to_links(program, tip, axis, tilted > 0, r)
     fixed = ClProgram(
         tip=tip,
         axis=axis,
