@@ -21,6 +21,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "freecad"))
 
 import harness  # noqa: E402
 
+from blade_cam.tolerances import TOOLPATH  # noqa: E402
+
 pytestmark = [pytest.mark.freecad, pytest.mark.slow]
 MACHINE = "generic-5axis-ac-trt"
 # The flow runs with the engine's gouge check on; BLADECAM_GOUGE_CHECK=0 turns it off for
@@ -168,6 +170,9 @@ def test_document_saves_and_reopens_with_parameters(flow_run):
     assert info["names_equal"]
     assert info["tool_diameter"] == pytest.approx(6.0)
     assert info["scallop"] == pytest.approx(0.1)
+    # No allowance given: the engine's repair default, and the property says so.
+    assert info["finish_allowance"] == pytest.approx(TOOLPATH.finish_allowance_mm)
+    assert info["simulation_allowance"] == pytest.approx(TOOLPATH.finish_allowance_mm)
     assert info["machine"] == MACHINE and info["dialect"] == "linuxcnc"
     assert info["gouge_check"] is GOUGE_CHECK
     assert info["nominal"] == "Nominal" and info["scan"] == "Scan"

@@ -30,11 +30,13 @@ def capabilities() -> dict:
     dict
         JSON-ready: ``version``, ``formats`` (see :func:`blade_cam.io.formats.formats_table`),
         ``read`` / ``write`` (suffixes by kind), ``machines``, ``machine_kinds``,
-        ``dialects``, ``strategies``, ``default_strategies``.
+        ``dialects``, ``strategies``, ``default_strategies``, ``repair_defaults``
+        (``scallop_mm`` and ``finish_allowance_mm`` of ``blade-cam repair``).
     """
     from blade_cam.cam import machines
     from blade_cam.cam.repair import DEFAULT_STRATEGIES, STRATEGIES
     from blade_cam.io.formats import Kind, formats_table, read_suffixes, write_suffixes
+    from blade_cam.tolerances import TOOLPATH
 
     kinds = getattr(machines, "MachineKind", None) or machines.KINDS
     dialects = getattr(machines, "Dialect", None) or machines.DIALECTS
@@ -48,6 +50,10 @@ def capabilities() -> dict:
         "dialects": _names(dialects),
         "strategies": _names(STRATEGIES),
         "default_strategies": _names(DEFAULT_STRATEGIES),
+        "repair_defaults": {
+            "scallop_mm": TOOLPATH.repair_scallop_mm,
+            "finish_allowance_mm": TOOLPATH.finish_allowance_mm,
+        },
     }
 
 

@@ -253,7 +253,9 @@ class Simulate(_Command):
                 reconstruction=_of_type(doc, features.Reconstruction.TYPE),
                 machine=prefs["Machine"],
                 dialect=prefs["Dialect"],
-                **_tool_params(),
+                # the tool from the preferences; the scallop and finishing allowance are the
+                # engine's repair defaults (the Scallop preference is the nominal toolpaths')
+                tool_diameter_mm=prefs["ToolDiameter"],
             )
         FreeCAD.Console.PrintMessage(f"BladeCAM: simulation: {obj.Summary or '(no report)'}\n")
         if obj.SimulationImage and os.path.isfile(obj.SimulationImage):

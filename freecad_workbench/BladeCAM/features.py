@@ -60,6 +60,7 @@ from .runners import (
     file_digest,
     inputs_key,
     output_folder,
+    repair_defaults,
     repair_summary,
     report_tool,
     summarise,
@@ -282,6 +283,9 @@ class Repair(_Proxy):
         }
         if getattr(obj, "Strategies", None):  # only when set: older documents' keys stand
             params["strategies"] = list(obj.Strategies)
+        if getattr(obj, "FinishAllowance", None) and obj.FinishAllowance.Value > 0:
+            # likewise: a Repair saved before the property ran without allowance (it reads 0)
+            params["finish_allowance_mm"] = obj.FinishAllowance.Value
         files = [
             engine_file(obj.Nominal, folder),
             engine_file(obj.Scan, folder),
@@ -311,6 +315,7 @@ class Repair(_Proxy):
                 deformed_file=deformed or reuse,
                 gouge_check=params["gouge_check"],
                 strategies=tuple(params.get("strategies", ())),
+                finish_allowance_mm=params.get("finish_allowance_mm", 0.0),
             )
         finally:
             if reuse:
@@ -560,6 +565,7 @@ def make_repair(doc, nominal, scan, *, name: str = "RepairToolpath", files=None,
     obj.Dialect = str(params.get("dialect") or "linuxcnc")
     obj.GougeCheck = bool(params.get("gouge_check", True))
     obj.Strategies = list(params.get("strategies") or [])
+    _repair_tool_defaults(obj, params)
     deformed = doc.addObject("Mesh::Feature", "Deformed")
     deformed.Label = "Deformed"
     deformed.addProperty("App::PropertyFile", "SourceFile", "BladeCAM", "deformed model file")
@@ -570,3 +576,20 @@ def make_repair(doc, nominal, scan, *, name: str = "RepairToolpath", files=None,
         (deformed, obj.ToolController),
     )
     return obj
+
+
+def _repair_tool_defaults(obj, params: dict) -> None:
+    """Scallop and finishing allowance not given: the engine's repair defaults.
+
+    What ``blade-cam repair`` uses when the option is left out (``run_flow`` and
+    ``flow.repair`` leave it out then), so the properties say what the program was made
+    with, and a recompute makes the same program.
+    """
+    defaults = repair_defaults()
+    if params.get("scallop_mm") is None and defaults.get("scallop_mm") is not None:
+        obj.Scallop = float(defaults["scallop_mm"])
+    allowance = params.get("finish_allowance_mm")
+    if allowance is None:
+        allowance = defaults.get("finish_allowance_mm")
+    if allowance is not None:
+        obj.FinishAllowance = float(allowance)

@@ -162,9 +162,10 @@ def transfer(
 def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
     """Repair toolpath (transfer, clip, simulate, post) for a nominal Mesh and a scan.
 
-    ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``,
-    ``output_folder``, ``rotary``, ``toolpaths`` (a Toolpaths object to use; its tool
-    controller is shared), ``reconstruction`` (a Reconstruction: no second reconstruction).
+    ``params``: ``tool_diameter_mm``, ``scallop_mm``, ``finish_allowance_mm`` (None: the
+    engine's repair defaults), ``machine``, ``dialect``, ``output_folder``, ``rotary``,
+    ``toolpaths`` (a Toolpaths object to use; its tool controller is shared),
+    ``reconstruction`` (a Reconstruction: no second reconstruction).
     """
     name = features.unique_name(doc, name)
     folder = features.output_folder(doc, name, str(params.get("output_folder") or ""))
@@ -181,6 +182,7 @@ def repair(doc, nominal, scan, *, name: str = "RepairToolpath", **params):
         deformed_file=importers.engine_file(rec, folder) if rec is not None else "",
         gouge_check=bool(params.get("gouge_check", True)),
         strategies=tuple(params.get("strategies") or ()),
+        finish_allowance_mm=params.get("finish_allowance_mm"),
     )
     with transaction(doc, "Repair toolpath"):
         obj = features.make_repair(doc, nominal, scan, name=name, files=files, **params)
@@ -218,8 +220,9 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
     nominal_path, scan_path : str
         Nominal model (STEP or mesh) and scan points.
     **params
-        ``tool_diameter_mm``, ``scallop_mm``, ``machine``, ``dialect``, ``output_folder``,
-        ``rotary``, ``gouge_check`` (default True), ``strategies`` (default: the engine's).
+        ``tool_diameter_mm``, ``scallop_mm``, ``finish_allowance_mm`` (None: the engine's
+        repair defaults), ``machine``, ``dialect``, ``output_folder``, ``rotary``,
+        ``gouge_check`` (default True), ``strategies`` (default: the engine's).
 
     Returns
     -------
@@ -242,6 +245,7 @@ def run_flow(doc, nominal_path: str, scan_path: str, **params) -> dict:
         scallop_mm=params.get("scallop_mm"),
         gouge_check=bool(params.get("gouge_check", True)),
         strategies=tuple(params.get("strategies") or ()),
+        finish_allowance_mm=params.get("finish_allowance_mm"),
     )
     with transaction(doc, "BladeCAM repair flow"):
         nominal = importers.import_nominal(doc, str(nominal_file))

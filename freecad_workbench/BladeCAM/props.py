@@ -232,6 +232,16 @@ _REPAIR_PROPS = [
     ),
     *_TOOL,
     (
+        "App::PropertyLength",
+        "FinishAllowance",
+        "Tool",
+        "Stock the finishing and tip passes leave on the deformed model (blade-cam repair "
+        "--finish-allowance): trades the model's uncertainty on the rebuilt tip between gouge "
+        "and material left; a new Repair takes the engine's default, as its Scallop does",
+        None,
+        False,
+    ),
+    (
         "App::PropertyStringList",
         "Strategies",
         "Tool",

@@ -30,6 +30,7 @@ __all__ = [
     "inputs_key",
     "output_folder",
     "read_json",
+    "repair_defaults",
     "report_tool",
     "toolpaths_tool",
     "repair_summary",
@@ -299,6 +300,16 @@ def compute_reconstruction(nominal_file: str, scan_file: str, folder: str) -> di
     }
 
 
+def repair_defaults() -> dict:
+    """The engine's ``blade-cam repair`` defaults: ``scallop_mm``, ``finish_allowance_mm``.
+
+    From ``blade-cam --capabilities`` (the engine keeps them, not the workbench); empty for
+    an engine too old to say, whose own defaults then apply.
+    """
+    found = capabilities().get("repair_defaults")
+    return dict(found) if isinstance(found, dict) else {}
+
+
 def compute_repair(
     nominal_file: str,
     scan_file: str,
@@ -312,11 +323,13 @@ def compute_repair(
     deformed_file: str = "",
     gouge_check: bool = True,
     strategies: tuple[str, ...] = (),
+    finish_allowance_mm: float | None = None,
 ) -> dict:
     """Run ``blade-cam repair``; return the result files.
 
     ``deformed_file``: a deformed model already reconstructed (``--deformed``), so the
-    engine does not reconstruct again.
+    engine does not reconstruct again. ``scallop_mm`` / ``finish_allowance_mm``: None for
+    the engine's repair defaults (:func:`repair_defaults`).
 
 
     Returns
@@ -347,7 +360,14 @@ def compute_repair(
         args.append("--no-gouge-check")
     for strategy in strategies:
         args += ["--strategy", strategy]
-    args = _with_options(args, {"--tool-diameter": tool_diameter_mm, "--scallop": scallop_mm})
+    args = _with_options(
+        args,
+        {
+            "--tool-diameter": tool_diameter_mm,
+            "--scallop": scallop_mm,
+            "--finish-allowance": finish_allowance_mm,
+        },
+    )
     result = jobs.blade_cam(args, label="repair: reconstruct, transfer, clip, simulate, post")
     files = {
         "folder": folder,

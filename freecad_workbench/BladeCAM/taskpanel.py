@@ -9,7 +9,7 @@ from __future__ import annotations
 import FreeCADGui
 from PySide import QtGui as QtWidgets  # FreeCAD's shim: widgets are in QtGui
 
-from . import flow, jobs, preferences
+from . import flow, jobs, preferences, runners
 from .importers import mesh_suffixes, point_suffixes
 
 __all__ = ["FlowTaskPanel", "MACHINES", "machine_hint", "result_text"]
@@ -69,13 +69,20 @@ class FlowTaskPanel:
         self.tool.setValue(float(prefs["ToolDiameter"]))
         self.tool.setToolTip("Ball-end mill diameter")
         layout.addRow("Tool diameter", self.tool)
-        self.scallop = QtWidgets.QDoubleSpinBox()
-        self.scallop.setRange(0.0001, 1.0)
-        self.scallop.setDecimals(4)
-        self.scallop.setSuffix(" mm")
-        self.scallop.setValue(float(prefs["Scallop"]))
-        self.scallop.setToolTip("Scallop height of the finishing passes")
+        defaults = runners.repair_defaults()
+        self.scallop = self._length_box(
+            float(defaults.get("scallop_mm", prefs["Scallop"])),
+            (0.0001, 1.0),
+            "Scallop height of the finishing and tip passes (the engine's repair default)",
+        )
         layout.addRow("Scallop", self.scallop)
+        self.allowance = self._length_box(
+            float(defaults.get("finish_allowance_mm", 0.0)),
+            (0.0, 1.0),
+            "Stock the finishing and tip passes leave on the deformed model (the engine's "
+            "repair default): trades the model's uncertainty between gouge and material left",
+        )
+        layout.addRow("Finishing allowance", self.allowance)
         self.machine = QtWidgets.QComboBox()
         self.machine.setEditable(True)
         self.machine.addItems(_machines())
@@ -124,11 +131,23 @@ class FlowTaskPanel:
         layout.addRow(label, row)
         return edit
 
+    @staticmethod
+    def _length_box(value: float, limits: tuple[float, float], tip: str):
+        """A spin box of millimetres with four decimals."""
+        box = QtWidgets.QDoubleSpinBox()
+        box.setRange(*limits)
+        box.setDecimals(4)
+        box.setSuffix(" mm")
+        box.setValue(value)
+        box.setToolTip(tip)
+        return box
+
     def parameters(self) -> dict:
         """The values in the panel, as :func:`flow.run_flow` keywords."""
         return {
             "tool_diameter_mm": self.tool.value(),
             "scallop_mm": self.scallop.value(),
+            "finish_allowance_mm": self.allowance.value(),
             "machine": self.machine.currentText().strip(),
             "dialect": self.dialect.currentText(),
             "output_folder": self.output.text().strip(),

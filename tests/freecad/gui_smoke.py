@@ -123,6 +123,8 @@ def step_flow():
         FreeCADGui.Control.showDialog(panel)
         panel.nominal.setText(os.path.join(CASE, "nominal.ply"))
         panel.scan.setText(os.path.join(CASE, "scan.ply"))
+        # the panel starts at the engine's repair scallop (fine); coarse here for speed
+        panel.scallop.setValue(0.1)
         panel.machine.setEditText(os.environ.get("BLADECAM_MACHINE", "generic-5axis-ac-trt"))
         panel.gouge.setChecked(os.environ.get("BLADECAM_GOUGE_CHECK", "1") == "1")
         ticker = QtCore.QTimer()

@@ -173,9 +173,10 @@ def check_deposit_stock(stock: dict, deposited: str) -> None:
 
 
 #: Scan points kept by :func:`tiny_case` (a random subset, seeded): the engine's cost of
-#: reconstruct, deposit, clip and correct grows with the scan; 5000 of the tiny case's 20000
-#: points still cover both flanks, the edges and the deposit.
-SCAN_POINTS = 5000
+#: reconstruct, deposit, clip and correct grows with the scan; 12000 of the tiny case's 20000
+#: points (the engine refuses fewer than ~9300 on this blade: its noise estimate would read
+#: the blade's curvature, ``reconstruction.scan_density``).
+SCAN_POINTS = 12000
 
 
 def tiny_case(

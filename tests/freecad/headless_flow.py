@@ -267,6 +267,30 @@ def _export():
     return out
 
 
+def _simulation_allowance(repair):
+    """The finishing allowance the engine says it used (simulation.json), or None."""
+    import json
+
+    path = os.path.join(os.path.dirname(repair.CldataFile), "simulation.json")
+    if not os.path.isfile(path):
+        return None
+    with open(path) as fh:
+        report = json.load(fh)
+    found = [v for k, v in _walk(report) if k == "finish_allowance_mm"]
+    return found[0] if found else None
+
+
+def _walk(node):
+    """(key, value) of every mapping entry in a JSON tree."""
+    if isinstance(node, dict):
+        for key, value in node.items():
+            yield key, value
+            yield from _walk(value)
+    elif isinstance(node, list):
+        for value in node:
+            yield from _walk(value)
+
+
 @check("save_reopen")
 def _save_reopen():
     doc = FreeCAD.getDocument("Flow")
@@ -281,6 +305,8 @@ def _save_reopen():
         "repair": _path_info(repair),
         "tool_diameter": repair.ToolDiameter.Value,
         "scallop": repair.Scallop.Value,
+        "finish_allowance": repair.FinishAllowance.Value,
+        "simulation_allowance": _simulation_allowance(repair),
         "machine": repair.Machine,
         "dialect": repair.Dialect,
         "gouge_check": repair.GougeCheck,
