@@ -32,6 +32,8 @@ def blades(tmp_path_factory):
     write_mesh(d / "nominal.ply", case.nominal_vertices, case.nominal_faces)
     write_points(d / "blade1.xyz", case.scan_points)
     (d / "corrupt.ply").write_bytes(BAD_PLY)
+    keep = np.random.default_rng(0).choice(len(case.scan_points), 1500, replace=False)
+    write_points(d / "sparse.xyz", case.scan_points[keep])
     return case, d
 
 
@@ -42,13 +44,14 @@ def _summary(out: Path) -> tuple[dict, list[dict]]:
     return summary, rows
 
 
-def _check_outputs(case, d: Path, out: Path) -> dict:
+def _check_outputs(case, d: Path, out: Path, extra: int = 0) -> dict:
+    """The good and the corrupt scan's rows (the first two), and ``extra`` more failed."""
     summary, rows = _summary(out)
-    assert [r["scan"] for r in rows] == [str(d / "blade1.xyz"), str(d / "corrupt.ply")]
-    assert [r["status"] for r in rows] == ["ok", "failed"]
+    assert [r["scan"] for r in rows[:2]] == [str(d / "blade1.xyz"), str(d / "corrupt.ply")]
+    assert [r["status"] for r in rows] == ["ok", "failed"] + ["failed"] * extra
     assert "PLY header declares 5000 vertex" in rows[1]["error"]
     assert rows[0]["worker"].startswith("tcp://127.0.0.1:")
-    assert summary["n_ok"] == 1 and summary["n_failed"] == 1
+    assert summary["n_ok"] == 1 and summary["n_failed"] == 1 + extra
     assert 0.0 < float(rows[0]["median_distance_mm"]) < 0.1 and rows[0]["n_warnings"] == "0"
     V, F = read_mesh(out / "blade1" / "deformed.ply")
     np.testing.assert_array_equal(F, case.nominal_faces)
@@ -62,12 +65,18 @@ def test_local_cluster_batch_one_corrupt_scan(blades, capsys):
     case, d = blades
     out = d / "out_local"
     args = [str(d / "nominal.ply"), str(d / "blade1.xyz"), str(d / "corrupt.ply")]
-    code = main(["batch", *args, "-o", str(out), "--reconstruct-only", "--workers", "1"])
+    sparse = str(d / "sparse.xyz")
+    code = main(["batch", *args, sparse, "-o", str(out), "--reconstruct-only", "--workers", "1"])
     assert code == 1
-    summary = _check_outputs(case, d, out)
+    summary = _check_outputs(case, d, out, extra=1)
+    # a scan too sparse for the fit: refused by name, as blade-cam reconstruct refuses it
+    row = _summary(out)[1][2]
+    assert row["scan"] == sparse and row["status"] == "failed"
+    assert "too sparse for the fit" in row["error"] and "sparse.xyz" in row["error"]
+    assert not (out / "sparse" / "deformed.ply").exists()
     assert summary["scheduler"] == "LocalCluster" and summary["n_workers"] == 1
     err = capsys.readouterr().err
-    assert "2/2 blades" in err and "blade-cam: failed:" in err and "corrupt.ply" in err
+    assert "3/3 blades" in err and "blade-cam: failed:" in err and "corrupt.ply" in err
 
 
 def test_usage_errors_before_any_work(blades, capsys, monkeypatch):
