@@ -85,7 +85,7 @@ def _damped(step, gain):
 @pytest.mark.parametrize("gain", [0.8, 0.3])
 def test_a_contracting_fit_stops_when_its_next_move_is_predicted_below_the_tolerance(gain):
     shift = np.array([0.012, -0.008, 0.005])  # within the final trimming (0.02 mm)
-    V, F, P = _box_scan(shift)
+    V, F, P = _box_scan(shift, n=1500)
     cfg = TrimmedFitConfig(**{**LOOP.__dict__, "iterations": 40, "converged_mm": 1e-5})
     plain = TrimmedFitConfig(**{**cfg.__dict__, "contraction_stop": 0.0})
     kw = dict(stage=lambda i: i + 8)  # annealed from the start
