@@ -86,7 +86,9 @@ def _damped(step, gain):
 def test_a_contracting_fit_stops_when_its_next_move_is_predicted_below_the_tolerance(gain):
     shift = np.array([0.012, -0.008, 0.005])  # within the final trimming (0.02 mm)
     V, F, P = _box_scan(shift, n=1500)
-    cfg = TrimmedFitConfig(**{**LOOP.__dict__, "iterations": 40, "converged_mm": 1e-5})
+    cfg = TrimmedFitConfig(
+        **{**LOOP.__dict__, "iterations": 40, "converged_mm": 1e-5, "contraction_stop": 0.5}
+    )
     plain = TrimmedFitConfig(**{**cfg.__dict__, "contraction_stop": 0.0})
     kw = dict(stage=lambda i: i + 8)  # annealed from the start
     step = _damped(_translation_step(F, P), gain)
@@ -96,7 +98,7 @@ def test_a_contracting_fit_stops_when_its_next_move_is_predicted_below_the_toler
     tol = cfg.converged_mm
     assert b.last_move_mm <= tol < b.last_move_mm / q  # the plain rule: the first move below
     err = np.linalg.norm(a.vertices - V - shift, axis=1).max()
-    if q < cfg.contraction_stop:  # one matching fewer, within tol / (1 - q) of the limit
+    if gain == 0.8:  # q = 0.2 < 0.5: one matching fewer, within tol / (1 - q) of the limit
         assert a.iterations == b.iterations - 1 and a.last_move_mm > tol
         assert q * a.last_move_mm <= tol and err <= tol / (1.0 - q) * 1.01
     else:  # slow contraction: the plain rule
