@@ -13,6 +13,7 @@ from blade_cam.cam.tools import BallEndMill, default_tool
 from blade_cam.cli import cmd_repair, cmd_toolpaths, cmd_transfer
 from blade_cam.errors import BladeCamInputError
 from blade_cam.io import write_mesh, write_points
+from blade_cam.tolerances import TOOLPATH
 
 
 def box(size=(40.0, 30.0, 10.0), n=9):
@@ -320,6 +321,11 @@ def test_repair_command_end_to_end(tiny_case, tmp_path):
     assert report["simulation"]["gouge_mm"] < 0.05
     prog = read_cldata(out / "repair.cl")
     assert len(prog) == report["program"]["n_moves"]
+    # The finishing allowance is said (simulation.json, CLDATA THICK) and held by the check.
+    a = TOOLPATH.finish_allowance_mm
+    assert report["program"]["finish_allowance_mm"] == a == report["gouge"]["allowance_mm"]
+    assert f"THICK/{a:.6f}" in (out / "repair.cl").read_text()
+    assert report["gouge"]["min_clearance_mm"] >= a - 0.005
     # Cutting moves stay on the deposit side: the ball centres lie outside the blade.
     r = prog.tool.radius_mm
     feed = prog.motion == Motion.FEED
