@@ -45,6 +45,7 @@ def repaired(tmp_path_factory):
     write_points(d / "scan.ply", case.scan_points)
     out = d / "out"
     args = ["repair", str(d / "nominal.ply"), str(d / "scan.ply"), "-o", str(out)]
+    args += ["--scallop", "0.01"]  # the post and the controller are tested, not the scallop
     code = main(args + ["--machine", "generic-5axis-ac-trt-tcp", "--dialect", "fanuc"])
     assert code == 0
     report = read_json(out / "simulation.json")
