@@ -1,5 +1,7 @@
 """The finishing allowance: finishing balls stand exactly ``a`` off the model, checked so."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 import trimesh
@@ -147,3 +149,16 @@ def test_an_allowance_not_below_the_deposit_height_is_refused_before_output(tmp_
     _check_allowance(0.49, deposit, "scan.ply")
     with pytest.raises(BladeCamInputError, match="deposit's height 0.500 mm"):
         _check_allowance(0.5, deposit, "scan.ply")
+
+
+def test_an_allowance_not_below_the_roughing_layers_stock_is_refused():
+    from blade_cam.cam.repair import Deposit, _check_allowance
+
+    V, F = plate()
+    path = plate_path(V, F)  # finishing pass at 0, a roughing layer at 0.6 mm
+    deposit = Deposit(np.ones(len(V), bool), np.full(len(V), 2.0), V, {})
+    _check_allowance(0.59, deposit, "scan.ply", path)
+    with pytest.raises(BladeCamInputError, match="roughing layers' 0.600 mm"):
+        _check_allowance(0.6, deposit, "scan.ply", path)
+    finishing_only = replace(path, offset_mm=np.zeros(len(path)))
+    _check_allowance(1.5, deposit, "scan.ply", finishing_only)

@@ -946,7 +946,7 @@ def _plan_step(
             )
     tool = prepared.tool
     allowance = float(opts.finish_allowance_mm)
-    _check_allowance(allowance, deposit, inputs.scan_path)
+    _check_allowance(allowance, deposit, inputs.scan_path, prepared.toolpath)
     with steps.step("transfer", 0.6, "transfer_s"):
         nominal, geometry = transfer_paths(prepared, V, F, allowance_mm=allowance)
     with steps.step("clip", 0.65, "clip_s"):
@@ -972,13 +972,27 @@ def _plan_step(
     return _Plan(prepared, nominal, planned, four_axis, corrections)
 
 
-def _check_allowance(allowance: float, deposit: Deposit, where) -> None:
-    """Refuse a finishing allowance not below the deposit's height (nothing written yet)."""
+def _check_allowance(allowance: float, deposit: Deposit, where, path=None) -> None:
+    """Refuse a finishing allowance the deposit or the roughing cannot leave.
+
+    It must stay below the deposit's height and below the stock the roughing layers of
+    ``path`` leave (they would cut under it); checked before anything is written.
+    """
     height = float(deposit.excess[deposit.mask].max()) if deposit.mask.any() else 0.0
     if allowance > 0 and not allowance < height:
         raise BladeCamInputError(
             f"--finish-allowance: expected a stock below the deposit's height {height:.3f} mm "
             f"({where}), got {allowance:g} mm"
+        )
+    if path is None or allowance == 0 or len(path) == 0:
+        return
+    floor = pass_floor(path.offset_mm, path.pass_id)
+    rough = floor[floor >= TOOLPATH.roughing_clip_margin_mm]
+    if rough.size and not allowance < rough.min():
+        raise BladeCamInputError(
+            f"--finish-allowance: expected a stock below the roughing layers' "
+            f"{rough.min():.3f} mm (they would cut under it), got {allowance:g} mm; lower it "
+            "or leave roughing out (--strategy finishing --strategy tip)"
         )
 
 
