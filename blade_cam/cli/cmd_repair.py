@@ -72,7 +72,8 @@ def register(subparsers) -> argparse.ArgumentParser:
         default=TOOLPATH.finish_allowance_mm,
         metavar="MM",
         help="stock the finishing and tip passes leave on the deformed model "
-        f"({lo:g} to {hi:g} mm, below the deposit's height; default "
+        f"({lo:g} to {hi:g} mm, below the deposit's height and the roughing layers' "
+        f"{TOOLPATH.roughing_allowance_mm:g} mm; default "
         f"{TOOLPATH.finish_allowance_mm:g}): trades the model's inward error against material "
         "left; CLDATA THICK and simulation.json say it",
     )
