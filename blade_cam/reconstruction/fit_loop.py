@@ -91,7 +91,10 @@ class TrimmedFitConfig:
         ``q`` below this and the next one, predicted as ``q`` times the last, is within
         ``converged_mm``: a linearly converging fit then stands within about
         ``converged_mm / (1 - q)`` of its limit, as the plain rule leaves it within
-        ``q converged_mm / (1 - q)``; one matching and solve fewer. 0: off.
+        ``q converged_mm / (1 - q)``; one matching and solve fewer. 0 (the default): off —
+        at 0.5 the default case saved one matching (0.2 s CPU), but a fit stopping one
+        iteration earlier moved the deposit mask's threshold crossings, and the same blade
+        as a triangle soup and welded then differed by 0.014 mm (test_geometry_seams).
     """
 
     iterations: int
@@ -101,7 +104,7 @@ class TrimmedFitConfig:
     converged_mm: float
     same_faces_mm: float = 0.0
     min_points: int = 100
-    contraction_stop: float = 0.5
+    contraction_stop: float = 0.0
 
 
 @dataclass(frozen=True)
