@@ -86,3 +86,17 @@ def test_a_step_nominal_gives_deformed_step_in_the_repair_set(tmp_path, monkeypa
     deformed_step(out, tmp_path / "n.step", V, V_def, F, {"nominal_to_scan": np.eye(4).tolist()})
     np.testing.assert_array_equal(calls[1][2], np.eye(4))
     assert _SET_NAMES.match("deformed.step") and not _SET_NAMES.match("deformed.stp.txt")
+
+
+def test_a_deformed_model_with_the_nominal_files_duplicate_faces_is_accepted(tmp_path):
+    """``repair --deformed`` on a nominal with repeated triangles (STL exports): the reader
+    drops them from the nominal, and the given model, written with the file's faces, is
+    cleaned by the same rule (before: refused, "expected 6708 faces, got 7378")."""
+    V, F, _ = two_shells()
+    dup = np.vstack([F, F[::7], F[3::11, ::-1]])  # repeated, some the other way round
+    write_mesh(tmp_path / "nominal.ply", V, dup)
+    np.save(tmp_path / "scan.npy", V[:50])
+    V_nom, F_read, P = read_inputs(tmp_path / "nominal.ply", tmp_path / "scan.npy")
+    assert len(F_read) == len(F) and len(V_nom) == len(V)
+    V_def, _ = deformed_model(V_nom, F_read, P, deformed=(V + 0.1, dup))
+    np.testing.assert_allclose(V_def, V + 0.1)

@@ -398,7 +398,9 @@ def deformed_model(V_nom, F, P, *, config=None, deformed=None) -> tuple[np.ndarr
         }
     V, F_d = read_mesh(deformed) if isinstance(deformed, str | Path) else deformed
     V, F_d = as_mesh(V, F_d, name="deformed")
-    if len(V) != len(V_nom):  # a reconstruction of the nominal as given: its seams merged too
+    if len(V) != len(V_nom) or len(F_d) != len(F):
+        # a reconstruction of the nominal as given (its seams, repeated and collapsed
+        # triangles in the file): cleaned by the rule read_nominal applied to the nominal
         merged = weld_seams(V, F_d)
         V, F_d = merged.vertices, merged.faces
     # The same triangles, whatever their winding (the nominal's is made outward here).
