@@ -95,3 +95,16 @@ def test_the_case_scan_is_dense_enough(tiny_case_dir):
     V, F = read_mesh(tiny_case_dir / "nominal.ply")
     d = check_scan_density(V, F, read_points(tiny_case_dir / "scan.ply"))
     assert d.sufficient and d.needed_points == d.points
+
+
+def test_the_repair_api_refuses_a_sparse_scan_before_the_work(tmp_path, tiny_case_dir):
+    """``run_repair`` (the API, and each blade of a batch) checks as the command does."""
+    from blade_cam.cam.repair import run_repair
+    from blade_cam.errors import BladeCamInputError
+
+    S = read_points(tiny_case_dir / "scan.ply")
+    sparse = S[np.random.default_rng(0).choice(len(S), 1500, replace=False)]
+    write_points(tmp_path / "few.xyz", sparse)
+    with pytest.raises(BladeCamInputError, match="few.xyz: too sparse for the fit: 1500 points"):
+        run_repair(tiny_case_dir / "nominal.ply", tmp_path / "few.xyz", tmp_path / "out")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["few.xyz"]

@@ -919,12 +919,26 @@ def _read_step(nominal_path, scan_path, prepared: PreparedNominal | None) -> _In
 
 
 def _model_step(inputs: _Inputs, opts: RepairOptions, deformed, steps: _Steps) -> _Model:
-    """Steps 2–3: the deformed model and the deposit on it."""
+    """Steps 2–3: the deformed model and the deposit on it.
+
+    The checks of ``blade-cam reconstruct`` first (here for the command, the API and every
+    blade of a batch alike, STEP nominals included): a scan holding a second blade apart from
+    the first is refused, and, when the model is to be fitted, a scan too sparse for the fit.
+    """
+    from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
+    from blade_cam.reconstruction.scan_density import check_scan_density
+
     F, P = inputs.F, inputs.P
+    name = str(inputs.scan_path)
+    check_one_blade(inputs.V_nom, F, P, name=name)
+    if deformed is None:
+        check_scan_density(inputs.V_nom, F, P, name=name)
     with steps.step("reconstruct", 0.05, "reconstruct_s"):
         V, rec_report = deformed_model(
             inputs.V_nom, F, P, config=opts.reconstruction_config, deformed=deformed
         )
+        if deformed is None:  # a blisk neighbour joined at the hub: refused by name
+            check_no_other_blade(inputs.V_nom, F, V, P, name=name)
     with steps.step("deposit", 0.45, "deposit_s"):
         query = MeshQuery(V, F)
         deposit = find_deposit(P, V, F, query=query, where=str(inputs.scan_path))

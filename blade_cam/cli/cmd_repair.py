@@ -123,9 +123,8 @@ def run(args: argparse.Namespace) -> int:
     if args.tool_diameter is not None or cheap:  # the blade's size decides the largest ball
         from blade_cam.io import read_mesh
 
-        V_nom, F_nom = read_mesh(args.nominal)
+        V_nom, _ = read_mesh(args.nominal)
         check_tool_fits_blade(tool, V_nom, nominal=args.nominal)
-        _check_scan(V_nom, F_nom, args.scan)  # STEP: tessellated once, by the repair
     config = None
     if args.method:
         from blade_cam.reconstruction.config import ReconstructionConfig
@@ -192,17 +191,6 @@ def run(args: argparse.Namespace) -> int:
     for key, path in result.files.items():
         print(f"  {key}: {path}")
     return 0
-
-
-def _check_scan(V_nom, F_nom, scan: str) -> None:
-    """Refuse a scan too sparse for the fit, or of several blades, before the work starts."""
-    from blade_cam.io.points_io import read_scan
-    from blade_cam.reconstruction.scan_blades import check_one_blade
-    from blade_cam.reconstruction.scan_density import check_scan_density
-
-    P = read_scan(scan).points
-    check_scan_density(V_nom, F_nom, P, name=scan)
-    check_one_blade(V_nom, F_nom, P, name=scan)
 
 
 def _tool_options_given(args: argparse.Namespace) -> bool:
