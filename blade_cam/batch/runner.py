@@ -218,18 +218,13 @@ def _reconstruct_blade(nominal_mesh, scan: str, outdir: str, options: dict) -> d
         import numpy as np
 
         from blade_cam.io import read_points, write_json, write_mesh
-        from blade_cam.reconstruction import reconstruct
-        from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
-        from blade_cam.reconstruction.scan_density import check_scan_density
+        from blade_cam.reconstruction.checked import checked_reconstruct
 
         V, F = nominal_mesh
         P = read_points(scan)
         # the checks of ``blade-cam reconstruct``: a sparse scan or a second blade in it is a
         # failed row naming the scan, not a model fitted to the wrong points
-        check_scan_density(V, F, P, name=scan)
-        check_one_blade(V, F, P, name=scan)
-        rec = reconstruct((V, F), P, options.get("reconstruction_config"))
-        check_no_other_blade(V, F, rec.vertices, P, name=scan)
+        rec = checked_reconstruct((V, F), P, options.get("reconstruction_config"), name=scan)
         out = Path(outdir)
         out.mkdir(parents=True, exist_ok=True)
         write_mesh(out / "deformed.ply", rec.vertices, rec.faces)

@@ -75,7 +75,7 @@ from blade_cam.geometry.mesh_ops import mesh_components, signed_volume
 from blade_cam.geometry.seams import weld_seams
 from blade_cam.io import as_mesh, read_mesh, read_points, write_json, write_mesh
 from blade_cam.io.atomic import atomic_directory, check_output_folder, write_text_atomic
-from blade_cam.reconstruction.pipeline import reconstruct
+from blade_cam.reconstruction.checked import checked_reconstruct
 from blade_cam.reconstruction.trust import orient_nominal
 from blade_cam.tolerances import TOOLPATH
 
@@ -370,7 +370,9 @@ def read_inputs(nominal_path, scan_path) -> tuple[np.ndarray, np.ndarray, np.nda
     return V_nom, F, read_points(scan_path)
 
 
-def deformed_model(V_nom, F, P, *, config=None, deformed=None) -> tuple[np.ndarray, dict]:
+def deformed_model(
+    V_nom, F, P, *, config=None, deformed=None, name: str = "scan"
+) -> tuple[np.ndarray, dict]:
     """Step 2: the deformed model with the nominal's faces, and its report entry.
 
     Parameters
@@ -382,6 +384,9 @@ def deformed_model(V_nom, F, P, *, config=None, deformed=None) -> tuple[np.ndarr
     config : ReconstructionConfig, optional
     deformed : str or Path or tuple, optional
         A model already reconstructed (same faces): used as it is.
+    name : str
+        The scan's file name, for the scan checks' messages
+        (:func:`~blade_cam.reconstruction.checked.checked_reconstruct`).
 
     Returns
     -------
@@ -389,7 +394,7 @@ def deformed_model(V_nom, F, P, *, config=None, deformed=None) -> tuple[np.ndarr
     report : dict
     """
     if deformed is None:
-        rec = reconstruct((V_nom, F), P, config)
+        rec = checked_reconstruct((V_nom, F), P, config, name=name)
         if not np.array_equal(np.asarray(rec.faces), F):
             raise BladeCamInputError("reconstruction: the faces changed (internal error)")
         return np.asarray(rec.vertices, dtype=np.float64), {
@@ -921,24 +926,21 @@ def _read_step(nominal_path, scan_path, prepared: PreparedNominal | None) -> _In
 def _model_step(inputs: _Inputs, opts: RepairOptions, deformed, steps: _Steps) -> _Model:
     """Steps 2–3: the deformed model and the deposit on it.
 
-    The checks of ``blade-cam reconstruct`` first (here for the command, the API and every
-    blade of a batch alike, STEP nominals included): a scan holding a second blade apart from
-    the first is refused, and, when the model is to be fitted, a scan too sparse for the fit.
+    The scan checks of ``blade-cam reconstruct`` (here for the command, the API and every
+    blade of a batch alike, STEP nominals included): around the fit
+    (:func:`~blade_cam.reconstruction.checked.checked_reconstruct`); with a model given, the
+    one that still matters (a second blade apart, whose points would read as deposit).
     """
-    from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
-    from blade_cam.reconstruction.scan_density import check_scan_density
-
     F, P = inputs.F, inputs.P
     name = str(inputs.scan_path)
-    check_one_blade(inputs.V_nom, F, P, name=name)
-    if deformed is None:
-        check_scan_density(inputs.V_nom, F, P, name=name)
+    if deformed is not None:
+        from blade_cam.reconstruction.scan_blades import check_one_blade
+
+        check_one_blade(inputs.V_nom, F, P, name=name)
     with steps.step("reconstruct", 0.05, "reconstruct_s"):
         V, rec_report = deformed_model(
-            inputs.V_nom, F, P, config=opts.reconstruction_config, deformed=deformed
+            inputs.V_nom, F, P, config=opts.reconstruction_config, deformed=deformed, name=name
         )
-        if deformed is None:  # a blisk neighbour joined at the hub: refused by name
-            check_no_other_blade(inputs.V_nom, F, V, P, name=name)
     with steps.step("deposit", 0.45, "deposit_s"):
         query = MeshQuery(V, F)
         deposit = find_deposit(P, V, F, query=query, where=str(inputs.scan_path))

@@ -100,9 +100,8 @@ def run(args: argparse.Namespace) -> int:
     from blade_cam.io.atomic import atomic_outputs, check_output_file
     from blade_cam.io.formats import Kind, write_suffixes
     from blade_cam.io.points_io import read_scan
-    from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel, reconstruct
-    from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
-    from blade_cam.reconstruction.scan_density import check_scan_density
+    from blade_cam.reconstruction import ReconstructionConfig, ReconstructionLabel
+    from blade_cam.reconstruction.checked import checked_reconstruct
     from blade_cam.reconstruction.step_export import write_deformed_step
 
     solid_suffixes = write_suffixes(Kind.SOLID)
@@ -131,8 +130,6 @@ def run(args: argparse.Namespace) -> int:
     scan = read_scan(args.scan)
     P = scan.points
     say(scan.note)
-    check_scan_density(V, F, P, name=args.scan, seed=args.seed)  # before the work
-    check_one_blade(V, F, P, name=args.scan, seed=args.seed)
     cfg = ReconstructionConfig(method=args.method, span_axis=args.span_axis, seed=args.seed)
     if args.match_points is not None:
         cfg = dataclasses.replace(cfg, match_points=args.match_points)
@@ -140,8 +137,7 @@ def run(args: argparse.Namespace) -> int:
     def progress(step: str, fraction: float) -> None:
         say(f"[{100 * fraction:5.1f}%] {step.replace('_', ' ')}")
 
-    rec = reconstruct((V, F), P, cfg, progress=progress)
-    check_no_other_blade(V, F, rec.vertices, P, name=args.scan, seed=args.seed)  # a neighbour
+    rec = checked_reconstruct((V, F), P, cfg, name=args.scan, seed=args.seed, progress=progress)
     doc = None
     if args.report is not None:
         counts = {
