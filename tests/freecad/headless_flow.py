@@ -276,19 +276,7 @@ def _simulation_allowance(repair):
         return None
     with open(path) as fh:
         report = json.load(fh)
-    found = [v for k, v in _walk(report) if k == "finish_allowance_mm"]
-    return found[0] if found else None
-
-
-def _walk(node):
-    """(key, value) of every mapping entry in a JSON tree."""
-    if isinstance(node, dict):
-        for key, value in node.items():
-            yield key, value
-            yield from _walk(value)
-    elif isinstance(node, list):
-        for value in node:
-            yield from _walk(value)
+    return report.get("program", {}).get("finish_allowance_mm")
 
 
 @check("save_reopen")
