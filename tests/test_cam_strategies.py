@@ -385,3 +385,55 @@ def test_the_last_finishing_loop_reaches_a_flat_tip_rim_of_a_remeshed_nominal():
     band = P @ up > top - 0.3
     left = _material_left(P[band], g.centre, tool.radius_mm)
     assert np.quantile(left, 0.99) <= 0.01 + 2e-3
+
+
+def _sloped_tip_blade(slope=0.25, band_mm=1.2):
+    """Elliptic prism (15 x 4 mm) whose tip cap is the plane z = 20 + slope x (Rotor 37's
+    tip follows the casing cone), labelled as the segmentation labels such a tip: the cap
+    and a band of flank ``band_mm`` below the rim TIP, the bottom PLATFORM."""
+    V, F = ring_cylinder(1.0, 2.0, 120, 31)
+    top = 20.0 + slope * 15.0 * V[:, 0]
+    V = np.column_stack([15.0 * V[:, 0], 4.0 * V[:, 1], (V[:, 2] + 1.0) / 2.0 * top])
+    lab = np.where(V[:, 1] >= 0, int(Region.SUCTION), int(Region.PRESSURE)).astype(np.int8)
+    lab[V[:, 2] > 20.0 + slope * V[:, 0] - band_mm] = Region.TIP
+    lab[-2] = Region.PLATFORM
+    return V, F, lab
+
+
+def test_finishing_and_tip_passes_cover_the_flank_band_labelled_tip_below_a_sloped_tip():
+    """Steep TIP triangles are the loops' (the cap passes take the ones facing the span).
+
+    On the old rule they belonged to neither strategy: the loops stopped below them and
+    the band was left ~0.1 mm high (0.107 mm on Rotor 37 against its own model).
+    """
+    from blade_cam.geometry.mesh_ops import face_normals
+
+    V, F, lab = _sloped_tip_blade()
+    tool = default_tool()
+    h, up = 0.01, (0.0, 0.0, 1.0)
+    kw = {"scallop_mm": h, "span_axis": up}
+    centres = [
+        evaluate(p, V, F).centre[p.motion == Motion.FEED]
+        for p in (
+            isoparametric_finishing(V, F, lab, tool, span_range=(0.5, 1.0), **kw),
+            tip_finishing(V, F, lab, tool, **kw),
+        )
+    ]
+    steep = np.abs(face_normals(V, F)[:, 2]) < 0.7
+    upper = np.flatnonzero(steep & (V[F, 2].min(axis=1) > 12.0))
+    P = _surface_samples(V, F, upper, 20.0)
+    left = _material_left(P, np.vstack(centres), tool.radius_mm)
+    assert np.quantile(left, 0.99) <= h + 2e-3  # old rule: 0.27 mm
+    # between a sloped rim and the last loop below it the cap ball stands on the cap: at
+    # most a stepover s below the rim, s² / 2r = 4h − 2h²/r (old rule: 0.37 mm)
+    assert left.max() <= 4 * h
+    # a TIP-labelled shell apart from the blade (a shroud) is not sliced with the flank
+    box_V = np.array([[x, y, z] for x in (-3, 3) for y in (-3, 3) for z in (30, 32)], float)
+    box_F = np.array(
+        [[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+         [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]]
+    )  # fmt: skip
+    V2, F2 = np.vstack([V, box_V]), np.vstack([F, box_F + len(V)])
+    lab2 = np.r_[lab, np.full(8, int(Region.TIP), np.int8)]
+    fin = isoparametric_finishing(V2, F2, lab2, tool, scallop_mm=0.05, span_axis=(0, 0, 1))
+    assert fin.face.max() < len(F)

@@ -385,6 +385,44 @@ def _region_faces(V, F, lab, a, regions) -> np.ndarray:
     return np.flatnonzero(wanted)
 
 
+def _flank_faces(V, F, lab, a, regions) -> np.ndarray:
+    """Triangles the finishing loops slice: ``regions``' faces and the tip's steep ones.
+
+    With the airfoil flank among ``regions`` (not the tip), the TIP triangles that
+    :func:`_tip_faces` leaves to the cap passes (facing more than ``_TIP_CAP_ANGLE_DEG``
+    away from the span) are flank too, where they share a shell with the airfoil: the
+    segmentation labels a band of flank below a sloped or rounded tip TIP (Rotor 37's
+    tip, on the casing cone, climbs 7 mm along the chord), and those triangles belonged to
+    neither strategy — the loops stopped below them in fragments and the band was left
+    0.1 mm high. So the two strategies cover the airfoil and its tip between them.
+    """
+    faces = _region_faces(V, F, lab, a, regions)
+    if int(Region.TIP) in [int(x) for x in regions] or not faces.size:
+        return faces
+    if not np.isin([int(x) for x in regions], [int(x) for x in AIRFOIL_REGIONS]).any():
+        return faces
+    from blade_cam.segmentation.nominal_regions import face_regions
+
+    tip = face_regions(V, F, lab, span_axis=a) == int(Region.TIP)
+    steep = face_normals(V, F) @ a <= np.cos(np.radians(_TIP_CAP_ANGLE_DEG))
+    extra = np.flatnonzero(tip & steep)
+    if not extra.size:
+        return faces
+    shell = _vertex_shells(len(V), F)
+    extra = extra[np.isin(shell[F[extra, 0]], np.unique(shell[F[faces, 0]]))]
+    return np.union1d(faces, extra)
+
+
+def _vertex_shells(n: int, F) -> np.ndarray:
+    """Connected component (shell) of every vertex through the triangles' edges."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    graph = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    return connected_components(graph, directed=False)[1]
+
+
 def _group_normals(V, F, faces) -> np.ndarray:
     """Unit vertex normals from the triangles ``faces`` only (all triangles elsewhere).
 
@@ -660,8 +698,9 @@ def isoparametric_finishing(
             f"labels: no vertex carries the regions {[Region(x).name for x in regions]}"
         )
     h = V @ a
-    lo, hi = _range(h, span_range, span_units, h[blade_v].min(), h[blade_v].max())
-    faces = _region_faces(V, F, lab, a, regions)
+    faces = _flank_faces(V, F, lab, a, regions)
+    top = max(h[blade_v].max(), h[F[faces]].max()) if faces.size else h[blade_v].max()
+    lo, hi = _range(h, span_range, span_units, h[blade_v].min(), top)
     if faces.size:
         h_faces = h[F[faces]]
         lo = max(lo, float(h_faces.min()) + _SECTION_END_INSET_MM)
