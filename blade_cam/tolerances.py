@@ -19,6 +19,9 @@ class GeometryTolerances:
     degenerate_area_mm2: float = 1e-14
     #: Distance within which two points are the same point (mm).
     coincident_mm: float = 1e-7
+    #: Seam copies of a vertex merge within this many float32 steps at the mesh's largest
+    #: coordinate (1.3e-4 mm at 70 mm): copies computed apart differ in their last bits.
+    seam_float32_ulps: float = 16.0
 
 
 @dataclass(frozen=True)

@@ -140,3 +140,26 @@ def test_the_cam_reads_a_soup_nominal_and_its_reconstruction_merged(tiny_case_di
     Vd, rep = deformed_model(Vn, Fn, None, deformed=(moved, Fs))
     assert rep == {"given": "arrays"}
     np.testing.assert_allclose(Vd, Vn + [0.0, 0.0, 0.01], atol=1e-12)
+
+
+def test_seam_copies_apart_in_their_last_bits_merge():
+    # A soup of a 70 mm cube whose corner copies were computed apart (1e-6 mm jitter, the
+    # float32 steps at 70 mm are 4e-6 mm): the exact 1e-7 mm grid merged none of them.
+    V, F = _cube()
+    Vs, Fs = _soup(70.0 * V, F)
+    jitter = np.random.default_rng(0).normal(0.0, 1e-6, Vs.shape)
+    w = weld_seams(Vs + jitter, Fs)
+    assert len(w.vertices) == 8 and len(w.faces) == 12 and w.merged == 28
+    assert np.abs(w.vertices[w.to_welded] - Vs).max() < 1e-5
+
+
+def test_short_edges_and_their_neighbours_never_merge():
+    # An open strip whose rim has an edge 1e-5 mm long at 70 mm (inside the float32
+    # tolerance): its ends are joined by an edge, so they stay apart; a vertex 1e-5 mm
+    # from a rim vertex whose shortest edge is 1e-5 mm stays apart too.
+    V = np.array([[70, 0, 0], [70 + 1e-5, 0, 0], [70, 1, 0], [71, 1, 0]], dtype=float)
+    F = np.array([[0, 1, 2], [1, 3, 2]])
+    assert weld_seams(V, F).merged == 0
+    V2 = np.vstack([V, [[70 - 1e-5, 0, 0], [69, 1, 0]]])
+    F2 = np.vstack([F, [[4, 0, 5]]])
+    assert weld_seams(V2, F2).merged == 0

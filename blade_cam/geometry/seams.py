@@ -56,9 +56,12 @@ def weld_seams(V: np.ndarray, F: np.ndarray, *, tolerance_mm: float | None = Non
     V : (n, 3) float
     F : (m, 3) int
     tolerance_mm : float, optional
-        Vertices are coincident when they fall on the same point of a grid of this size
-        (default ``GEOMETRY.coincident_mm``; the copies of a seam vertex are written from
-        the same number, so they are equal, not merely close).
+        Boundary vertices closer than this are coincident (default: the larger of
+        ``GEOMETRY.coincident_mm`` and ``GEOMETRY.seam_float32_ulps`` single-precision
+        steps at the mesh's largest coordinate: the copies of a seam vertex computed
+        apart, e.g. a face-by-face export moved in float32, differ in their last bits).
+        Two vertices joined by an edge, or closer to each other than a tenth of their
+        shortest edge is not, never merge: a fine mesh keeps its short edges.
 
     Returns
     -------
@@ -71,11 +74,7 @@ def weld_seams(V: np.ndarray, F: np.ndarray, *, tolerance_mm: float | None = Non
     rim = np.unique(boundary_edges(F))
     if len(rim) < 2:
         return identity
-    tol = GEOMETRY.coincident_mm if tolerance_mm is None else float(tolerance_mm)
-    key = np.round(V[rim] / tol).astype(np.int64)
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    target = np.arange(n)
-    target[rim] = rim[first[inverse.reshape(-1)]]  # each rim vertex -> first of its group
+    target = _first_of_groups(V, F, rim, _tolerance(V, F, tolerance_mm))
     if np.all(target == np.arange(n)):
         return identity
     keep_vertex = target == np.arange(n)
@@ -83,6 +82,49 @@ def weld_seams(V: np.ndarray, F: np.ndarray, *, tolerance_mm: float | None = Non
     to_welded = rank[target]
     Fw = _distinct_faces(to_welded[F])
     return SeamWeld(V[keep_vertex], Fw, to_welded, int(n - keep_vertex.sum()))
+
+
+def _tolerance(V: np.ndarray, F: np.ndarray, tolerance_mm: float | None) -> float:
+    if tolerance_mm is not None:
+        return float(tolerance_mm)
+    scale = float(np.abs(V[np.unique(F)]).max()) if len(F) else 0.0
+    ulp = GEOMETRY.seam_float32_ulps * float(np.finfo(np.float32).eps) * scale
+    return max(GEOMETRY.coincident_mm, ulp)
+
+
+def _first_of_groups(V: np.ndarray, F: np.ndarray, rim: np.ndarray, tol: float) -> np.ndarray:
+    """Each vertex's target: the first rim vertex of its group of coincident ones.
+
+    Pairs of rim vertices within ``tol`` (a k-d tree; an exact grid would split a jittered
+    pair straddling a cell boundary), not joined by an edge and closer than a tenth of
+    their shortest edge, are joined; groups are their connected components.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(V)
+    target = np.arange(n)
+    pairs = cKDTree(V[rim]).query_pairs(tol, output_type="ndarray")
+    if len(pairs) == 0:
+        return target
+    a, b = rim[pairs[:, 0]], rim[pairs[:, 1]]
+    E = np.sort(np.vstack([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    length = np.linalg.norm(V[E[:, 0]] - V[E[:, 1]], axis=1)
+    shortest = np.full(n, np.inf)
+    np.minimum.at(shortest, E[:, 0], length)
+    np.minimum.at(shortest, E[:, 1], length)
+    gap = np.linalg.norm(V[a] - V[b], axis=1)
+    joined = np.isin(a * n + b, E[:, 0] * n + E[:, 1])  # a < b: query_pairs sorts them
+    ok = ~joined & (gap < 0.1 * np.minimum(shortest[a], shortest[b]))
+    if not ok.any():
+        return target
+    a, b = a[ok], b[ok]
+    graph = coo_matrix((np.ones(len(a)), (a, b)), shape=(n, n))
+    _, comp = connected_components(graph, directed=False)
+    first = np.full(comp.max() + 1, n)
+    np.minimum.at(first, comp, np.arange(n))
+    return first[comp]
 
 
 def _distinct_faces(F: np.ndarray) -> np.ndarray:
