@@ -357,6 +357,7 @@ def build_inputs(case: Path, work: Path, *, repair: bool) -> list[Row]:
         "scan_one_side", "only one flank scanned", _write_xyz(work / "side.xyz", side), "refuse"
     )
     _new_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd)
+    _round3_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd)
     second, neighbour = _other_blades(Vr, Fr, case)
     scan_row(
         "scan_second_blade",
@@ -489,6 +490,411 @@ def _new_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd) -
             [cmd, str(_write_stl(work / "m.stl", V / 1000.0, F)), str(case / "scan.ply")],
         )
     )
+
+
+# --------------------------------------------------------------------------------------
+# round 3 (issue 10, helper W): handedness, OBJ/PLY polygons, jittered seams, slivers,
+# T-junctions, a flank hole, debris, an open tip, orphan vertices, dense nominals; scans
+# with a band missing, outliers, stripes, anisotropic noise, NaN rows, duplicates, E57
+# with two poses.
+
+
+def _round3_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd) -> None:
+    """Third round: inputs of other structure than blade_cam's own (issue 10, helper W)."""
+    from blade_cam.io.mesh_io import read_mesh
+
+    rng = np.random.default_rng(23)
+    meta = json.loads((case / "case.json").read_text())
+    T = np.asarray(meta["scan_to_blade"])
+    R, t = T[:3, :3], T[:3, 3]
+    labels = {k: np.asarray(v) for k, v in meta["labels"].items()}
+    n = len(V)
+    same = np.arange(n)
+    Vd, Fd = read_mesh(case / "deposited.ply")
+
+    # a left-handed blade: nominal, truth and scan mirrored in the blade frame's y
+    D = np.diag([1.0, -1.0, 1.0])
+    A = R.T @ D @ R  # scan frame -> mirrored scan frame: x' = A x + b
+    b = (t @ D - t) @ R
+    mirror_scan = _write_xyz(work / "scan_mirror.xyz", S @ A.T + b)
+    rows.append(
+        Row(
+            "mirrored",
+            "left-handed blade: nominal, truth and scan mirrored (faces rewound outward)",
+            "works",
+            [cmd, str(_write_ply(work / "mirror.ply", V @ D, F[:, ::-1])), str(mirror_scan)],
+            vmap=same,
+            frame=(A, b),
+        )
+    )
+    nominal_row(
+        "mirrored_nominal_only",
+        "left-handed nominal, the right-handed blade's scan",
+        work / "mirror.ply",
+        "refuse",
+    )
+    obj, obj_map = _write_group_obj(work / "groups.obj", V, F, rng)
+    nominal_row(
+        "obj_ngons_groups",
+        "OBJ: 4 'o' groups, each with its own vertices (seams), vt/vn, n-gon fans, "
+        "negative indices",
+        obj,
+        vmap=obj_map,
+    )
+    nominal_row(
+        "ply_quads",
+        "PLY with quad and triangle faces (list uchar int)",
+        _write_poly_ply(work / "quads.ply", V, F),
+    )
+    orphan_V, orphan_F, orphan_map = _orphans(V, F, rng)
+    nominal_row(
+        "orphan_vertices",
+        "60 unreferenced vertices scattered through the vertex list",
+        _write_ply(work / "orphans.ply", orphan_V, orphan_F),
+        vmap=orphan_map,
+    )
+    soup = V[F.reshape(-1)] + rng.normal(0.0, 1e-6, (3 * len(F), 3))
+    nominal_row(
+        "soup_jitter",
+        "triangle soup, each corner's copies 1e-6 mm apart (unwelded, jittered)",
+        _write_ply(work / "soup_jitter.ply", soup, np.arange(3 * len(F)).reshape(-1, 3)),
+        vmap=F.reshape(-1),
+    )
+    Vs, Fs, smap = _jittered_seam(V, F, rng)
+    nominal_row(
+        "seam_jitter",
+        "a chordwise seam at mid-span: upper half's rim vertices copied, 1e-6 mm off",
+        _write_ply(work / "seam_jitter.ply", Vs, Fs),
+        vmap=smap,
+    )
+    nominal_row(
+        "slivers",
+        "300 edges split 0.1 % from an end (sliver triangles, conforming)",
+        _write_ply(work / "slivers.ply", *_split_edges(V, F, rng, 300, 0.001, both=True)),
+    )
+    nominal_row(
+        "t_junctions",
+        "200 edges split on one side only (T-junctions: cracks of zero width)",
+        _write_ply(work / "tjunction.ply", *_split_edges(V, F, rng, 200, 0.5, both=False)),
+    )
+    hole = _flank_hole(V, F, labels, radius=3.0)
+    nominal_row(
+        "flank_hole",
+        "a 6 mm hole in the pressure flank at mid-span",
+        _write_ply(work / "flank_hole.ply", *hole[:2]),
+        vmap=hole[2],
+    )
+    debris = _debris(V, rng)
+    nominal_row(
+        "debris_shells",
+        "5 loose triangles 30-60 mm from the blade (debris shells)",
+        _write_ply(work / "debris.ply", np.vstack([V, debris]), np.vstack([F, _debris_faces(n)])),
+    )
+    cap = np.zeros(n, bool)
+    cap[labels["tip"]] = True
+    opened = _drop_vertices(V, F, cap)
+    nominal_row(
+        "open_tip",
+        "no tip cap: the tip's inner vertices and their faces removed",
+        _write_ply(work / "open_tip.ply", *opened[:2]),
+        vmap=opened[2],
+    )
+    for times in (2, 3):
+        Vk, Fk = _subdivide(V, F, times)
+        nominal_row(
+            f"nominal_{len(Fk) // 1000}k",
+            f"midpoint-subdivided x{times}: {len(Vk)} vertices, {len(Fk)} faces",
+            _write_ply(work / f"dense{times}.ply", Vk, Fk),
+        )
+
+    # scans
+    B = S @ R.T + t  # blade frame, span along +z
+    z = B[:, 2]
+    lo, hi = np.quantile(z[z > 0], [0.0, 1.0])
+    band = (z > lo + 0.45 * (hi - lo)) & (z < lo + 0.6 * (hi - lo))
+    scan_row(
+        "scan_band_missing",
+        "a band of 15 % of the span not scanned (45-60 %)",
+        _write_xyz(work / "scan_band.xyz", S[~band]),
+    )
+    k = rng.choice(len(S), len(S) // 20, replace=False)
+    out = S.copy()
+    out[k] += _unit_rows(rng.normal(size=(len(k), 3))) * rng.uniform(0.3, 3.0, (len(k), 1))
+    scan_row(
+        "scan_outliers_5pct",
+        "5 % of the points moved 0.3-3 mm off in random directions",
+        _write_xyz(work / "scan_out5.xyz", out),
+    )
+    dense = _sample(Vd, Fd, 60000, 9)
+    dB = dense @ R.T + t
+    phase = np.mod(dB[:, 0], 2.0) < 0.5
+    keep = phase | (rng.random(len(dense)) < 0.1)
+    scan_row(
+        "scan_stripes",
+        "line-scanner stripes: 0.5 mm dense bands every 2 mm, 10 % density between",
+        _write_xyz(work / "scan_stripes.xyz", dense[keep]),
+    )
+    view = _unit(np.array([0.3, -1.0, 0.4]))
+    aniso = _sample(Vd, Fd, 20000, 10, noise=0.0) + rng.normal(0.0, 0.05, (20000, 1)) * view
+    scan_row(
+        "scan_view_noise",
+        "0.05 mm noise along one view direction (not the normal), 20k points",
+        _write_xyz(work / "scan_view.xyz", aniso),
+    )
+    bad = S.copy()
+    k = rng.choice(len(S), 200, replace=False)
+    bad[k[:150]] = np.nan
+    bad[k[150:], 1] = np.inf
+    scan_row(
+        "scan_nan_rows",
+        "XYZ with 150 'nan' rows and 50 'inf' values (an organised scanner export)",
+        _write_xyz(work / "scan_nan.xyz", bad),
+        "refuse",
+    )
+    np.save(work / "scan_nan.npy", bad)
+    scan_row("scan_nan_npy", "the same as NPY", work / "scan_nan.npy", "refuse")
+    k = rng.choice(len(S), len(S) // 3, replace=False)
+    scan_row(
+        "scan_duplicates",
+        "every point twice, a third of them three times (two passes merged)",
+        _write_xyz(work / "scan_dup.xyz", np.vstack([S, S, S[k]])),
+    )
+    scan_row(
+        "scan_e57_two_poses",
+        "E57 (pye57) of two scans in metres, each in its own pose",
+        _write_e57_two(work / "two_poses.e57", S, rng),
+    )
+
+
+def _unit_rows(X):
+    return X / np.linalg.norm(X, axis=1, keepdims=True)
+
+
+def _write_group_obj(path: Path, V, F, rng):
+    """An OBJ in four ``o`` groups, each writing its own vertices (seams between them).
+
+    Faces are grouped by the octant of their centroid in the first two principal axes;
+    each group writes the vertices it uses (``v``, ``vt``, ``vn``), faces as
+    ``f v/vt/vn``, fans of three triangles round a vertex as one pentagon, and the last
+    group's faces with negative (relative) indices. Saves the file vertex -> nominal vertex
+    map.
+    """
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    X = V - V.mean(0)
+    ax = np.linalg.svd(X, full_matrices=False)[2]
+    c = m.triangles_center - V.mean(0)
+    group = (c @ ax[0] > 0).astype(int) * 2 + (c @ ax[1] > 0).astype(int)
+    vn = m.vertex_normals
+    lines = ["# exported by hand", "mtllib none.mtl"]
+    vmap: list[int] = []
+    for g in range(4):
+        fg = F[group == g]
+        used = np.unique(fg)
+        local = -np.ones(len(V), np.int64)
+        local[used] = np.arange(len(used)) + len(vmap) + 1  # 1-based file index
+        lines.append(f"o part_{g}")
+        lines += [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in V[used]]
+        lines += [f"vt {u:.4f} {w:.4f}" for u, w in rng.random((len(used), 2))]
+        lines += [f"vn {a:.5f} {b:.5f} {c:.5f}" for a, b, c in vn[used]]
+        lines.append("usemtl steel")
+        vmap += used.tolist()
+        total = len(vmap)
+        for poly in _fans(fg):
+            ids = local[poly]
+            if g == 3:  # negative indices, relative to the vertices read so far
+                toks = [f"{i - total - 1}/{i - total - 1}/{i - total - 1}" for i in ids]
+            else:
+                toks = [f"{i}/{i}/{i}" for i in ids]
+            lines.append("f " + " ".join(toks))
+    path.write_text("\n".join(lines) + "\n")
+    return path, np.asarray(vmap)
+
+
+def _fans(F):
+    """Polygons of ``F``: fans of up to three triangles round a vertex as one polygon.
+
+    Each polygon fan-triangulated from its first vertex gives back the triangles.
+    """
+    by_edge = {}
+    for i, f in enumerate(F):
+        for k in range(3):
+            by_edge[(int(f[k]), int(f[(k + 1) % 3]))] = i
+    used = np.zeros(len(F), bool)
+    polys = []
+    for i in range(0, len(F), 5):
+        if used[i]:
+            continue
+        poly = [int(x) for x in F[i]]
+        used[i] = True
+        for _ in range(2):  # the face across the edge last -> first holds (first, last, next)
+            j = by_edge.get((poly[0], poly[-1]))
+            if j is None or used[j]:
+                break
+            g = [int(x) for x in F[j]]
+            g = g[g.index(poly[0]) :] + g[: g.index(poly[0])]
+            if g[1] != poly[-1] or g[2] in poly:
+                break
+            poly.append(g[2])
+            used[j] = True
+        polys.append(poly)
+    polys += [[int(x) for x in F[i]] for i in np.flatnonzero(~used)]
+    return polys
+
+
+def _write_poly_ply(path: Path, V, F) -> Path:
+    """Binary PLY whose faces are the polygons of :func:`_fans` (3 to 5 corners)."""
+    polys = _fans(F)
+    head = [
+        "ply",
+        "format binary_little_endian 1.0",
+        f"element vertex {len(V)}",
+        *(f"property double {c}" for c in "xyz"),
+        f"element face {len(polys)}",
+        "property list uchar int vertex_indices",
+        "end_header",
+    ]
+    body = [np.asarray(V, "<f8").tobytes()]
+    for p in polys:
+        body.append(np.uint8(len(p)).tobytes() + np.asarray(p, "<i4").tobytes())
+    path.write_bytes(("\n".join(head) + "\n").encode() + b"".join(body))
+    return path
+
+
+def _orphans(V, F, rng, count=60):
+    """``count`` unreferenced vertices inserted at random places in the vertex list."""
+    n = len(V)
+    total = n + count
+    slots = np.sort(rng.choice(total, count, replace=False))
+    is_orphan = np.zeros(total, bool)
+    is_orphan[slots] = True
+    new_index = np.flatnonzero(~is_orphan)  # file index of nominal vertex i
+    Vo = np.empty((total, 3))
+    Vo[new_index] = V
+    lo, hi = V.min(0), V.max(0)
+    Vo[is_orphan] = rng.uniform(lo, hi, (count, 3))
+    vmap = -np.ones(total, np.int64)
+    vmap[new_index] = np.arange(n)
+    return Vo, new_index[F], vmap
+
+
+def _jittered_seam(V, F, rng):
+    """Faces above mid-span use copies (1e-6 mm off) of the vertices they share below."""
+    z = V[:, 2]  # the nominal's span is +z, the platform top at 0
+    mid = 0.5 * (z[z > 0].min() + z.max())
+    upper = z[F].mean(1) > mid
+    shared = np.intersect1d(np.unique(F[upper]), np.unique(F[~upper]))
+    copy = -np.ones(len(V), np.int64)
+    copy[shared] = len(V) + np.arange(len(shared))
+    Fs = F.copy()
+    up = Fs[upper]
+    Fs[upper] = np.where(copy[up] >= 0, copy[up], up)
+    Vs = np.vstack([V, V[shared] + rng.normal(0.0, 1e-6, (len(shared), 3))])
+    return Vs, Fs, np.concatenate([np.arange(len(V)), shared])
+
+
+def _split_edges(V, F, rng, count, at, *, both):
+    """Split ``count`` interior edges at fraction ``at``; ``both=False`` splits only one
+    of the two faces (a T-junction). New vertices are appended."""
+    import trimesh
+
+    m = trimesh.Trimesh(V, F, process=False)
+    pairs = m.face_adjacency[rng.permutation(len(m.face_adjacency))]
+    edges = m.face_adjacency_edges
+    taken = np.zeros(len(F), bool)
+    Vn, Fn = [V], F.copy()
+    extra = []
+    nv = len(V)
+    order = rng.permutation(len(pairs))
+    for k in order:
+        fa, fb = m.face_adjacency[k]
+        if taken[fa] or taken[fb]:
+            continue
+        e0, e1 = edges[k]
+        p = V[e0] + at * (V[e1] - V[e0])
+        Vn.append(p[None])
+        for f in (fa, fb) if both else (fa,):
+            tri = list(Fn[f])
+            # the edge's corners in this face's order, and the opposite corner
+            i0 = tri.index(e0)
+            i1 = tri.index(e1)
+            o = [x for x in tri if x not in (e0, e1)][0]
+            if (i0 + 1) % 3 == i1:
+                a, b = e0, e1
+            else:
+                a, b = e1, e0
+            Fn[f] = [a, nv, o]
+            extra.append([nv, b, o])
+        taken[fa] = taken[fb] = True
+        nv += 1
+        if nv - len(V) == count:
+            break
+    return np.vstack(Vn), np.vstack([Fn, np.asarray(extra, np.int64)])
+
+
+def _drop_vertices(V, F, drop):
+    """The mesh without the vertices ``drop`` (bool) and every face touching them."""
+    Fk = F[~drop[F].any(1)]
+    used = np.unique(Fk)
+    remap = -np.ones(len(V), np.int64)
+    remap[used] = np.arange(len(used))
+    return V[used], remap[Fk], used
+
+
+def _flank_hole(V, F, labels, *, radius):
+    """A round hole of ``radius`` mm in the pressure flank at mid-span."""
+    pf = labels["PF"]
+    z = V[pf, 2]
+    c = V[pf[np.argmin(np.abs(z - np.median(z)))]]
+    return _drop_vertices(V, F, np.linalg.norm(V - c, axis=1) < radius)
+
+
+def _debris(V, rng, count=5):
+    """``count`` small triangles 30-60 mm from the blade's centre (3 vertices each)."""
+    c = V.mean(0)
+    pts = []
+    for _ in range(count):
+        p = c + _unit(rng.normal(size=3)) * rng.uniform(30.0, 60.0)
+        pts.append(p + rng.normal(0.0, 0.5, (3, 3)))
+    return np.vstack(pts)
+
+
+def _debris_faces(n, count=5):
+    return n + np.arange(3 * count).reshape(-1, 3)
+
+
+def _subdivide(V, F, times):
+    """Midpoint subdivision (trimesh: the given vertices first, midpoints after)."""
+    import trimesh
+
+    for _ in range(times):
+        V, F = trimesh.remesh.subdivide(V, F)
+    return np.asarray(V), np.asarray(F, np.int64)
+
+
+def _write_e57_two(path: Path, S, rng) -> Path:
+    """An E57 of two scans (halves of ``S``), metres, each stored in its own local frame."""
+    import pye57
+    from scipy.spatial.transform import Rotation
+
+    if path.exists():
+        path.unlink()
+    half = S[:, 0] > np.median(S[:, 0])
+    e57 = pye57.E57(str(path), mode="w")
+    for k, part in enumerate((S[half], S[~half])):
+        rot = Rotation.from_rotvec(_unit(rng.normal(size=3)) * np.radians(40.0 + 70.0 * k))
+        trans = rng.uniform(-2.0, 2.0, 3)  # metres
+        local = (part / 1000.0 - trans) @ rot.as_matrix()  # global = R local + t
+        q = rot.as_quat()  # x y z w
+        e57.write_scan_raw(
+            {f"cartesian{c}": local[:, i].copy() for i, c in enumerate("XYZ")},
+            name=f"pose {k}",
+            rotation=np.array([q[3], q[0], q[1], q[2]]),
+            translation=trans,
+        )
+    e57.close()
+    return path
 
 
 def _bowtie(V, F):
@@ -809,8 +1215,9 @@ def _distances(out: Path, Vr, Fr, airfoil, _damaged, _scan, vmap) -> dict:
     from blade_cam.io.mesh_io import read_mesh
 
     Vo, Fo = read_mesh(out)
-    if vmap is not None:
-        e = np.linalg.norm(Vo[: len(vmap)] - Vr[vmap], axis=1)
+    if vmap is not None:  # -1: a file vertex with no truth (an orphan)
+        mapped = np.flatnonzero(np.asarray(vmap) >= 0)
+        e = np.linalg.norm(Vo[mapped] - Vr[np.asarray(vmap)[mapped]], axis=1)
         return {
             "max_mm": round(float(e.max()), 4),
             "mean_mm": round(float(e.mean()), 4),
