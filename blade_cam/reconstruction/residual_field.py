@@ -447,10 +447,13 @@ class ThicknessPenalty:
     patch_rows : (P, n) scipy.sparse.csr_matrix
         ``C T``: the thickness change summed over each patch, over the square root of
         its count (no rows without patches).
+    pairs : ThicknessPairs, optional
+        The pairs of ``T`` (the local targets are tested on both faces with them).
     """
 
     pairs_gram: sp.csr_matrix
     patch_rows: sp.csr_matrix
+    pairs: ThicknessPairs | None = None
 
     def gram(self) -> sp.csr_matrix:
         """The penalty's matrix ``G + R' R``, formed: (n, n) (for checks; dense blocks)."""
@@ -494,7 +497,7 @@ def thickness_penalty(
     T = sp.csr_matrix(T)
     pairs_gram = (T.T @ T).tocsr()
     if cfg.thickness_patch_edges <= 0:
-        return ThicknessPenalty(pairs_gram, sp.csr_matrix((0, T.shape[1])))
+        return ThicknessPenalty(pairs_gram, sp.csr_matrix((0, T.shape[1])), pairs)
     cell = cfg.thickness_patch_edges * float(np.median(_edge_lengths(V, adjacency)))
     key = np.floor(V[pairs.vertex] / max(cell, 1e-12)).astype(np.int64)
     _, patch, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
@@ -503,7 +506,7 @@ def thickness_penalty(
         (1.0 / np.sqrt(count[patch]), (patch, np.arange(len(patch)))),
         shape=(len(count), len(patch)),
     )
-    return ThicknessPenalty(cfg.pair_thickness_fraction * pairs_gram, (C @ T).tocsr())
+    return ThicknessPenalty(cfg.pair_thickness_fraction * pairs_gram, (C @ T).tocsr(), pairs)
 
 
 def _density(F, n, face, bary, area, adjacency, floor_fraction) -> np.ndarray:
@@ -569,7 +572,13 @@ def _smooth_log(lam: np.ndarray, adjacency, passes: int = 3) -> np.ndarray:
 
 
 def _local_targets(
-    D: sp.csr_matrix, e: np.ndarray, sigma: float, adjacency, cfg: ResidualFieldConfig, rings: int
+    D: sp.csr_matrix,
+    e: np.ndarray,
+    sigma: float,
+    adjacency,
+    cfg: ResidualFieldConfig,
+    rings: int,
+    across: tuple[ThicknessPairs, np.ndarray] | None = None,
 ) -> np.ndarray:
     """Per-vertex noise target from the data before any solve (local resolution).
 
@@ -579,6 +588,15 @@ def _local_targets(
     show there beyond their noise. The target is ``relative_noise`` times it: where the
     data show a dent or a curled corner the field may keep more noise and is resolved
     sharply (less bias); where they show nothing the strong averaging stays.
+
+    With ``across`` (the thickness pairs and the faces) the test is on both faces of
+    the plate: a plate motion ``w d`` is one feature on both, so each paired vertex's
+    sums take those of its opposite point (interpolated; the same sign along ``d``), and
+    the target is shared across the pair (:func:`_shared_across`). A dent on a coarse
+    nominal (Rotor 37, 1.2 mm edges, ~2.5 points a vertex) was detected on one face and
+    not on the other by the noise alone, and the weak face kept half of it (seed 2: 0.041
+    mm left of 0.076); the facets' own misfit (sag: outward on both faces, opposite signs
+    along ``d``) cancels in the pooled mean instead of adding.
     """
     n = D.shape[1]
     A = adjacency + sp.identity(n, format="csr")
@@ -586,6 +604,11 @@ def _local_targets(
     den = np.asarray(D.multiply(D).sum(axis=0)).ravel()
     for _ in range(rings):
         num, den = A @ num, A @ den
+    if across is not None:
+        pairs, F = across
+        num, den = num.copy(), den.copy()
+        num[pairs.vertex] += _opposite(pairs, F, num)
+        den[pairs.vertex] += _opposite(pairs, F, den)
     safe = np.maximum(den, 1e-12)
     mag = np.abs(num) / safe - cfg.significance * sigma / np.sqrt(safe)
     # too little data across the plate direction (a rim, an edge seen side-on) shows no
@@ -593,7 +616,26 @@ def _local_targets(
     seen = den[den > 0]
     floor = cfg.density_floor * float(np.median(seen)) if len(seen) else np.inf
     mag = np.where(den >= floor, mag, 0.0)
-    return np.clip(cfg.relative_noise * mag, cfg.target_noise_mm, cfg.max_noise_mm)
+    tau = np.clip(cfg.relative_noise * mag, cfg.target_noise_mm, cfg.max_noise_mm)
+    return tau if across is None else _shared_across(tau, *across)
+
+
+def _opposite(pairs: ThicknessPairs, F: np.ndarray, values: np.ndarray) -> np.ndarray:
+    """``values`` (n,) at each pair's opposite point, interpolated: (p,)."""
+    return np.einsum("kc,kc->k", pairs.barycentric, values[F[pairs.face]])
+
+
+def _shared_across(tau: np.ndarray, pairs: ThicknessPairs, F: np.ndarray) -> np.ndarray:
+    """The larger target of each pair on both its ends: (n,).
+
+    The paired vertex takes its opposite point's (interpolated) target if larger, and the
+    opposite face's nearest corner (largest barycentric weight) the vertex's.
+    """
+    out = tau.copy()
+    np.maximum.at(out, pairs.vertex, _opposite(pairs, F, tau))
+    nearest = F[pairs.face, np.argmax(pairs.barycentric, axis=1)]
+    np.maximum.at(out, nearest, tau[pairs.vertex])
+    return out
 
 
 def _dilate(mask: np.ndarray, adjacency, rings: int) -> np.ndarray:
@@ -807,7 +849,8 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -
     if cfg.relative_noise > 0:
         h = float(np.median(_edge_lengths(V0, adj)))
         rings = int(np.clip(round(cfg.test_radius_mm / max(h, 1e-12)), 1, cfg.rings))
-        tau = _local_targets(D, e - np.median(e), sigma, adj, cfg, rings)
+        across = None if thick is None or thick.pairs is None else (thick.pairs, F)
+        tau = _local_targets(D, e - np.median(e), sigma, adj, cfg, rings, across)
     # the noise of the data as the field sees them: the scanner's and the facets' own misfit
     sig = np.sqrt(sigma**2 + _vertex_sag(V0, F) ** 2)
     lam = sig**4 / (256.0 * tau**4 * rho)
