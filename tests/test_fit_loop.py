@@ -70,36 +70,3 @@ def test_iterations_cap_and_bad_inputs():
         trimmed_fit(V, F, P, _translation_step(F, P), config=TrimmedFitConfig(0, 1, 3, 0.02, 1e-4))
     with pytest.raises(BladeCamInputError, match="start_faces: expected"):
         trimmed_fit(V, F, P, _translation_step(F, P), config=LOOP, start_faces=np.zeros(3, int))
-
-
-def _damped(step, gain):
-    """``step`` taking only ``gain`` of each update: linear convergence, ratio 1 - gain."""
-
-    def damped(m, X, offset):
-        X_new, off = step(m, X, offset)
-        return X + gain * (X_new - X), offset + gain * (off - offset)
-
-    return damped
-
-
-@pytest.mark.parametrize("gain", [0.8, 0.3])
-def test_a_contracting_fit_stops_when_its_next_move_is_predicted_below_the_tolerance(gain):
-    shift = np.array([0.012, -0.008, 0.005])  # within the final trimming (0.02 mm)
-    V, F, P = _box_scan(shift, n=1500)
-    cfg = TrimmedFitConfig(
-        **{**LOOP.__dict__, "iterations": 40, "converged_mm": 1e-5, "contraction_stop": 0.5}
-    )
-    plain = TrimmedFitConfig(**{**cfg.__dict__, "contraction_stop": 0.0})
-    kw = dict(stage=lambda i: i + 8)  # annealed from the start
-    step = _damped(_translation_step(F, P), gain)
-    a = trimmed_fit(V, F, P, step, config=cfg, **kw)
-    b = trimmed_fit(V, F, P, step, config=plain, **kw)
-    q = 1.0 - gain
-    tol = cfg.converged_mm
-    assert b.last_move_mm <= tol < b.last_move_mm / q  # the plain rule: the first move below
-    err = np.linalg.norm(a.vertices - V - shift, axis=1).max()
-    if gain == 0.8:  # q = 0.2 < 0.5: one matching fewer, within tol / (1 - q) of the limit
-        assert a.iterations == b.iterations - 1 and a.last_move_mm > tol
-        assert q * a.last_move_mm <= tol and err <= tol / (1.0 - q) * 1.01
-    else:  # slow contraction: the plain rule
-        assert a.iterations == b.iterations and err <= tol * q / (1.0 - q) * 1.01

@@ -86,15 +86,6 @@ class TrimmedFitConfig:
         keeps each point on its face; 0: always search the whole mesh.
     min_points : int
         Fewest points within ``max_distance_mm`` accepted.
-    contraction_stop : float
-        Also stop (annealed) when the moves of the last two iterations shrink by a ratio
-        ``q`` below this and the next one, predicted as ``q`` times the last, is within
-        ``converged_mm``: a linearly converging fit then stands within about
-        ``converged_mm / (1 - q)`` of its limit, as the plain rule leaves it within
-        ``q converged_mm / (1 - q)``; one matching and solve fewer. 0 (the default): off —
-        at 0.5 the default case saved one matching (0.2 s CPU), but a fit stopping one
-        iteration earlier moved the deposit mask's threshold crossings, and the same blade
-        as a triangle soup and welded then differed by 0.014 mm (test_geometry_seams).
     """
 
     iterations: int
@@ -104,7 +95,6 @@ class TrimmedFitConfig:
     converged_mm: float
     same_faces_mm: float = 0.0
     min_points: int = 100
-    contraction_stop: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -142,16 +132,6 @@ Step = Callable[[Matches, np.ndarray, float], tuple[np.ndarray, float]]
 def _annealed(cfg: TrimmedFitConfig, stage: int) -> bool:
     """Whether the trimming of annealing ``stage`` is at its floor."""
     return cfg.max_distance_mm * _ANNEAL**stage <= cfg.min_trim_mm
-
-
-def _converged(cfg: TrimmedFitConfig, moved: float, before: float) -> bool:
-    """Whether a move ``moved`` after one of ``before`` (mm) ends the fit (annealed)."""
-    if moved <= cfg.converged_mm:
-        return True
-    if not 0.0 < before < np.inf:  # the fit's first move: no ratio yet
-        return False
-    q = moved / before
-    return q < cfg.contraction_stop and q * moved <= cfg.converged_mm
 
 
 def trimmed_fit(
@@ -202,7 +182,7 @@ def trimmed_fit(
         raise BladeCamInputError(f"config: expected iterations >= 1, got {cfg.iterations}")
     X = np.asarray(model_V, dtype=np.float64)
     P = np.asarray(points, dtype=np.float64)
-    face, moved, before = None, np.inf, np.inf
+    face, moved = None, np.inf
     if start_faces is not None:
         if np.shape(start_faces) != (len(P),):
             raise BladeCamInputError(
@@ -234,9 +214,8 @@ def trimmed_fit(
         X_new, offset = step(matches, X, offset)
         moved = float(np.sqrt(np.max(np.einsum("nd,nd->n", X_new - X, X_new - X))))
         X = X_new
-        if _annealed(cfg, stage(it + 1)) and _converged(cfg, moved, before):
+        if _annealed(cfg, stage(it + 1)) and moved <= cfg.converged_mm:
             break
-        before = moved
     return TrimmedFitResult(
         vertices=X,
         offset_mm=float(offset),
