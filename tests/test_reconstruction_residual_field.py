@@ -344,3 +344,28 @@ def test_the_bordered_solve_with_patch_rows_equals_the_dense_block_solve(coarse)
     want = np.append(B @ x[:-1], x[-1])
     got = _reduced_inverse(H, R, a, k, basis)(b)
     np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12 * np.abs(want).max())
+
+
+def test_a_sparsely_scanned_dent_is_resolved_on_both_faces_of_the_plate(thick_plate):
+    """The local resolution is tested on both faces: one feature of one plate.
+
+    ~3 points per mm² on 1.5 mm facets (Rotor 37's small case: ~2.5 points a vertex),
+    where the noise alone decides on which face a one-sided test sees the dent; the face
+    it missed kept the dent smoothed (worst of the four seeds with the one-sided test:
+    0.020 mm; tested on both faces: 0.013).
+    """
+    V, F, pairs, dirs = thick_plate
+    truth = V + _dent(V, radius=3.0)
+    worst = 0.0
+    for seed in range(4):
+        P = _scan(truth, F, 6000, mean=0.02, std=0.02, seed=seed)
+        X, info = fit_residual_field(V, F, V, P, noise_mm=0.02, directions=dirs, pairs=pairs)
+        worst = max(worst, float(np.linalg.norm(X - truth, axis=1).max()))
+        assert abs(info["offset_mm"] - 0.02) < 0.003
+    assert worst < 0.016  # measured 0.0128
+    # a pure thickness bias reads with opposite signs along the plate direction on the
+    # two faces: pooled, it shows no feature, and it still goes to the offset
+    P = _scan(V, F, 6000, mean=0.03, std=0.005, seed=5)
+    X, info = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs)
+    assert abs(info["offset_mm"] - 0.03) < 0.002
+    assert np.abs(X - V).max() < 0.005
