@@ -1,10 +1,12 @@
 """Safe links: a 5-axis link round the part (clearance sphere) and what it keeps."""
 
 import numpy as np
+import pytest
 
 from blade_cam.cam.links import rapid_clearance, safe_links
 from blade_cam.cam.program import Motion
 from blade_cam.cam.sweep import sweep_verify
+from blade_cam.errors import ToolpathGougeError
 from blade_cam.geometry.closest_point import MeshQuery
 from tests.test_cam_correction import boxes, program
 
@@ -49,3 +51,22 @@ def test_a_link_no_route_clears_that_misses_the_target_is_cut_at_the_plunge_feed
     assert list(fixed.motion[3:6]) == [Motion.FEED] * 3 and changed == 3
     assert np.all(fixed.feed_mm_per_min[3:6] == prog.tool.plunge_feed_mm_per_min)
     assert np.all(rapid_clearance(fixed, [MeshQuery(Vd, F)]) >= 0)
+
+
+def test_a_link_into_the_target_that_no_route_clears_is_refused_by_name():
+    # The rapid link between two cuts dips 1 mm into the plate; the deposited part is an
+    # inside-out shell (every point outside it reads as inside), so no route round the part
+    # is clear either. It used to be left as it was for the gouge check (which sees a
+    # rapid's ball, not its body along the move nor the stock): a rapid inside the part.
+    V, F = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)))
+    Vd = 2.0 * V.mean(axis=0) - V
+    tips = [(-8, 0, 10), (-8, 0, 0), (-4, 0, 0), (0, 0, -1), (4, 0, 0), (8, 0, 0)]
+    prog = program(tips, [0, 1, 1, 0, 0, 1])
+    clear = rapid_clearance(prog, [MeshQuery(V, F)], clearance_mm=0.0)
+    assert clear[3] < -0.9 and clear[4] < -0.9
+    with pytest.raises(ToolpathGougeError, match=r"move [34] \(rapid\): the tool runs 1\.0"):
+        safe_links(prog, V, F, deposited_V=Vd)
+    # With a part the routes can go round, the same link is re-routed, not refused.
+    fixed, changed = safe_links(prog, V, F)
+    assert changed >= 1
+    assert np.all(rapid_clearance(fixed, [MeshQuery(V, F)]) >= 0)

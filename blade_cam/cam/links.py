@@ -21,8 +21,14 @@ taken for one far outside). What fails is corrected:
 - a link that no route clears and that does not touch the target is slowed to the plunge
   feed where it fails (it cuts the stock it runs into).
 
-A link that touches the target and that no route clears is left (the gouge check then
-refuses it).
+A link that touches the target and that no route clears is refused
+(:class:`~blade_cam.errors.ToolpathGougeError` naming the move, the depth and the tip): it
+used to be left as it was for the gouge check, which measures a rapid's ball only (not its
+body along the move, not the stock), so the scaled 180 mm blade's program kept a rapid
+0.032 mm into the scanned weld: far samples of its link read inside the model (a wrong
+sign of the bounded query, fixed in :class:`~blade_cam.geometry.closest_point.MeshQuery`),
+the link counted as touching, no route was found, and its approach into the stock stayed a
+rapid.
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from scipy.spatial import cKDTree
 
 from blade_cam.cam.gouge import body_heights, sample_segments
 from blade_cam.cam.program import ClProgram, Motion
+from blade_cam.errors import ToolpathGougeError
 from blade_cam.geometry.closest_point import MeshQuery
 from blade_cam.tolerances import CORRECTION, TOOLPATH
 
@@ -247,6 +254,11 @@ def safe_links(
     program : ClProgram
     n_changed : int
         Rapids slowed to feed plus links re-routed.
+
+    Raises
+    ------
+    ToolpathGougeError
+        A link whose tool runs into the target and that no route clears (move, depth, tip).
     """
     k = len(program)
     if k < 2 or not np.any(program.motion[1:] == Motion.RAPID):
@@ -309,6 +321,8 @@ def safe_links(
             motion[bad] = Motion.FEED
             feed[bad] = plunge
             changed += int(bad.size)
+        else:
+            _refuse(tip, bad[touching], clear_target[bad[touching]] + clearance_mm)
     if not inserts:
         out = ClProgram(tip, axis, motion, feed, tool, program.name)
         return out, changed
@@ -340,6 +354,17 @@ def safe_links(
             name=program.name,
         ),
         changed,
+    )
+
+
+def _refuse(tip, moves, clearance) -> None:
+    """Raise for the deepest of ``moves`` (rapids into the target that no route avoids)."""
+    j = int(np.argmin(clearance))
+    i = int(moves[j])
+    x, y, z = tip[i]
+    raise ToolpathGougeError(
+        f"move {i} (rapid): the tool runs {-float(clearance[j]):.4f} mm into the part on a "
+        f"link that no route round the part clears, tip at ({x:.4f}, {y:.4f}, {z:.4f})"
     )
 
 
