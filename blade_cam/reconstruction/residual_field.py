@@ -128,6 +128,12 @@ class ResidualFieldConfig:
         edges: 2 rings), so a 3 mm dent is not averaged away by the test itself.
     significance : float
         Noise deviations the local residual mean must exceed to count as a field.
+    flat_length_fraction : float
+        Floor of the local cut-off length, as a fraction of the radius beyond the first
+        ring over which the data show the field flat (:func:`_local_targets`): a field
+        the data show constant over rings is not resolved below them (on a fine nominal
+        the 0.008 mm noise target alone resolved a dent at 0.11 mm, 5x finer than its
+        edges, and its noise stood 0.022 mm off). 0: no floor.
     coarsen : bool
         Solve for one unknown per vertex only where the data show a field (and
         ``fine_rings`` rings around it); elsewhere on ``coarse_levels`` levels of maximal
@@ -158,6 +164,7 @@ class ResidualFieldConfig:
     rings: int = 3
     test_radius_mm: float = 2.6
     significance: float = 3.0
+    flat_length_fraction: float = 0.25
     coarsen: bool = True
     coarse_levels: int = 1
     fine_rings: int = 1
@@ -602,14 +609,17 @@ def _local_targets(
     A = adjacency + sp.identity(n, format="csr")
     num = np.asarray(D.T @ e).ravel()
     den = np.asarray(D.multiply(D).sum(axis=0)).ravel()
-    for _ in range(rings):
-        num, den = A @ num, A @ den
-    if across is not None:
-        pairs, F = across
-        num, den = num.copy(), den.copy()
-        num[pairs.vertex] += _opposite(pairs, F, num)
-        den[pairs.vertex] += _opposite(pairs, F, den)
-    safe = np.maximum(den, 1e-12)
+    lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+    flat = np.zeros(n)
+    for r in range(rings + 1):
+        if r:
+            num, den = A @ num, A @ den
+        pnum, pden = _pooled(num, den, across)
+        safe = np.maximum(pden, 1e-12)
+        mean, dev = pnum / safe, cfg.significance * sigma / np.sqrt(safe)
+        lo, hi = np.maximum(lo, mean - dev), np.minimum(hi, mean + dev)
+        flat = np.where((lo <= hi) & (flat == r - 1) & (pden > 0), r, flat)
+    num, den = pnum, pden
     mag = np.abs(num) / safe - cfg.significance * sigma / np.sqrt(safe)
     # too little data across the plate direction (a rim, an edge seen side-on) shows no
     # field, only its noise amplified
@@ -617,7 +627,18 @@ def _local_targets(
     floor = cfg.density_floor * float(np.median(seen)) if len(seen) else np.inf
     mag = np.where(den >= floor, mag, 0.0)
     tau = np.clip(cfg.relative_noise * mag, cfg.target_noise_mm, cfg.max_noise_mm)
-    return tau if across is None else _shared_across(tau, *across)
+    return (tau if across is None else _shared_across(tau, *across)), flat
+
+
+def _pooled(num: np.ndarray, den: np.ndarray, across) -> tuple[np.ndarray, np.ndarray]:
+    """Data sums of each paired vertex with its opposite point's added: (n,), (n,)."""
+    if across is None:
+        return num, den
+    pairs, F = across
+    num, den = num.copy(), den.copy()
+    num[pairs.vertex] += _opposite(pairs, F, num)
+    den[pairs.vertex] += _opposite(pairs, F, den)
+    return num, den
 
 
 def _opposite(pairs: ThicknessPairs, F: np.ndarray, values: np.ndarray) -> np.ndarray:
@@ -845,15 +866,19 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -
     n = len(V0)
     rho = _density(F, n, fu, bu, area, adj, cfg.density_floor)
     per_vertex = len(fu) / max(int((np.bincount(F[fu].ravel(), minlength=n) > 0).sum()), 1)
-    tau = np.full(n, cfg.target_noise_mm)
+    tau, flat_mm = np.full(n, cfg.target_noise_mm), np.zeros(n)
     if cfg.relative_noise > 0:
-        h = float(np.median(_edge_lengths(V0, adj)))
-        rings = int(np.clip(round(cfg.test_radius_mm / max(h, 1e-12)), 1, cfg.rings))
+        edges = _edge_lengths(V0, adj)
+        rings = int(np.clip(round(cfg.test_radius_mm / max(np.median(edges), 1e-12)), 1, cfg.rings))
         across = None if thick is None or thick.pairs is None else (thick.pairs, F)
-        tau = _local_targets(D, e - np.median(e), sigma, adj, cfg, rings, across)
+        tau, flat = _local_targets(D, e - np.median(e), sigma, adj, cfg, rings, across)
+        flat_mm = np.maximum(flat - 1.0, 0.0) * edges
     # the noise of the data as the field sees them: the scanner's and the facets' own misfit
     sig = np.sqrt(sigma**2 + _vertex_sag(V0, F) ** 2)
     lam = sig**4 / (256.0 * tau**4 * rho)
+    # no finer than the data show a change: cut-off length >= a fraction of the radius
+    # over which the field is flat within its noise (beyond the first ring)
+    lam = np.maximum(lam, rho * (cfg.flat_length_fraction * flat_mm) ** 4)
     lam = _smooth_log(lam, adj)
     Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
     R = sp.csr_matrix((0, n))
