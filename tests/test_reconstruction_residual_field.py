@@ -369,3 +369,38 @@ def test_a_sparsely_scanned_dent_is_resolved_on_both_faces_of_the_plate(thick_pl
     X, info = fit_residual_field(V, F, V, P, noise_mm=0.005, directions=dirs, pairs=pairs)
     assert abs(info["offset_mm"] - 0.03) < 0.002
     assert np.abs(X - V).max() < 0.005
+
+
+@pytest.fixture(scope="module")
+def fine_plate():
+    """A 20 x 12 x 2 mm plate of 0.5 mm triangles (a dent of 3 mm spans 12 edges)."""
+    m = trimesh.creation.box(extents=[20.0, 12.0, _THICK]).subdivide_to_size(0.5)
+    V, F = np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces, dtype=np.int64)
+    pairs = thickness_pairs(V, F, max_thickness_mm=5.0)
+    dirs = plate_directions(V, F, pairs, thickness_axis=np.array([0.0, 0.0, 1.0]))
+    return V, F, pairs, dirs
+
+
+def test_a_dent_on_a_fine_plate_is_not_resolved_below_what_the_data_show(fine_plate):
+    """The cut-off length floored by the radius the data show flat: less noise in a dent.
+
+    At the noise target alone the dent is resolved far below its edges and the noise of
+    a few points per vertex stands in the field (measured worst of three seeds 0.0231 mm
+    without the floor, 0.0199 with it; the dent is 0.08 mm deep).
+    """
+    V, F, pairs, dirs = fine_plate
+    truth = V + _dent(V, radius=3.0)
+    worst = {}
+    for fraction in (0.25, 0.0):
+        cfg = ResidualFieldConfig(flat_length_fraction=fraction)
+        errs = []
+        for seed in range(3):
+            P = _scan(truth, F, 12000, mean=0.02, std=0.02, seed=seed)
+            X, info = fit_residual_field(
+                V, F, V, P, noise_mm=0.02, directions=dirs, pairs=pairs, config=cfg
+            )
+            errs.append(float(np.linalg.norm(X - truth, axis=1).max()))
+            assert abs(info["offset_mm"] - 0.02) < 0.002
+        worst[fraction] = max(errs)
+        assert ResidualFieldConfig().flat_length_fraction == 0.25
+    assert worst[0.25] < 0.021 and worst[0.25] < 0.9 * worst[0.0]

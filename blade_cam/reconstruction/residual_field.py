@@ -586,7 +586,7 @@ def _local_targets(
     cfg: ResidualFieldConfig,
     rings: int,
     across: tuple[ThicknessPairs, np.ndarray] | None = None,
-) -> np.ndarray:
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-vertex noise target from the data before any solve (local resolution).
 
     The residuals ``e`` (offset removed) averaged around each vertex over ``rings``
@@ -604,6 +604,11 @@ def _local_targets(
     not on the other by the noise alone, and the weak face kept half of it (seed 2: 0.041
     mm left of 0.076); the facets' own misfit (sag: outward on both faces, opposite signs
     along ``d``) cancels in the pooled mean instead of adding.
+
+    Returns the targets (n,) and, per vertex, the rings (0..``rings``) over which the
+    field is flat within its noise: the pooled means of the rings 0..r whose intervals
+    ``mean +/- significance * deviation`` all intersect (the scale a change of the field
+    is first seen at; :attr:`ResidualFieldConfig.flat_length_fraction`).
     """
     n = D.shape[1]
     A = adjacency + sp.identity(n, format="csr")
