@@ -44,7 +44,12 @@ least-squares value of the field and its noise; where that value stands signific
 above its noise (a dent, a curled corner, a higher mode) the target is a fraction
 (``relative_noise``) of it — the field resolves sharply, with little bias — elsewhere it is
 the small ``target_noise_mm``: dense, quiet data resolve small features, sparse or noisy data
-are smoothed more, and nothing is tuned to a feature size. Where there is no data (the
+are smoothed more, and nothing is tuned to a feature size. The test pools both faces of
+the plate (each paired vertex with its opposite point: one plate motion, seen on both) and
+shares the target across each pair; and the cut-off length is not set below a quarter of
+the radius over which the rings' means agree within their noise (a field the data show
+flat over rings is not resolved finer than that, so a fine nominal does not fit the noise
+of its few points per vertex). Where there is no data (the
 damaged tip, hidden faces) the density is floored, so the field there is the biharmonic
 continuation of its surroundings, value and slope: C1 across the damage line, and a tilt
 carried on to the tip cap (with the plain Laplacian the cap's fold charged the tilt and the
