@@ -533,6 +533,23 @@ def _round3_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd
         work / "mirror.ply",
         "refuse",
     )
+    for k, label in ((20.0 / 60.0, "20mm"), (5.0, "300mm")):
+        sc = _scaled_case(case, work / f"case_{label}", k)
+        Vk, Fk = read_mesh(sc / "nominal.ply")
+        rows.append(
+            Row(
+                f"mirrored_nominal_only_{label}",
+                f"left-handed nominal, the right-handed blade's scan, x{k:.3g} (span {label})",
+                "refuse",
+                [
+                    cmd,
+                    str(_write_ply(work / f"mirror_{label}.ply", Vk @ D, Fk[:, ::-1])),
+                    str(sc / "scan.ply"),
+                ],
+                case=sc,
+                scale=k,
+            )
+        )
     obj, obj_map = _write_group_obj(work / "groups.obj", V, F, rng)
     nominal_row(
         "obj_ngons_groups",
@@ -1215,6 +1232,8 @@ def _distances(out: Path, Vr, Fr, airfoil, _damaged, _scan, vmap) -> dict:
     from blade_cam.io.mesh_io import read_mesh
 
     Vo, Fo = read_mesh(out)
+    if vmap is not None and len(Vo) < len(vmap):  # the model on the welded vertices
+        vmap = None
     if vmap is not None:  # -1: a file vertex with no truth (an orphan)
         mapped = np.flatnonzero(np.asarray(vmap) >= 0)
         e = np.linalg.norm(Vo[mapped] - Vr[np.asarray(vmap)[mapped]], axis=1)

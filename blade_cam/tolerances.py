@@ -22,6 +22,9 @@ class GeometryTolerances:
     #: Seam copies of a vertex merge within this many float32 steps at the mesh's largest
     #: coordinate (1.3e-4 mm at 70 mm): copies computed apart differ in their last bits.
     seam_float32_ulps: float = 16.0
+    #: A connected piece of a nominal with less than this share of its area is debris,
+    #: left out of the blade frame (a tip shroud or a separate platform holds 10-40 %).
+    debris_area_fraction: float = 0.002
 
 
 @dataclass(frozen=True)
@@ -720,3 +723,23 @@ class ScanBladesTolerances:
     unexplained_min_fraction: float = 0.1
 
 SCAN_BLADES = ScanBladesTolerances()
+
+
+@dataclass(frozen=True)
+class ScanHandednessTolerances:
+    """When a scan is of the nominal's mirror image (``reconstruction.scan_handedness``)."""
+
+    #: Scan points (a seeded subsample) compared.
+    sample_points: int = 1000
+    #: Point-to-plane ICP iterations refining the scan and each reflection of it.
+    icp_iterations: int = 12
+    #: Quantile of the scan points' distances compared (a median reads a wide platform,
+    #: which fits either way; the airfoil is where the hand shows).
+    quantile: float = 0.75
+    #: Refused when the reflected scan's distance to the nominal is below this times the
+    #: scan's own (0.015-0.25 on mirrored blades of 20-300 mm, the squat one the most; a
+    #: part that is its own mirror image gives 1).
+    ratio: float = 0.5
+
+
+SCAN_HANDEDNESS = ScanHandednessTolerances()

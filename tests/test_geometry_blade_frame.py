@@ -125,3 +125,22 @@ def test_frame_of_foreign_nominals_any_axis_and_size(kind, scale):
     # the platform top (z = 0 in the case frame) is the root level
     root = apply_transform(T, (fr.origin + fr.root_level * fr.span_axis)[None])[0]
     assert abs(root[2]) < 0.01 * 60.0 * scale
+
+
+@pytest.mark.parametrize("platform", [(50.0, 35.0, 8.0), None])
+def test_loose_debris_triangles_do_not_move_the_frame(platform):
+    # Five stray triangles 30-60 mm away (an exporter's leftovers): they stretched the
+    # span range and the mid-span cut missed the blade ("no mid-span section found").
+    V, F, _ = blade(platform=platform)
+    ref = estimate_blade_frame(V, F)
+    rng = np.random.default_rng(3)
+    direction = rng.normal(size=(5, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    centres = V.mean(0) + direction * rng.uniform(30.0, 60.0, (5, 1))
+    debris = (centres[:, None, :] + rng.normal(0.0, 0.5, (5, 3, 3))).reshape(-1, 3)
+    Vd = np.vstack([V, debris])
+    Fd = np.vstack([F, len(V) + np.arange(15).reshape(5, 3)])
+    fr = estimate_blade_frame(Vd, Fd)
+    assert _angle_deg(fr.span_axis, ref.span_axis) < 1e-6
+    assert fr.span_length_mm == pytest.approx(ref.span_length_mm, abs=1e-9)
+    np.testing.assert_allclose(fr.origin, ref.origin, atol=1e-9)

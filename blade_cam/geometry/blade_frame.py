@@ -23,7 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.mesh_ops import _mesh, _unit
+from blade_cam.geometry.mesh_ops import _mesh, _unit, mesh_components
+from blade_cam.tolerances import GEOMETRY
 
 #: Levels sampled along a candidate axis.
 _LEVELS = 60
@@ -346,6 +347,7 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
         raise BladeCamInputError("faces: a blade mesh needs triangles, got 0")
     if not np.all(np.isfinite(V)):
         raise BladeCamInputError("vertices: contain NaN or inf")
+    F = main_shells(V, F)
     tri = V[F]
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     areas = 0.5 * np.linalg.norm(cross, axis=1)
@@ -448,6 +450,38 @@ def estimate_blade_frame(V: np.ndarray, F: np.ndarray) -> BladeFrame:
         has_platform=has_platform,
         base_level=float(lo - origin_level),
     )
+
+
+def main_shells(V: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The triangles of the mesh without its loose debris.
+
+    A connected piece holding less than ``GEOMETRY.debris_area_fraction`` of the mesh's
+    area (a few stray triangles an exporter or a cleaning step left far from the part)
+    says nothing of the blade's axes or extent; a tip shroud, a separate platform or a
+    second blade are far larger and stay.
+
+    Parameters
+    ----------
+    V : (n, 3) float
+    F : (m, 3) int
+
+    Returns
+    -------
+    (q, 3) int64 ndarray
+        The rows of ``F`` on pieces of at least that share of the area (``F`` itself when
+        none is smaller).
+    """
+    V, F = _mesh(V, F)
+    if len(F) == 0:
+        return F
+    piece = mesh_components(F, len(V))[F[:, 0]]
+    tri = V[F]
+    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    if not areas.sum() > 0:
+        return F  # no area at all: the caller's own check names it
+    share = np.bincount(piece, weights=areas) / areas.sum()
+    keep = share[piece] >= GEOMETRY.debris_area_fraction
+    return F if keep.all() else F[keep]
 
 
 def _platform_top(span, lo, hi, normals, areas, centroid_coord, beyond) -> float:

@@ -4,9 +4,11 @@
 refuse, before the fit, a scan too sparse for it
 (:func:`~blade_cam.reconstruction.scan_density.check_scan_density`) or holding a second blade
 apart from the first (:func:`~blade_cam.reconstruction.scan_blades.check_one_blade`), and after
-it one holding a blisk neighbour joined at the hub
-(:func:`~blade_cam.reconstruction.scan_blades.check_no_other_blade`). :func:`reconstruct` itself
-runs none of them (they cost ~0.36 s CPU of its 8 s budget).
+it one of the nominal's mirror image
+(:func:`~blade_cam.reconstruction.scan_handedness.check_handedness`) or holding a blisk
+neighbour joined at the hub (:func:`~blade_cam.reconstruction.scan_blades.check_no_other_blade`).
+:func:`reconstruct` itself runs none of them (they cost ~0.36 s CPU of its 8 s budget, and the
+handedness check ~0.35 s more).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from __future__ import annotations
 from blade_cam.reconstruction.pipeline import Reconstruction, reconstruct
 from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
 from blade_cam.reconstruction.scan_density import check_scan_density
+from blade_cam.reconstruction.scan_handedness import check_handedness
 
 __all__ = ["checked_reconstruct"]
 
@@ -44,11 +47,13 @@ def checked_reconstruct(
     Raises
     ------
     BladeCamInputError
-        One line naming the scan: too sparse, or more than one blade.
+        One line naming the scan: too sparse, of the nominal's mirror image, or more than
+        one blade.
     """
     V, F = nominal
     check_scan_density(V, F, points, name=name, seed=seed)
     check_one_blade(V, F, points, name=name, seed=seed)
     rec = reconstruct((V, F), points, config, progress=progress)
+    check_handedness(V, F, points, rec.nominal_to_scan, name=name, seed=seed)
     check_no_other_blade(V, F, rec.vertices, points, name=name, seed=seed)
     return rec
