@@ -21,6 +21,15 @@ P = np.array([[12.5, -3.25, 7.0], [0.125, 40.0, -1.5], [100.0, 2.75, 3.0]])
         ("comma_space.csv", "12.5, -3.25, 7\n0.125, 40, -1.5\n100, 2.75, 3\n"),
         ("cols.xyz", "X Y Z NX NY NZ\n12.5 -3.25 7 0 0 1\n0.125 40 -1.5 0 1 0\n100 2.75 3 1 0 0\n"),
         ("crlf.xyz", "12.5 -3.25 7\r\n0.125 40 -1.5\r\n100 2.75 3\r\n"),
+        # quoted fields (read as no points at all before), and a header naming the columns
+        # (an index column first was read as x, and z dropped)
+        ("quoted.csv", '"X","Y","Z"\n"12.5","-3.25","7"\n"0.125","40","-1.5"\n"100","2.75","3"\n'),
+        ("id.csv", "id,x,y,z\n0,12.5,-3.25,7\n1,0.125,40,-1.5\n2,100,2.75,3\n"),
+        ("cc.txt", "//Idx Z Y X\n0 7 -3.25 12.5\n1 -1.5 40 0.125\n2 3 2.75 100\n"),
+        (
+            "units.txt",
+            "n\tX [mm]\tY [mm]\tZ (mm)\n5\t12.5\t-3.25\t7\n6\t0.125\t40\t-1.5\n7\t100\t2.75\t3\n",
+        ),
     ],
 )
 def test_text_scans_read_the_same_points_whatever_the_separators(tmp_path, name, text):

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -181,6 +182,7 @@ def scan_mesh_points(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarra
 
 def _read_text_points(path: Path) -> np.ndarray:
     rows: list[list[float]] = []
+    columns = [0, 1, 2]
     with open(path, encoding="utf-8-sig", errors="replace") as fh:
         for lineno, line in enumerate(fh, start=1):
             text = line.split("#", 1)[0].strip()
@@ -188,28 +190,42 @@ def _read_text_points(path: Path) -> np.ndarray:
                 continue
             tokens = _text_tokens(text)
             try:
-                values = [float(t) for t in tokens[:3]]
+                values = [float(tokens[i]) for i in columns if i < len(tokens)]
             except ValueError:
-                if not rows:  # a header line
+                if not rows:  # a header line: it may name the columns
+                    columns = _named_columns(text) or columns
                     continue
                 raise BladeCamInputError(
                     f"{path}:{lineno}: expected numbers 'x y z', got {text[:60]!r}"
                 ) from None
             if len(values) < 3:
                 raise BladeCamInputError(
-                    f"{path}:{lineno}: expected 3 columns x y z, got {len(values)}"
+                    f"{path}:{lineno}: expected {max(columns) + 1} columns with x y z, "
+                    f"got {len(tokens)}"
                 )
             rows.append(values)
     return np.asarray(rows, dtype=np.float64).reshape(-1, 3)
 
 
+def _named_columns(header: str) -> list[int] | None:
+    """Columns of x, y and z named by a header line (``id,x,y,z``, ``//X;Y;Z``, ``X [mm]``).
+
+    Returns None unless each of the three is named exactly once.
+    """
+    names = [t.strip(" /").lower() for t in _text_tokens(re.sub(r"[\[(][^\])]*[\])]", "", header))]
+    found = [[i for i, n in enumerate(names) if n == axis] for axis in "xyz"]
+    return [f[0] for f in found] if all(len(f) == 1 for f in found) else None
+
+
 def _text_tokens(text: str) -> list[str]:
     """The numbers of one text line: separators ';', ',', tabs or spaces.
 
-    A decimal comma (European exports: ``12,5;3,25;7,0`` or ``12,5<TAB>3,25<TAB>7,0``) is
-    told from a comma separator by the separators around it: with ';' present, or with
-    whitespace between numbers that hold a comma inside, the commas are decimal points.
+    Quotes round the fields are dropped. A decimal comma (European exports:
+    ``12,5;3,25;7,0`` or ``12,5<TAB>3,25<TAB>7,0``) is told from a comma separator by the
+    separators around it: with ';' present, or with whitespace between numbers that hold a
+    comma inside, the commas are decimal points.
     """
+    text = text.replace('"', " ").replace("'", " ")  # quoted fields ("12.5","3.25",...)
     if ";" in text:
         return [t.strip().replace(",", ".") for t in text.split(";") if t.strip()]
     words = text.split()
