@@ -676,6 +676,49 @@ def _round3_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd
         "every point twice, a third of them three times (two passes merged)",
         _write_xyz(work / "scan_dup.xyz", np.vstack([S, S, S[k]])),
     )
+    scan_row("scan_cm", "scan in centimetres", _write_xyz(work / "scan_cm.xyz", S / 10.0), "refuse")
+    nominal_row(
+        "nominal_cm", "nominal in centimetres", _write_ply(work / "cm.ply", V / 10.0, F), "refuse"
+    )
+    scan_row(
+        "scan_no_platform",
+        "airfoil only: every point below the platform top cut away (root in the fixture)",
+        _write_xyz(work / "scan_noplat.xyz", S[z > 0.5]),
+    )
+    scan_row(
+        "scan_tip_missing",
+        "the top 10 % of the span not scanned (tip broken off, not welded yet)",
+        _write_xyz(work / "scan_notip.xyz", S[z < lo + 0.9 * (hi - lo)]),
+    )
+    dB = dense @ R.T + t
+    dn = _normals_at(Vd, Fd, dense) @ R.T  # blade frame
+    one = dense[(dn[:, 1] > 0.2) | (dB[:, 2] < 0.0)]  # one face and the root
+    scan_row(
+        "scan_one_flank_dense",
+        "one flank (and the root) scanned, 60k points: the other flank occluded",
+        _write_xyz(work / "scan_one_dense.xyz", one),
+        "refuse",
+    )
+    side = _one_side(Vr, Fr, dense, _normals_at(Vr, Fr, dense))
+    scan_row(
+        "scan_one_side_dense",
+        "only one flank scanned (as scan_one_side), 17k points of a 60k scan",
+        _write_xyz(work / "side_dense.xyz", side),
+        "refuse",
+    )
+    quoted = ['"X","Y","Z"'] + [f'"{x:.6f}","{y:.6f}","{z:.6f}"' for x, y, z in S]
+    (work / "scan_quoted.csv").write_text("\n".join(quoted) + "\n")
+    scan_row(
+        "scan_csv_quoted",
+        'CSV with quoted fields ("12.5","3.25",...) and a quoted header',
+        work / "scan_quoted.csv",
+    )
+    ids = np.column_stack([np.arange(len(S)), S])
+    scan_row(
+        "scan_csv_id_first",
+        "CSV 'id,x,y,z': a point index before the coordinates",
+        _write_text(work / "scan_id.csv", "id,x,y,z", ids, ","),
+    )
     scan_row(
         "scan_e57_two_poses",
         "E57 (pye57) of two scans in metres, each in its own pose",

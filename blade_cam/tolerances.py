@@ -713,6 +713,9 @@ class ScanBladesTolerances:
     extent_ratio: float = 1.5
     #: Percentiles bounding the robust extents (stray points and spikes beyond them).
     percentiles: tuple[float, float] = (2.0, 98.0)
+    #: Blade-shaped pieces whose union's extents stay within this factor of the nominal's
+    #: are parts of one blade (a one-flank scan split by the missing edges: 1.02-1.05).
+    part_extent_ratio: float = 1.15
     #: Area-weighted samples of the nominal measured for its extents (and scan points
     #: tested against a fitted model).
     sample_points: int = 20_000

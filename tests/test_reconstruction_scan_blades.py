@@ -106,3 +106,19 @@ def test_a_fixture_plane_under_the_root_is_no_other_blade(parts, tiny_case_dir):
     g = rng.uniform(-60.0, 60.0, (10000, 2))
     plane = c - 40.0 * vt[0] + g[:, :1] * vt[1] + g[:, 1:] * vt[2]
     check_no_other_blade(V, F, Vr, np.vstack([S, plane]))  # no error
+
+
+def test_the_parts_of_a_one_flank_scan_are_one_blade(parts, tiny_case_dir):
+    # The scan of the faces turned one way splits where the blade twists away (two pieces
+    # of 5324 and 2023 points, each shaped like an airfoil): one blade, not two.
+    import trimesh
+
+    V, F, S, _ = parts
+    Vr, Fr = read_mesh(tiny_case_dir / "reference.ply")
+    m = trimesh.Trimesh(Vr, Fr, process=False)
+    normals = m.face_normals[trimesh.proximity.closest_point(m, S)[2]]
+    thick = np.linalg.svd(Vr - Vr.mean(axis=0), full_matrices=False)[2][2]
+    side = S[normals @ thick > 0.2]
+    blades = scan_blade_pieces(V, F, side)
+    assert len(blades) <= 1
+    check_one_blade(V, F, side)  # no error

@@ -71,7 +71,8 @@ def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
     Returns
     -------
     list of (j,) int64 ndarray
-        Point indices of each blade-shaped piece; empty when the scan is one piece.
+        Point indices of each blade-shaped piece (pieces that are shaped like one blade
+        together counted as one); empty when the scan is one piece.
     """
     V, F = as_mesh(V, F, name="nominal")
     P = as_points(points, name="scan")
@@ -79,7 +80,21 @@ def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
     if len(pieces) < 2:
         return []
     shapes = _blade_shapes(V, F, seed)
-    return [idx for idx in pieces if _like_any(robust_extents(P[idx]), shapes)]
+    blades: list[np.ndarray] = []
+    for idx in pieces:
+        if not _like_any(robust_extents(P[idx]), shapes):
+            continue
+        # parts of one blade that a gap split (one flank scanned, the other occluded) fit
+        # in one blade's envelope together; two blades side by side do not (their union
+        # is a pitch wider, or they lie apart)
+        for k, blade in enumerate(blades):
+            both = np.concatenate([blade, idx])
+            if np.all(robust_extents(P[both]) <= SCAN_BLADES.part_extent_ratio * shapes[0]):
+                blades[k] = both
+                break
+        else:
+            blades.append(idx)
+    return blades
 
 
 def check_no_other_blade(V_nom, F, V_model, points, *, name: str = "scan", seed: int = 0) -> None:
