@@ -26,24 +26,23 @@ def _run(argv, capsys):
     return code, [ln for ln in lines if ln.startswith("blade-cam: error:")]
 
 
-def test_a_jittered_soup_with_debris_reconstructs(tmp_path, capsys, tiny_case_dir):
+def test_a_jittered_soup_with_debris_is_judged_as_one_blade(tiny_case_dir):
+    # What the fit sees of the nominal (seams merged, wound, segmented): the soup read as
+    # 120 airfoils was refused before the work (the reconstruction of a soup is tested in
+    # test_geometry_seams; 7 s here).
+    from blade_cam.reconstruction.scan_density import check_scan_density
+
     V, F = read_mesh(tiny_case_dir / "nominal.ply")
     rng = np.random.default_rng(0)
     soup = V[F.reshape(-1)] + rng.normal(0.0, 1e-6, (3 * len(F), 3))
     centres = V.mean(0) + rng.uniform(-1, 1, (5, 3)) / np.sqrt(3) * 60.0
     debris = (centres[:, None] + rng.normal(0.0, 0.5, (5, 3, 3))).reshape(-1, 3)
     Vn = np.vstack([soup, debris])
-    Fn = np.arange(len(Vn)).reshape(-1, 3)
-    write_mesh(tmp_path / "soup.ply", Vn, Fn)
-    out = tmp_path / "d.ply"
-    code, err = _run(
-        ["reconstruct", tmp_path / "soup.ply", tiny_case_dir / "scan.ply", "-o", out], capsys
-    )
-    assert code == 0, err
-    Vo, Fo = read_mesh(out)
-    assert len(Vo) == len(Vn) and np.array_equal(Fo, Fn)  # the file's own vertices
-    Vr, _ = read_mesh(tiny_case_dir / "reference.ply")
-    assert np.linalg.norm(Vo[: 3 * len(F)] - Vr[F.reshape(-1)], axis=1).max() < 0.06
+    S = read_points(tiny_case_dir / "scan.ply")
+    d = check_scan_density(Vn, np.arange(len(Vn)).reshape(-1, 3), S)
+    assert d.judged and d.sufficient
+    clean = check_scan_density(V, F, S).airfoil_area_mm2
+    assert abs(d.airfoil_area_mm2 - clean) < 0.005 * clean
 
 
 def test_a_left_handed_nominal_is_refused_after_the_fit(
