@@ -139,6 +139,10 @@ class ResidualFieldConfig:
         the data show constant over rings is not resolved below them (on a fine nominal
         the 0.008 mm noise target alone resolved a dent at 0.11 mm, 5x finer than its
         edges, and its noise stood 0.022 mm off). 0: no floor.
+    plain_bending_fraction : float
+        Fraction of the thin-plate energy also taken on the plain cotangent Laplacian,
+        on the vertices with data (:func:`linear_precision_laplacian` frees a tilt at a
+        fold, and with it a bump of a fold's few close vertices). 0: none.
     coarsen : bool
         Solve for one unknown per vertex only where the data show a field (and
         ``fine_rings`` rings around it); elsewhere on ``coarse_levels`` levels of maximal
@@ -170,6 +174,7 @@ class ResidualFieldConfig:
     test_radius_mm: float = 2.6
     significance: float = 3.0
     flat_length_fraction: float = 0.25
+    plain_bending_fraction: float = 0.01
     coarsen: bool = True
     coarse_levels: int = 1
     fine_rings: int = 1
@@ -891,6 +896,16 @@ def _factor(D, e, fu, bu, V0, n0, F, L, area, adj, thick, sigma, cfg, details) -
     lam = np.maximum(lam, rho * (cfg.flat_length_fraction * flat_mm) ** 4)
     lam = _smooth_log(lam, adj)
     Wm = (L.T @ sp.diags(lam / area) @ L).tocsr()
+    if cfg.plain_bending_fraction > 0:
+        # L's linear-precision rows free a tilt at a fold, and with it a bump of a fold's
+        # few close vertices (gmsh's trailing-edge nose, 0.25 mm apart: 1/17 of its plain
+        # energy; three vertices stood 0.02 mm out). A little plain energy where there are
+        # data charges the bump; none where there are none (a ring off them), so the
+        # continuation into the damaged tip keeps its free tilt.
+        seen = ~_dilate(_density_seen(F, n, fu, bu) == 0, adj, 1)
+        L0 = cotangent_laplacian(V0, F).tocsr()
+        plain = cfg.plain_bending_fraction * np.where(seen, lam, 0.0) / area
+        Wm = Wm + (L0.T @ sp.diags(plain) @ L0).tocsr()
     R = sp.csr_matrix((0, n))
     if thick is not None:  # the patch rows stay rows (their product would be dense blocks)
         kappa = cfg.thickness_weight * per_vertex
