@@ -22,7 +22,8 @@ scan; OBJ groups with their own vertices, vt/vn, n-gons and negative indices; PL
 polygons; orphan vertices; a soup and a seam jittered 1e-6 mm; slivers; T-junctions; a flank
 hole; debris triangles; an open tip; 107k / 429k faces; centimetres; scans with a band, the
 platform or the tip missing, 5 % outliers, stripes, view-direction noise, NaN rows,
-duplicates, a two-pose E57, one flank occluded, quoted and id-first CSVs. Each row runs ``blade-cam reconstruct`` (or ``repair`` with ``--repair``) in a
+duplicates, a two-pose E57, one flank occluded, quoted and id-first CSVs. Each row runs
+``blade-cam reconstruct`` (or ``repair`` with ``--repair``) in a
 subprocess with a time limit and reports either the output's distance to the truth (the
 max / mean distance of the output vertices to the true blade's surface and of the true
 blade's vertices to the output's surface, mm) or the error line and exit code: a refusal
