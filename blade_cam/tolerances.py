@@ -592,6 +592,12 @@ class CorrectionTolerances:
     rounds: int = 4
     #: A re-routed link tries clearance spheres this many times larger, one after another.
     link_sphere_growth: tuple[float, ...] = (1.0, 1.5, 2.5)
+    #: Swept tool-body check (cam/gouge.py): the body's spheres are spaced so that, grown
+    #: to cover the cylinder between them, they stand at most this far beyond it (mm).
+    body_sliver_mm: float = 0.001
+    #: ... and a move is split until no body point travels more than this between two
+    #: checked poses where its clearance is not proven (mm).
+    body_resolution_mm: float = 0.002
 
 
 CORRECTION = CorrectionTolerances()

@@ -88,8 +88,9 @@ def test_the_shank_is_checked_against_the_model():
     V = np.vstack([Vp, Vc])
     F = np.vstack([Fp, np.asarray(cube.faces) + len(Vp)])
     tips = [[6, 5, 0], [10, 5, 0], [14, 5, 0]]  # the shank passes through the cube above
+    # 1 mm, read by covering spheres at most CORRECTION.body_sliver_mm (0.001) low.
     with pytest.raises(
-        ToolpathGougeError, match=r"move 0 \(feed\): the tool body .* by 1\.0000 mm"
+        ToolpathGougeError, match=r"move 0 \(feed\): the tool body .* by 1\.00[01]\d mm"
     ):
         check_gouge(program(tips), V, F)
     rep = check_gouge(program(tips), V, F, check_body=False)
@@ -173,3 +174,54 @@ def test_settling_a_settled_path_again_lifts_no_ball_a_second_time():
     np.testing.assert_allclose(c2, c1, atol=1e-9)
     dist = MeshQuery(V, F).closest(c2, signed=True).distance
     np.testing.assert_allclose(dist, 3.0, atol=2e-5)
+
+
+def _turn_past_a_post(deg=30.0, y=0.0):
+    """A tool turning about its ball centre (origin) from -deg to +deg in the x-z plane,
+    and a post (closed box, 2 mm square, y off the plane) above the centre that only the
+    upright tool's shank comes near."""
+    import trimesh
+
+    post = trimesh.creation.box(extents=(2.0, 2.0, 20.0))
+    post.apply_translation((0.0, y, 40.0))
+    V, F = np.asarray(post.vertices), np.asarray(post.faces, dtype=np.int64)
+    s, c = np.sin(np.radians(deg)), np.cos(np.radians(deg))
+    axes = np.array([[-s, 0.0, c], [s, 0.0, c]])
+    tool = default_tool()
+    return V, F, -tool.radius_mm * axes, axes, tool
+
+
+def test_a_shank_crossing_a_post_between_two_clear_points_is_refused():
+    # Both points clear the post; half-way the upright shank runs through it.
+    # The check used to look at the points only (and passed); the sweep sees the move.
+    from blade_cam.cam.gouge import body_clearance
+    from blade_cam.cam.sweep import sweep_verify
+
+    V, F, tips, axes, tool = _turn_past_a_post()
+    prog = program(tips, axes=axes, tool=tool)
+    assert np.all(body_clearance(tips, axes, tool, MeshQuery(V, F))[0] > 0.0)
+    with pytest.raises(ToolpathGougeError, match=r"move 1 \(feed\): the tool body"):
+        check_gouge(prog, V, F)
+    assert sweep_verify(prog, V, F).body_hits == (1,)
+
+
+def test_the_swept_body_bound_is_a_lower_bound_within_the_resolution():
+    # The post 0.2 mm beside the upright shank, clear of it at both ends of a 20-deg turn:
+    # the bound over the move is below the densely sampled clearance and within the
+    # sliver and resolution of it (the start pose alone clears by more than 0.3 mm).
+    from blade_cam.cam.gouge import slerp_axes, swept_body_clearance
+
+    V, F, tips, axes, tool = _turn_past_a_post(deg=10.0, y=4.2)
+    q = MeshQuery(V, F)
+    u = np.linspace(0.0, 1.0, 401)
+    a = slerp_axes(np.repeat(axes[:1], len(u), 0), np.repeat(axes[1:], len(u), 0), u)
+    t = -tool.radius_mm * a
+    h = np.linspace(tool.flute_length_mm, tool.overall_length_mm, 481)
+    pts = (t[:, None, :] + h[None, :, None] * a[:, None, :]).reshape(-1, 3)
+    dense = float((q.closest(pts, signed=True).distance - tool.shank_radius_mm).min())
+    assert dense == pytest.approx(0.2, abs=1e-9)
+    # Refined until proven above the floor (within sliver 0.001 + resolution / 2 = 0.002).
+    got, _ = swept_body_clearance(tips, axes, np.array([1]), tool, q, floor=0.197)
+    assert 0.197 <= got[0] <= 0.2 + 1e-9
+    assert swept_body_clearance(tips, axes, np.array([1]), tool, q, floor=0.0)[0][0] >= 0.0
+    assert swept_body_clearance(tips, axes, np.array([0]), tool, q, floor=0.3)[0][0] > 0.3

@@ -192,7 +192,7 @@ def test_setups_swept_as_a_sequence_do_not_travel_between_them():
 
 
 def test_an_axis_turning_half_a_circle_is_swept_without_nan():
-    from blade_cam.cam.sweep import _slerp
+    from blade_cam.cam.gouge import slerp_axes as _slerp
 
     a0 = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 0.6, 0.8]])
     a1 = -a0

@@ -34,6 +34,8 @@ from blade_cam.cam.gouge import (
     body_clearance,
     check_gouge,
     sample_segments,
+    slerp_axes,
+    swept_body_clearance,
 )
 from blade_cam.cam.links import safe_links
 from blade_cam.cam.program import ClProgram, Motion
@@ -149,15 +151,17 @@ def _ball_need(tip, axis, motion, r, query, prot_face, tol, step, allowance=0.0)
     return lift, direction
 
 
-def _body_touch(tip, axis, poses, tool, query):
+def _body_touch(tip, axis, poses, tool, query, *, always=False):
     """Per pose (index into tip): body clearance and the touching point's push direction.
 
     :func:`~blade_cam.cam.gouge.body_clearance` (coarse to fine, exact where the body
-    touches); the closest point, for the direction, is found only where it touches.
+    touches); the closest point, for the direction, is found only where it touches (with
+    ``always``: at every pose, from its closest body point — a move's bound can fail
+    between poses that each clear).
     """
     worst, height = body_clearance(tip[poses], axis[poses], tool, query)
     away = np.zeros((len(poses), 3))
-    touch = np.flatnonzero(worst < 0)
+    touch = np.arange(len(poses)) if always else np.flatnonzero(worst < 0)
     if touch.size:
         body_pt = tip[poses[touch]] + height[touch, None] * axis[poses[touch]]
         cp = query.closest(body_pt, signed=True)
@@ -170,11 +174,11 @@ def _body_touch(tip, axis, poses, tool, query):
 def _body_need(tip, axis, motion, tool, query, tol, moves):
     """Per point: how far the tool body cuts into the part along the moves, and which way.
 
-    The feed moves in ``moves`` (move i from point i-1 to point i) are sampled every
-    quarter of the smaller tool radius of travel (tip plus axis turn at the holder); at
-    each pose the body (:func:`body_heights`) is measured; a pose cutting in by more than
-    ``tol`` asks the nearer end of its move for that depth, with the direction from the
-    part's closest point to the touching body point.
+    The feed moves in ``moves`` (move i from point i-1 to point i) are bounded whole
+    (:func:`~blade_cam.cam.gouge.swept_body_clearance`, the final check's own measure). A
+    point whose own pose cuts in by more than ``tol`` asks for that depth; a move that cuts
+    in between two points that clear asks the nearer end of its worst pose (both when it
+    is midway); the direction is from the part's closest point to the touching body point.
     """
     k = len(tip)
     need = np.zeros(k)
@@ -183,25 +187,25 @@ def _body_need(tip, axis, motion, tool, query, tol, moves):
     idx = idx[idx > 0]
     if idx.size == 0:
         return need, away
-    spacing = 0.25 * min(tool.radius_mm, tool.shank_radius_mm)
-    seg, st, sa = sample_segments(tip[idx - 1], tip[idx], axis[idx - 1], axis[idx], spacing)
-    travel = np.r_[0.0, np.linalg.norm(np.diff(st, axis=0), axis=1)]
-    turn = np.r_[0.0, np.linalg.norm(np.diff(sa, axis=0), axis=1)] * tool.overall_length_mm
-    bucket = np.floor(np.cumsum(travel + turn) / spacing).astype(np.int64)
-    pick = np.r_[True, (bucket[1:] != bucket[:-1]) | (seg[1:] != seg[:-1])]
-    seg, st, sa = seg[pick], st[pick], sa[pick]
-    worst, push = _body_touch(st, sa, np.arange(len(st)), tool, query)
-    bad = worst < -tol
+    clear, u = swept_body_clearance(tip, axis, idx, tool, query, floor=-tol)
+    bad = clear < -tol
     if not np.any(bad):
         return need, away
-    moves_of = idx[seg[bad]]
-    depth = -worst[bad]
-    push = push[bad]
-    # The end of the move nearer the touching pose is asked (both when it is midway).
-    d_end = np.linalg.norm(st[bad] - tip[moves_of], axis=1)
-    d_start = np.linalg.norm(st[bad] - tip[moves_of - 1], axis=1)
-    near_end = d_end <= d_start + 1e-9
-    near_start = d_start <= d_end + 1e-9
+    ends_all = np.unique(np.r_[idx[bad] - 1, idx[bad]])
+    own, push_own = _body_touch(tip, axis, ends_all, tool, query)
+    hit = own < -tol
+    need[ends_all[hit]] = -own[hit]
+    away[ends_all[hit]] = push_own[hit]
+    between = bad.copy()
+    between[bad] = (need[idx[bad] - 1] == 0) & (need[idx[bad]] == 0)
+    if not np.any(between):
+        return need, away
+    moves_of, u = idx[between], u[between]
+    depth = -clear[between]
+    t = tip[moves_of - 1] + u[:, None] * (tip[moves_of] - tip[moves_of - 1])
+    a = slerp_axes(axis[moves_of - 1], axis[moves_of], u)
+    _, push = _body_touch(t, a, np.arange(len(t)), tool, query, always=True)
+    near_end, near_start = u >= 0.5 - 1e-9, u <= 0.5 + 1e-9
     ends = np.r_[moves_of[near_end], moves_of[near_start] - 1]
     depth = np.r_[depth[near_end], depth[near_start]]
     push = np.vstack([push[near_end], push[near_start]])
@@ -468,7 +472,7 @@ def correct_program(
         todo = np.flatnonzero(lift > 0)
         body_bad = np.zeros(0, np.int64)
         if check_body:
-            moves = dirty | np.r_[dirty[1:], False]  # moves into and out of changed points
+            moves = dirty | np.r_[False, dirty[:-1]]  # moves into and out of changed points
             dirty[:] = False
             need_b, away_b = _body_need(tip, axis, motion, tool, q, tolerance_mm, moves)
             body_bad = np.flatnonzero((need_b > 0) & feed & ~dropped)
@@ -512,6 +516,13 @@ def correct_program(
             dropped[i] = True
             amount[i] = float(lift[i])
             why[int(i)] = "still gouging after the corrections"
+        if check_body:  # the moves changed in the last round (the others were checked)
+            moves = dirty | np.r_[False, dirty[:-1]]
+            need_b, _ = _body_need(tip, axis, motion, tool, q, tolerance_mm, moves)
+            for i in np.flatnonzero((need_b > 0) & feed & ~dropped):
+                dropped[i] = True
+                amount[i] = float(need_b[i])
+                why[int(i)] = "the tool body still touches the part after the corrections"
     if np.all(dropped[feed]) and np.any(feed):
         i = int(np.flatnonzero(dropped)[0])
         raise ToolpathGougeError(

@@ -23,7 +23,7 @@ from blade_cam.errors import BladeCamInputError, ToolpathGougeError
 from blade_cam.geometry.closest_point import MeshQuery, closest_point_on_triangles
 from blade_cam.geometry.mesh_ops import edges
 from blade_cam.io.validation import as_mesh
-from blade_cam.tolerances import TOOLPATH
+from blade_cam.tolerances import CORRECTION, TOOLPATH
 
 __all__ = [
     "GougeReport",
@@ -32,6 +32,8 @@ __all__ = [
     "check_gouge",
     "sample_segments",
     "settle",
+    "slerp_axes",
+    "swept_body_clearance",
 ]
 
 
@@ -151,24 +153,238 @@ def body_heights(
     return h, rad
 
 
-def _body_poses(tip, axis, motion, *, spacing_mm: float, max_turn_deg: float = 2.0) -> np.ndarray:
-    """Indices of the poses whose tool body is checked.
+def slerp_axes(a0: np.ndarray, a1: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Great-circle interpolation of unit vectors row by row (linear when nearly equal).
 
-    The body (flutes, shank) is long and moves slowly compared with the ball, so a pose is
-    checked when the tip has travelled ``spacing_mm`` or the axis has turned
-    ``max_turn_deg`` since the last checked pose, at every rapid end and at the last pose.
+    Opposite vectors have no one great circle: they turn about an axis perpendicular to
+    ``a0`` (the linear blend would pass through zero and give NaN, which no check sees).
+
+    Parameters
+    ----------
+    a0, a1 : (k, 3) float
+        Unit vectors.
+    u : (k,) float
+        Parameters in [0, 1].
+
+    Returns
+    -------
+    (k, 3) float
     """
-    k = len(tip)
-    step = np.r_[0.0, np.linalg.norm(np.diff(tip, axis=0), axis=1)]
-    turn = np.r_[
-        0.0, np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", axis[1:], axis[:-1]), -1, 1)))
-    ]
-    travel = np.cumsum(step + spacing_mm / max_turn_deg * turn)
-    bucket = np.floor(travel / spacing_mm).astype(np.int64)
-    pick = np.r_[True, bucket[1:] != bucket[:-1]]
-    pick |= motion == Motion.RAPID
-    pick[-1] = True
-    return np.flatnonzero(pick[:k])
+    cos = np.clip(np.einsum("ij,ij->i", a0, a1), -1.0, 1.0)
+    ang = np.arccos(cos)
+    s = np.sin(ang)
+    small = s < 1e-9
+    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * ang) / np.where(small, 1.0, s))
+    w1 = np.where(small, u, np.sin(u * ang) / np.where(small, 1.0, s))
+    a = w0[:, None] * a0 + w1[:, None] * a1
+    flip = small & (cos < 0.0)
+    if np.any(flip):
+        p = a0[flip]
+        ref = np.where((np.abs(p[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+        e = np.cross(p, ref)
+        e /= np.linalg.norm(e, axis=1)[:, None]
+        t = np.pi * u[flip]
+        a[flip] = p * np.cos(t)[:, None] + np.cross(e, p) * np.sin(t)[:, None]
+    return a / np.linalg.norm(a, axis=1)[:, None]
+
+
+@dataclass(frozen=True)
+class _BodySpheres:
+    """Spheres on the tool axis whose union covers the tool body (flutes, shank).
+
+    Attributes
+    ----------
+    h : (s,) float
+        Heights above the tip, increasing.
+    rho : (s,) float
+        Covering radii: the body radius there grown by the sliver between neighbours.
+    start, stop : (b,) int
+        Sphere range of each block (:func:`_body_blocks`: short near the ball, doubling
+        above); ``top`` (b,) the block's highest sphere.
+    """
+
+    h: np.ndarray
+    rho: np.ndarray
+    start: np.ndarray
+    stop: np.ndarray
+    top: np.ndarray
+
+
+#: Sphere ranges up to this size are measured sphere by sphere (else halved).
+_LEAF_SPHERES = 6
+
+
+def _body_spheres(tool: BallEndMill, sliver_mm: float = CORRECTION.body_sliver_mm) -> _BodySpheres:
+    """Spheres covering the flutes (radius r, above the ball) and the shank (to the holder).
+
+    Spheres of radius ``R`` ``s`` apart cover the cylinder of radius ``R`` when
+    grown to ``√(R² + s²/4)``, so ``s = √(8 R · sliver)`` keeps them within ``sliver`` of it
+    (the check is then a lower bound of the cylinder's clearance, at most ``sliver`` low).
+    """
+    r, rs = tool.radius_mm, tool.shank_radius_mm
+    fl, top = tool.flute_length_mm, tool.overall_length_mm
+    parts_h, parts_rho = [], []
+    for lo, hi, R, first in ((r, fl, r, 1), (fl, top, rs, 0)):
+        if hi <= lo + 1e-12:
+            continue
+        n = max(1, int(np.ceil((hi - lo) / np.sqrt(8.0 * R * sliver_mm))))
+        gap = (hi - lo) / n
+        parts_h.append(lo + gap * np.arange(first, n + 1))
+        parts_rho.append(np.full(n + 1 - first, np.sqrt(R * R + 0.25 * gap * gap)))
+    h, rho = np.concatenate(parts_h), np.concatenate(parts_rho)
+    block, _, _ = _body_blocks(h, rho, r)
+    start = np.flatnonzero(np.r_[True, block[1:] != block[:-1]])
+    stop = np.r_[start[1:], len(h)]
+    return _BodySpheres(h, rho, start, stop, h[stop - 1])
+
+
+def _block_bounds(tips, axes, sph: _BodySpheres, query: MeshQuery, fine_below: float):
+    """Per pose and block: a lower bound of the block's smallest sphere clearance.
+
+    Coarse to fine: a range of spheres is proven from its middle point (the signed
+    distance is 1-Lipschitz: distance − half its length − its largest radius); ranges
+    whose bound is below ``fine_below`` are halved, and ranges of a few spheres measured
+    sphere by sphere (exact, minus each covering radius).
+
+    Returns
+    -------
+    low : (n, b) float
+    height : (n, b) float
+        Height of the sphere (or range middle) giving each bound.
+    """
+    n, nb = len(tips), len(sph.start)
+    low = np.full((n, nb), np.inf)
+    height = np.zeros((n, nb))
+    row = np.repeat(np.arange(n), nb)
+    blk = np.tile(np.arange(nb), n)
+    a, b = sph.start[blk], sph.stop[blk]
+    bound = float(sph.rho.max()) + fine_below + 1.0
+
+    def keep(rr, bb, value, hh):
+        np.minimum.at(low, (rr, bb), value)
+        hit = value <= low[rr, bb]
+        height[rr[hit], bb[hit]] = hh[hit]
+
+    while row.size:
+        leaf = (b - a) <= _LEAF_SPHERES
+        if np.any(leaf):
+            cnt = b[leaf] - a[leaf]
+            pr = np.repeat(row[leaf], cnt)
+            first = np.repeat(a[leaf], cnt)
+            sphere = first + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+            pts = tips[pr] + sph.h[sphere, None] * axes[pr]
+            c = query.signed_distance(pts, upper_bound=bound) - sph.rho[sphere]
+            keep(pr, np.repeat(blk[leaf], cnt), c, sph.h[sphere])
+        row, blk, a, b = row[~leaf], blk[~leaf], a[~leaf], b[~leaf]
+        if row.size == 0:
+            break
+        hc = 0.5 * (sph.h[a] + sph.h[b - 1])
+        margin = 0.5 * (sph.h[b - 1] - sph.h[a]) + np.maximum(sph.rho[a], sph.rho[b - 1])
+        d = query.signed_distance(
+            tips[row] + hc[:, None] * axes[row], upper_bound=float(margin.max()) + bound
+        )
+        lb = d - margin
+        ok = lb >= fine_below
+        if np.any(ok):
+            keep(row[ok], blk[ok], lb[ok], hc[ok])
+        row, blk, a, b = row[~ok], blk[~ok], a[~ok], b[~ok]
+        mid = (a + b) // 2
+        row, blk = np.r_[row, row], np.r_[blk, blk]
+        a, b = np.r_[a, mid], np.r_[mid, b]
+    return low, height
+
+
+def swept_body_clearance(
+    tip: np.ndarray,
+    axis: np.ndarray,
+    moves: np.ndarray,
+    tool: BallEndMill,
+    query: MeshQuery,
+    *,
+    floor: float,
+    resolution_mm: float = CORRECTION.body_resolution_mm,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Lower bound of the tool body's clearance over whole moves (not only at the points).
+
+    Move ``i`` goes from point ``i − 1`` to point ``i`` (tip linear, axis along the great
+    circle, as :func:`blade_cam.cam.sweep.sweep_poses`; move 0 is the start pose). The body
+    is a chain of covering spheres (:func:`_body_spheres`). Between two poses a body point
+    at height ``h`` travels at most ``δ = |Δtip| + h · Δangle`` (whatever the
+    interpolation), and the signed distance is 1-Lipschitz, so over the interval its
+    clearance is at least ``min(c₀, c₁, (c₀ + c₁ − δ) / 2)``. Intervals whose bound is below
+    ``floor`` are halved (a pose measured at the middle) until the bound clears, a
+    measured pose fails (the move's value is then that pose's, a depth the tool reaches),
+    or ``δ ≤ resolution_mm``: above ``floor`` the result is a proven lower bound, exact to
+    ``sliver + resolution / 2`` near the floor; below it, a failing pose's clearance. The sweep's body check
+    (:mod:`blade_cam.cam.sweep`) samples poses a quarter radius apart and can only find
+    less.
+
+    Parameters
+    ----------
+    tip, axis : (k, 3) float
+        Program points.
+    moves : (s,) int
+        Moves to check (indices into the points).
+    tool : BallEndMill
+    query : MeshQuery
+        The part.
+    floor : float
+        Clearance below which an interval is refined (the caller's failure level).
+    resolution_mm : float
+
+    Returns
+    -------
+    clearance : (s,) float
+        Per move: a lower bound of the body clearance where it is >= ``floor``; below it
+        the clearance of the lowest measured pose (the tool reaches that deep).
+    worst_u : (s,) float
+        Parameter along the move of the lowest measured pose of its lowest interval.
+    """
+    moves = np.asarray(moves, dtype=np.int64)
+    s = len(moves)
+    out, worst_u = np.full(s, np.inf), np.zeros(s)
+    if s == 0:
+        return out, worst_u
+    sph = _body_spheres(tool)
+    fine = 0.25  # measured sphere by sphere below this (mm): tight bounds where δ is small
+    i0 = np.maximum(moves - 1, 0)
+    P0, P1, A0, A1 = tip[i0], tip[moves], axis[i0], axis[moves]
+    pts, inv = np.unique(np.r_[i0, moves], return_inverse=True)
+    Lp, _ = _block_bounds(tip[pts], axis[pts], sph, query, fine)
+    mv, u0, u1 = np.arange(s), np.zeros(s), np.ones(s)
+    L0, L1 = Lp[inv[:s]], Lp[inv[s:]]
+    while mv.size:
+        t0 = P0[mv] + u0[:, None] * (P1[mv] - P0[mv])
+        t1 = P0[mv] + u1[:, None] * (P1[mv] - P0[mv])
+        a0, a1 = slerp_axes(A0[mv], A1[mv], u0), slerp_axes(A0[mv], A1[mv], u1)
+        ang = np.arccos(np.clip(np.einsum("ij,ij->i", a0, a1), -1.0, 1.0))
+        delta = np.linalg.norm(t1 - t0, axis=1)[:, None] + sph.top[None, :] * ang[:, None]
+        bound = np.minimum(np.minimum(L0, L1), 0.5 * (L0 + L1 - delta)).min(axis=1)
+        m0, m1 = L0.min(axis=1), L1.min(axis=1)
+        # Settled: proven, fine enough, or failing at a measured pose (then that pose's
+        # value, a real depth: exact depths between poses cost a split per µm).
+        failed = np.minimum(m0, m1) < floor
+        bound = np.where(failed, np.minimum(m0, m1), bound)
+        settled = (bound >= floor) | failed | (delta.max(axis=1) <= resolution_mm)
+        idx = np.flatnonzero(settled)
+        if idx.size:
+            # Each move's lowest settled interval so far gives its bound and worst pose.
+            order = idx[np.lexsort((bound[idx], mv[idx]))]
+            j = order[np.r_[True, mv[order][1:] != mv[order][:-1]]]
+            lower = bound[j] < out[mv[j]]
+            j = j[lower]
+            out[mv[j]] = bound[j]
+            worst_u[mv[j]] = np.where(m0[j] <= m1[j], u0[j], u1[j])
+        go = ~settled
+        if not np.any(go):
+            break
+        mv, u0, u1, L0, L1 = mv[go], u0[go], u1[go], L0[go], L1[go]
+        um = 0.5 * (u0 + u1)
+        tm = P0[mv] + um[:, None] * (P1[mv] - P0[mv])
+        Lm, _ = _block_bounds(tm, slerp_axes(A0[mv], A1[mv], um), sph, query, fine)
+        mv, u0, u1 = np.r_[mv, mv], np.r_[u0, um], np.r_[um, u1]
+        L0, L1 = np.vstack([L0, Lm]), np.vstack([Lm, L1])
+    return out, worst_u
 
 
 def _body_blocks(h: np.ndarray, rad: np.ndarray, r: float):
@@ -196,15 +412,13 @@ def _body_blocks(h: np.ndarray, rad: np.ndarray, r: float):
 def body_clearance(
     tips: np.ndarray, axes: np.ndarray, tool: BallEndMill, query: MeshQuery
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Smallest clearance of the tool body (:func:`body_heights`) per pose, and its height.
+    """Smallest clearance of the tool body per pose, and its height.
 
-    Coarse to fine: one sphere per block of heights (:func:`_body_blocks`) is measured
-    first; the signed distance is 1-Lipschitz, so a centre farther than its block's margin
-    proves every body point of the block clear (its clearance is then the lower bound
-    ``distance − margin``, >= 0). Only the blocks not proven clear are measured point by
-    point (exact below the bound): on the tiny capless case's 5-axis program (6447 poses)
-    0.6 s CPU instead of 4.2 s for the point-by-point check, the same values wherever the
-    body touches.
+    The body is the chain of covering spheres of :func:`_body_spheres` (a lower bound of the
+    flutes' and shank's clearance, at most ``CORRECTION.body_sliver_mm`` low), measured
+    coarse to fine (:func:`_block_bounds`): ranges of spheres proven clear from afar give
+    a lower bound >= 0, the others are measured sphere by sphere (exact where negative).
+    The same spheres as :func:`swept_body_clearance`, which bounds whole moves.
 
     Parameters
     ----------
@@ -217,26 +431,16 @@ def body_clearance(
     Returns
     -------
     clearance : (k,) float
-        Smallest ``distance − radius`` over the body's spheres: exact where a block is
-        not proven clear (always where negative), otherwise a lower bound >= 0.
+        Exact where negative (to the sliver), otherwise a lower bound >= 0.
     height : (k,) float
         Height above the tip where it occurs.
     """
-    h, rad = body_heights(tool)
-    block, h_c, margin = _body_blocks(h, rad, tool.radius_mm)
-    n = len(tips)
-    coarse = tips[:, None, :] + h_c[None, :, None] * axes[:, None, :]
-    d_c = query.signed_distance(coarse.reshape(-1, 3), upper_bound=float(margin.max()) + 1.0)
-    lower = d_c.reshape(n, -1) - margin[None, :]
-    clear = lower[:, block]  # lower bounds; exact values replace them where not >= 0
-    fine = clear < 0.0
-    if np.any(fine):
-        row, col = np.nonzero(fine)
-        pts_f = tips[row] + h[col, None] * axes[row]
-        d = query.signed_distance(pts_f, upper_bound=float(rad.max()) + 1.0)
-        clear[row, col] = d - rad[col]
-    j = np.argmin(clear, axis=1)
-    return clear[np.arange(n), j], h[j]
+    low, height = _block_bounds(np.asarray(tips), np.asarray(axes), _body_spheres(tool), query, 0.0)
+    if len(low) == 0:
+        return np.zeros(0), np.zeros(0)
+    j = np.argmin(low, axis=1)
+    n = np.arange(len(low))
+    return low[n, j], height[n, j]
 
 
 def _face_rings(F: np.ndarray, n: int) -> csr_matrix:
@@ -499,15 +703,18 @@ def check_gouge(
                 )
     min_body = inf
     if check_body:
-        # A quarter of the smaller radius: flutes beside a steep wall touch between poses
-        # half a shank radius apart (0.058 mm missed on the tiny case's 3-axis set-ups).
-        poses = _body_poses(tip, axis, motion, spacing_mm=0.25 * min(r, tool.shank_radius_mm))
-        body, height = body_clearance(tip[poses], axis[poses], tool, q)
+        # The whole of every move, not only its points (the sweep's poses between two
+        # points found a shank 0.049 mm into a tip shroud that the points, a quarter
+        # radius apart, passed at -0.002 mm): a proven lower bound, exact where it fails.
+        body, u = swept_body_clearance(tip, axis, np.arange(k), tool, q, floor=-tolerance_mm)
         bad = body < -tolerance_mm
         if np.any(bad):
-            j = int(np.flatnonzero(bad)[0])
-            i = int(poses[j])
-            fail(i, f"the tool body {height[j]:.2f} mm above the tip touches the part", -body[j])
+            i = int(np.flatnonzero(bad)[0])
+            j = max(i - 1, 0)
+            t = tip[j] + u[i] * (tip[i] - tip[j])
+            a = slerp_axes(axis[j : j + 1], axis[i : i + 1], u[i : i + 1])
+            _, height = body_clearance(t[None], a, tool, q)
+            fail(i, f"the tool body {height[0]:.2f} mm above the tip touches the part", -body[i])
         min_body = float(body.min())
     min_clear = float(clearance[feed].min()) if np.any(feed) else inf
     min_rapid = float(clearance[~feed].min()) if np.any(~feed) else inf

@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from blade_cam.cam.gouge import slerp_axes
 from blade_cam.cam.program import ClProgram, Motion
 from blade_cam.cam.tools import BallEndMill
 from blade_cam.errors import BladeCamInputError
@@ -140,30 +141,6 @@ class SweepReport:
         return d
 
 
-def _slerp(a0: np.ndarray, a1: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """Great-circle interpolation of unit vectors row by row (linear when nearly equal).
-
-    Opposite vectors have no one great circle: they turn about an axis perpendicular to
-    ``a0`` (the linear blend would pass through zero and give NaN, which no gouge test sees).
-    """
-    cos = np.clip(np.einsum("ij,ij->i", a0, a1), -1.0, 1.0)
-    ang = np.arccos(cos)
-    s = np.sin(ang)
-    small = s < 1e-9
-    w0 = np.where(small, 1.0 - u, np.sin((1.0 - u) * ang) / np.where(small, 1.0, s))
-    w1 = np.where(small, u, np.sin(u * ang) / np.where(small, 1.0, s))
-    a = w0[:, None] * a0 + w1[:, None] * a1
-    flip = small & (cos < 0.0)
-    if np.any(flip):
-        p = a0[flip]
-        ref = np.where((np.abs(p[:, 0]) < 0.9)[:, None], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
-        e = np.cross(p, ref)
-        e /= np.linalg.norm(e, axis=1)[:, None]
-        t = np.pi * u[flip]
-        a[flip] = p * np.cos(t)[:, None] + np.cross(e, p) * np.sin(t)[:, None]
-    return a / np.linalg.norm(a, axis=1)[:, None]
-
-
 def _subdivide(length: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
     """Move index and parameter ``u`` in (0, 1] of the sub-steps of every move."""
     count = np.maximum(1, np.ceil(length / step).astype(np.int64))
@@ -206,7 +183,7 @@ def sweep_poses(program: ClProgram, *, step_mm: float, reach_mm: float | None = 
     length = np.linalg.norm(tip - p0, axis=1) + reach * turn
     move, u = _subdivide(length, step_mm)
     t = p0[move] + u[:, None] * (tip[move] - p0[move])
-    a = _slerp(a0[move], axis[move], u)
+    a = slerp_axes(a0[move], axis[move], u)
     return SweepPoses(move, t, a, program.motion[move] == Motion.RAPID)
 
 
