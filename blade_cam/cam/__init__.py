@@ -11,7 +11,8 @@ module on first use):
 - programs and tools: :class:`ClProgram`, :class:`Motion`, :class:`BallEndMill`,
   :func:`default_tool`, :func:`tool_for_diameter`, :class:`BoundToolpath`;
 - checks and corrections: :func:`check_gouge`, :func:`correct_program`,
-  :func:`safe_links`, :func:`stock_clearance`, :func:`body_clearance`, :func:`simulate`,
+  :func:`safe_links`, :func:`stock_clearance`, :func:`body_clearance`,
+  :func:`swept_body_clearance`, :func:`simulate`,
   :func:`sweep_verify` (the independent verifier);
 - the deposit: :func:`deposit_mask`, :func:`deposit_excess`, :func:`deposited_surface`
   (the as-welded surface), :func:`deposit_estimate`; clipping:
@@ -36,6 +37,7 @@ _WHERE = {
     "safe_links": "links",
     "stock_clearance": "links",
     "body_clearance": "gouge",
+    "swept_body_clearance": "gouge",
     "simulate": "simulation",
     "SimulationReport": "simulation",
     "sweep_verify": "sweep",
