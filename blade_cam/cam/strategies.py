@@ -289,12 +289,24 @@ def _reverse(poly: _Polyline) -> _Polyline:
 
 
 def _resample(
-    poly: _Polyline, step: float, *, F=None, N=None, radius: float = 0.0
+    poly: _Polyline,
+    step: float,
+    *,
+    F=None,
+    N=None,
+    radius: float = 0.0,
+    chord_tolerance_mm: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Points about ``step`` apart along the polyline, as (face, barycentric).
 
     With vertex normals ``N`` the spacing is measured along the ball-centre curve (contact
-    length + ``radius`` × turning of the normal), so that sharp edges get dense points.
+    length + ``radius`` × turning of the normal), so that sharp edges get dense points;
+    with ``chord_tolerance_mm`` too, closer where that curve bends: a straight move
+    between two centres ``s`` apart on a centre curve of radius ``ρ`` (``r`` + the
+    surface's radius) sags ``s² / 8ρ`` towards the surface, so the step there is at
+    most ``√(8 ρ tol)``. A fixed-axis (3-axis) ball moves its centre on those chords:
+    at 4 points/mm over a tip's leading edge the sag ate 0.0025 mm of the 0.005 mm
+    finishing allowance (``benchmarks/results_cam_foreign.md``).
     """
     seg_len = np.linalg.norm(np.diff(poly.nodes, axis=0), axis=1)
     if N is not None and radius > 0:
@@ -304,6 +316,10 @@ def _resample(
         n1 /= np.maximum(np.linalg.norm(n1, axis=1), 1e-300)[:, None]
         turn = np.arccos(np.clip(np.einsum("ij,ij->i", n0, n1), -1.0, 1.0))
         seg_len = seg_len + radius * turn
+        if chord_tolerance_mm is not None:
+            rho = seg_len / np.maximum(turn, 1e-12)  # >= radius: the centre curve's radius
+            allowed = np.sqrt(8.0 * rho * chord_tolerance_mm)
+            seg_len = seg_len * np.maximum(1.0, step / allowed)
     cum = np.r_[0.0, np.cumsum(seg_len)]
     total = cum[-1]
     n = max(2, int(np.ceil(total / step)) + 1)
@@ -480,6 +496,12 @@ def _clear_of_nominal(path: BoundToolpath, V, F, *, iterations: int = 6) -> Boun
     )
 
 
+def _chord_tolerance(value) -> float | None:
+    if value is None:
+        return None
+    return _positive("chord_tolerance_mm", value)
+
+
 def _check_tool(tool) -> BallEndMill:
     if not isinstance(tool, BallEndMill):
         raise BladeCamInputError(f"tool: expected a BallEndMill, got {type(tool).__name__}")
@@ -628,6 +650,7 @@ def isoparametric_finishing(
     regions: tuple[Region, ...] = AIRFOIL_REGIONS,
     max_passes: int = 5000,
     settle_balls: bool = True,
+    chord_tolerance_mm: float | None = TOOLPATH.centre_chord_tolerance_mm,
     name: str = "isoparametric_finishing",
 ) -> BoundToolpath:
     """Closed finishing loops around the airfoil at constant span (Su et al., Sec. 4.3).
@@ -672,6 +695,10 @@ def isoparametric_finishing(
     settle_balls : bool
         Push the balls out of the facets they would cut into
         (:func:`blade_cam.cam.gouge.settle`); the path then stays gouge-free on the mesh.
+    chord_tolerance_mm : float or None
+        Largest sag of a straight move between two ball centres towards the surface
+        (denser points where the centre curve bends: edges, rims); ``None``: the step
+        alone (roughing).
     name : str
 
     Returns
@@ -684,6 +711,7 @@ def isoparametric_finishing(
     tool = _check_tool(tool)
     lab = _labels(labels, len(V))
     _positive("points_per_mm", points_per_mm)
+    chord_tol = _chord_tolerance(chord_tolerance_mm)
     if not (0.0 <= tilt_deg <= 60.0):
         raise BladeCamInputError(f"tilt_deg: expected an angle in [0, 60], got {tilt_deg}")
     if not (-60.0 <= lead_deg <= 60.0):
@@ -724,7 +752,14 @@ def isoparametric_finishing(
                 j = int(np.argmin(np.linalg.norm(starts - prev_start, axis=1)))
             poly = _rotate(poly, j)
             prev_start = poly.nodes[0]
-        f, b = _resample(poly, 1.0 / points_per_mm, F=F, N=N, radius=tool.radius_mm)
+        f, b = _resample(
+            poly,
+            1.0 / points_per_mm,
+            F=F,
+            N=N,
+            radius=tool.radius_mm,
+            chord_tolerance_mm=chord_tol,
+        )
         faces_out.append(f)
         bary_out.append(b)
         pid_out.append(np.full(len(f), k, np.int64))
@@ -800,6 +835,7 @@ def tip_finishing(
     points_per_mm: float = TOOLPATH.tip_points_per_mm,
     max_passes: int = 5000,
     settle_balls: bool = True,
+    chord_tolerance_mm: float | None = TOOLPATH.centre_chord_tolerance_mm,
     name: str = "tip_finishing",
 ) -> BoundToolpath:
     """Zig-zag passes across the blade tip top surface, tool axis along the span.
@@ -812,7 +848,7 @@ def tip_finishing(
     Parameters
     ----------
     V, F, labels, tool, scallop_mm, frame, span_axis, points_per_mm, max_passes,
-    settle_balls, name
+    settle_balls, chord_tolerance_mm, name
         As in :func:`isoparametric_finishing`.
     chord_axis : (3,) float, optional
         Chord direction; default ``frame.chord_axis`` when a frame is given, else the main
@@ -826,6 +862,7 @@ def tip_finishing(
     tool = _check_tool(tool)
     lab = _labels(labels, len(V))
     _positive("points_per_mm", points_per_mm)
+    chord_tol = _chord_tolerance(chord_tolerance_mm)
     stepover_for_scallop(tool.radius_mm, scallop_mm)
     a = _span_axis(V, F, lab, frame, span_axis)
     faces = _tip_faces(V, F, lab, a)
@@ -855,7 +892,14 @@ def tip_finishing(
             poly = _reverse(poly)
         if k % 2:
             poly = _reverse(poly)
-        f, b = _resample(poly, 1.0 / points_per_mm, F=F, N=N, radius=tool.radius_mm)
+        f, b = _resample(
+            poly,
+            1.0 / points_per_mm,
+            F=F,
+            N=N,
+            radius=tool.radius_mm,
+            chord_tolerance_mm=chord_tol,
+        )
         faces_out.append(f)
         bary_out.append(b)
         pid_out.append(np.full(len(f), k, np.int64))
@@ -924,11 +968,13 @@ def roughing_layers(
         raise BladeCamInputError(
             f"stock_mm: expected more than allowance_mm={allowance_mm}, got {stock_mm}"
         )
+    # the layers stand the roughing allowance off: a centre chord's sag is no matter there
+    finishing_options = {"chord_tolerance_mm": None, **finishing_options}
     base = isoparametric_finishing(
         V, F, labels, tool, scallop_mm=scallop_mm, name=name, **finishing_options
     )
     if tip and _has_tip(V, F, labels, finishing_options):
-        shared = ("frame", "span_axis", "max_passes", "settle_balls")
+        shared = ("frame", "span_axis", "max_passes", "settle_balls", "chord_tolerance_mm")
         opts = {key: finishing_options[key] for key in shared if key in finishing_options}
         cap = tip_finishing(V, F, labels, tool, scallop_mm=scallop_mm, name=name, **opts)
         base = concatenate_toolpaths([base, cap], name=name, V=V, F=F)
