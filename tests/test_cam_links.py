@@ -70,3 +70,21 @@ def test_a_link_into_the_target_that_no_route_clears_is_refused_by_name():
     fixed, changed = safe_links(prog, V, F)
     assert changed >= 1
     assert np.all(rapid_clearance(fixed, [MeshQuery(V, F)]) >= 0)
+
+
+def test_a_link_behind_a_loose_triangle_is_not_taken_for_a_touch():
+    # Debris: one loose triangle 12 mm above the plate, facing down: above it the closest
+    # feature's pseudo-normal reads 'inside' (-11 mm) though no surface is within 8 mm of
+    # the ball. No route clears (inside-out deposited part), yet nothing touches: the link
+    # is kept, not refused; the sweep (winding-number sign) finds it clear.
+    Vp, Fp = boxes(((0.0, 0.0, -5.0), (40.0, 40.0, 10.0)))
+    tri = np.array([[6.0, -6.0, 12.0], [-6.0, -6.0, 12.0], [0.0, 6.0, 12.0]])
+    V = np.vstack([Vp, tri])
+    F = np.vstack([Fp, [[len(Vp), len(Vp) + 1, len(Vp) + 2]]])
+    Vd = np.vstack([2.0 * Vp.mean(axis=0) - Vp, tri])
+    tips = [(-8, 0, 10), (-8, 0, 0), (-8, 0, 20), (0, 0, 20), (8, 0, 20), (8, 0, 0)]
+    prog = program(tips, [0, 1, 0, 0, 0, 1])
+    assert rapid_clearance(prog, [MeshQuery(V, F)], clearance_mm=0.0)[3] < -5.0
+    fixed, _ = safe_links(prog, V, F, deposited_V=Vd)
+    np.testing.assert_allclose(fixed.tip[:6], prog.tip)
+    assert sweep_verify(fixed, V, F).links_inside == ()

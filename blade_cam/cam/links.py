@@ -21,7 +21,9 @@ taken for one far outside). What fails is corrected:
 - a link that no route clears and that does not touch the target is slowed to the plunge
   feed where it fails (it cuts the stock it runs into).
 
-A link that touches the target and that no route clears is refused
+A link that touches the target (the surface cuts the tool: an unsigned test, so that
+an open or loose piece of the mesh whose sign reads 'inside' far from it is not taken for
+a touch) and that no route clears is refused
 (:class:`~blade_cam.errors.ToolpathGougeError` naming the move, the depth and the tip): it
 used to be left as it was for the gouge check, which measures a rapid's ball only (not its
 body along the move, not the stock), so the scaled 180 mm blade's program kept a rapid
@@ -322,7 +324,18 @@ def safe_links(
             feed[bad] = plunge
             changed += int(bad.size)
         else:
-            _refuse(tip, bad[touching], clear_target[bad[touching]] + clearance_mm)
+            # A touch is real where the part's surface comes within the tool: an unsigned
+            # gap (a path into the part crosses the surface, where that gap is ~0). Deep
+            # 'inside' readings with no surface near are the sign's (an open tip, a crack,
+            # a loose triangle of debris): those moves stay as they were.
+            gap = _surface_gap(tip, axis, bad, tool, queries[0])
+            real = gap < -TOOLPATH.gouge_tolerance_mm
+            if np.any(real):
+                _refuse(tip, bad[real], gap[real])
+            near = (gap < clearance_mm) | (clear[bad] < clear_target[bad])
+            motion[bad[near]] = Motion.FEED
+            feed[bad[near]] = plunge
+            changed += int(np.count_nonzero(near))
     if not inserts:
         out = ClProgram(tip, axis, motion, feed, tool, program.name)
         return out, changed
@@ -355,6 +368,27 @@ def safe_links(
         ),
         changed,
     )
+
+
+def _surface_gap(tip, axis, moves, tool, query) -> np.ndarray:
+    """Per move (i-1 -> i): the tool's smallest unsigned gap to the surface.
+
+    Unsigned distance of the ball and body spheres minus their radii: negative only where
+    the surface cuts the tool, whatever the sign rule says.
+    """
+    r = tool.radius_mm
+    step = 0.5 * min(r, tool.shank_radius_mm)
+    seg, st, sa = sample_segments(tip[moves - 1], tip[moves], axis[moves - 1], axis[moves], step)
+    h, rad = body_heights(tool, spacing=0.5, flute_sliver_mm=None)
+    pts = np.vstack(
+        [st + r * sa, (st[:, None, :] + h[None, :, None] * sa[:, None, :]).reshape(-1, 3)]
+    )
+    need = np.r_[np.full(len(st), r), np.tile(rad, len(st))]
+    which = np.r_[seg, np.repeat(seg, len(h))]
+    g = query.closest(pts).distance - need
+    out = np.full(len(moves), np.inf)
+    np.minimum.at(out, which, g)
+    return out
 
 
 def _refuse(tip, moves, clearance) -> None:
