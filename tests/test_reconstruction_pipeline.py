@@ -72,6 +72,14 @@ def test_refined_reconstruction_is_accurate(case, result):
     assert rebuilt[case.damaged].mean() > 0.9
     assert np.all((rec.confidence >= 0) & (rec.confidence <= 1))
     assert rec.confidence[rebuilt].mean() < rec.confidence[~rebuilt].mean()
+    # the noise's share of each vertex's error: largest where the model extrapolates, and
+    # the rebuilt vertices' error within a few of their standard deviations
+    psd = rec.position_sd_mm
+    assert psd.shape == (len(rec.vertices),) and np.all(psd >= 0)
+    assert np.median(psd[rebuilt]) > 2.0 * np.median(psd[~rebuilt])
+    err = np.linalg.norm(rec.vertices - case.reference_vertices, axis=1)
+    assert np.all(err[rebuilt] <= 4.0 * psd[rebuilt] + 0.01)
+    assert rec.report["trust"]["rebuilt_position_sd_mm"] == pytest.approx(psd[rebuilt].max())
     for step in ("rigid_alignment", "refinement", "residual_check"):
         assert step in rec.report and not rec.report["trust"]["warnings"], step
     # the default does not run the paper's matching (its result would be discarded)

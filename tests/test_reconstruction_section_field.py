@@ -156,3 +156,39 @@ def test_a_large_untwist_is_an_exact_turn_of_the_sections(blade):
     # measured 0.0006 mm exact; linear 0.050 mm: the sections grow by theta^2 / 2 (their
     # edges land outside the blade)
     assert err[True] < 0.002 and err[True] < 0.05 * err[False]
+
+
+def test_the_vertex_sd_predicts_the_spread_of_the_extrapolated_tip_over_noise_draws(blade):
+    # The top 30 % of the span unscanned (a rebuilt tip): the field extrapolates there and
+    # the scan noise reaches the tip amplified. The linearised covariance must predict the
+    # vertices' spread over independent noise draws of the same points.
+    V, F, frame = blade
+    rng = np.random.default_rng(3)
+    B = section_field_basis(V, frame, span_segments=6)
+    X_true = V + B @ (0.05 * rng.normal(size=B.shape[2]))
+    P = _surface_samples(X_true, F, 6000, rng)
+    span = (P - frame.origin) @ frame.span_axis
+    top = ((V - frame.origin) @ frame.span_axis).max()
+    P = P[span < frame.root_level + 0.7 * (top - frame.root_level)]
+    from blade_cam.geometry.closest_point import MeshQuery
+
+    cp = MeshQuery(X_true, F).closest(P)
+    n = np.einsum("kc,kcd->kd", cp.barycentric, vertex_normals(X_true, F)[F[cp.face]])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    cfg = SectionFieldConfig(span_segments=6, iterations=3)
+    noise, draws, fits, sds = 0.02, 8, [], []
+    for _ in range(draws):
+        Pk = P + rng.normal(0.0, noise, (len(P), 1)) * n
+        X, info = fit_section_field(V, F, Pk, frame=frame, config=cfg, vertex_sd=True)
+        fits.append(X)
+        sds.append(noise * info["vertex_sd_per_noise"])
+    fits = np.array(fits)
+    empirical = np.sqrt(((fits - fits.mean(axis=0)) ** 2).sum(axis=2).sum(axis=0) / (draws - 1))
+    predicted = np.mean(sds, axis=0)
+    s = (V - frame.origin) @ frame.span_axis
+    tip = s > frame.root_level + 0.9 * (top - frame.root_level)
+    mid = np.abs(s - (frame.root_level + 0.4 * (top - frame.root_level))) < 2.0
+    assert predicted[tip].min() > 3.0 * np.median(predicted[mid])  # grows off the data
+    ratio = predicted[tip] / empirical[tip]
+    assert 0.6 < np.median(ratio) < 1.6, np.median(ratio)
+    assert fit_section_field(V, F, P, frame=frame, config=cfg)[1]["vertex_sd_per_noise"] is None

@@ -104,6 +104,11 @@ class Reconstruction:
         Rigid transform from the nominal frame to the scan frame.
     report : dict
         Per step: ``seconds`` and step details (iterations, energies, residuals).
+    position_sd_mm : (n,) float or None
+        Each vertex's position standard deviation (mm, RMS of its three components) that
+        the scan noise leaves through the global (section) field, linearised; the local
+        residual field's share, correlated noise and model error are not in it. Largest
+        where the model extrapolates (the rebuilt tip). None for ``method="paper"``.
     """
 
     vertices: np.ndarray
@@ -112,6 +117,7 @@ class Reconstruction:
     confidence: np.ndarray
     nominal_to_scan: np.ndarray
     report: dict
+    position_sd_mm: np.ndarray | None = None
 
 
 class _Steps:
@@ -496,7 +502,12 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
         heights=heights,
         chords=first["chords"],
         start_turn=first["turn"],
+        vertex_sd=True,
     )
+    # the scan noise through the global fit: where it extrapolates (the rebuilt tip) a
+    # scan whose data hold the top sections weakly (line-scanner stripes, fewer points)
+    # leaves the tip several times the noise uncertain
+    sd_mm = noise * fit["vertex_sd_per_noise"]
     offset, used, history = fit["offset_mm"], fit["used_points"], fit["residual_history_mm"]
     details: dict = {
         "model": "section+residual" if cfg.residual_field else "section",
@@ -544,9 +555,11 @@ def _refine(V, F, Pn, labels, frame, query, cfg):
             "used_points": int(used.sum()),
             "scanner_offset_mm": float(offset),
             "supported_vertices": int(supported.sum()),
+            "max_position_sd_mm": float(sd_mm.max()),
+            "unsupported_max_position_sd_mm": float(sd_mm[~supported].max(initial=0.0)),
         }
     )
-    return (X, used_pts, supported, tree), details
+    return (X, used_pts, supported, tree, sd_mm), details
 
 
 def _residual_check(X, F, support, cfg):
@@ -672,7 +685,7 @@ def reconstruct(
     if cfg.method == "refined":
         # The refinement starts from the rigidly aligned nominal and finds the deposit
         # itself: the paper's segmentation, matching and stitching are not run.
-        X, support, undamaged, tree = run.run(
+        X, support, undamaged, tree, sd_mm = run.run(
             "refinement", _refine, V, F, Pn, labels, frame, query, cfg
         )
     else:
@@ -695,6 +708,7 @@ def reconstruct(
         support = Pn[idx]
         undamaged = sep.undamaged
         tree = None
+        sd_mm = None
     regions = region_coverage(X, F, labels, Pn)  # does the scan hold every flank (trust.py)
     report["trust"].update(regions.to_dict())
     if regions.refusal is not None:
@@ -713,6 +727,9 @@ def reconstruct(
         edge_near_mm=3.0 if cfg.method == "paper" else 0.0,
         tree=tree,
     )
+    if sd_mm is not None:  # the noise's share of the rebuilt vertices' error (1 sd)
+        rebuilt = out_labels == int(ReconstructionLabel.REBUILT)
+        report["trust"]["rebuilt_position_sd_mm"] = float(sd_mm[rebuilt].max(initial=0.0))
     if coverage.warning is not None:  # the pose along the span is not fixed by the scan
         report["trust"]["warnings"].append(coverage.warning)
         confidence = np.minimum(confidence, coverage.fraction)
@@ -730,4 +747,5 @@ def reconstruct(
         confidence=confidence[back],
         nominal_to_scan=nominal_to_scan,
         report=report,
+        position_sd_mm=None if sd_mm is None else sd_mm[back],
     )

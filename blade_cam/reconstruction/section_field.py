@@ -501,8 +501,10 @@ def _solve_step(
 
     Returns
     -------
-    (b + 7,) float
+    solution : (b + 7,) float
         Field and rigid coefficients, then the scanner offset.
+    AtA, H : (b + 7, b + 7) float
+        The data's normal matrix and the regularised system solved (``H solution = A^T b``).
     """
     fu, bu, nu, pu = face[used], bary[used], nrm[used], P[used]
     q0 = np.einsum("kc,kcd->kd", bu, V0[F[fu]])
@@ -533,7 +535,8 @@ def _solve_step(
         frozen=cfg.frozen_translation,
     )
     lam = cfg.roughness * np.trace(AtA) / AtA.shape[0]
-    return np.linalg.solve(AtA + lam * R + 1e-12 * lam * np.eye(len(AtA)), Atb)
+    H = AtA + lam * R + 1e-12 * lam * np.eye(len(AtA))
+    return np.linalg.solve(H, Atb), AtA, H
 
 
 def fit_section_field(
@@ -550,6 +553,7 @@ def fit_section_field(
     heights: np.ndarray | None = None,
     chords: SectionChords | None = None,
     start_turn: np.ndarray | None = None,
+    vertex_sd: bool = False,
 ) -> tuple[np.ndarray, dict]:
     """Fit the section-rigid + camber field of the nominal to scan points (point-to-plane).
 
@@ -584,6 +588,9 @@ def fit_section_field(
     start_turn : (s,) float, optional
         The sections' turn of an earlier fit (``details["turn"]``): the first solve takes
         its nonlinear part at once.
+    vertex_sd : bool
+        Also return each vertex's standard deviation from the scan noise
+        (:func:`_vertex_sd_per_noise`, ``details["vertex_sd_per_noise"]``).
 
     Returns
     -------
@@ -594,7 +601,8 @@ def fit_section_field(
         ``used_points`` ((k,) bool: points used in the last iteration), ``iterations``
         (run), ``last_move_mm`` (largest vertex move of the last iteration), ``chords``,
         ``turn`` (the rotation mode's span coefficients), ``faces`` ((k,) int: the
-        points' closest faces in the last matching, on the model before its last step).
+        points' closest faces in the last matching, on the model before its last step),
+        ``vertex_sd_per_noise`` ((n,) float per mm of noise, or None).
     """
     if start is not None and np.shape(start) != np.shape(nominal_V):
         raise BladeCamInputError(
@@ -633,14 +641,16 @@ def fit_section_field(
         raise BladeCamInputError("start_faces: given without start")
 
     turn = None if start_turn is None else np.asarray(start_turn, dtype=np.float64)
+    system: list = []  # the last solve's (AtA, H): the coefficients' covariance
 
     def step(m: Matches, _X: np.ndarray, _offset: float) -> tuple[np.ndarray, float]:
         nonlocal turn
         h = m.height if cfg.curved_facets else None
         args = (V0, F, P, m.face, m.barycentric, m.normal, m.used, frame, cfg, scales, R, h, sag)
-        sol = _solve_step(*args, turn)
+        sol, AtA, H = _solve_step(*args, turn)
         if cfg.exact_turn and turn is None:  # first solve linear: once more with its turn
-            sol = _solve_step(*args, sol[:nb_field].reshape(nspl, nmodes)[:, 2])
+            sol, AtA, H = _solve_step(*args, sol[:nb_field].reshape(nspl, nmodes)[:, 2])
+        system[:] = [AtA, H]
         if cfg.exact_turn:
             turn = sol[:nb_field].reshape(nspl, nmodes)[:, 2]
         return field(sol), float(sol[-1])
@@ -664,7 +674,11 @@ def fit_section_field(
             start_faces=start_faces,
             heights=heights if cfg.curved_facets else None,
         )
+    sd = None
+    if vertex_sd and system:
+        sd = _vertex_sd_per_noise(Bs, M, J, *system)
     return fit.vertices, {
+        "vertex_sd_per_noise": sd,
         "offset_mm": fit.offset_mm,
         "residual_history_mm": list(fit.residual_history_mm),
         "used_points": fit.matches.used,
@@ -674,3 +688,58 @@ def fit_section_field(
         "turn": turn,
         "faces": fit.matches.face,
     }
+
+
+def _vertex_sd_per_noise(
+    Bs: np.ndarray, M: np.ndarray, J: np.ndarray, AtA: np.ndarray, H: np.ndarray
+) -> np.ndarray:
+    """Each vertex's position standard deviation per unit scan noise (linearised).
+
+    The field's coefficients ``x = H^-1 A^T b`` of the last solve: with independent noise of
+    standard deviation 1 along the normal of every used point their covariance is
+    ``H^-1 A^T A H^-1`` (the roughness biases the estimate, it does not add variance). A
+    vertex moves by ``G x`` (span splines times section modes, plus the rigid part), so
+    its variance is ``trace(G C G^T)``: the RMS of the three components' errors. This is
+    the noise's share only (the trimming's, matching's and any correlated noise are not in
+    it): where the field extrapolates (a rebuilt tip) it grows with the distance from the
+    scanned span and with how little of the data holds the top sections' modes.
+
+    Parameters
+    ----------
+    Bs : (n, k) float
+        Span splines at the vertices.
+    M : (n, 3, p) float
+        Section modes at the vertices.
+    J : (n, 3, 6) float
+        Rigid basis at the vertices.
+    AtA, H : (b + 7, b + 7) float
+        Normal matrix and regularised system of the last solve (``b = k p``).
+
+    Returns
+    -------
+    (n,) float
+        Standard deviation (mm per mm of noise).
+    """
+    nspl, nmodes = Bs.shape[1], M.shape[2]
+    nb = nspl * nmodes
+    Hi = np.linalg.inv(H)
+    C = Hi @ AtA @ Hi
+    C = 0.5 * (C + C.T)
+    # a vertex sees at most 4 splines (its span window) x the modes + the rigid columns:
+    # each window's block of C only (7x fewer flops than the dense rows: 214k vertices
+    # took 1.4 s CPU dense)
+    width = min(4, nspl)
+    win = np.minimum(np.argmax(Bs != 0, axis=1), nspl - width)
+    out = np.empty(len(Bs))
+    for w0 in np.unique(win):
+        idx = np.flatnonzero(win == w0)
+        cols = np.r_[np.arange(w0 * nmodes, (w0 + width) * nmodes), nb + np.arange(6)]
+        w, U = np.linalg.eigh(C[np.ix_(cols, cols)])
+        L = U * np.sqrt(np.maximum(w, 0.0))  # the block = L L^T
+        for s in range(0, len(idx), 16384):
+            v = idx[s : s + 16384]
+            loc = Bs[v, w0 : w0 + width]
+            G = (M[v, :, None, :] * loc[:, None, :, None]).reshape(len(v), 3, width * nmodes)
+            GL = np.concatenate([G, J[v]], axis=2) @ L
+            out[v] = np.sqrt(np.einsum("ndb,ndb->n", GL, GL))
+    return out
