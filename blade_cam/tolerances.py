@@ -443,10 +443,11 @@ class ToolpathTolerances:
     #: Points per mm along a tip pass (short passes over the cap rim need denser points).
     tip_points_per_mm: float = 8.0
     #: Largest sag of a straight move between two finishing or tip ball centres towards
-    #: the surface (mm): denser points where the centre curve bends (edges, the rim), a
-    #: quarter of ``repair_scallop_mm``. At 4 points/mm a fixed-axis ball's chords over
-    #: a leading edge sagged 0.0025 mm into the finishing allowance.
-    centre_chord_tolerance_mm: float = 0.0005
+    #: the surface, as a share of the passes' scallop: denser points where the centre
+    #: curve bends (edges, the rim); 0.0005 mm at ``repair_scallop_mm``. At 4 points/mm a
+    #: fixed-axis ball's chords over a leading edge sagged 0.0025 mm into the finishing
+    #: allowance (3-axis gouge 0.012 mm on the decimated nominal; 0.0096 at this share).
+    centre_chord_scallop_fraction: float = 0.25
     #: Tilt of the tool axis from the surface normal towards the blade tip (degrees).
     tilt_deg: float = 10.0
     #: Roughing: radial depth between offset layers (mm).

@@ -442,13 +442,14 @@ def test_finishing_and_tip_passes_cover_the_flank_band_labelled_tip_below_a_slop
 def test_straight_moves_between_finishing_centres_stay_off_a_thin_edge():
     """A fixed-axis ball's centre runs the chord between two points: on a 1 mm radius
     (a leading edge) the chords of 4 points/mm sag 0.002 mm towards the surface; the
-    points are dense enough there for ``TOOLPATH.centre_chord_tolerance_mm``."""
+    points are dense enough there for ``TOOLPATH.centre_chord_scallop_fraction``."""
     from blade_cam.tolerances import TOOLPATH
 
     V, F, lab = cylinder(radius=1.0, height=20.0, sections=256, rings=21)
     tool = default_tool()
-    r, tol = tool.radius_mm, TOOLPATH.centre_chord_tolerance_mm
-    kw = {"scallop_mm": 0.05, "span_axis": (0, 0, 1), "span_range": (0.4, 0.6)}
+    r, h = tool.radius_mm, 0.002
+    tol = TOOLPATH.centre_chord_scallop_fraction * h
+    kw = {"scallop_mm": h, "span_axis": (0, 0, 1), "span_range": (0.45, 0.55)}
     query = MeshQuery(V, F)
 
     def sag(path):
@@ -459,7 +460,9 @@ def test_straight_moves_between_finishing_centres_stay_off_a_thin_edge():
 
     dense = isoparametric_finishing(V, F, lab, tool, **kw)
     assert sag(dense) <= tol + 1e-4
-    plain = isoparametric_finishing(V, F, lab, tool, chord_tolerance_mm=None, **kw)
+    plain = isoparametric_finishing(V, F, lab, tool, chord_tolerance_mm=np.inf, **kw)
     assert sag(plain) > 3 * tol  # the step alone: 0.25 mm chords on a 4 mm centre circle
+    coarse = isoparametric_finishing(V, F, lab, tool, chord_tolerance_mm=0.01, **kw)
+    assert len(plain) <= len(coarse) < len(dense)
     with pytest.raises(BladeCamInputError, match="chord_tolerance_mm"):
         isoparametric_finishing(V, F, lab, tool, chord_tolerance_mm=0.0, **kw)

@@ -496,8 +496,11 @@ def _clear_of_nominal(path: BoundToolpath, V, F, *, iterations: int = 6) -> Boun
     )
 
 
-def _chord_tolerance(value) -> float | None:
+def _chord_tolerance(value, scallop_mm: float) -> float | None:
+    """The centre chords' sag allowed: ``value``, or by default a share of the scallop."""
     if value is None:
+        return TOOLPATH.centre_chord_scallop_fraction * float(scallop_mm)
+    if value == np.inf:
         return None
     return _positive("chord_tolerance_mm", value)
 
@@ -650,7 +653,7 @@ def isoparametric_finishing(
     regions: tuple[Region, ...] = AIRFOIL_REGIONS,
     max_passes: int = 5000,
     settle_balls: bool = True,
-    chord_tolerance_mm: float | None = TOOLPATH.centre_chord_tolerance_mm,
+    chord_tolerance_mm: float | None = None,
     name: str = "isoparametric_finishing",
 ) -> BoundToolpath:
     """Closed finishing loops around the airfoil at constant span (Su et al., Sec. 4.3).
@@ -695,9 +698,10 @@ def isoparametric_finishing(
     settle_balls : bool
         Push the balls out of the facets they would cut into
         (:func:`blade_cam.cam.gouge.settle`); the path then stays gouge-free on the mesh.
-    chord_tolerance_mm : float or None
+    chord_tolerance_mm : float, optional
         Largest sag of a straight move between two ball centres towards the surface
-        (denser points where the centre curve bends: edges, rims); ``None``: the step
+        (denser points where the centre curve bends: edges, rims); default
+        ``TOOLPATH.centre_chord_scallop_fraction`` × ``scallop_mm``; ``inf``: the step
         alone (roughing).
     name : str
 
@@ -711,7 +715,7 @@ def isoparametric_finishing(
     tool = _check_tool(tool)
     lab = _labels(labels, len(V))
     _positive("points_per_mm", points_per_mm)
-    chord_tol = _chord_tolerance(chord_tolerance_mm)
+    chord_tol = _chord_tolerance(chord_tolerance_mm, scallop_mm)
     if not (0.0 <= tilt_deg <= 60.0):
         raise BladeCamInputError(f"tilt_deg: expected an angle in [0, 60], got {tilt_deg}")
     if not (-60.0 <= lead_deg <= 60.0):
@@ -835,7 +839,7 @@ def tip_finishing(
     points_per_mm: float = TOOLPATH.tip_points_per_mm,
     max_passes: int = 5000,
     settle_balls: bool = True,
-    chord_tolerance_mm: float | None = TOOLPATH.centre_chord_tolerance_mm,
+    chord_tolerance_mm: float | None = None,
     name: str = "tip_finishing",
 ) -> BoundToolpath:
     """Zig-zag passes across the blade tip top surface, tool axis along the span.
@@ -862,7 +866,7 @@ def tip_finishing(
     tool = _check_tool(tool)
     lab = _labels(labels, len(V))
     _positive("points_per_mm", points_per_mm)
-    chord_tol = _chord_tolerance(chord_tolerance_mm)
+    chord_tol = _chord_tolerance(chord_tolerance_mm, scallop_mm)
     stepover_for_scallop(tool.radius_mm, scallop_mm)
     a = _span_axis(V, F, lab, frame, span_axis)
     faces = _tip_faces(V, F, lab, a)
@@ -969,7 +973,7 @@ def roughing_layers(
             f"stock_mm: expected more than allowance_mm={allowance_mm}, got {stock_mm}"
         )
     # the layers stand the roughing allowance off: a centre chord's sag is no matter there
-    finishing_options = {"chord_tolerance_mm": None, **finishing_options}
+    finishing_options = {"chord_tolerance_mm": np.inf, **finishing_options}
     base = isoparametric_finishing(
         V, F, labels, tool, scallop_mm=scallop_mm, name=name, **finishing_options
     )
