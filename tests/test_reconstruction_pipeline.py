@@ -80,6 +80,7 @@ def test_refined_reconstruction_is_accurate(case, result):
     err = np.linalg.norm(rec.vertices - case.reference_vertices, axis=1)
     assert np.all(err[rebuilt] <= 4.0 * psd[rebuilt] + 0.01)
     assert rec.report["trust"]["rebuilt_position_sd_mm"] == pytest.approx(psd[rebuilt].max())
+    assert rec.report["trust"]["span_position_loose"] is False  # the platform is scanned
     for step in ("rigid_alignment", "refinement", "residual_check"):
         assert step in rec.report and not rec.report["trust"]["warnings"], step
     # the default does not run the paper's matching (its result would be discarded)

@@ -682,6 +682,9 @@ def reconstruct(
     axis, s_root, span = _span_coordinate(V, labels, frame)
     coverage = root_coverage(V, F, Pn, axis, s_root, span, root_fraction=cfg.root_fraction)
     report["trust"].update(coverage.to_dict())
+    # the scan (not the nominal) leaves the slide along the span free: checked_reconstruct
+    # refuses to machine to it
+    report["trust"]["span_position_loose"] = coverage.loose_along(axis)
     if cfg.method == "refined":
         # The refinement starts from the rigidly aligned nominal and finds the deposit
         # itself: the paper's segmentation, matching and stitching are not run.

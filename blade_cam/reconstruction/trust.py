@@ -160,6 +160,17 @@ class RootCoverage:
     radius_mm: float
     warning: str | None
 
+    def loose_along(self, axis: np.ndarray) -> bool:
+        """Whether the scan leaves the blade free to slide along the unit ``axis``.
+
+        True when the weakest constraint is below ``min_root_constraint`` and points
+        along ``axis`` (an airfoil-only scan of a nominal with a platform: the airfoil's
+        taper alone holds the slide along the span).
+        """
+        return self.constraint < RECONSTRUCTION_TRUST.min_root_constraint and _along(
+            self.weak_direction, axis
+        )
+
     def to_dict(self) -> dict:
         """Report entry."""
         return {
@@ -169,6 +180,11 @@ class RootCoverage:
             "root_vertices": self.n_vertices,
             "coverage_radius_mm": self.radius_mm,
         }
+
+
+def _along(direction: np.ndarray, axis: np.ndarray) -> bool:
+    """Whether a unit direction lies within 45 degrees of the unit ``axis`` (either way)."""
+    return abs(float(np.asarray(direction) @ np.asarray(axis))) > 0.7
 
 
 def root_coverage(
@@ -237,7 +253,7 @@ def root_coverage(
     weak = vec[:, 0] / np.linalg.norm(vec[:, 0])
     warning = None
     if fraction < tol.min_root_coverage or constraint < tol.min_root_constraint:
-        where = "along the span" if abs(float(weak @ axis)) > 0.7 else "across the span"
+        where = "along the span" if _along(weak, axis) else "across the span"
         warning = (
             f"the scan covers {100 * fraction:.0f}% of the root/platform region (the first "
             f"{100 * root_fraction:.0f}% of the span and the platform top) and fixes the "
