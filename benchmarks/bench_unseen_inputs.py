@@ -690,6 +690,7 @@ def _round3_inputs(rows, case, work, V, F, S, Vr, Fr, nominal_row, scan_row, cmd
         "scan_no_platform",
         "airfoil only: every point below the platform top cut away (root in the fixture)",
         _write_xyz(work / "scan_noplat.xyz", S[z > 0.5]),
+        "refuse",  # the span position is not fixed: it slid 0.9 mm (14ae2fc refuses it)
     )
     scan_row(
         "scan_tip_missing",
