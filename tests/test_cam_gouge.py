@@ -225,3 +225,24 @@ def test_the_swept_body_bound_is_a_lower_bound_within_the_resolution():
     assert 0.197 <= got[0] <= 0.2 + 1e-9
     assert swept_body_clearance(tips, axes, np.array([1]), tool, q, floor=0.0)[0][0] >= 0.0
     assert swept_body_clearance(tips, axes, np.array([0]), tool, q, floor=0.3)[0][0] > 0.3
+
+
+def test_a_rapid_behind_a_loose_triangle_is_not_refused():
+    # Debris above a closed part: one loose triangle facing down; the closest feature's
+    # pseudo-normal reads 'inside' (-11 mm) above it, where no surface is within the tool.
+    # The rapid used to be refused ("runs the ball into the part by 14 mm"); the sweep's
+    # winding-number sign finds it clear. A rapid really into the part still is refused.
+    from blade_cam.cam.sweep import sweep_verify
+
+    Vs, Fs = icosphere()
+    tri = np.array([[6.0, -6.0, 25.0], [-6.0, -6.0, 25.0], [0.0, 6.0, 25.0]])
+    V = np.vstack([Vs, tri])
+    F = np.vstack([Fs, [[len(Vs), len(Vs) + 1, len(Vs) + 2]]])
+    tips = [[-3.0, 0.0, 33.0], [0.0, 0.0, 33.0], [3.0, 0.0, 33.0]]
+    prog = program(tips, motion=[0, 0, 0])
+    q = MeshQuery(V, F)
+    assert q.closest(np.array([[0.0, 0.0, 36.0]]), signed=True).distance[0] < -10.0
+    check_gouge(prog, V, F)
+    assert sweep_verify(prog, V, F).links_inside == ()
+    with pytest.raises(ToolpathGougeError, match=r"a rapid move runs the ball"):
+        check_gouge(program([[0, 0, 33.0], [0, 0, 5.0], [0, 0, 33.0]], motion=[0, 0, 0]), V, F)

@@ -273,7 +273,11 @@ def _block_bounds(tips, axes, sph: _BodySpheres, query: MeshQuery, fine_below: f
             first = np.repeat(a[leaf], cnt)
             sphere = first + np.arange(int(cnt.sum())) - np.repeat(np.cumsum(cnt) - cnt, cnt)
             pts = tips[pr] + sph.h[sphere, None] * axes[pr]
-            c = query.signed_distance(pts, upper_bound=bound) - sph.rho[sphere]
+            d = query.signed_distance(pts, upper_bound=bound)
+            # No surface within a sphere whose centre reads deeper inside than its radius:
+            # the sign's (open tip, crack, debris); a body going into the part crosses the
+            # surface, where the neighbouring spheres (0.16 mm apart) see it.
+            c = np.where(d < -sph.rho[sphere], -d, d) - sph.rho[sphere]
             keep(pr, np.repeat(blk[leaf], cnt), c, sph.h[sphere])
         row, blk, a, b = row[~leaf], blk[~leaf], a[~leaf], b[~leaf]
         if row.size == 0:
@@ -315,9 +319,9 @@ def swept_body_clearance(
     ``floor`` are halved (a pose measured at the middle) until the bound clears, a
     measured pose fails (the move's value is then that pose's, a depth the tool reaches),
     or ``δ ≤ resolution_mm``: above ``floor`` the result is a proven lower bound, exact to
-    ``sliver + resolution / 2`` near the floor; below it, a failing pose's clearance. The sweep's body check
-    (:mod:`blade_cam.cam.sweep`) samples poses a quarter radius apart and can only find
-    less.
+    ``sliver + resolution / 2`` near the floor; below it, a failing pose's clearance.
+    The sweep's body check (:mod:`blade_cam.cam.sweep`) samples poses a quarter radius
+    apart and can only find less.
 
     Parameters
     ----------
@@ -667,6 +671,12 @@ def check_gouge(
 
     floor = np.where(feed, float(allowance_mm), 0.0)  # cutting balls keep the allowance
     bad = clearance < floor - tolerance_mm
+    # A ball is in the part only where the surface cuts it (unsigned): a path in from
+    # outside crosses the surface there, samples 0.1 r apart. A reading 'inside' with no
+    # surface within the ball is the sign's (behind an open tip, a crack, debris).
+    fake = np.flatnonzero(bad & (near.distance < -r))
+    if fake.size:
+        bad[fake] = False
     if np.any(bad):
         s = int(np.flatnonzero(bad)[0])
         i = int(seg[s])
@@ -678,7 +688,7 @@ def check_gouge(
             fail(i, what, worst)
         fail(i, "a rapid move runs the ball into the part", worst)
     if prot is not None:
-        touching = feed & (clearance <= tolerance_mm)
+        touching = feed & (clearance <= tolerance_mm) & (near.distance >= -r)  # not the sign's
         if np.any(touching):
             cp_face = near.face[touching]
             cp_points = near.points[touching]

@@ -271,12 +271,13 @@ def safe_links(
         queries.append(MeshQuery(deposited_V, F))
         parts.append(np.asarray(deposited_V, dtype=np.float64))
     clear_target = rapid_clearance(program, queries[:1], clearance_mm=clearance_mm)
-    clear = clear_target
+    other = np.full(len(program), np.inf)  # the deposited part and the stock
     if len(queries) > 1:
-        clear = np.minimum(clear, rapid_clearance(program, queries[1:], clearance_mm=clearance_mm))
+        other = rapid_clearance(program, queries[1:], clearance_mm=clearance_mm)
     if stock_points is not None and len(stock_points):
-        clear = np.minimum(clear, stock_clearance(program, stock_points, clearance_mm=clearance_mm))
+        other = np.minimum(other, stock_clearance(program, stock_points, clearance_mm=clearance_mm))
         parts.append(np.asarray(stock_points, dtype=np.float64).reshape(-1, 3))
+    clear = np.minimum(clear_target, other)
     if np.all(clear >= 0):
         return program, 0
     tool = program.tool
@@ -332,7 +333,7 @@ def safe_links(
             real = gap < -TOOLPATH.gouge_tolerance_mm
             if np.any(real):
                 _refuse(tip, bad[real], gap[real])
-            near = (gap < clearance_mm) | (clear[bad] < clear_target[bad])
+            near = (gap < clearance_mm) | (other[bad] < 0)
             motion[bad[near]] = Motion.FEED
             feed[bad[near]] = plunge
             changed += int(np.count_nonzero(near))
