@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blade_cam.cam.gouge import body_heights, swept_body_clearance
+from blade_cam.cam.gouge import body_heights
 from blade_cam.cam.kinematics import plane_axes
 from blade_cam.cam.machines import Setup
 from blade_cam.cam.toolpath import PathGeometry
@@ -189,53 +189,6 @@ def body_clear(
     )
 
 
-class _SweptMoves:
-    """Which moves between two tilted points keep the tool body clear all along.
-
-    Two poses that clear can still have the shank cross a wall between them (a 10° step
-    swings a point 30 mm up the shank by 5 mm): the move is judged whole
-    (:func:`~blade_cam.cam.gouge.swept_body_clearance`, tip linear and axis along the
-    great circle, the independent sweep's motion).
-    """
-
-    def __init__(self, centre, axes, a, step, tool: BallEndMill, query, margin_mm: float):
-        self.centre, self.axes, self.a, self.step = centre, axes, a, step
-        self.tool, self.query, self.margin = tool, query, float(margin_mm)
-
-    def axis(self, i: np.ndarray, state: np.ndarray) -> np.ndarray:
-        return _turn(self.axes[i], self.a, state * self.step)
-
-    def moves_ok(self, run: np.ndarray, wide: np.ndarray, feasible: np.ndarray) -> np.ndarray:
-        """(len(run) − 1, S, 3) bool: the moves between feasible states, next to the window."""
-        n, S = feasible.shape
-        ok = np.ones((max(n - 1, 0), S, 3), bool)
-        pair = np.flatnonzero(wide[:-1] | wide[1:])
-        if pair.size == 0:
-            return ok
-        p, s, m = np.meshgrid(pair, np.arange(S), np.arange(3), indexing="ij")
-        p, s, m = p.ravel(), s.ravel(), m.ravel()
-        s1 = np.mod(s + np.array([0, 1, -1])[m], S)
-        test = feasible[p, s] & feasible[p + 1, s1]
-        p, s, m, s1 = p[test], s[test], m[test], s1[test]
-        if p.size == 0:
-            return ok
-        i0, i1 = run[p], run[p + 1]
-        a0, a1 = self.axis(i0, s), self.axis(i1, s1)
-        r = self.tool.radius_mm
-        tip = np.stack([self.centre[i0] - r * a0, self.centre[i1] - r * a1], axis=1)
-        axis = np.stack([a0, a1], axis=1)
-        clear, _ = swept_body_clearance(
-            tip.reshape(-1, 3),
-            axis.reshape(-1, 3),
-            np.arange(1, 2 * p.size, 2),
-            self.tool,
-            self.query,
-            floor=self.margin,
-        )
-        ok[p, s, m] = clear >= self.margin - GEOMETRY.coincident_mm
-        return ok
-
-
 def _on_ball(axis, normal, tool: BallEndMill, tolerance_mm: float) -> np.ndarray:
     ratio = min(1.0, tolerance_mm / tool.radius_mm)
     return np.einsum("ij,ij->i", axis, normal) >= -math.sin(math.acos(1.0 - ratio))
@@ -262,9 +215,7 @@ def _circular(j: np.ndarray, n: int) -> np.ndarray:
     return np.minimum(j, n - j)
 
 
-def _smooth_states(
-    feasible: np.ndarray, cost: np.ndarray, moves_ok: np.ndarray | None = None
-) -> np.ndarray:
+def _smooth_states(feasible: np.ndarray, cost: np.ndarray) -> np.ndarray:
     """Grid states along a run with the least turning plus angle cost (dynamic programme).
 
     Consecutive points may differ by one grid step at most (cost one step each). A point
@@ -277,9 +228,6 @@ def _smooth_states(
     feasible : (n, S) bool
     cost : (n, S) float
         Cost of each state (the angle cost), in grid steps.
-    moves_ok : (n − 1, S, 3) bool, optional
-        Whether the move from point ``i`` in state ``s`` to point ``i + 1`` keeping the
-        state, one step up or one step down (in that order) is allowed (default all).
 
     Returns
     -------
@@ -294,11 +242,10 @@ def _smooth_states(
     totals = np.full((n, S), np.inf)
     start = np.zeros(n, dtype=bool)
     for i in range(n):
-        allowed = np.ones((S, 3), bool) if moves_ok is None or i == 0 else moves_ok[i - 1]
-        best = np.where(allowed[:, 0], D, np.inf)
+        best = D.copy()
         arg = np.zeros(S, np.int8)
-        for m, j in enumerate(moves[1:], start=1):
-            cand = np.roll(np.where(allowed[:, m], D, np.inf), j) + 1.0
+        for j in moves[1:]:
+            cand = np.roll(D, j) + 1.0
             better = cand < best
             best[better] = cand[better]
             arg[better] = j
@@ -429,7 +376,6 @@ def fourth_axis_geometry(
     table[:, 0] = ok0[w_idx]
     for j in grid[1:]:
         table[:, j] = fits(w_idx, _turn(axes[w_idx], a, np.full(w_idx.size, j * step)))
-    swept = _SweptMoves(centre, axes, a, step, tool, test.query, margin_mm)
     row = 0
     for run, wide in zip(runs, wides, strict=True):
         feasible = np.zeros((run.size, n_states), dtype=bool)
@@ -438,10 +384,7 @@ def fourth_axis_geometry(
         feasible[wide] = table[row : row + n_w]
         row += n_w
         weight = np.where(near[run], _TILT_WEIGHT_NEAR_A, _TILT_WEIGHT)
-        moves_ok = swept.moves_ok(run, wide, feasible)
-        state = _smooth_states(
-            feasible, weight[:, None] * _circular(grid, n_states)[None, :], moves_ok
-        )
+        state = _smooth_states(feasible, weight[:, None] * _circular(grid, n_states)[None, :])
         keep[run] = state >= 0
         deg = np.mod(state, n_states) * tilt_step_deg
         tilt[run] = np.where(state >= 0, np.where(deg > 180.0, deg - 360.0, deg), 0.0)
