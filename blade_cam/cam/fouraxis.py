@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from blade_cam.cam.gouge import body_heights
+from blade_cam.cam.gouge import body_heights, swept_body_clearance
 from blade_cam.cam.kinematics import plane_axes
 from blade_cam.cam.machines import Setup
 from blade_cam.cam.toolpath import PathGeometry
@@ -51,6 +51,9 @@ _WINDOW_POINTS = 24
 #: near the A axis (no meaningful projection) it only keeps the previous pass's axis.
 _TILT_WEIGHT = 0.2
 _TILT_WEIGHT_NEAR_A = 0.01
+#: Rounds of the dynamic programme with the chosen moves judged whole (each round forbids
+#: the moves whose tool body crossed the part between two clear points, then picks again).
+_MOVE_ROUNDS = 8
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,7 +218,9 @@ def _circular(j: np.ndarray, n: int) -> np.ndarray:
     return np.minimum(j, n - j)
 
 
-def _smooth_states(feasible: np.ndarray, cost: np.ndarray) -> np.ndarray:
+def _smooth_states(
+    feasible: np.ndarray, cost: np.ndarray, moves_ok: np.ndarray | None = None
+) -> np.ndarray:
     """Grid states along a run with the least turning plus angle cost (dynamic programme).
 
     Consecutive points may differ by one grid step at most (cost one step each). A point
@@ -228,6 +233,9 @@ def _smooth_states(feasible: np.ndarray, cost: np.ndarray) -> np.ndarray:
     feasible : (n, S) bool
     cost : (n, S) float
         Cost of each state (the angle cost), in grid steps.
+    moves_ok : (n − 1, S, 3) bool, optional
+        Whether the move from point ``i`` in state ``s`` to point ``i + 1`` keeping the
+        state, one step up or one step down (in that order) is allowed (default all).
 
     Returns
     -------
@@ -242,10 +250,12 @@ def _smooth_states(feasible: np.ndarray, cost: np.ndarray) -> np.ndarray:
     totals = np.full((n, S), np.inf)
     start = np.zeros(n, dtype=bool)
     for i in range(n):
-        best = D.copy()
+        allowed = None if moves_ok is None or i == 0 else moves_ok[i - 1]
+        best = D.copy() if allowed is None else np.where(allowed[:, 0], D, np.inf)
         arg = np.zeros(S, np.int8)
-        for j in moves[1:]:
-            cand = np.roll(D, j) + 1.0
+        for m, j in enumerate(moves[1:], start=1):
+            src = D if allowed is None else np.where(allowed[:, m], D, np.inf)
+            cand = np.roll(src, j) + 1.0
             better = cand < best
             best[better] = cand[better]
             arg[better] = j
@@ -269,6 +279,49 @@ def _smooth_states(feasible: np.ndarray, cost: np.ndarray) -> np.ndarray:
             out[i] = st
             st = (st - int(back[i, st])) % S
     return out
+
+
+def _states_with_whole_moves(feasible, cost, run, wide, axis_of, centre, tool, query, margin):
+    """:func:`_smooth_states`, the chosen moves next to the window judged whole.
+
+    Two clear poses a grid step apart can still have the shank cross a wall between them
+    (a 10° step swings a point 30 mm up the shank by 5 mm). Only the moves the programme
+    picks are judged (:func:`~blade_cam.cam.gouge.swept_body_clearance`: tip linear, axis
+    along the great circle, the independent sweep's motion); a failing one is forbidden and
+    the programme picks again, at most ``_MOVE_ROUNDS`` times. Judging every feasible
+    state pair instead cost a tiny 4-axis repair 600 s against 67 s (measured).
+    """
+    n, S = feasible.shape
+    moves_ok = None
+    state = _smooth_states(feasible, cost)
+    r = tool.radius_mm
+    for _ in range(_MOVE_ROUNDS):
+        s0, s1 = state[:-1], state[1:]
+        d = np.mod(s1 - s0, S)
+        step = (s0 >= 0) & (s1 >= 0) & ((d == 0) | (d == 1) | (d == S - 1))
+        p = np.flatnonzero(step & (wide[:-1] | wide[1:]) & ((s0 != 0) | (s1 != 0)))
+        if p.size == 0:
+            break
+        a0, a1 = axis_of(run[p], s0[p]), axis_of(run[p + 1], s1[p])
+        tip = np.stack([centre[run[p]] - r * a0, centre[run[p + 1]] - r * a1], axis=1)
+        axis = np.stack([a0, a1], axis=1)
+        clear, _ = swept_body_clearance(
+            tip.reshape(-1, 3),
+            axis.reshape(-1, 3),
+            np.arange(1, 2 * p.size, 2),
+            tool,
+            query,
+            floor=margin,
+        )
+        bad = clear < margin - GEOMETRY.coincident_mm
+        if not bad.any():
+            break
+        if moves_ok is None:
+            moves_ok = np.ones((n - 1, S, 3), dtype=bool)
+        m = np.select([d[p] == 0, d[p] == 1], [0, 1], 2)
+        moves_ok[p[bad], s0[p[bad]], m[bad]] = False
+        state = _smooth_states(feasible, cost, moves_ok)
+    return state
 
 
 def fourth_axis_geometry(
@@ -384,7 +437,18 @@ def fourth_axis_geometry(
         feasible[wide] = table[row : row + n_w]
         row += n_w
         weight = np.where(near[run], _TILT_WEIGHT_NEAR_A, _TILT_WEIGHT)
-        state = _smooth_states(feasible, weight[:, None] * _circular(grid, n_states)[None, :])
+        cost = weight[:, None] * _circular(grid, n_states)[None, :]
+        state = _states_with_whole_moves(
+            feasible,
+            cost,
+            run,
+            wide,
+            lambda i, st: _turn(axes[i], a, st * step),
+            centre,
+            tool,
+            test.query,
+            margin_mm,
+        )
         keep[run] = state >= 0
         deg = np.mod(state, n_states) * tilt_step_deg
         tilt[run] = np.where(state >= 0, np.where(deg > 180.0, deg - 360.0, deg), 0.0)
