@@ -496,6 +496,25 @@ def _clear_of_nominal(path: BoundToolpath, V, F, *, iterations: int = 6) -> Boun
     )
 
 
+def _resampled_passes(polys, spacing_mm, F, N, radius_mm, chord_tol):
+    """Every pass resampled (:func:`_resample`), one after another.
+
+    Returns
+    -------
+    face : (k,) int
+    bary : (k, 3) float
+    pass_id : (k,) int
+        Index of each point's pass in ``polys``.
+    """
+    faces, barys, pids = [], [], []
+    for k, poly in enumerate(polys):
+        f, b = _resample(poly, spacing_mm, F=F, N=N, radius=radius_mm, chord_tolerance_mm=chord_tol)
+        faces.append(f)
+        barys.append(b)
+        pids.append(np.full(len(f), k, np.int64))
+    return np.concatenate(faces), np.concatenate(barys), np.concatenate(pids)
+
+
 def _chord_tolerance(value, scallop_mm: float) -> float | None:
     """The centre chords' sag allowed: ``value``, or by default a share of the scallop."""
     if value is None:
@@ -742,9 +761,9 @@ def isoparametric_finishing(
     slicer = _Slicer(V, F, faces, a, N, S, tool.radius_mm, scallop_mm, 1.0 / points_per_mm)
     sections = _march(slicer, lo, hi, max_passes)
 
-    faces_out, bary_out, pid_out = [], [], []
+    polys = []
     prev_start = None
-    for k, (_, poly, _) in enumerate(sections):
+    for _, poly, _ in sections:
         if direction == "cw":
             poly = _reverse(poly)
         if poly.closed:
@@ -756,20 +775,10 @@ def isoparametric_finishing(
                 j = int(np.argmin(np.linalg.norm(starts - prev_start, axis=1)))
             poly = _rotate(poly, j)
             prev_start = poly.nodes[0]
-        f, b = _resample(
-            poly,
-            1.0 / points_per_mm,
-            F=F,
-            N=N,
-            radius=tool.radius_mm,
-            chord_tolerance_mm=chord_tol,
-        )
-        faces_out.append(f)
-        bary_out.append(b)
-        pid_out.append(np.full(len(f), k, np.int64))
-    face = np.concatenate(faces_out)
-    bary = np.concatenate(bary_out)
-    pass_id = np.concatenate(pid_out)
+        polys.append(poly)
+    face, bary, pass_id = _resampled_passes(
+        polys, 1.0 / points_per_mm, F, N, tool.radius_mm, chord_tol
+    )
     axes = _iso_axes(N, V, F, face, bary, pass_id, a, tilt_deg, lead_deg)
     path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, normals=N)
     return _clear_of_nominal(settle(path, V, F), V, F) if settle_balls else path
@@ -889,27 +898,17 @@ def tip_finishing(
     S = _face_shape_operators(V, F, N)
     slicer = _Slicer(V, F, faces, c, N, S, tool.radius_mm, scallop_mm, 1.0 / points_per_mm)
     sections = _march(slicer, lo, hi, max_passes)
-    faces_out, bary_out, pid_out = [], [], []
+    polys = []
     for k, (_, poly, _) in enumerate(sections):
         # Make pass 0 run along +a×c, then alternate.
         if (poly.nodes[-1] - poly.nodes[0]) @ np.cross(a, c) < 0:
             poly = _reverse(poly)
         if k % 2:
             poly = _reverse(poly)
-        f, b = _resample(
-            poly,
-            1.0 / points_per_mm,
-            F=F,
-            N=N,
-            radius=tool.radius_mm,
-            chord_tolerance_mm=chord_tol,
-        )
-        faces_out.append(f)
-        bary_out.append(b)
-        pid_out.append(np.full(len(f), k, np.int64))
-    face = np.concatenate(faces_out)
-    bary = np.concatenate(bary_out)
-    pass_id = np.concatenate(pid_out)
+        polys.append(poly)
+    face, bary, pass_id = _resampled_passes(
+        polys, 1.0 / points_per_mm, F, N, tool.radius_mm, chord_tol
+    )
     axes = np.tile(a, (len(face), 1))
     path = _fingerprinted(V, F, face, bary, axes, pass_id, tool, name, normals=N)
     return _clear_of_nominal(settle(path, V, F), V, F) if settle_balls else path
