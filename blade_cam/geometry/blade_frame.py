@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from blade_cam.errors import BladeCamInputError
-from blade_cam.geometry.mesh_ops import _mesh, _unit, mesh_components
+from blade_cam.geometry.mesh_ops import _mesh, _unit, face_areas, mesh_components
 from blade_cam.tolerances import GEOMETRY
 
 #: Levels sampled along a candidate axis.
@@ -475,8 +475,7 @@ def main_shells(V: np.ndarray, F: np.ndarray) -> np.ndarray:
     if len(F) == 0:
         return F
     piece = mesh_components(F, len(V))[F[:, 0]]
-    tri = V[F]
-    areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    areas = face_areas(V, F)
     if not areas.sum() > 0:
         return F  # no area at all: the caller's own check names it
     share = np.bincount(piece, weights=areas) / areas.sum()
