@@ -9,20 +9,10 @@ units; a binary PLY of triangles and quads could not be read.
 from __future__ import annotations
 
 import numpy as np
+from _cli_fixtures import cli_errors
 
-from blade_cam.cli.main import main
 from blade_cam.io.mesh_io import read_mesh, write_mesh
 from blade_cam.io.points_io import read_points, write_points
-
-
-def _run(argv, capsys):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert not any("Traceback" in ln for ln in lines)
-    return code, [ln for ln in lines if ln.startswith("blade-cam: error:")]
 
 
 def test_a_far_fixture_cluster_in_the_scan_is_cropped(tmp_path, capsys, tiny_case_dir):
@@ -31,7 +21,7 @@ def test_a_far_fixture_cluster_in_the_scan_is_cropped(tmp_path, capsys, tiny_cas
     centre = S.mean(axis=0) + 100.0 * np.array([0.6, -0.64, 0.48])
     write_points(tmp_path / "s.xyz", np.vstack([S, centre + rng.normal(0, 3, (4000, 3))]))
     out = tmp_path / "d.ply"
-    code, err = _run(
+    code, err = cli_errors(
         ["reconstruct", tiny_case_dir / "nominal.ply", tmp_path / "s.xyz", "-o", out], capsys
     )
     assert code == 0, err
@@ -49,11 +39,15 @@ def test_two_blades_or_a_nominal_in_metres_are_refused_naming_why(tmp_path, caps
     write_mesh(tmp_path / "two.ply", np.vstack([V, (V - c) @ R.T + c]), np.vstack([F, F + len(V)]))
     write_mesh(tmp_path / "m.ply", V / 1000.0, F)
     out = tmp_path / "out"
-    code, err = _run(["reconstruct", tmp_path / "two.ply", scan, "-o", tmp_path / "d.ply"], capsys)
+    code, err = cli_errors(
+        ["reconstruct", tmp_path / "two.ply", scan, "-o", tmp_path / "d.ply"], capsys
+    )
     assert code == 2 and len(err) == 1 and "2 separate airfoils" in err[0]
-    code, err = _run(["repair", tmp_path / "m.ply", scan, "-o", out], capsys)
+    code, err = cli_errors(["repair", tmp_path / "m.ply", scan, "-o", out], capsys)
     assert code == 2 and len(err) == 1
     assert "is only 0.06" in err[0] and "metres or inches" in err[0]
-    code, err = _run(["reconstruct", tmp_path / "m.ply", scan, "-o", tmp_path / "d.ply"], capsys)
+    code, err = cli_errors(
+        ["reconstruct", tmp_path / "m.ply", scan, "-o", tmp_path / "d.ply"], capsys
+    )
     assert code == 2 and "nominal looks like metres" in err[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["m.ply", "two.ply"]

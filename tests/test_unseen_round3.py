@@ -10,20 +10,10 @@ the 60 mm blade an overlap of 49.4 % against the 50 % limit refused it, by luck)
 from __future__ import annotations
 
 import numpy as np
+from _cli_fixtures import cli_errors
 
-from blade_cam.cli.main import main
 from blade_cam.io.mesh_io import read_mesh, write_mesh
 from blade_cam.io.points_io import read_points
-
-
-def _run(argv, capsys):
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:
-        code = exc.code
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert not any("Traceback" in ln for ln in lines)
-    return code, [ln for ln in lines if ln.startswith("blade-cam: error:")]
 
 
 def test_a_jittered_soup_with_debris_is_judged_as_one_blade(tiny_case_dir):
@@ -65,7 +55,7 @@ def test_a_left_handed_nominal_is_refused_after_the_fit(
     pose = rigid_icp(S[::10], MeshQuery(Vl, Fl), init=T).transform
     fitted = types.SimpleNamespace(nominal_to_scan=invert_transform(pose))
     monkeypatch.setattr(checked, "reconstruct", lambda *a, **k: fitted)
-    code, err = _run(
+    code, err = cli_errors(
         [
             "reconstruct",
             tmp_path / "left.ply",
