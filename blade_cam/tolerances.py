@@ -737,6 +737,7 @@ class ScanBladesTolerances:
     #: ... and are tested for a blade's shape when they are at least this share of the scan.
     unexplained_min_fraction: float = 0.1
 
+
 SCAN_BLADES = ScanBladesTolerances()
 
 
