@@ -17,9 +17,10 @@ handedness check ~0.35 s more).
 from __future__ import annotations
 
 from blade_cam.errors import BladeCamInputError
+from blade_cam.io.validation import as_mesh
 from blade_cam.reconstruction.pipeline import Reconstruction, reconstruct
 from blade_cam.reconstruction.scan_blades import check_no_other_blade, check_one_blade
-from blade_cam.reconstruction.scan_density import check_scan_density
+from blade_cam.reconstruction.scan_density import airfoil_faces, check_scan_density
 from blade_cam.reconstruction.scan_handedness import check_handedness
 from blade_cam.tolerances import RECONSTRUCTION_TRUST
 
@@ -65,12 +66,13 @@ def checked_reconstruct(
         One line naming the scan: too sparse, of the nominal's mirror image, more than
         one blade, or not fixing the span position.
     """
-    V, F = nominal
-    check_scan_density(V, F, points, name=name, seed=seed)
-    check_one_blade(V, F, points, name=name, seed=seed)
+    V, F = as_mesh(*nominal, name="nominal")
+    airfoil = airfoil_faces(V, F)  # weld, orient, segment: once for the three checks
+    check_scan_density(V, F, points, name=name, seed=seed, airfoil=airfoil)
+    check_one_blade(V, F, points, name=name, seed=seed, airfoil=airfoil)
     rec = reconstruct((V, F), points, config, progress=progress)
     check_handedness(V, F, points, rec.nominal_to_scan, name=name, seed=seed)
-    check_no_other_blade(V, F, rec.vertices, points, name=name, seed=seed)
+    check_no_other_blade(V, F, rec.vertices, points, name=name, seed=seed, airfoil=airfoil)
     if not allow_loose_span:
         check_span_position(rec.report, name=name)
     return rec

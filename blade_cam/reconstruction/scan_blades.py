@@ -55,7 +55,7 @@ def robust_extents(points: np.ndarray) -> np.ndarray:
     return np.sort(ext)[::-1]
 
 
-def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
+def scan_blade_pieces(V, F, points, *, seed: int = 0, airfoil=None) -> list[np.ndarray]:
     """The scan's separate pieces shaped like the nominal blade (largest first).
 
     Parameters
@@ -67,6 +67,9 @@ def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
     points : (k, 3) float
         Scan points (mm), any pose.
     seed : int
+    airfoil : tuple, optional
+        :func:`~blade_cam.reconstruction.scan_density.airfoil_faces` of the nominal when the
+        caller has it (computed otherwise).
 
     Returns
     -------
@@ -79,7 +82,7 @@ def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
     pieces = separate_pieces(P, seed=seed)
     if len(pieces) < 2:
         return []
-    shapes = _blade_shapes(V, F, seed)
+    shapes = _blade_shapes(V, F, seed, airfoil)
     blades: list[np.ndarray] = []
     for idx in pieces:
         if not _like_any(robust_extents(P[idx]), shapes):
@@ -97,7 +100,9 @@ def scan_blade_pieces(V, F, points, *, seed: int = 0) -> list[np.ndarray]:
     return blades
 
 
-def check_no_other_blade(V_nom, F, V_model, points, *, name: str = "scan", seed: int = 0) -> None:
+def check_no_other_blade(
+    V_nom, F, V_model, points, *, name: str = "scan", seed: int = 0, airfoil=None
+) -> None:
     """Raise when the scan points the fitted model leaves unexplained form another blade.
 
     A neighbouring blade joined to the scanned one (a blisk's hub, a fixture plate) is no
@@ -117,6 +122,9 @@ def check_no_other_blade(V_nom, F, V_model, points, *, name: str = "scan", seed:
         Scan points.
     name : str
     seed : int
+    airfoil : tuple, optional
+        :func:`~blade_cam.reconstruction.scan_density.airfoil_faces` of the nominal when the
+        caller has it (computed otherwise).
 
     Raises
     ------
@@ -135,7 +143,7 @@ def check_no_other_blade(V_nom, F, V_model, points, *, name: str = "scan", seed:
     if len(far) < SCAN_BLADES.unexplained_min_fraction * len(sub):
         return
     pieces = separate_pieces(far, seed=seed) or [np.arange(len(far))]
-    shapes = _blade_shapes(V_nom, F, seed)
+    shapes = _blade_shapes(V_nom, F, seed, airfoil)
     for idx in pieces:
         if _like_any(robust_extents(far[idx]), shapes):
             share = len(idx) / len(sub)
@@ -146,10 +154,10 @@ def check_no_other_blade(V_nom, F, V_model, points, *, name: str = "scan", seed:
             )
 
 
-def _blade_shapes(V: np.ndarray, F: np.ndarray, seed: int) -> list[np.ndarray]:
+def _blade_shapes(V: np.ndarray, F: np.ndarray, seed: int, airfoil=None) -> list[np.ndarray]:
     """Robust extents of the whole nominal and of its airfoil (an airfoil-only scan)."""
     n = SCAN_BLADES.sample_points
-    Va, Fa, _ = airfoil_faces(V, F)
+    Va, Fa, _ = airfoil_faces(V, F) if airfoil is None else airfoil
     return [
         robust_extents(sample_surface(V, F, n, seed=seed)),
         robust_extents(sample_surface(Va, Fa, n, seed=seed)),
@@ -165,7 +173,7 @@ def _like_any(extents: np.ndarray, shapes: list[np.ndarray]) -> bool:
     return False
 
 
-def check_one_blade(V, F, points, *, name: str = "scan", seed: int = 0) -> None:
+def check_one_blade(V, F, points, *, name: str = "scan", seed: int = 0, airfoil=None) -> None:
     """Raise when the scan holds more than one piece shaped like the nominal blade.
 
     Parameters
@@ -176,13 +184,16 @@ def check_one_blade(V, F, points, *, name: str = "scan", seed: int = 0) -> None:
     name : str
         The scan's file name, for the message.
     seed : int
+    airfoil : tuple, optional
+        :func:`~blade_cam.reconstruction.scan_density.airfoil_faces` of the nominal when the
+        caller has it (computed otherwise).
 
     Raises
     ------
     BladeCamInputError
         One line naming the scan, the number of blades and their point counts.
     """
-    blades = scan_blade_pieces(V, F, points, seed=seed)
+    blades = scan_blade_pieces(V, F, points, seed=seed, airfoil=airfoil)
     if len(blades) > 1:
         counts = ", ".join(str(len(b)) for b in blades)
         raise BladeCamInputError(

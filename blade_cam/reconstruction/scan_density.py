@@ -77,7 +77,7 @@ class ScanDensity:
         return self.points / self.airfoil_area_mm2
 
 
-def scan_density(V, F, points, *, seed: int = 0) -> ScanDensity:
+def scan_density(V, F, points, *, seed: int = 0, airfoil=None) -> ScanDensity:
     """Measure whether ``points`` sample the nominal ``(V, F)`` densely enough.
 
     Parameters
@@ -90,6 +90,8 @@ def scan_density(V, F, points, *, seed: int = 0) -> ScanDensity:
         Scan points (mm), any pose.
     seed : int
         Seed of the noise-free samples and of the estimator's subsets.
+    airfoil : tuple, optional
+        :func:`airfoil_faces` of the nominal when the caller has it (computed otherwise).
 
     Returns
     -------
@@ -97,7 +99,7 @@ def scan_density(V, F, points, *, seed: int = 0) -> ScanDensity:
     """
     V, F = as_mesh(V, F, name="nominal")
     P = as_points(points, name="scan")
-    Vw, airfoil, judged = airfoil_faces(V, F)
+    Vw, airfoil, judged = airfoil_faces(V, F) if airfoil is None else airfoil
     area = float(face_areas(Vw, airfoil).sum())
     n = len(P)
     if not judged:
@@ -113,7 +115,9 @@ def scan_density(V, F, points, *, seed: int = 0) -> ScanDensity:
     return ScanDensity(n, area, read, bias, need, bool(ok))
 
 
-def check_scan_density(V, F, points, *, name: str = "scan", seed: int = 0) -> ScanDensity:
+def check_scan_density(
+    V, F, points, *, name: str = "scan", seed: int = 0, airfoil=None
+) -> ScanDensity:
     """:func:`scan_density`, raising when the scan is too sparse for the fit.
 
     Parameters
@@ -124,6 +128,9 @@ def check_scan_density(V, F, points, *, name: str = "scan", seed: int = 0) -> Sc
     name : str
         The scan's file name, for the message.
     seed : int
+    airfoil : tuple, optional
+        :func:`airfoil_faces` of the nominal when the
+        caller has it (computed otherwise).
 
     Returns
     -------
@@ -134,7 +141,7 @@ def check_scan_density(V, F, points, *, name: str = "scan", seed: int = 0) -> Sc
     BladeCamInputError
         One line naming the scan, the density found and the density needed.
     """
-    d = scan_density(V, F, points, seed=seed)
+    d = scan_density(V, F, points, seed=seed, airfoil=airfoil)
     if not d.sufficient:
         raise BladeCamInputError(
             f"{name}: too sparse for the fit: {d.points} points, {d.density_per_mm2:.2f} per "
